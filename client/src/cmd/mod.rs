@@ -1,0 +1,8 @@
+//! One module per subcommand (or family of subcommands), matching the pipeline stages.
+
+pub mod control;
+pub mod demo;
+pub mod fk;
+pub mod learn;
+pub mod sim;
+pub mod synth;

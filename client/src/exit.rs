@@ -1,0 +1,47 @@
+//! Exit codes with a meaning, shared by every subcommand.
+//!
+//! | code | meaning |
+//! |---|---|
+//! | 0 | success |
+//! | 1 | the command failed (bad input file, I/O error, run fault) |
+//! | 2 | usage error, or no mimicd serves the instance |
+//! | 3 | the daemon rejected the request (invalid skill, infeasible motion, unknown name) |
+
+use std::fmt;
+
+/// Success.
+pub const OK: i32 = 0;
+/// The command failed.
+pub const FAILURE: i32 = 1;
+/// Usage error or no daemon running.
+pub const UNAVAILABLE: i32 = 2;
+/// The daemon rejected the request with a reason.
+pub const REJECTED: i32 = 3;
+
+/// An error that carries its exit code; anything else exits with [`FAILURE`].
+#[derive(Debug)]
+pub struct Exit {
+    pub code: i32,
+    pub message: String,
+}
+
+impl Exit {
+    pub fn new(code: i32, message: impl Into<String>) -> Self {
+        Self { code, message: message.into() }
+    }
+}
+
+impl fmt::Display for Exit {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.message)
+    }
+}
+
+impl std::error::Error for Exit {}
+
+/// The exit code for an error returned by a subcommand.
+pub fn code_of(err: &anyhow::Error) -> i32 {
+    err.chain()
+        .find_map(|e| e.downcast_ref::<Exit>())
+        .map_or(FAILURE, |e| e.code)
+}

@@ -1,0 +1,15 @@
+//! The `mimic` command-line tool as a library, so integration tests can drive it in-process too.
+
+pub mod cmd;
+pub mod exit;
+
+/// Flags every subcommand accepts.
+#[derive(Debug, Clone, clap::Args)]
+pub struct Global {
+    /// Print one JSON object on stdout instead of the human summary.
+    #[arg(long, global = true)]
+    pub json: bool,
+    /// Name of the mimicd instance to talk to (prefixes every service name; one per robot).
+    #[arg(long, global = true, default_value = "default", env = "MIMIC_INSTANCE")]
+    pub instance: String,
+}

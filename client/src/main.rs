@@ -1,0 +1,61 @@
+//! `mimic`: learn robot skills from demonstrations and drive the mimicd control daemon.
+
+use clap::{Parser, Subcommand};
+use mimic_client::{cmd, exit, Global};
+
+#[derive(Parser)]
+#[command(
+    name = "mimic",
+    version,
+    about = "Teach a robot arm skills from human demonstrations and run them on mimicd",
+    long_about = "mimic learns Probabilistic Movement Primitives (ProMPs) from demonstrations \
+(hand keypoint recordings, TCP pose CSVs, LASA handwriting) and drives mimicd, the 1 kHz \
+real-time control daemon that executes them on a simulated Franka Emika Panda.\n\n\
+Offline commands (fk, sim, learn, synth) need no daemon. Daemon commands (push, run, stop, \
+status, ...) talk to a running `mimicd` over iceoryx2 shared memory; start one with `mimicd`.\n\n\
+Exit codes: 0 ok, 1 failure, 2 usage error or no daemon, 3 rejected by the daemon."
+)]
+struct Cli {
+    #[command(flatten)]
+    global: Global,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Forward kinematics: the TCP pose of the project's Panda model for joint angles q.
+    Fk(cmd::fk::Args),
+    /// Run a scene headless from `home` with the actuators holding it; report drift and speed.
+    Sim(cmd::sim::Args),
+    /// Learn a ProMP skill file from demonstrations.
+    Learn(cmd::learn::Args),
+    /// Generate synthetic hand recordings (digits, placing) with ground truth.
+    Synth(cmd::synth::Args),
+    /// Run the paper's experiments end to end (digits, place, lasa).
+    Demo(cmd::demo::Args),
+    #[command(flatten)]
+    Control(cmd::control::Command),
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let result = match &cli.command {
+        Command::Fk(a) => cmd::fk::run(a, &cli.global),
+        Command::Sim(a) => cmd::sim::run(a, &cli.global),
+        Command::Learn(a) => cmd::learn::run(a, &cli.global),
+        Command::Synth(a) => cmd::synth::run(a, &cli.global),
+        Command::Demo(a) => cmd::demo::run(a, &cli.global),
+        Command::Control(c) => cmd::control::run(c, &cli.global),
+    };
+    if let Err(err) = result {
+        let code = exit::code_of(&err);
+        if cli.global.json {
+            let msg = format!("{err:#}");
+            println!("{}", serde_json::json!({ "error": msg, "exit_code": code }));
+        } else {
+            eprintln!("mimic: error: {err:#}");
+        }
+        std::process::exit(code);
+    }
+}

@@ -1,0 +1,1 @@
+//! Demonstrations → task-space TCP trajectories in the robot frame.

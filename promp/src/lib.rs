@@ -1,0 +1,1 @@
+//! Probabilistic Movement Primitives in task space.

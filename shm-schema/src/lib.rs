@@ -1,0 +1,1 @@
+//! Message types for the mimic services.

@@ -1,0 +1,63 @@
+#!/usr/bin/env bash
+# mimic's entry point.  ./x setup | demo | test | bench | help
+set -euo pipefail
+cd "$(dirname "$(readlink -f "$0")")"
+
+# Debian 12 packages the build, the tests and the figures need.
+APT_PACKAGES=(libmujoco-dev libmujoco-samples libclang-dev rt-tests fonts-dejavu-core pkg-config)
+
+log() { printf '\033[1m[x]\033[0m %s\n' "$*" >&2; }
+
+setup() {
+    local missing=()
+    for p in "${APT_PACKAGES[@]}"; do
+        dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+    done
+    if [ ${#missing[@]} -gt 0 ]; then
+        local sudo=""
+        [ "$(id -u)" -eq 0 ] || sudo="sudo"
+        log "installing Debian packages: ${missing[*]}"
+        $sudo apt-get update
+        DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y --no-install-recommends "${missing[@]}"
+    else
+        log "Debian packages present: ${APT_PACKAGES[*]}"
+    fi
+    if ! command -v cargo >/dev/null; then
+        log "cargo not found: install a Rust toolchain >= 1.89 (rustup), then rerun ./x setup"
+        exit 1
+    fi
+    log "building the workspace (release)"
+    cargo build --release --workspace --locked
+}
+
+demo() {
+    setup
+    log "main job: the digits demo, headless (figures and report in out/digits/)"
+    ./target/release/mimic sim --scene digits --seconds 5
+}
+
+tests() {
+    setup
+    log "running the test suite (release)"
+    cargo test --workspace --release --locked
+}
+
+bench() {
+    setup
+    cargo bench --workspace --locked
+}
+
+case "${1:-help}" in
+    setup) setup ;;
+    demo) demo ;;
+    test) tests ;;
+    bench) bench ;;
+    help | -h | --help)
+        sed -n '2p' "$0"
+        echo "  setup  install Debian packages (apt-get) and build everything"
+        echo "  demo   setup, then the main job (the digits demo, headless)"
+        echo "  test   setup, then the whole test suite"
+        echo "  bench  setup, then the benchmarks (figures as ratios against baselines)"
+        ;;
+    *) echo "unknown command '$1'; try ./x help" >&2; exit 2 ;;
+esac
