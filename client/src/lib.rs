@@ -2,6 +2,8 @@
 
 pub mod cmd;
 pub mod exit;
+pub mod figures;
+pub mod ipc;
 
 /// Flags every subcommand accepts.
 #[derive(Debug, Clone, clap::Args)]

@@ -1,4 +1,180 @@
-fn main() {
-    eprintln!("mimicd: not built yet");
-    std::process::exit(1);
+//! `mimicd`: the headless 1 kHz real-time control daemon of mimic.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::AtomicU64;
+use std::sync::Arc;
+
+use anyhow::Context;
+use clap::Parser;
+use mimic_daemon::config::{ClockArg, DaemonConfig, FileConfig, LogFormat};
+use mimic_daemon::rt::{self, Clock, RtConfig};
+use mimic_daemon::services::{scan_nodes, IpcTelemetrySink, ServiceError, Services};
+use mimic_daemon::supervisor::{feasibility_options, Supervisor, SupervisorConfig};
+use mimic_daemon::telemetry::TelemetrySink;
+
+/// Exit code: the daemon could not start because another one serves the instance, or bad usage.
+const EXIT_UNAVAILABLE: u8 = 2;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "mimicd",
+    version,
+    about = "The mimic control daemon: runs a simulated Franka Panda at 1 kHz and executes learned skills",
+    long_about = "mimicd owns one simulated robot (MuJoCo 2.2.2). A real-time thread runs the control \
+loop at 1 kHz (simulated time advances exactly 1 ms per tick); a supervisor thread serves the \
+`mimic` client over iceoryx2 shared memory: it stores pushed skills, conditions and checks each \
+run (an IK dry run over the whole motion) before the arm moves, and publishes telemetry every \
+tick plus lifecycle events.\n\n\
+Services (per instance): mimic/<instance>/skills, /commands (request/response), /telemetry, \
+/events (publish/subscribe). Several daemons can run side by side with different --instance names.\n\n\
+Examples:\n  mimicd                          # instance \"default\", realtime clock, digits scene\n  \
+mimicd --clock fast --instance test1\n  mimicd --scene place --rt-priority 80 --cpu 1\n\n\
+SIGINT/SIGTERM stop the arm smoothly, remove the services and exit 0. Exit code 2: another \
+mimicd already serves the instance, or bad usage; 1: any other failure."
+)]
+struct Cli {
+    /// Run without a viewer (the only mode; accepted for scripts).
+    #[arg(long, default_value_t = true)]
+    headless: bool,
+    /// Pacing of the loop: `realtime` (1 kHz wall clock) or `fast` (free-running, same results).
+    #[arg(long, value_enum)]
+    clock: Option<ClockArg>,
+    /// Scene: `digits`, `place` or a path to an MJCF file [default: digits].
+    #[arg(long)]
+    scene: Option<String>,
+    /// Instance name; prefixes every service name (one daemon per instance) [default: default].
+    #[arg(long, env = "MIMIC_INSTANCE")]
+    instance: Option<String>,
+    /// SCHED_FIFO priority (1-99) of the real-time thread; needs CAP_SYS_NICE (warns otherwise).
+    #[arg(long)]
+    rt_priority: Option<i32>,
+    /// Pin the real-time thread to this CPU.
+    #[arg(long)]
+    cpu: Option<usize>,
+    /// TOML file with the same settings (flags given here win over it).
+    #[arg(long, value_name = "FILE.toml")]
+    config: Option<PathBuf>,
+    /// Log format on stderr.
+    #[arg(long, value_enum)]
+    log_format: Option<LogFormat>,
+    /// Overrun policy: ticks run back to back after a late wake-up before the rest are skipped.
+    #[arg(long)]
+    max_catchup_ticks: Option<u32>,
+}
+
+fn init_logging(format: LogFormat) {
+    let filter = tracing_subscriber::EnvFilter::try_from_env("MIMICD_LOG")
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let builder = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr);
+    match format {
+        LogFormat::Json => builder.json().init(),
+        LogFormat::Text => builder.init(),
+    }
+}
+
+fn main() -> ExitCode {
+    // iceoryx2 warns about its missing optional config file on every start; keep only errors.
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+    let cli = Cli::parse();
+    let file = match &cli.config {
+        Some(p) => match FileConfig::load(p) {
+            Ok(f) => f,
+            Err(e) => {
+                eprintln!("mimicd: {e}");
+                return ExitCode::from(EXIT_UNAVAILABLE);
+            }
+        },
+        None => FileConfig::default(),
+    };
+    let flags = FileConfig {
+        instance: cli.instance.clone(),
+        scene: cli.scene.clone(),
+        clock: cli.clock,
+        rt_priority: cli.rt_priority,
+        cpu: cli.cpu,
+        log_format: cli.log_format,
+        max_catchup_ticks: cli.max_catchup_ticks,
+        feasibility_samples: None,
+    };
+    let cfg = match DaemonConfig::resolve(flags, file) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("mimicd: {e}");
+            return ExitCode::from(EXIT_UNAVAILABLE);
+        }
+    };
+    init_logging(cfg.log_format);
+    match run(&cfg) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            let code = if e.downcast_ref::<ServiceError>().is_some_and(|s| matches!(s, ServiceError::AlreadyRunning { .. })) {
+                EXIT_UNAVAILABLE
+            } else {
+                1
+            };
+            tracing::error!("{e:#}");
+            eprintln!("mimicd: error: {e:#}");
+            ExitCode::from(code)
+        }
+    }
+}
+
+fn run(cfg: &DaemonConfig) -> anyhow::Result<()> {
+    mimic_sim::check_version().context("MuJoCo library")?;
+    let scene = mimic_sim::scene_path(&cfg.scene)
+        .with_context(|| format!("scene {:?}: use digits, place or a path to an MJCF file", cfg.scene))?;
+
+    // Dead daemons and clients leave shared memory behind; clean it, then refuse to start twice.
+    let scan = scan_nodes(&cfg.instance)?;
+    if scan.cleaned > 0 || scan.failed > 0 {
+        tracing::info!(cleaned = scan.cleaned, failed = scan.failed, "removed stale iceoryx2 resources of dead processes");
+    }
+    if let Some(pid) = scan.live_daemon_pid {
+        return Err(ServiceError::AlreadyRunning { instance: cfg.instance.clone(), pid }.into());
+    }
+    let services = Services::create(&cfg.instance)?;
+
+    let mut rt_cfg = RtConfig::new(&scene);
+    rt_cfg.clock = match cfg.clock {
+        ClockArg::Realtime => Clock::Realtime,
+        ClockArg::Fast => Clock::Fast,
+    };
+    rt_cfg.rt_priority = cfg.rt_priority;
+    rt_cfg.cpu = cfg.cpu;
+    rt_cfg.max_catchup_ticks = cfg.max_catchup_ticks;
+    let ik_cfg = rt_cfg.ik;
+    let dropped = Arc::new(AtomicU64::new(0));
+    let instance = cfg.instance.clone();
+    let sink_dropped = dropped.clone();
+    let make_sink: Box<dyn FnOnce() -> Box<dyn TelemetrySink> + Send> = Box::new(move || {
+        let (sink, err) = IpcTelemetrySink::create(&instance, sink_dropped);
+        if let Some(e) = err {
+            tracing::warn!("telemetry disabled: {e}");
+        }
+        Box::new(sink)
+    });
+    let handle = rt::spawn(rt_cfg, make_sink).context("starting the real-time thread")?;
+    for w in handle.setup.warnings.iter() {
+        tracing::warn!("{w}");
+    }
+    tracing::info!(
+        instance = %cfg.instance,
+        scene = %scene.display(),
+        clock = ?cfg.clock,
+        pid = std::process::id(),
+        "mimicd started"
+    );
+    let sup_cfg = SupervisorConfig {
+        instance: cfg.instance.clone(),
+        clock: if cfg.clock == ClockArg::Realtime { Clock::Realtime } else { Clock::Fast },
+        feasibility: feasibility_options(ik_cfg, cfg.feasibility_samples),
+    };
+    let mut sup = Supervisor::new(sup_cfg, services, handle, &scene, dropped)?;
+    let result = sup.run();
+    let (services, handle) = sup.into_parts();
+    handle.shutdown().context("stopping the real-time thread")?;
+    drop(services);
+    tracing::info!("mimicd stopped");
+    result
 }

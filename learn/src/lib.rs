@@ -1,1 +1,26 @@
 //! Demonstrations → task-space TCP trajectories in the robot frame.
+//!
+//! The stages follow the paper's pipeline (METHOD.md §2–§4):
+//! [`hand`] (21 keypoints → 6-DOF TCP pose), [`camera`] (pinhole back-projection, depth lookup,
+//! normalised-hand-frame offset), [`frame`] (table frame from three points), [`workspace`]
+//! (scaling and placement into the robot workspace), [`align`] (time normalisation, DTW, idle
+//! trimming, gap filling), [`io`] (recording, pose CSV and LASA readers), [`pipeline`] (the
+//! entry point that turns inputs into `mimic_promp::Demo`s and a skill file) and [`synth`]
+//! (synthetic RGB-D hand recordings with ground truth).
+//!
+//! The crate is a pure library: it reads the files it is asked to read, writes only what
+//! [`synth`] is asked to write, and never prints.
+
+pub mod align;
+pub mod camera;
+pub mod conv;
+pub mod error;
+pub mod frame;
+pub mod hand;
+pub mod io;
+pub mod pipeline;
+pub mod synth;
+pub mod workspace;
+
+pub use error::LearnError;
+pub use pipeline::{prepare, Input, Prepared, PrepareOptions};

@@ -1,1 +1,29 @@
-//! Probabilistic Movement Primitives in task space.
+//! Probabilistic Movement Primitives (ProMPs) in task space (METHOD.md §4).
+//!
+//! - [`Basis`]: normalised Gaussian RBFs over the phase z ∈ [0, 1].
+//! - [`ProMp::fit`]: ridge weights per demonstration (eq. 8) → N(μ_ω, Σ_ω), Σ_y.
+//! - [`ProMp::mean_at`], [`ProMp::cov_at`]: the marginal (eq. 7).
+//! - [`ProMp::condition`]: via points, goals, starts (eqs. 10–12).
+//! - [`ProMp::sample_weights`]: portable seeded samples.
+//! - [`Evaluator`]: the allocation-free per-tick evaluator for the 1 kHz loop.
+//! - [`metrics`], [`task_space`], [`skill`]: quality figures, pose ↔ task vector, skill files.
+//!
+//! Pure library: no I/O except [`skill::SkillFile::load`]/[`skill::SkillFile::save`], never prints.
+
+mod basis;
+mod error;
+mod evaluator;
+pub mod metrics;
+mod model;
+pub mod skill;
+pub mod task_space;
+
+pub use basis::Basis;
+pub use error::PrompError;
+pub use evaluator::Evaluator;
+pub use model::{fit_weights, Demo, FitOptions, NormalStream, Observation, ProMp, Sampler};
+
+/// Maximum number of task dimensions (capacity of the IPC schema).
+pub const MAX_DIMS: usize = 7;
+/// Maximum number of basis functions per dimension.
+pub const MAX_BASIS: usize = 64;

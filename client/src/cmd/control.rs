@@ -1,11 +1,585 @@
-//! Commands that talk to a running mimicd over iceoryx2.
+//! Commands that talk to a running mimicd over iceoryx2 (see [`crate::ipc`]).
 
+use std::io::Write;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use mimic_promp::skill::SkillFile;
+use mimic_shm_schema::exec_state;
+
+use crate::exit::{self, Exit};
+use crate::ipc::{ClientError, DaemonClient, RunRequest, Via, DEFAULT_VIA_SIGMA_M};
 use crate::Global;
+
+/// How long the CLI waits for a daemon to show up before saying there is none.
+pub const CONNECT_TIMEOUT: Duration = Duration::from_millis(500);
 
 /// The daemon-facing subcommands.
 #[derive(Debug, clap::Subcommand)]
-pub enum Command {}
+pub enum Command {
+    /// Upload a skill file to the daemon (replaces a skill of the same name).
+    Push(PushArgs),
+    /// Execute a stored skill: condition it, check it, approach its start, follow it.
+    Run(RunArgs),
+    /// Move the TCP along a straight line to a pose.
+    Move(MoveArgs),
+    /// Open, close or set the gripper.
+    Gripper(GripperArgs),
+    /// Stop the arm smoothly (jerk-limited) and hold.
+    Stop,
+    /// Emergency stop: fastest jerk-limited stop, then hold.
+    Estop,
+    /// Daemon state, stored skills and control-loop statistics.
+    Status,
+    /// List the stored skills.
+    Skills,
+    /// Print a live line of telemetry at 10 Hz.
+    Watch(WatchArgs),
+    /// Record telemetry (every tick) to a CSV file.
+    Record(RecordArgs),
+    /// Solve inverse kinematics for a TCP pose on the daemon's model (no motion).
+    Ik(IkArgs),
+    /// Measure the control loop over a window: wake-up latency, compute time, overruns.
+    Jitter(JitterArgs),
+}
 
-pub fn run(command: &Command, _global: &Global) -> anyhow::Result<()> {
-    match *command {}
+/// `mimic push`.
+#[derive(Debug, clap::Args)]
+pub struct PushArgs {
+    /// Skill file (JSON, as written by `mimic learn`).
+    pub skill: std::path::PathBuf,
+    /// Store it under this name instead of the one in the file.
+    #[arg(long)]
+    pub name: Option<String>,
+}
+
+/// `mimic run`.
+#[derive(Debug, clap::Args)]
+#[command(after_help = "Examples:\n  mimic run angle --wait\n  mimic run angle --duration 6 --via 0.5:0.5,0.02,0.01:0.0001 --wait\n  mimic run place --offset 0.1,0,0 --goal 0.6,-0.2,0.05\n  mimic run angle --sample --seed 7 --wait --json")]
+pub struct RunArgs {
+    /// Name of a pushed skill.
+    pub name: String,
+    /// Execution time in seconds (default: the skill's own).
+    #[arg(long, conflicts_with = "speed")]
+    pub duration: Option<f64>,
+    /// Speed factor on the skill's own duration (2 = twice as fast).
+    #[arg(long)]
+    pub speed: Option<f64>,
+    /// Via point PHASE:x,y,z[:sigma_m] (metres, robot frame; sigma default 0.0001). Repeatable.
+    #[arg(long, value_name = "PHASE:x,y,z[:SIGMA]")]
+    pub via: Vec<String>,
+    /// Goal position at phase 1: x,y,z[:sigma_m].
+    #[arg(long, value_name = "x,y,z[:SIGMA]")]
+    pub goal: Option<String>,
+    /// Shift the whole trajectory by dx,dy,dz metres (pick-and-place).
+    #[arg(long, value_name = "dx,dy,dz", allow_hyphen_values = true)]
+    pub offset: Option<String>,
+    /// Execute one trajectory sampled from the distribution instead of its mean.
+    #[arg(long, requires = "seed")]
+    pub sample: bool,
+    /// Seed of the sample (same seed, same trajectory).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Wait until the skill has finished and print its result.
+    #[arg(long)]
+    pub wait: bool,
+    /// Give up waiting after this many seconds.
+    #[arg(long, default_value_t = 120.0)]
+    pub timeout: f64,
+}
+
+/// `mimic move`.
+#[derive(Debug, clap::Args)]
+pub struct MoveArgs {
+    /// Target pose x,y,z[,qw,qx,qy,qz] (metres; without a quaternion the orientation is kept).
+    #[arg(long, allow_hyphen_values = true)]
+    pub pose: String,
+    /// Duration in seconds (default: 10 cm/s, at least 0.5 s).
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Wait until the move has finished.
+    #[arg(long)]
+    pub wait: bool,
+}
+
+/// `mimic gripper`.
+#[derive(Debug, clap::Args)]
+pub struct GripperArgs {
+    /// `open` (0.08 m), `close` (0 m) or a width in metres.
+    pub width: String,
+    /// Wait until the fingers have reached the width (or stalled on an object).
+    #[arg(long)]
+    pub wait: bool,
+}
+
+/// `mimic watch`.
+#[derive(Debug, clap::Args)]
+pub struct WatchArgs {
+    /// Stop after this many seconds (default: until interrupted).
+    #[arg(long)]
+    pub seconds: Option<f64>,
+}
+
+/// `mimic record`.
+#[derive(Debug, clap::Args)]
+pub struct RecordArgs {
+    /// Output CSV file.
+    #[arg(short, long)]
+    pub output: std::path::PathBuf,
+    /// Recording length in seconds of wall-clock time.
+    #[arg(long, default_value_t = 5.0)]
+    pub seconds: f64,
+}
+
+/// `mimic ik`.
+#[derive(Debug, clap::Args)]
+pub struct IkArgs {
+    /// TCP pose x,y,z,qw,qx,qy,qz (metres, unit quaternion).
+    #[arg(long, allow_hyphen_values = true)]
+    pub pose: String,
+    /// Initial joint angles q1..q7 in radians (default: the arm's current configuration).
+    #[arg(long, allow_hyphen_values = true)]
+    pub seed_q: Option<String>,
+}
+
+/// `mimic jitter`.
+#[derive(Debug, clap::Args)]
+pub struct JitterArgs {
+    /// Length of the measurement window.
+    #[arg(long, default_value_t = 2.0)]
+    pub seconds: f64,
+}
+
+fn usage(msg: impl Into<String>) -> anyhow::Error {
+    Exit::new(exit::UNAVAILABLE, msg).into()
+}
+
+fn numbers(text: &str, what: &str, n: &[usize]) -> anyhow::Result<Vec<f64>> {
+    let v: Result<Vec<f64>, _> = text.split(',').map(|s| s.trim().parse::<f64>()).collect();
+    let v = v.map_err(|_| usage(format!("{what}: {text:?} is not a comma-separated list of numbers")))?;
+    if !n.contains(&v.len()) {
+        return Err(usage(format!("{what}: expected {} numbers, got {}", n.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(" or "), v.len())));
+    }
+    if v.iter().any(|x| !x.is_finite()) {
+        return Err(usage(format!("{what}: {text:?} contains a non-finite number")));
+    }
+    Ok(v)
+}
+
+fn xyz_sigma(text: &str, what: &str) -> anyhow::Result<([f64; 3], f64)> {
+    let mut parts = text.split(':');
+    let xyz = numbers(parts.next().unwrap_or(""), what, &[3])?;
+    let sigma = match parts.next() {
+        Some(s) => s.parse::<f64>().map_err(|_| usage(format!("{what}: sigma {s:?} is not a number")))?,
+        None => DEFAULT_VIA_SIGMA_M,
+    };
+    if parts.next().is_some() {
+        return Err(usage(format!("{what}: {text:?} has too many ':' fields")));
+    }
+    Ok(([xyz[0], xyz[1], xyz[2]], sigma))
+}
+
+/// Parses `PHASE:x,y,z[:sigma]`.
+pub fn parse_via(text: &str) -> anyhow::Result<Via> {
+    let (phase, rest) = text
+        .split_once(':')
+        .ok_or_else(|| usage(format!("--via {text:?}: expected PHASE:x,y,z[:sigma_m]")))?;
+    let phase: f64 = phase.parse().map_err(|_| usage(format!("--via {text:?}: phase {phase:?} is not a number")))?;
+    let (xyz, sigma_m) = xyz_sigma(rest, "--via")?;
+    Ok(Via { phase, xyz, sigma_m })
+}
+
+/// Maps a client error onto the CLI's exit codes.
+pub fn to_exit(e: ClientError) -> anyhow::Error {
+    let code = match &e {
+        ClientError::NoDaemon { .. } => exit::UNAVAILABLE,
+        ClientError::Rejected { .. } | ClientError::Invalid(_) => exit::REJECTED,
+        _ => exit::FAILURE,
+    };
+    Exit::new(code, e.to_string()).into()
+}
+
+fn connect(global: &Global) -> anyhow::Result<DaemonClient> {
+    DaemonClient::connect(&global.instance, CONNECT_TIMEOUT).map_err(to_exit)
+}
+
+fn print_json(v: &serde_json::Value) {
+    println!("{v}");
+}
+
+/// Runs a daemon subcommand.
+pub fn run(command: &Command, global: &Global) -> anyhow::Result<()> {
+    match command {
+        Command::Push(a) => push(a, global),
+        Command::Run(a) => run_skill(a, global),
+        Command::Move(a) => move_cmd(a, global),
+        Command::Gripper(a) => gripper(a, global),
+        Command::Stop => simple(global, "stop"),
+        Command::Estop => simple(global, "estop"),
+        Command::Status => status(global),
+        Command::Skills => skills(global),
+        Command::Watch(a) => watch(a, global),
+        Command::Record(a) => record(a, global),
+        Command::Ik(a) => ik(a, global),
+        Command::Jitter(a) => jitter(a, global),
+    }
+}
+
+fn push(a: &PushArgs, global: &Global) -> anyhow::Result<()> {
+    let text = std::fs::read(&a.skill).with_context(|| format!("reading skill file {}", a.skill.display()))?;
+    let text = String::from_utf8(text).map_err(|e| {
+        anyhow::anyhow!("{} is not a skill file: not UTF-8 text (byte {})", a.skill.display(), e.utf8_error().valid_up_to())
+    })?;
+    // Parsed without local validation: the daemon validates and says why it refuses.
+    let mut skill: SkillFile = serde_json::from_str(&text).map_err(|e| {
+        anyhow::anyhow!(
+            "{} is not a skill file: line {}, column {}: {e}; write one with `mimic learn`",
+            a.skill.display(),
+            e.line(),
+            e.column()
+        )
+    })?;
+    if let Some(n) = &a.name {
+        skill.name = n.clone();
+    }
+    let mut client = connect(global)?;
+    let ack = client.push(&skill).map_err(to_exit)?;
+    if global.json {
+        print_json(&serde_json::json!({
+            "accepted": true, "skill": ack.name.to_string_lossy(), "replaced": ack.replaced == 1,
+            "skills_stored": ack.n_skills, "detail": ack.detail.to_string_lossy(),
+        }));
+    } else {
+        println!("{}{}", ack.detail.to_string_lossy(), if ack.replaced == 1 { " (replaced)" } else { "" });
+    }
+    Ok(())
+}
+
+fn run_skill(a: &RunArgs, global: &Global) -> anyhow::Result<()> {
+    let mut req = RunRequest::new(&a.name);
+    req.duration_s = a.duration;
+    req.speed = a.speed;
+    for v in &a.via {
+        req.via.push(parse_via(v)?);
+    }
+    if let Some(g) = &a.goal {
+        let (xyz, sigma_m) = xyz_sigma(g, "--goal")?;
+        req.goal = Some(Via { phase: 1.0, xyz, sigma_m });
+    }
+    if let Some(o) = &a.offset {
+        let v = numbers(o, "--offset", &[3])?;
+        req.offset = Some([v[0], v[1], v[2]]);
+    }
+    if a.sample {
+        req.sample_seed = a.seed;
+    } else if a.seed.is_some() {
+        return Err(usage("--seed only applies with --sample"));
+    }
+    if !(a.timeout.is_finite() && a.timeout > 0.0) {
+        return Err(usage("--timeout must be a positive number of seconds"));
+    }
+    let mut client = connect(global)?;
+    let ack = client.run(&req).map_err(to_exit)?;
+    if !a.wait {
+        if global.json {
+            print_json(&serde_json::json!({"accepted": true, "run_id": ack.run_id, "duration_s": ack.duration_s, "detail": ack.detail}));
+        } else {
+            println!("{}", ack.detail);
+        }
+        return Ok(());
+    }
+    if !global.json {
+        eprintln!("{}", ack.detail);
+    }
+    let result = client.wait_finished(ack.run_id, Duration::from_secs_f64(a.timeout)).map_err(to_exit)?;
+    if global.json {
+        print_json(&serde_json::to_value(&result)?);
+    } else {
+        println!(
+            "{}: {} ticks, {:.3} s, tracking rms {:.3} mm, max {:.3} mm, orientation rms {:.4} rad, overruns {}, hash {}",
+            result.skill,
+            result.ticks,
+            result.duration_s,
+            result.tracking_rms_m * 1e3,
+            result.tracking_max_m * 1e3,
+            result.orientation_rms_rad,
+            result.overruns,
+            &result.telemetry_hash[..16.min(result.telemetry_hash.len())]
+        );
+    }
+    Ok(())
+}
+
+fn move_cmd(a: &MoveArgs, global: &Global) -> anyhow::Result<()> {
+    let pose = numbers(&a.pose, "--pose", &[3, 7])?;
+    let mut client = connect(global)?;
+    let ack = client.move_to(&pose, a.duration.unwrap_or(0.0)).map_err(to_exit)?;
+    if a.wait {
+        let timeout = Duration::from_secs_f64(ack.duration_s + 30.0);
+        let r = client.wait_finished(ack.run_id, timeout).map_err(to_exit)?;
+        if global.json {
+            print_json(&serde_json::to_value(&r)?);
+        } else {
+            let p = r.final_tcp;
+            println!("arrived at {:.4},{:.4},{:.4} (tracking max {:.3} mm)", p[0], p[1], p[2], r.tracking_max_m * 1e3);
+        }
+    } else if global.json {
+        print_json(&serde_json::json!({"accepted": true, "run_id": ack.run_id, "duration_s": ack.duration_s}));
+    } else {
+        println!("{}", ack.detail);
+    }
+    Ok(())
+}
+
+fn gripper(a: &GripperArgs, global: &Global) -> anyhow::Result<()> {
+    let width = match a.width.as_str() {
+        "open" => 0.08,
+        "close" => 0.0,
+        w => w.parse::<f64>().map_err(|_| usage(format!("gripper: {w:?} is not open, close or a width in metres")))?,
+    };
+    let mut client = connect(global)?;
+    let stream = if a.wait { Some(client.subscribe_telemetry(64).map_err(to_exit)?) } else { None };
+    client.gripper(width).map_err(to_exit)?;
+    let mut reached = None;
+    if let Some(stream) = stream {
+        // Done when the width is within 1 mm or has stopped changing (an object in the way).
+        let deadline = Instant::now() + Duration::from_secs(5);
+        let mut last = f64::NAN;
+        let mut still = 0;
+        while Instant::now() < deadline {
+            if let Some(s) = stream.recv_timeout(Duration::from_millis(50)).map_err(to_exit)? {
+                let w = s.gripper_width_m;
+                if (w - width).abs() < 1e-3 {
+                    reached = Some(w);
+                    break;
+                }
+                still = if (w - last).abs() < 1e-6 { still + 1 } else { 0 };
+                last = w;
+                if still > 200 {
+                    reached = Some(w);
+                    break;
+                }
+            }
+        }
+        if reached.is_none() {
+            return Err(Exit::new(exit::FAILURE, "gripper did not settle within 5 s").into());
+        }
+    }
+    if global.json {
+        print_json(&serde_json::json!({"accepted": true, "target_width_m": width, "width_m": reached}));
+    } else {
+        match reached {
+            Some(w) => println!("gripper at {w:.4} m"),
+            None => println!("gripper commanded to {width:.4} m"),
+        }
+    }
+    Ok(())
+}
+
+fn simple(global: &Global, what: &str) -> anyhow::Result<()> {
+    let mut client = connect(global)?;
+    match what {
+        "stop" => client.stop(),
+        _ => client.estop(),
+    }
+    .map_err(to_exit)?;
+    if global.json {
+        print_json(&serde_json::json!({"accepted": true, "command": what}));
+    } else {
+        println!("{what} sent");
+    }
+    Ok(())
+}
+
+fn status(global: &Global) -> anyhow::Result<()> {
+    let mut client = connect(global)?;
+    let s = client.status().map_err(to_exit)?;
+    if global.json {
+        print_json(&serde_json::to_value(&s)?);
+        return Ok(());
+    }
+    let l = &s.loop_stats;
+    println!("instance   {} (pid {}, {} clock, rss {:.1} MB)", global.instance, s.pid, s.clock, s.rss_bytes as f64 / 1e6);
+    println!("state      {} (run {})", s.state, s.run_id);
+    println!("ticks      {} executed, {} skipped, {} overruns; sim time {:.3} s", l.ticks, l.skipped, l.overruns, s.sim_time);
+    println!(
+        "tcp        {:.4} {:.4} {:.4}  quat {:.4} {:.4} {:.4} {:.4}",
+        s.tcp[0], s.tcp[1], s.tcp[2], s.tcp[3], s.tcp[4], s.tcp[5], s.tcp[6]
+    );
+    for (name, p) in [("wakeup", &l.wakeup_latency_us), ("compute", &l.compute_us), ("period", &l.period_us)] {
+        println!("{name:<10} p50 {:.1} µs  p99 {:.1} µs  p99.9 {:.1} µs  max {:.1} µs", p.p50, p.p99, p.p999, p.max);
+    }
+    println!("skills     {}", if s.skills.is_empty() { "(none)".to_string() } else { s.skills.join(", ") });
+    Ok(())
+}
+
+fn skills(global: &Global) -> anyhow::Result<()> {
+    let mut client = connect(global)?;
+    let names = client.skills().map_err(to_exit)?;
+    if global.json {
+        print_json(&serde_json::json!({ "skills": names }));
+    } else if names.is_empty() {
+        println!("(no skills stored; push one with `mimic push SKILL.json`)");
+    } else {
+        for n in names {
+            println!("{n}");
+        }
+    }
+    Ok(())
+}
+
+fn watch(a: &WatchArgs, global: &Global) -> anyhow::Result<()> {
+    let client = connect(global)?;
+    let stream = client.subscribe_telemetry(256).map_err(to_exit)?;
+    let end = a.seconds.map(|s| Instant::now() + Duration::from_secs_f64(s.max(0.0)));
+    let mut next = Instant::now();
+    let mut latest = None;
+    let mut last_data = Instant::now();
+    loop {
+        while let Some(s) = stream.try_recv().map_err(to_exit)? {
+            latest = Some(s);
+            last_data = Instant::now();
+        }
+        if last_data.elapsed() > Duration::from_secs(2) && !crate::ipc::daemon_alive(&global.instance) {
+            return Err(to_exit(ClientError::NoDaemon { instance: global.instance.clone() }));
+        }
+        if Instant::now() >= next {
+            next += Duration::from_millis(100);
+            if let Some(s) = latest {
+                let err = ((s.tcp_target[0] - s.tcp_actual[0]).powi(2)
+                    + (s.tcp_target[1] - s.tcp_actual[1]).powi(2)
+                    + (s.tcp_target[2] - s.tcp_actual[2]).powi(2))
+                .sqrt();
+                if global.json {
+                    print_json(&serde_json::json!({
+                        "tick": s.tick, "sim_time": s.sim_time, "run_id": s.run_id, "state": exec_state::name(s.state),
+                        "phase": s.phase, "tcp": s.tcp_actual, "target": s.tcp_target, "tracking_error_m": err,
+                        "gripper_width_m": s.gripper_width_m, "dropped": s.dropped,
+                    }));
+                } else {
+                    println!(
+                        "tick {:>9}  {:<11} run {:>3} phase {:.3}  tcp {:+.4} {:+.4} {:+.4}  err {:.3} mm  grip {:.3}",
+                        s.tick, exec_state::name(s.state), s.run_id, s.phase, s.tcp_actual[0], s.tcp_actual[1], s.tcp_actual[2], err * 1e3, s.gripper_width_m
+                    );
+                }
+                let _ = std::io::stdout().flush();
+            }
+        }
+        if end.is_some_and(|e| Instant::now() >= e) {
+            return Ok(());
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// CSV header of `mimic record`.
+pub fn csv_header() -> String {
+    let mut cols = vec!["tick".to_string(), "sim_time".into(), "run_id".into(), "phase".into(), "state".into()];
+    for pre in ["q", "qd", "q_cmd"] {
+        cols.extend((1..=7).map(|i| format!("{pre}{i}")));
+    }
+    for pre in ["target", "actual"] {
+        cols.extend(["x", "y", "z", "qw", "qx", "qy", "qz"].iter().map(|c| format!("{pre}_{c}")));
+    }
+    cols.extend(["ik_residual_pos_m", "ik_residual_rot_rad", "gripper_width_m", "wakeup_lateness_ns", "compute_ns"].map(String::from));
+    cols.join(",")
+}
+
+fn record(a: &RecordArgs, global: &Global) -> anyhow::Result<()> {
+    if !(a.seconds.is_finite() && a.seconds > 0.0) {
+        return Err(usage("--seconds must be a positive number"));
+    }
+    let client = connect(global)?;
+    let stream = client.subscribe_telemetry(mimic_shm_schema::qos::TELEMETRY_BUFFER).map_err(to_exit)?;
+    let file = std::fs::File::create(&a.output).with_context(|| format!("creating {}", a.output.display()))?;
+    let mut w = std::io::BufWriter::new(file);
+    writeln!(w, "{}", csv_header())?;
+    let end = Instant::now() + Duration::from_secs_f64(a.seconds);
+    let (mut rows, mut gaps, mut last_tick) = (0u64, 0u64, None::<u64>);
+    while Instant::now() < end {
+        while let Some(s) = stream.try_recv().map_err(to_exit)? {
+            if let Some(t) = last_tick {
+                if s.tick != t + 1 {
+                    gaps += 1;
+                }
+            }
+            last_tick = Some(s.tick);
+            let mut line = format!("{},{},{},{},{}", s.tick, s.sim_time, s.run_id, s.phase, exec_state::name(s.state));
+            for v in s.q.iter().chain(&s.qd).chain(&s.q_cmd).chain(&s.tcp_target).chain(&s.tcp_actual) {
+                line.push(',');
+                line.push_str(&v.to_string());
+            }
+            line.push_str(&format!(
+                ",{},{},{},{},{}",
+                s.ik_residual_pos_m, s.ik_residual_rot_rad, s.gripper_width_m, s.wakeup_lateness_ns, s.compute_ns
+            ));
+            writeln!(w, "{line}")?;
+            rows += 1;
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    w.flush()?;
+    if global.json {
+        print_json(&serde_json::json!({"file": a.output.display().to_string(), "rows": rows, "gaps": gaps}));
+    } else {
+        println!("wrote {rows} samples to {} ({gaps} gaps)", a.output.display());
+    }
+    Ok(())
+}
+
+fn ik(a: &IkArgs, global: &Global) -> anyhow::Result<()> {
+    let p = numbers(&a.pose, "--pose", &[7])?;
+    let seed = match &a.seed_q {
+        Some(s) => {
+            let q = numbers(s, "--seed-q", &[7])?;
+            let mut out = [0.0; 7];
+            out.copy_from_slice(&q);
+            Some(out)
+        }
+        None => None,
+    };
+    let mut pose = [0.0; 7];
+    pose.copy_from_slice(&p);
+    let mut client = connect(global)?;
+    let ans = client.ik(pose, seed).map_err(to_exit)?;
+    if global.json {
+        print_json(&serde_json::to_value(ans)?);
+    } else {
+        let q: Vec<String> = ans.q.iter().map(|v| format!("{v:.6}")).collect();
+        println!(
+            "q = {}  (residual {:.2e} m, {:.2e} rad, {} iterations{})",
+            q.join(","),
+            ans.residual_pos_m,
+            ans.residual_rot_rad,
+            ans.iterations,
+            if ans.converged { "" } else { ", NOT converged" }
+        );
+    }
+    if !ans.converged {
+        return Err(Exit::new(exit::REJECTED, "IK did not converge for that pose").into());
+    }
+    Ok(())
+}
+
+fn jitter(a: &JitterArgs, global: &Global) -> anyhow::Result<()> {
+    if !(a.seconds.is_finite() && a.seconds > 0.0 && a.seconds <= 3600.0) {
+        return Err(usage("--seconds must be in (0, 3600]"));
+    }
+    let mut client = connect(global)?;
+    client.reset_window().map_err(to_exit)?;
+    std::thread::sleep(Duration::from_secs_f64(a.seconds));
+    let w = client.window().map_err(to_exit)?;
+    if global.json {
+        print_json(&serde_json::json!({
+            "wakeup_latency_us": w.wakeup_latency_us, "compute_us": w.compute_us, "period_us": w.period_us,
+            "overruns": w.overruns, "ticks": w.ticks, "skipped": w.skipped, "elapsed": w.elapsed,
+            "window_s": w.window_s, "telemetry_dropped": w.telemetry_dropped,
+        }));
+    } else {
+        println!("window {:.2} s: {} ticks executed, {} skipped, {} periods, {} overruns", w.window_s, w.ticks, w.skipped, w.elapsed, w.overruns);
+        for (name, p) in [("wakeup", &w.wakeup_latency_us), ("compute", &w.compute_us), ("period", &w.period_us)] {
+            println!("{name:<8} p50 {:.1} µs  p99 {:.1} µs  p99.9 {:.1} µs  max {:.1} µs", p.p50, p.p99, p.p999, p.max);
+        }
+    }
+    Ok(())
 }

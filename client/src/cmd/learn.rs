@@ -1,11 +1,371 @@
-//! `mimic learn`.
+//! `mimic learn`: demonstrations → ProMP skill file (METHOD.md §2–§4).
 
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use mimic_learn::pipeline::{self, Alignment, Input, LearnOptions, PrepareOptions};
+use mimic_learn::workspace::{Mode, PlaceOptions, Workspace};
+use mimic_promp::{FitOptions, ProMp, MAX_BASIS};
+use serde::Serialize;
+
+use crate::exit::{Exit, UNAVAILABLE};
 use crate::Global;
 
-/// Arguments of `mimic learn`.
-#[derive(Debug, clap::Args)]
-pub struct Args {}
+/// Input format of `mimic learn`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Format {
+    /// TCP pose CSV: t,x,y,z,qw,qx,qy,qz (robot frame; optional `demo` column for several demos).
+    Poses,
+    /// LASA handwriting CSV: demo,t,x_mm,y_mm (several demos per file; tool pointing down).
+    Lasa,
+    /// Recording folders (keypoints.jsonl, depth/, camera.json, table.json): one demo each.
+    Recording,
+}
 
-pub fn run(_args: &Args, _global: &Global) -> anyhow::Result<()> {
-    anyhow::bail!("`mimic learn` is not built yet")
+/// Temporal alignment flag.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum AlignArg {
+    /// Time normalisation only.
+    None,
+    /// Dynamic time warping against the demo of median duration.
+    Dtw,
+}
+
+/// Placement flag.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ModeArg {
+    /// Fit into the workspace box, lowest point on the sheet (drawing skills).
+    Draw,
+    /// Subtract each demo's start (pick-and-place; shifted to the object at run time).
+    Place,
+    /// Keep the demonstrations' coordinates.
+    None,
+}
+
+/// Arguments of `mimic learn`.
+#[derive(Debug, clap::Args, Serialize)]
+#[command(
+    long_about = "Learn a Probabilistic Movement Primitive (ProMP) over the 6-D tool pose (x, y, z \
+and a rotation vector relative to a reference orientation) from two or more demonstrations, and \
+write it as a skill file for `mimic push`.\n\n\
+Recordings go through the whole pipeline of the paper: hand keypoints + depth → TCP pose → table \
+(robot) frame → gap filling, smoothing and trimming of idle ends → workspace fitting → time \
+normalisation (and optionally DTW) → ProMP. CSV inputs are taken as clean robot-frame poses.\n\n\
+In draw mode the demonstrations are scaled (only if too large) and moved into the workspace box, \
+centred in x–y with their lowest point --z-clearance above the box floor, so the pen touches the \
+sheet. In place mode each demonstration's start is subtracted.\n\n\
+The recording format is described in learn/README.md.",
+    after_help = "Examples:\n  mimic learn --format lasa ../shared/data/lasa/Angle.csv --basis 18 -o angle.json\n  \
+mimic learn --format recording synth/digit_3/demo_* --basis 18 --align dtw -o digit3.json\n  \
+mimic learn --format recording place/demo_* --mode place --basis 12 -o place.json\n  \
+mimic learn --format lasa Angle.csv -o angle.json --sweep 4:30 --plot fig5.png"
+)]
+pub struct Args {
+    /// Input format.
+    #[arg(long, value_enum)]
+    pub format: Format,
+    /// Input files (CSV) or recording folders.
+    #[arg(required = true, value_name = "FILE_OR_DIR")]
+    pub inputs: Vec<PathBuf>,
+    /// Basis functions per dimension, 1..=64 (paper: 18 for digits, 12 for placing).
+    #[arg(long, default_value_t = 18, value_name = "N")]
+    pub basis: usize,
+    /// Basis width h of exp(−(z−c)²/(2h)) over the phase z ∈ [0, 1].
+    #[arg(long, default_value_t = 0.01)]
+    pub width: f64,
+    /// Ridge factor λ of the per-demonstration weight fit (eq. 8).
+    #[arg(long, default_value_t = 1e-6, value_name = "L")]
+    pub lambda: f64,
+    /// Temporal alignment of the demonstrations before learning.
+    #[arg(long, value_enum, default_value_t = AlignArg::None)]
+    pub align: AlignArg,
+    /// DTW band half-width as a fraction of the trajectory length.
+    #[arg(long, default_value_t = 0.1, value_name = "FRACTION")]
+    pub dtw_band: f64,
+    /// Execution duration of the skill in seconds (default: the demos' mean duration).
+    #[arg(long, value_name = "S")]
+    pub duration: Option<f64>,
+    /// Skill name (letters, digits, `_.-`; default: the output file's stem).
+    #[arg(long)]
+    pub name: Option<String>,
+    /// table.json overriding every recording's own table points.
+    #[arg(long, value_name = "FILE")]
+    pub table: Option<PathBuf>,
+    /// Workspace box in the robot frame, metres (default: the drawing area over the sheet).
+    #[arg(long, value_name = "x0,x1,y0,y1,z0,z1", allow_hyphen_values = true)]
+    pub workspace: Option<String>,
+    /// Placement mode.
+    #[arg(long, value_enum, default_value_t = ModeArg::Draw)]
+    pub mode: ModeArg,
+    /// Draw mode: height of the lowest point above the workspace floor (default: sheet top + 0.5 mm).
+    #[arg(long, value_name = "M")]
+    pub z_clearance: Option<f64>,
+    /// Longest gap (s) without a hand that is bridged by interpolation; longer gaps are an error.
+    #[arg(long, default_value_t = 0.25, value_name = "S")]
+    pub max_gap: f64,
+    /// Trim idle start/end below this speed (m/s); 0 = off (default: 0.025 for recordings, off for CSV).
+    #[arg(long, value_name = "M_PER_S")]
+    pub trim_speed: Option<f64>,
+    /// Gaussian smoothing of recordings, σ in frames; 0 = off (default: 1.5 for recordings, off for CSV).
+    #[arg(long, value_name = "FRAMES")]
+    pub smooth: Option<f64>,
+    /// Samples per demo on the common phase grid (default: the median demo length).
+    #[arg(long, value_name = "N")]
+    pub samples: Option<usize>,
+    /// Output skill file.
+    #[arg(short, long, value_name = "skill.json")]
+    pub output: PathBuf,
+    /// Also fit every basis count in A..=B and report fit error, reproduction error and
+    /// log-likelihood per count (the paper's Figure 5).
+    #[arg(long, value_name = "A:B")]
+    pub sweep: Option<String>,
+    /// With --sweep: write the Figure-5 plot here (default: <output>.sweep.png).
+    #[arg(long, value_name = "FILE.png", requires = "sweep")]
+    pub plot: Option<PathBuf>,
+}
+
+/// One row of the basis-count sweep.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SweepRow {
+    /// Basis functions per dimension.
+    pub n_basis: usize,
+    /// Mean fit error of each demo's own weights (m).
+    pub fit_error_m: f64,
+    /// Mean error of the ProMP mean against the demos (m).
+    pub reproduction_error_m: f64,
+    /// Log-likelihood of the demos under the ProMP.
+    pub log_likelihood: f64,
+}
+
+fn usage(msg: impl Into<String>) -> anyhow::Error {
+    Exit::new(UNAVAILABLE, msg).into()
+}
+
+fn parse_workspace(text: &str) -> anyhow::Result<Workspace> {
+    let v: Vec<f64> = text
+        .split(',')
+        .map(|s| s.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|e| usage(format!("--workspace {text:?}: {e}; expected six numbers x0,x1,y0,y1,z0,z1 in metres")))?;
+    let a: [f64; 6] = v
+        .try_into()
+        .map_err(|v: Vec<f64>| usage(format!("--workspace needs 6 numbers x0,x1,y0,y1,z0,z1, got {}", v.len())))?;
+    Workspace::from_array(a).map_err(|m| usage(format!("--workspace: {m}")))
+}
+
+fn parse_sweep(text: &str) -> anyhow::Result<(usize, usize)> {
+    let bad = || usage(format!("--sweep {text:?}: expected A:B with 1 ≤ A ≤ B ≤ {MAX_BASIS}, e.g. 4:30"));
+    let (a, b) = text.split_once(':').ok_or_else(bad)?;
+    let (a, b): (usize, usize) = (a.trim().parse().map_err(|_| bad())?, b.trim().parse().map_err(|_| bad())?);
+    if a == 0 || a > b || b > MAX_BASIS {
+        return Err(bad());
+    }
+    Ok((a, b))
+}
+
+fn skill_name(args: &Args) -> anyhow::Result<String> {
+    let name = match &args.name {
+        Some(n) => n.clone(),
+        None => args
+            .output
+            .file_stem()
+            .map(|s| s.to_string_lossy().chars().map(|c| if c.is_ascii_alphanumeric() || "_.-".contains(c) { c } else { '_' }).collect())
+            .unwrap_or_else(|| "skill".into()),
+    };
+    if name.is_empty() || name.len() > 63 || !name.chars().all(|c| c.is_ascii_alphanumeric() || "_.-".contains(c)) {
+        return Err(usage(format!("--name {name:?}: use 1..=63 characters of A-Z a-z 0-9 _ . -")));
+    }
+    Ok(name)
+}
+
+/// Builds the pipeline options from the flags (usage errors exit with code 2).
+pub fn prepare_options(args: &Args) -> anyhow::Result<PrepareOptions> {
+    let workspace = match &args.workspace {
+        Some(w) => parse_workspace(w)?,
+        None => Workspace::DRAW,
+    };
+    // The pen tip must touch the sheet: sheet top plus half a millimetre above the table.
+    let default_clearance = mimic_sim::scene::SHEET_TOP_Z - mimic_sim::scene::TABLE_TOP_Z + 0.0005;
+    let z_clearance = args.z_clearance.unwrap_or(default_clearance);
+    if !(z_clearance.is_finite() && z_clearance >= 0.0 && z_clearance < workspace.max.z - workspace.min.z) {
+        return Err(usage(format!("--z-clearance {z_clearance}: must be ≥ 0 and below the workspace height")));
+    }
+    for (flag, v) in [("--max-gap", Some(args.max_gap)), ("--trim-speed", args.trim_speed), ("--smooth", args.smooth)] {
+        if let Some(v) = v {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(usage(format!("{flag} {v}: must be a finite number ≥ 0")));
+            }
+        }
+    }
+    if !(args.dtw_band > 0.0 && args.dtw_band <= 1.0) {
+        return Err(usage(format!("--dtw-band {}: must be in (0, 1]", args.dtw_band)));
+    }
+    if let Some(s) = args.samples {
+        if !(20..=2000).contains(&s) {
+            return Err(usage(format!("--samples {s}: must be in 20..=2000")));
+        }
+    }
+    let table = match &args.table {
+        Some(p) => Some(mimic_learn::io::read_table(p).with_context(|| format!("reading --table {}", p.display()))?),
+        None => None,
+    };
+    Ok(PrepareOptions {
+        place: PlaceOptions {
+            mode: match args.mode {
+                ModeArg::Draw => Mode::Draw,
+                ModeArg::Place => Mode::Place,
+                ModeArg::None => Mode::None,
+            },
+            workspace,
+            z_clearance,
+        },
+        align: match args.align {
+            AlignArg::None => Alignment::None,
+            AlignArg::Dtw => Alignment::Dtw,
+        },
+        dtw_band: args.dtw_band,
+        samples: args.samples,
+        max_gap_s: args.max_gap,
+        trim_speed: args.trim_speed,
+        smooth_frames: args.smooth,
+        table,
+        ..PrepareOptions::default()
+    })
+}
+
+fn check_basis(n: usize, flag: &str) -> anyhow::Result<()> {
+    if !(1..=MAX_BASIS).contains(&n) {
+        return Err(usage(format!("{flag} {n}: outside 1..={MAX_BASIS} basis functions per dimension")));
+    }
+    Ok(())
+}
+
+/// Runs `mimic learn`.
+pub fn run(args: &Args, global: &Global) -> anyhow::Result<()> {
+    check_basis(args.basis, "--basis")?;
+    if !(args.width.is_finite() && args.width > 0.0) {
+        return Err(usage(format!("--width {}: must be a positive number (the paper uses 0.01)", args.width)));
+    }
+    if !(args.lambda.is_finite() && args.lambda >= 0.0) {
+        return Err(usage(format!("--lambda {}: must be ≥ 0", args.lambda)));
+    }
+    if let Some(d) = args.duration {
+        if !(d.is_finite() && d > 0.0) {
+            return Err(usage(format!("--duration {d}: must be > 0 seconds")));
+        }
+    }
+    let sweep = args.sweep.as_deref().map(parse_sweep).transpose()?;
+    let name = skill_name(args)?;
+    let opts = prepare_options(args)?;
+    let inputs: Vec<Input> = args
+        .inputs
+        .iter()
+        .map(|p| match args.format {
+            Format::Poses => Input::Poses(p.clone()),
+            Format::Lasa => Input::Lasa(p.clone()),
+            Format::Recording => Input::Recording(p.clone()),
+        })
+        .collect();
+    let prepared = pipeline::prepare(&inputs, &opts).context("preparing the demonstrations")?;
+    let fit = FitOptions { n_basis: args.basis, width: args.width, ridge_lambda: args.lambda, ..FitOptions::default() };
+    let learn_opts = LearnOptions {
+        name: name.clone(),
+        fit,
+        duration_s: args.duration,
+        created_by: format!("mimic learn {}", env!("CARGO_PKG_VERSION")),
+        options: serde_json::to_value(args).unwrap_or(serde_json::Value::Null),
+    };
+    let learned = pipeline::learn(&prepared, &learn_opts).context("learning the ProMP")?;
+    learned.skill.save(&args.output).with_context(|| format!("writing {}", args.output.display()))?;
+
+    let mut rows = Vec::new();
+    let mut plot_path = None;
+    if let Some((a, b)) = sweep {
+        for n in a..=b {
+            let f = FitOptions { n_basis: n, ..fit };
+            let p = ProMp::fit(&prepared.demos, &f).with_context(|| format!("sweep: fitting {n} basis functions"))?;
+            let m = mimic_promp::metrics::evaluate(&p, &prepared.demos, &f)
+                .with_context(|| format!("sweep: evaluating {n} basis functions"))?;
+            rows.push(SweepRow {
+                n_basis: n,
+                fit_error_m: m.fit_error_m,
+                reproduction_error_m: m.reproduction_error_m,
+                log_likelihood: m.log_likelihood,
+            });
+        }
+        let path = args.plot.clone().unwrap_or_else(|| args.output.with_extension("sweep.png"));
+        write_sweep_plot(&path, &rows, &name)?;
+        plot_path = Some(path);
+    }
+
+    let m = &learned.metrics;
+    let interpolated: usize = prepared.reports.iter().map(|r| r.interpolated).sum();
+    let dropped: usize = prepared.reports.iter().map(|r| r.dropped).sum();
+    if global.json {
+        let out = serde_json::json!({
+            "n_demos": prepared.demos.len(),
+            "n_basis": args.basis,
+            "fit_error_m": m.fit_error_m,
+            "reproduction_error_m": m.reproduction_error_m,
+            "log_likelihood": m.log_likelihood,
+            "log_likelihood_per_sample": m.log_likelihood_per_sample,
+            "output": args.output.display().to_string(),
+            "name": name,
+            "duration_s": learned.skill.duration_s,
+            "samples_per_demo": prepared.demos[0].y.nrows(),
+            "placement": learned.skill.placement,
+            "reference_orientation_wxyz": learned.skill.reference_orientation_wxyz,
+            "demos": prepared.reports,
+            "sweep": rows,
+            "plot": plot_path.as_ref().map(|p| p.display().to_string()),
+        });
+        println!("{out}");
+    } else {
+        let pl = &learned.skill.placement;
+        println!(
+            "learned skill {name:?} from {} demonstrations ({} samples each), {} basis functions per dimension",
+            prepared.demos.len(),
+            prepared.demos[0].y.nrows(),
+            args.basis
+        );
+        println!(
+            "  fit error {:.2} mm, reproduction error {:.2} mm, log-likelihood {:.1}",
+            m.fit_error_m * 1e3,
+            m.reproduction_error_m * 1e3,
+            m.log_likelihood
+        );
+        println!(
+            "  placement {}: scale {:.3}, translation ({:.4}, {:.4}, {:.4}) m; duration {:.2} s",
+            pl.mode, pl.scale, pl.translation[0], pl.translation[1], pl.translation[2], learned.skill.duration_s
+        );
+        if args.format == Format::Recording {
+            println!("  frames: {interpolated} interpolated over gaps, {dropped} cut (no hand at the ends, idle)");
+        }
+        if !rows.is_empty() {
+            println!("  {:>5}  {:>14}  {:>20}  {:>16}", "n", "fit error (mm)", "reproduction (mm)", "log-likelihood");
+            for r in &rows {
+                println!(
+                    "  {:>5}  {:>14.3}  {:>20.3}  {:>16.1}",
+                    r.n_basis,
+                    r.fit_error_m * 1e3,
+                    r.reproduction_error_m * 1e3,
+                    r.log_likelihood
+                );
+            }
+        }
+        if let Some(p) = &plot_path {
+            println!("  wrote {}", p.display());
+        }
+        println!("  wrote {}", args.output.display());
+    }
+    Ok(())
+}
+
+/// The Figure-5 plot of a sweep.
+fn write_sweep_plot(path: &Path, rows: &[SweepRow], _title: &str) -> anyhow::Result<()> {
+    let _ = (path, rows);
+    anyhow::bail!("--plot: the figures module is not available yet")
 }

@@ -1,0 +1,202 @@
+//! What the demos measure and how they report it: per-skill rows, the Figure 5 sweep, the human
+//! table and `report.json`.
+
+use std::path::Path;
+
+use anyhow::Context;
+use mimic_promp::{metrics, Demo, FitOptions, ProMp};
+use rayon::prelude::*;
+use serde::Serialize;
+
+use super::draw::Executed;
+
+/// Acceptance threshold on the tracking RMS (m).
+pub const TRACKING_OK_M: f64 = 1e-3;
+/// Acceptance threshold on the distance of the ProMP mean to the ground truth (m).
+pub const TRUTH_OK_M: f64 = 3e-3;
+
+/// One drawn skill (a digit or a LASA shape), as printed and in `report.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct DrawRow {
+    /// Digit (digits demo) — absent for LASA shapes.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub digit: Option<u8>,
+    /// Skill name.
+    pub skill: String,
+    /// Passed its acceptance checks.
+    pub ok: bool,
+    /// Why it failed (empty when ok).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub failures: Vec<String>,
+    /// RMS distance between the ProMP target and the actual TCP while executing (m).
+    pub tracking_rms_m: Option<f64>,
+    /// Maximum of that distance (m).
+    pub tracking_max_m: Option<f64>,
+    /// RMS distance of the drawn path to the (shifted) ProMP mean on the sheet (m).
+    pub drawn_to_mean_rms_m: Option<f64>,
+    /// RMS distance of the ProMP mean to the ground-truth path (m); absent without ground truth.
+    pub mean_to_truth_rms_m: Option<f64>,
+    /// Executed duration (s, simulated).
+    pub duration_s: Option<f64>,
+    /// Deadline misses during the run.
+    pub overruns: Option<u64>,
+    /// Drawn samples (TCP within 1 mm of the sheet).
+    pub drawn_samples: usize,
+    /// Executing telemetry samples the client missed.
+    pub telemetry_missed: u64,
+    /// Where the skill was drawn: the run's offset (x, y, z) (m).
+    pub offset_m: [f64; 3],
+    /// Reproduction error of the mean on the demonstrations (m).
+    pub reproduction_error_m: f64,
+    /// Log-likelihood per sample of the demonstrations.
+    pub log_likelihood_per_sample: f64,
+    /// Hash of the deterministic telemetry (hex).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub telemetry_hash: Option<String>,
+}
+
+impl DrawRow {
+    /// Fills the execution fields from a run and decides `ok`.
+    pub fn set_executed(&mut self, ex: &Executed) {
+        self.tracking_rms_m = Some(ex.result.tracking_rms_m);
+        self.tracking_max_m = Some(ex.result.tracking_max_m);
+        self.duration_s = Some(ex.result.duration_s);
+        self.overruns = Some(ex.result.overruns);
+        self.telemetry_missed = ex.missed;
+        self.telemetry_hash = Some(ex.result.telemetry_hash.clone());
+    }
+
+    /// Applies the acceptance checks (tracking RMS ≤ 1 mm; mean to truth ≤ 3 mm when known;
+    /// something was drawn when the skill ran).
+    pub fn judge(&mut self, executed: bool) {
+        self.failures.clear();
+        if executed {
+            match self.tracking_rms_m {
+                Some(t) if t <= TRACKING_OK_M => {}
+                Some(t) => self.failures.push(format!("tracking RMS {:.3} mm > {:.1} mm", t * 1e3, TRACKING_OK_M * 1e3)),
+                None => self.failures.push("did not run".into()),
+            }
+            if self.drawn_samples == 0 {
+                self.failures.push("nothing was drawn (the tip never touched the sheet)".into());
+            }
+        }
+        if let Some(m) = self.mean_to_truth_rms_m {
+            if m > TRUTH_OK_M {
+                self.failures.push(format!("mean to truth {:.2} mm > {:.1} mm", m * 1e3, TRUTH_OK_M * 1e3));
+            }
+        }
+        self.ok = self.failures.is_empty();
+    }
+}
+
+/// Millimetres with 3 decimals, or `-`.
+pub fn mm(v: Option<f64>) -> String {
+    v.map_or_else(|| "-".into(), |v| format!("{:.3}", v * 1e3))
+}
+
+/// The human table of drawn skills.
+pub fn draw_table(rows: &[DrawRow]) -> String {
+    let mut s = format!(
+        "{:<12} {:>4} {:>10} {:>10} {:>12} {:>12} {:>8} {:>8} {:>7}\n",
+        "skill", "ok", "track rms", "track max", "drawn-mean", "mean-truth", "time s", "overrun", "drawn"
+    );
+    s.push_str(&format!(
+        "{:<12} {:>4} {:>10} {:>10} {:>12} {:>12} {:>8} {:>8} {:>7}\n",
+        "", "", "mm", "mm", "rms mm", "rms mm", "", "", "samples"
+    ));
+    for r in rows {
+        s.push_str(&format!(
+            "{:<12} {:>4} {:>10} {:>10} {:>12} {:>12} {:>8} {:>8} {:>7}\n",
+            r.skill,
+            if r.ok { "yes" } else { "NO" },
+            mm(r.tracking_rms_m),
+            mm(r.tracking_max_m),
+            mm(r.drawn_to_mean_rms_m),
+            mm(r.mean_to_truth_rms_m),
+            r.duration_s.map_or_else(|| "-".into(), |d| format!("{d:.2}")),
+            r.overruns.map_or_else(|| "-".into(), |o| o.to_string()),
+            r.drawn_samples,
+        ));
+        for f in &r.failures {
+            s.push_str(&format!("    {}: {f}\n", r.skill));
+        }
+    }
+    s
+}
+
+/// One point of the Figure 5 sweep: quality against the number of basis functions.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct SweepPoint {
+    /// Basis functions per dimension.
+    pub n_basis: usize,
+    /// Mean over skills of the reproduction error of the mean (m).
+    pub reproduction_error_m: f64,
+    /// Mean over skills of the log-likelihood per sample.
+    pub log_likelihood_per_sample: f64,
+}
+
+/// Fits every skill's demonstrations with each basis count and averages the quality figures
+/// (in parallel over counts × skills).
+pub fn sweep(sets: &[&[Demo]], counts: &[usize], base: &FitOptions) -> anyhow::Result<Vec<SweepPoint>> {
+    let jobs: Vec<(usize, usize)> = counts.iter().flat_map(|&n| (0..sets.len()).map(move |s| (n, s))).collect();
+    let figures: Vec<(usize, f64, f64)> = jobs
+        .par_iter()
+        .map(|&(n, s)| -> anyhow::Result<(usize, f64, f64)> {
+            let opts = FitOptions { n_basis: n, ..*base };
+            let p = ProMp::fit(sets[s], &opts).with_context(|| format!("fitting with {n} basis functions"))?;
+            let m = metrics::evaluate(&p, sets[s], &opts).with_context(|| format!("evaluating with {n} basis functions"))?;
+            Ok((n, m.reproduction_error_m, m.log_likelihood_per_sample))
+        })
+        .collect::<anyhow::Result<_>>()?;
+    Ok(counts
+        .iter()
+        .map(|&n| {
+            let of_n: Vec<_> = figures.iter().filter(|f| f.0 == n).collect();
+            let k = of_n.len().max(1) as f64;
+            SweepPoint {
+                n_basis: n,
+                reproduction_error_m: of_n.iter().map(|f| f.1).sum::<f64>() / k,
+                log_likelihood_per_sample: of_n.iter().map(|f| f.2).sum::<f64>() / k,
+            }
+        })
+        .collect())
+}
+
+/// Parses a sweep range `FROM:TO:STEP` (inclusive), e.g. `4:30:2`.
+pub fn parse_sweep(s: &str) -> Result<Vec<usize>, String> {
+    let parts: Vec<&str> = s.split(':').collect();
+    let num = |p: &str| p.trim().parse::<usize>().map_err(|e| format!("--sweep {s:?}: {p:?} is not a whole number ({e})"));
+    let (a, b, c) = match parts.as_slice() {
+        [a, b] => (num(a)?, num(b)?, 1),
+        [a, b, c] => (num(a)?, num(b)?, num(c)?),
+        _ => return Err(format!("--sweep {s:?}: expected FROM:TO or FROM:TO:STEP, e.g. 4:30:2")),
+    };
+    if a == 0 || b < a || c == 0 || b > mimic_promp::MAX_BASIS {
+        return Err(format!(
+            "--sweep {s:?}: need 1 ≤ FROM ≤ TO ≤ {} and STEP ≥ 1",
+            mimic_promp::MAX_BASIS
+        ));
+    }
+    Ok((a..=b).step_by(c).collect())
+}
+
+/// Writes `value` as pretty JSON to `path`.
+pub fn write_json(path: &Path, value: &impl Serialize) -> anyhow::Result<()> {
+    let text = serde_json::to_string_pretty(value).context("serialising the report")?;
+    std::fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sweep_ranges_parse_and_reject() {
+        assert_eq!(parse_sweep("4:10:3").unwrap(), vec![4, 7, 10]);
+        assert_eq!(parse_sweep("5:6").unwrap(), vec![5, 6]);
+        assert!(parse_sweep("0:5").is_err());
+        assert!(parse_sweep("9:5").is_err());
+        assert!(parse_sweep("4:x").is_err());
+        assert!(parse_sweep("4:100").is_err());
+    }
+}

@@ -1,0 +1,719 @@
+//! The paper's figures from plain data (PNG, or SVG when the path ends in `.svg`).
+//!
+//! - [`sweep_plot`]: errors and log-likelihood against the number of basis functions (Figure 5);
+//! - [`demos_and_mean_panels`]: demonstrations, ProMP mean and ±2σ band per digit (Figure 4);
+//! - [`pose_axes_plot`]: a 3-D mean pose trajectory with the tool axes along it (Figure 7);
+//! - [`paths_overlay`]: an executed TCP path over the ProMP mean;
+//! - [`targets_plot`]: conditioned means to several targets over the table (Figure 6).
+//!
+//! Text uses DejaVu Sans, loaded at run time from `fonts-dejavu-core`
+//! (`/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf`, or the file named by `MIMIC_FONT`).
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use nalgebra::{UnitQuaternion, Vector3};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters::style::FontStyle;
+
+/// Default font file (Debian package `fonts-dejavu-core`).
+pub const DEFAULT_FONT: &str = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf";
+/// Font family name the figures use once the font is registered.
+const FAMILY: &str = "sans-serif";
+
+/// Why a figure could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum FigureError {
+    /// The TTF font could not be loaded.
+    #[error("font {path}: {reason}; install the Debian package fonts-dejavu-core or set MIMIC_FONT to a .ttf file")]
+    Font {
+        /// Font file tried.
+        path: PathBuf,
+        /// What went wrong.
+        reason: String,
+    },
+    /// The data cannot be plotted (empty, non-finite, mismatched lengths).
+    #[error("{figure}: {reason}")]
+    Data {
+        /// Figure function.
+        figure: &'static str,
+        /// What is wrong with the data.
+        reason: String,
+    },
+    /// The output path has an unsupported extension.
+    #[error("{path}: unsupported extension; use .png or .svg")]
+    Format {
+        /// Requested path.
+        path: PathBuf,
+    },
+    /// Drawing or writing the file failed.
+    #[error("{path}: {reason}")]
+    Draw {
+        /// Output path.
+        path: PathBuf,
+        /// Backend error.
+        reason: String,
+    },
+}
+
+/// Registers DejaVu Sans once per process (the font bytes live for the whole process).
+pub fn ensure_font() -> Result<(), FigureError> {
+    static REGISTERED: OnceLock<Result<(), (PathBuf, String)>> = OnceLock::new();
+    let r = REGISTERED.get_or_init(|| {
+        let path = std::env::var_os("MIMIC_FONT")
+            .map(PathBuf::from)
+            .unwrap_or_else(|| PathBuf::from(DEFAULT_FONT));
+        let bytes = std::fs::read(&path).map_err(|e| (path.clone(), e.to_string()))?;
+        let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+        for style in [FontStyle::Normal, FontStyle::Bold] {
+            plotters::style::register_font(FAMILY, style, bytes)
+                .map_err(|_| (path.clone(), "not a valid TrueType/OpenType font".to_string()))?;
+        }
+        Ok(())
+    });
+    r.clone()
+        .map_err(|(path, reason)| FigureError::Font { path, reason })
+}
+
+/// One row of a basis-count sweep (Figure 5).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SweepRow {
+    /// Number of basis functions per dimension.
+    pub n_basis: usize,
+    /// Mean fit error, metres.
+    pub fit_error_m: f64,
+    /// Mean reproduction error of the ProMP mean, metres.
+    pub reproduction_error_m: f64,
+    /// Log-likelihood of the demonstrations under the ProMP.
+    pub log_likelihood: f64,
+}
+
+/// One panel of Figure 4: demonstrations, the ProMP mean and its ±2σ band, x–y in millimetres.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Panel {
+    /// Panel title, e.g. `"digit 3"`.
+    pub title: String,
+    /// Demonstrations, each a path of `[x, y]` mm.
+    pub demos: Vec<Vec<[f64; 2]>>,
+    /// ProMP mean path `[x, y]` mm.
+    pub mean: Vec<[f64; 2]>,
+    /// Per mean sample, the corners `(mean − 2σ, mean + 2σ)` of the ±2σ box, mm.
+    pub band: Vec<([f64; 2], [f64; 2])>,
+}
+
+type DrawResult<T> = Result<T, String>;
+
+fn e2s<E: std::fmt::Debug>(e: E) -> String {
+    format!("{e:?}")
+}
+
+/// Renders with `draw` onto a PNG or SVG backend chosen by the path's extension.
+fn render(
+    path: &Path,
+    size: (u32, u32),
+    draw: impl Fn(&DrawingArea<BitMapBackend<'_>, Shift>) -> DrawResult<()>,
+    draw_svg: impl Fn(&DrawingArea<SVGBackend<'_>, Shift>) -> DrawResult<()>,
+) -> Result<(), FigureError> {
+    ensure_font()?;
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase());
+    let fail = |reason: String| FigureError::Draw {
+        path: path.to_path_buf(),
+        reason,
+    };
+    match ext.as_deref() {
+        Some("png") => {
+            let root = BitMapBackend::new(path, size).into_drawing_area();
+            root.fill(&WHITE).map_err(|e| fail(e2s(e)))?;
+            draw(&root).map_err(fail)?;
+            root.present().map_err(|e| fail(e2s(e)))
+        }
+        Some("svg") => {
+            let root = SVGBackend::new(path, size).into_drawing_area();
+            root.fill(&WHITE).map_err(|e| fail(e2s(e)))?;
+            draw_svg(&root).map_err(fail)?;
+            root.present().map_err(|e| fail(e2s(e)))
+        }
+        _ => Err(FigureError::Format {
+            path: path.to_path_buf(),
+        }),
+    }
+}
+
+/// `(min, max)` of values, widened by `pad` of the span (and to a non-zero span).
+fn range_of(values: impl Iterator<Item = f64>, pad: f64) -> Option<(f64, f64)> {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in values {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if !(lo.is_finite() && hi.is_finite()) {
+        return None;
+    }
+    let span = (hi - lo).max(1e-9 * (1.0 + hi.abs())).max(1e-12);
+    Some((lo - pad * span, hi + pad * span))
+}
+
+/// Makes a 2-D range square in data units around its centre (so paths are not distorted).
+fn equal_aspect(x: (f64, f64), y: (f64, f64)) -> ((f64, f64), (f64, f64)) {
+    let half = 0.5 * (x.1 - x.0).max(y.1 - y.0);
+    let (cx, cy) = (0.5 * (x.0 + x.1), 0.5 * (y.0 + y.1));
+    ((cx - half, cx + half), (cy - half, cy + half))
+}
+
+fn check_finite(figure: &'static str, what: &str, vals: impl Iterator<Item = f64>) -> Result<(), FigureError> {
+    for (i, v) in vals.enumerate() {
+        if !v.is_finite() {
+            return Err(FigureError::Data {
+                figure,
+                reason: format!("{what}: value {i} is not finite ({v})"),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Figure 5: fit and reproduction error (mm, left panel) and log-likelihood (right panel)
+/// against the number of basis functions. `rows` must be non-empty and finite.
+pub fn sweep_plot(path: &Path, rows: &[SweepRow]) -> Result<(), FigureError> {
+    const FIG: &str = "sweep_plot";
+    if rows.is_empty() {
+        return Err(FigureError::Data {
+            figure: FIG,
+            reason: "no rows".into(),
+        });
+    }
+    check_finite(
+        FIG,
+        "rows",
+        rows.iter()
+            .flat_map(|r| [r.fit_error_m, r.reproduction_error_m, r.log_likelihood]),
+    )?;
+    let mut rows = rows.to_vec();
+    rows.sort_by_key(|r| r.n_basis);
+    let nx = (
+        rows[0].n_basis as f64 - 0.5,
+        rows[rows.len() - 1].n_basis as f64 + 0.5,
+    );
+    let ey = range_of(
+        rows.iter()
+            .flat_map(|r| [r.fit_error_m * 1e3, r.reproduction_error_m * 1e3])
+            .chain([0.0]),
+        0.05,
+    )
+    .unwrap_or((0.0, 1.0));
+    let ly = range_of(rows.iter().map(|r| r.log_likelihood), 0.08).unwrap_or((0.0, 1.0));
+    macro_rules! body {
+        ($root:expr) => {{
+            let root = $root;
+            let (left, right) = root.split_horizontally(root.dim_in_pixel().0 / 2);
+            let mut c = ChartBuilder::on(&left)
+                .caption("Mean errors", (FAMILY, 22))
+                .margin(12)
+                .x_label_area_size(44)
+                .y_label_area_size(64)
+                .build_cartesian_2d(nx.0..nx.1, ey.0..ey.1)
+                .map_err(e2s)?;
+            c.configure_mesh()
+                .x_desc("number of basis functions per dimension")
+                .y_desc("error [mm]")
+                .label_style((FAMILY, 14))
+                .axis_desc_style((FAMILY, 16))
+                .draw()
+                .map_err(e2s)?;
+            let fit: Vec<(f64, f64)> = rows.iter().map(|r| (r.n_basis as f64, r.fit_error_m * 1e3)).collect();
+            let rep: Vec<(f64, f64)> = rows
+                .iter()
+                .map(|r| (r.n_basis as f64, r.reproduction_error_m * 1e3))
+                .collect();
+            c.draw_series(LineSeries::new(fit.clone(), BLUE.stroke_width(2)))
+                .map_err(e2s)?
+                .label("fit error (per-demo weights)")
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE.stroke_width(2)));
+            c.draw_series(fit.iter().map(|&p| Circle::new(p, 3, BLUE.filled()))).map_err(e2s)?;
+            c.draw_series(LineSeries::new(rep.clone(), RED.stroke_width(2)))
+                .map_err(e2s)?
+                .label("reproduction error (ProMP mean)")
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED.stroke_width(2)));
+            c.draw_series(rep.iter().map(|&p| Circle::new(p, 3, RED.filled()))).map_err(e2s)?;
+            c.configure_series_labels()
+                .label_font((FAMILY, 14))
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .draw()
+                .map_err(e2s)?;
+            let mut c = ChartBuilder::on(&right)
+                .caption("Log-likelihood of the demonstrations", (FAMILY, 22))
+                .margin(12)
+                .x_label_area_size(44)
+                .y_label_area_size(84)
+                .build_cartesian_2d(nx.0..nx.1, ly.0..ly.1)
+                .map_err(e2s)?;
+            c.configure_mesh()
+                .x_desc("number of basis functions per dimension")
+                .y_desc("log-likelihood [nats]")
+                .label_style((FAMILY, 14))
+                .axis_desc_style((FAMILY, 16))
+                .draw()
+                .map_err(e2s)?;
+            let ll: Vec<(f64, f64)> = rows.iter().map(|r| (r.n_basis as f64, r.log_likelihood)).collect();
+            c.draw_series(LineSeries::new(ll.clone(), GREEN.stroke_width(2))).map_err(e2s)?;
+            c.draw_series(ll.iter().map(|&p| Circle::new(p, 3, GREEN.filled()))).map_err(e2s)?;
+            Ok(())
+        }};
+    }
+    render(path, (1400, 560), |r| body!(r), |r| body!(r))
+}
+
+/// Figure 4: one panel per skill (digit) with its demonstrations (grey), the ProMP mean (blue)
+/// and the ±2σ band (light blue boxes), x–y in mm with equal axis scales.
+pub fn demos_and_mean_panels(path: &Path, panels: &[Panel]) -> Result<(), FigureError> {
+    const FIG: &str = "demos_and_mean_panels";
+    if panels.is_empty() {
+        return Err(FigureError::Data {
+            figure: FIG,
+            reason: "no panels".into(),
+        });
+    }
+    for (i, p) in panels.iter().enumerate() {
+        if p.mean.is_empty() && p.demos.iter().all(|d| d.is_empty()) {
+            return Err(FigureError::Data {
+                figure: FIG,
+                reason: format!("panel {i} ({:?}) has no data", p.title),
+            });
+        }
+        let pts = p
+            .demos
+            .iter()
+            .flatten()
+            .chain(p.mean.iter())
+            .chain(p.band.iter().flat_map(|(a, b)| [a, b]))
+            .flat_map(|q| [q[0], q[1]]);
+        check_finite(FIG, &format!("panel {i}"), pts)?;
+    }
+    // Up to five panels per row, like the paper's digit grid.
+    let cols = panels.len().clamp(1, 5);
+    let rows_n = panels.len().div_ceil(cols);
+    let size = (360 * cols as u32, 360 * rows_n as u32);
+    macro_rules! body {
+        ($root:expr) => {{
+            let root = $root;
+            let areas = root.split_evenly((rows_n, cols));
+            for (area, p) in areas.iter().zip(panels) {
+                let all = || {
+                    p.demos
+                        .iter()
+                        .flatten()
+                        .chain(p.mean.iter())
+                        .chain(p.band.iter().flat_map(|(a, b)| [a, b]))
+                };
+                let xr = range_of(all().map(|q| q[0]), 0.06).unwrap_or((0.0, 1.0));
+                let yr = range_of(all().map(|q| q[1]), 0.06).unwrap_or((0.0, 1.0));
+                let (xr, yr) = equal_aspect(xr, yr);
+                let mut c = ChartBuilder::on(area)
+                    .caption(&p.title, (FAMILY, 18))
+                    .margin(8)
+                    .x_label_area_size(36)
+                    .y_label_area_size(48)
+                    .build_cartesian_2d(xr.0..xr.1, yr.0..yr.1)
+                    .map_err(e2s)?;
+                c.configure_mesh()
+                    .x_desc("x [mm]")
+                    .y_desc("y [mm]")
+                    .x_labels(5)
+                    .y_labels(5)
+                    .label_style((FAMILY, 12))
+                    .axis_desc_style((FAMILY, 13))
+                    .draw()
+                    .map_err(e2s)?;
+                let step = (p.band.len() / 200).max(1);
+                c.draw_series(p.band.iter().step_by(step).map(|(a, b)| {
+                    Rectangle::new([(a[0], a[1]), (b[0], b[1])], RGBColor(120, 170, 255).mix(0.25).filled())
+                }))
+                .map_err(e2s)?;
+                for d in &p.demos {
+                    c.draw_series(LineSeries::new(d.iter().map(|q| (q[0], q[1])), RGBColor(110, 110, 110).stroke_width(1)))
+                        .map_err(e2s)?;
+                }
+                c.draw_series(LineSeries::new(p.mean.iter().map(|q| (q[0], q[1])), BLUE.stroke_width(3)))
+                    .map_err(e2s)?;
+            }
+            Ok(())
+        }};
+    }
+    render(path, size, |r| body!(r), |r| body!(r))
+}
+
+/// Figure 7: the mean TCP path in 3-D (metres, robot frame) with the tool's x (red), y (green)
+/// and z (blue) axes drawn at `n_frames` evenly spaced samples. `positions` and `rotations`
+/// must have the same non-zero length.
+pub fn pose_axes_plot(
+    path: &Path,
+    positions: &[Vector3<f64>],
+    rotations: &[UnitQuaternion<f64>],
+    n_frames: usize,
+) -> Result<(), FigureError> {
+    const FIG: &str = "pose_axes_plot";
+    if positions.is_empty() || positions.len() != rotations.len() {
+        return Err(FigureError::Data {
+            figure: FIG,
+            reason: format!(
+                "{} positions and {} rotations; need the same non-zero number",
+                positions.len(),
+                rotations.len()
+            ),
+        });
+    }
+    check_finite(FIG, "positions", positions.iter().flat_map(|p| [p.x, p.y, p.z]))?;
+    check_finite(FIG, "rotations", rotations.iter().flat_map(|q| [q.w, q.i, q.j, q.k]))?;
+    let xr = range_of(positions.iter().map(|p| p.x), 0.15).unwrap_or((0.0, 1.0));
+    let yr = range_of(positions.iter().map(|p| p.y), 0.15).unwrap_or((0.0, 1.0));
+    let zr = range_of(positions.iter().map(|p| p.z), 0.15).unwrap_or((0.0, 1.0));
+    let half = 0.5 * (xr.1 - xr.0).max(yr.1 - yr.0).max(zr.1 - zr.0);
+    let c3 = |r: (f64, f64)| (0.5 * (r.0 + r.1) - half, 0.5 * (r.0 + r.1) + half);
+    let (xr, yr, zr) = (c3(xr), c3(yr), c3(zr));
+    let axis_len = 0.15 * half;
+    let k = n_frames.clamp(1, positions.len());
+    let idx: Vec<usize> = (0..k)
+        .map(|i| if k == 1 { 0 } else { i * (positions.len() - 1) / (k - 1) })
+        .collect();
+    macro_rules! body {
+        ($root:expr) => {{
+            let root = $root;
+            // Plotters' 3-D y axis is vertical: plot (x, z, y) so robot z points up.
+            let mut c = ChartBuilder::on(root)
+                .caption(
+                    "Mean TCP pose: path and tool axes (x red, y green, z blue); robot frame, metres, z up",
+                    (FAMILY, 18),
+                )
+                .margin(16)
+                .build_cartesian_3d(xr.0..xr.1, zr.0..zr.1, yr.0..yr.1)
+                .map_err(e2s)?;
+            c.with_projection(|mut pb| {
+                pb.yaw = 0.6;
+                pb.pitch = 0.35;
+                pb.scale = 0.85;
+                pb.into_matrix()
+            });
+            c.configure_axes()
+                .light_grid_style(BLACK.mix(0.1))
+                .max_light_lines(4)
+                .label_style((FAMILY, 12))
+                .draw()
+                .map_err(e2s)?;
+            c.draw_series(LineSeries::new(positions.iter().map(|p| (p.x, p.z, p.y)), BLACK.stroke_width(2)))
+                .map_err(e2s)?;
+            for &i in &idx {
+                let p = positions[i];
+                let r = rotations[i].to_rotation_matrix();
+                for (axis, colour) in [(0, RED), (1, GREEN), (2, BLUE)] {
+                    let a = r.matrix().column(axis) * axis_len;
+                    let e = p + a;
+                    c.draw_series(LineSeries::new([(p.x, p.z, p.y), (e.x, e.z, e.y)], colour.stroke_width(2)))
+                        .map_err(e2s)?;
+                }
+            }
+            Ok(())
+        }};
+    }
+    render(path, (1000, 800), |r| body!(r), |r| body!(r))
+}
+
+/// An executed TCP path (red, thin) over the ProMP mean (blue, thick): the table's x–y plane
+/// (mm, top view) and the height z against phase. Inputs in metres, both non-empty.
+pub fn paths_overlay(path: &Path, executed: &[[f64; 3]], mean: &[[f64; 3]]) -> Result<(), FigureError> {
+    const FIG: &str = "paths_overlay";
+    if executed.is_empty() || mean.is_empty() {
+        return Err(FigureError::Data {
+            figure: FIG,
+            reason: format!("executed has {} samples, mean {}; both must be non-empty", executed.len(), mean.len()),
+        });
+    }
+    check_finite(FIG, "executed", executed.iter().flatten().copied())?;
+    check_finite(FIG, "mean", mean.iter().flatten().copied())?;
+    let mm = |v: &[f64; 3]| [v[0] * 1e3, v[1] * 1e3, v[2] * 1e3];
+    let ex: Vec<[f64; 3]> = executed.iter().map(mm).collect();
+    let me: Vec<[f64; 3]> = mean.iter().map(mm).collect();
+    let all = || ex.iter().chain(me.iter());
+    let xr = range_of(all().map(|p| p[0]), 0.06).unwrap_or((0.0, 1.0));
+    let yr = range_of(all().map(|p| p[1]), 0.06).unwrap_or((0.0, 1.0));
+    let (xr, yr) = equal_aspect(xr, yr);
+    let zr = range_of(all().map(|p| p[2]), 0.1).unwrap_or((0.0, 1.0));
+    macro_rules! body {
+        ($root:expr) => {{
+            let root = $root;
+            let (left, right) = root.split_horizontally(root.dim_in_pixel().1);
+            let mut c = ChartBuilder::on(&left)
+                .caption("TCP path, top view", (FAMILY, 20))
+                .margin(12)
+                .x_label_area_size(40)
+                .y_label_area_size(60)
+                .build_cartesian_2d(xr.0..xr.1, yr.0..yr.1)
+                .map_err(e2s)?;
+            c.configure_mesh()
+                .x_desc("x [mm]")
+                .y_desc("y [mm]")
+                .label_style((FAMILY, 13))
+                .axis_desc_style((FAMILY, 15))
+                .draw()
+                .map_err(e2s)?;
+            c.draw_series(LineSeries::new(me.iter().map(|p| (p[0], p[1])), BLUE.stroke_width(4)))
+                .map_err(e2s)?
+                .label("ProMP mean")
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE.stroke_width(4)));
+            c.draw_series(LineSeries::new(ex.iter().map(|p| (p[0], p[1])), RED.stroke_width(2)))
+                .map_err(e2s)?
+                .label("executed")
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED.stroke_width(2)));
+            c.configure_series_labels()
+                .label_font((FAMILY, 14))
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .draw()
+                .map_err(e2s)?;
+            let mut c = ChartBuilder::on(&right)
+                .caption("Height", (FAMILY, 20))
+                .margin(12)
+                .x_label_area_size(40)
+                .y_label_area_size(60)
+                .build_cartesian_2d(0.0..1.0, zr.0..zr.1)
+                .map_err(e2s)?;
+            c.configure_mesh()
+                .x_desc("phase z")
+                .y_desc("z [mm]")
+                .label_style((FAMILY, 13))
+                .axis_desc_style((FAMILY, 15))
+                .draw()
+                .map_err(e2s)?;
+            let phase = |i: usize, len: usize| if len > 1 { i as f64 / (len - 1) as f64 } else { 0.0 };
+            c.draw_series(LineSeries::new(
+                me.iter().enumerate().map(|(i, p)| (phase(i, me.len()), p[2])),
+                BLUE.stroke_width(4),
+            ))
+            .map_err(e2s)?;
+            c.draw_series(LineSeries::new(
+                ex.iter().enumerate().map(|(i, p)| (phase(i, ex.len()), p[2])),
+                RED.stroke_width(2),
+            ))
+            .map_err(e2s)?;
+            Ok(())
+        }};
+    }
+    render(path, (1500, 760), |r| body!(r), |r| body!(r))
+}
+
+/// Figure 6: ProMP means conditioned on several targets, over the table (top view, mm).
+/// `table` is `[x0, x1, y0, y1]` in metres (drawn as the table plate), `means[i]` the path
+/// (metres) conditioned to `targets[i]` (metres); the unconditioned mean may be passed as
+/// `original`.
+pub fn targets_plot(
+    path: &Path,
+    table: [f64; 4],
+    means: &[Vec<[f64; 3]>],
+    targets: &[[f64; 3]],
+    original: Option<&[[f64; 3]]>,
+) -> Result<(), FigureError> {
+    const FIG: &str = "targets_plot";
+    if means.is_empty() || means.len() != targets.len() || means.iter().any(|m| m.is_empty()) {
+        return Err(FigureError::Data {
+            figure: FIG,
+            reason: format!(
+                "{} means and {} targets; need one non-empty mean per target",
+                means.len(),
+                targets.len()
+            ),
+        });
+    }
+    check_finite(FIG, "table", table.iter().copied())?;
+    if table[0] >= table[1] || table[2] >= table[3] {
+        return Err(FigureError::Data {
+            figure: FIG,
+            reason: format!("table {table:?} is not [x0 < x1, y0 < y1]"),
+        });
+    }
+    check_finite(FIG, "means", means.iter().flatten().flatten().copied())?;
+    check_finite(FIG, "targets", targets.iter().flatten().copied())?;
+    if let Some(o) = original {
+        check_finite(FIG, "original", o.iter().flatten().copied())?;
+    }
+    let t = [table[0] * 1e3, table[1] * 1e3, table[2] * 1e3, table[3] * 1e3];
+    let xs = means
+        .iter()
+        .flatten()
+        .chain(targets.iter())
+        .chain(original.unwrap_or(&[]).iter())
+        .map(|p| p[0] * 1e3)
+        .chain([t[0], t[1]]);
+    let ys = means
+        .iter()
+        .flatten()
+        .chain(targets.iter())
+        .chain(original.unwrap_or(&[]).iter())
+        .map(|p| p[1] * 1e3)
+        .chain([t[2], t[3]]);
+    let xr = range_of(xs, 0.05).unwrap_or((0.0, 1.0));
+    let yr = range_of(ys, 0.05).unwrap_or((0.0, 1.0));
+    let (xr, yr) = equal_aspect(xr, yr);
+    let palette = [RED, GREEN, MAGENTA, CYAN, RGBColor(255, 140, 0), RGBColor(128, 0, 128)];
+    macro_rules! body {
+        ($root:expr) => {{
+            let root = $root;
+            let mut c = ChartBuilder::on(root)
+                .caption("Placing ProMP conditioned on new targets (top view)", (FAMILY, 20))
+                .margin(14)
+                .x_label_area_size(44)
+                .y_label_area_size(64)
+                .build_cartesian_2d(xr.0..xr.1, yr.0..yr.1)
+                .map_err(e2s)?;
+            c.configure_mesh()
+                .x_desc("x [mm] (robot frame)")
+                .y_desc("y [mm] (robot frame)")
+                .label_style((FAMILY, 13))
+                .axis_desc_style((FAMILY, 15))
+                .draw()
+                .map_err(e2s)?;
+            c.draw_series([Rectangle::new([(t[0], t[2]), (t[1], t[3])], RGBColor(222, 200, 160).mix(0.5).filled())])
+                .map_err(e2s)?
+                .label("table")
+                .legend(|(x, y)| Rectangle::new([(x, y - 5), (x + 20, y + 5)], RGBColor(222, 200, 160).filled()));
+            if let Some(o) = original {
+                c.draw_series(LineSeries::new(o.iter().map(|p| (p[0] * 1e3, p[1] * 1e3)), BLUE.stroke_width(3)))
+                    .map_err(e2s)?
+                    .label("learned mean")
+                    .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE.stroke_width(3)));
+            }
+            for (i, (m, tg)) in means.iter().zip(targets).enumerate() {
+                let col = palette[i % palette.len()];
+                c.draw_series(LineSeries::new(m.iter().map(|p| (p[0] * 1e3, p[1] * 1e3)), col.stroke_width(2)))
+                    .map_err(e2s)?;
+                c.draw_series([Cross::new((tg[0] * 1e3, tg[1] * 1e3), 8, col.stroke_width(3))])
+                    .map_err(e2s)?;
+            }
+            c.configure_series_labels()
+                .label_font((FAMILY, 14))
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .draw()
+                .map_err(e2s)?;
+            Ok(())
+        }};
+    }
+    render(path, (1000, 900), |r| body!(r), |r| body!(r))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Checks the PNG signature and decodes the header and image with the `png` crate.
+    fn assert_png(path: &Path, w: u32, h: u32) {
+        let bytes = std::fs::read(path).unwrap();
+        assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{}", path.display());
+        let decoder = png::Decoder::new(std::io::Cursor::new(bytes));
+        let mut reader = decoder.read_info().unwrap();
+        assert_eq!((reader.info().width, reader.info().height), (w, h));
+        let mut buf = vec![0; reader.output_buffer_size()];
+        let frame = reader.next_frame(&mut buf).unwrap();
+        // Not a blank canvas: something other than white was drawn.
+        assert!(buf[..frame.buffer_size()].iter().any(|&b| b < 200));
+    }
+
+    fn tmp(name: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("mimic-figures-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        dir.join(name)
+    }
+
+    fn circle(n: usize, r: f64, c: [f64; 2]) -> Vec<[f64; 2]> {
+        (0..n)
+            .map(|i| {
+                let a = i as f64 / n as f64 * 6.0;
+                [c[0] + r * a.cos(), c[1] + r * a.sin()]
+            })
+            .collect()
+    }
+
+    #[test]
+    fn sweep_plot_writes_png_and_svg() {
+        let rows: Vec<SweepRow> = (4..=18)
+            .map(|n| SweepRow {
+                n_basis: n,
+                fit_error_m: 0.01 / n as f64,
+                reproduction_error_m: 0.02 / n as f64 + 0.001,
+                log_likelihood: 1000.0 * n as f64,
+            })
+            .collect();
+        let p = tmp("sweep.png");
+        sweep_plot(&p, &rows).unwrap();
+        assert_png(&p, 1400, 560);
+        let s = tmp("sweep.svg");
+        sweep_plot(&s, &rows).unwrap();
+        assert!(std::fs::read_to_string(&s).unwrap().contains("<svg"));
+        assert!(matches!(sweep_plot(&p, &[]), Err(FigureError::Data { .. })));
+        let mut bad = rows.clone();
+        bad[3].log_likelihood = f64::NAN;
+        assert!(sweep_plot(&p, &bad).unwrap_err().to_string().contains("not finite"));
+        assert!(matches!(sweep_plot(&tmp("x.jpg"), &rows), Err(FigureError::Format { .. })));
+    }
+
+    #[test]
+    fn panels_write_png() {
+        let panels: Vec<Panel> = (0..10)
+            .map(|d| {
+                let mean = circle(200, 30.0, [d as f64, 0.0]);
+                Panel {
+                    title: format!("digit {d}"),
+                    demos: (0..3).map(|k| circle(150, 28.0 + k as f64 * 2.0, [d as f64, 0.0])).collect(),
+                    band: mean.iter().map(|p| ([p[0] - 2.0, p[1] - 2.0], [p[0] + 2.0, p[1] + 2.0])).collect(),
+                    mean,
+                }
+            })
+            .collect();
+        let p = tmp("panels.png");
+        demos_and_mean_panels(&p, &panels).unwrap();
+        assert_png(&p, 360 * 5, 360 * 2);
+        assert!(demos_and_mean_panels(&p, &[Panel::default()]).is_err());
+    }
+
+    #[test]
+    fn pose_axes_writes_png() {
+        let pos: Vec<Vector3<f64>> = (0..100)
+            .map(|i| {
+                let a = i as f64 * 0.06;
+                Vector3::new(0.4 + 0.05 * a.cos(), 0.05 * a.sin(), 0.1 + 0.001 * i as f64)
+            })
+            .collect();
+        let rot: Vec<UnitQuaternion<f64>> = (0..100)
+            .map(|i| UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, i as f64 * 0.01))
+            .collect();
+        let p = tmp("pose.png");
+        pose_axes_plot(&p, &pos, &rot, 12).unwrap();
+        assert_png(&p, 1000, 800);
+        assert!(pose_axes_plot(&p, &pos, &rot[..3], 12).is_err());
+    }
+
+    #[test]
+    fn overlay_and_targets_write_png() {
+        let mean: Vec<[f64; 3]> = (0..200).map(|i| [0.4 + i as f64 * 1e-4, 0.01 * (i as f64 * 0.05).sin(), 0.05]).collect();
+        let exec: Vec<[f64; 3]> = mean.iter().map(|p| [p[0] + 5e-4, p[1], p[2] + 2e-4]).collect();
+        let p = tmp("overlay.png");
+        paths_overlay(&p, &exec, &mean).unwrap();
+        assert_png(&p, 1500, 760);
+        assert!(paths_overlay(&p, &[], &mean).is_err());
+        let targets = [[0.5, -0.2, 0.05], [0.55, -0.25, 0.05], [0.45, -0.3, 0.05]];
+        let means: Vec<Vec<[f64; 3]>> = targets
+            .iter()
+            .map(|t| (0..50).map(|i| {
+                let s = i as f64 / 49.0;
+                [0.5 + s * (t[0] - 0.5), s * t[1], 0.1]
+            }).collect())
+            .collect();
+        let p = tmp("targets.png");
+        targets_plot(&p, [0.2, 0.8, -0.4, 0.4], &means, &targets, Some(&mean)).unwrap();
+        assert_png(&p, 1000, 900);
+        assert!(targets_plot(&p, [0.8, 0.2, -0.4, 0.4], &means, &targets, None).is_err());
+    }
+}

@@ -1,0 +1,151 @@
+//! mimicd's configuration: command-line flags, optionally layered over a TOML file.
+//!
+//! Precedence: a flag given on the command line wins over the file, the file over the defaults.
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+/// How the control loop is paced.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum ClockArg {
+    /// Paced at 1 kHz on CLOCK_MONOTONIC absolute deadlines.
+    Realtime,
+    /// Free-running (tests, batch evaluation); simulated results are identical.
+    Fast,
+}
+
+/// Log line format.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum LogFormat {
+    /// Human-readable lines.
+    Text,
+    /// One JSON object per line.
+    Json,
+}
+
+/// Everything `mimicd` can be configured with (the TOML file uses the same names).
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FileConfig {
+    /// Instance name.
+    pub instance: Option<String>,
+    /// Scene: `digits`, `place` or a path to an MJCF file.
+    pub scene: Option<String>,
+    /// Clock.
+    pub clock: Option<ClockArg>,
+    /// SCHED_FIFO priority.
+    pub rt_priority: Option<i32>,
+    /// CPU to pin the RT thread to.
+    pub cpu: Option<usize>,
+    /// Log format.
+    pub log_format: Option<LogFormat>,
+    /// Ticks run back to back after a late wake-up before the rest are skipped.
+    pub max_catchup_ticks: Option<u32>,
+    /// Phases sampled by the feasibility dry run.
+    pub feasibility_samples: Option<usize>,
+}
+
+/// The resolved configuration.
+#[derive(Debug, Clone)]
+pub struct DaemonConfig {
+    /// Instance name (prefixes every service name).
+    pub instance: String,
+    /// Scene argument as given (resolved with `mimic_sim::scene_path`).
+    pub scene: String,
+    /// Clock.
+    pub clock: ClockArg,
+    /// SCHED_FIFO priority, if requested.
+    pub rt_priority: Option<i32>,
+    /// CPU pinning, if requested.
+    pub cpu: Option<usize>,
+    /// Log format.
+    pub log_format: LogFormat,
+    /// Overrun policy: catch-up ticks.
+    pub max_catchup_ticks: u32,
+    /// Feasibility dry-run samples (None = the RT module's default).
+    pub feasibility_samples: Option<usize>,
+}
+
+/// Why the configuration file could not be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// Could not read it.
+    #[error("cannot read config file {path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// Not valid TOML for this schema.
+    #[error("config file {path}: {message}")]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// Parser message (with line and column).
+        message: String,
+    },
+    /// A value is unusable.
+    #[error("{0}")]
+    Invalid(String),
+}
+
+impl FileConfig {
+    /// Reads and parses a TOML file.
+    pub fn load(path: &Path) -> Result<FileConfig, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io { path: path.to_path_buf(), source })?;
+        toml::from_str(&text).map_err(|e| ConfigError::Parse { path: path.to_path_buf(), message: e.to_string() })
+    }
+}
+
+impl DaemonConfig {
+    /// Resolves flags (`Some` = given on the command line) over the file over defaults.
+    pub fn resolve(cli: FileConfig, file: FileConfig) -> Result<DaemonConfig, ConfigError> {
+        let cfg = DaemonConfig {
+            instance: cli.instance.or(file.instance).unwrap_or_else(|| "default".into()),
+            scene: cli.scene.or(file.scene).unwrap_or_else(|| "digits".into()),
+            clock: cli.clock.or(file.clock).unwrap_or(ClockArg::Realtime),
+            rt_priority: cli.rt_priority.or(file.rt_priority),
+            cpu: cli.cpu.or(file.cpu),
+            log_format: cli.log_format.or(file.log_format).unwrap_or(LogFormat::Text),
+            max_catchup_ticks: cli.max_catchup_ticks.or(file.max_catchup_ticks).unwrap_or(10),
+            feasibility_samples: cli.feasibility_samples.or(file.feasibility_samples),
+        };
+        mimic_shm_schema::validate_instance(&cfg.instance).map_err(|e| ConfigError::Invalid(e.to_string()))?;
+        if let Some(p) = cfg.rt_priority {
+            if !(1..=99).contains(&p) {
+                return Err(ConfigError::Invalid(format!("rt_priority {p} is outside 1..=99 (SCHED_FIFO)")));
+            }
+        }
+        if cfg.max_catchup_ticks > 1000 {
+            return Err(ConfigError::Invalid(format!("max_catchup_ticks {} is above 1000", cfg.max_catchup_ticks)));
+        }
+        Ok(cfg)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn flags_override_file() {
+        let file: FileConfig = toml::from_str("instance = \"a\"\nclock = \"fast\"\ncpu = 1\n").unwrap();
+        let cli = FileConfig { instance: Some("b".into()), ..FileConfig::default() };
+        let c = DaemonConfig::resolve(cli, file).unwrap();
+        assert_eq!(c.instance, "b");
+        assert_eq!(c.clock, ClockArg::Fast);
+        assert_eq!(c.cpu, Some(1));
+    }
+
+    #[test]
+    fn bad_values_are_named() {
+        let e = toml::from_str::<FileConfig>("clok = \"fast\"").unwrap_err();
+        assert!(e.to_string().contains("clok"));
+        let cli = FileConfig { instance: Some("bad name".into()), ..FileConfig::default() };
+        assert!(DaemonConfig::resolve(cli, FileConfig::default()).is_err());
+    }
+}

@@ -1,0 +1,470 @@
+//! Damped-least-squares inverse kinematics for the TCP site, fixed-size and allocation-free.
+//!
+//! Task error: e = [p* − p ; log(R* Rᵀ)] (world frame, metres and radians). Step:
+//! `dq = J#·e + N·k·(q_posture − q)` with `J# = Jᵀ(JJᵀ + λ²I)⁻¹` and `N = I − J#J`.
+//! The damping grows near singularities (Nakamura & Hanafusa): λ² = λ²_max (1 − w/w₀)² when the
+//! manipulability w = √det(JJᵀ) drops below w₀, else 0 — so away from singularities the solve is
+//! exact and converges to machine precision. Joint position limits (with a margin) are enforced
+//! by clamping each iterate; [`Ik::update`] also limits the step to Franka's joint velocities.
+
+use mimic_sim::{kinematics, panda, Data, Model, SiteId};
+use nalgebra::{Matrix6, Rotation3, UnitQuaternion, Vector3, Vector6};
+
+use crate::{Matrix6x7, Matrix7, Vector7};
+
+use crate::limits::JointLimits;
+
+/// Tuning of the IK; see the module docs for the meaning of each term.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct IkConfig {
+    /// DLS iterations per control tick ([`Ik::update`]).
+    pub iterations_per_tick: u32,
+    /// Damping λ at a singularity (w = 0).
+    pub damping_max: f64,
+    /// Manipulability below which damping switches on.
+    pub manipulability_threshold: f64,
+    /// Task error (6-D norm) above which the full damping applies; smaller errors get
+    /// proportionally less, so the last iterations converge like Gauss–Newton.
+    pub damping_error_ref: f64,
+    /// Gain of the null-space pull toward the posture, per iteration (0 disables it).
+    pub nullspace_gain: f64,
+    /// Distance kept from each joint position limit, rad.
+    pub limit_margin_rad: f64,
+    /// Largest joint change of one iteration, rad (keeps far targets from overshooting).
+    pub max_step_rad: f64,
+    /// Fraction of Franka's joint velocity limits [`Ik::update`] may use.
+    pub velocity_scale: f64,
+    /// Convergence tolerance on the position error, m.
+    pub tol_pos_m: f64,
+    /// Convergence tolerance on the orientation error, rad.
+    pub tol_rot_rad: f64,
+    /// Control period used for the velocity limit, s.
+    pub dt: f64,
+    /// Null-space posture; `None` uses `mimic_sim::panda::HOME_Q`.
+    pub posture: Option<[f64; 7]>,
+}
+
+impl Default for IkConfig {
+    fn default() -> Self {
+        IkConfig {
+            iterations_per_tick: 3,
+            damping_max: 0.05,
+            manipulability_threshold: 0.01,
+            damping_error_ref: 1e-3,
+            nullspace_gain: 0.05,
+            limit_margin_rad: 0.02,
+            max_step_rad: 0.2,
+            velocity_scale: 1.0,
+            tol_pos_m: 1e-9,
+            tol_rot_rad: 1e-9,
+            dt: 0.001,
+            posture: None,
+        }
+    }
+}
+
+/// How an IK call ended.
+#[repr(u8)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+pub enum IkStatus {
+    /// Residual within tolerance.
+    Converged = 0,
+    /// Iteration budget used up; residual still above tolerance (normal per tick while a
+    /// target moves; check the residual).
+    MaxIterations = 1,
+    /// The step was shortened by the joint velocity limit.
+    VelocityLimited = 2,
+    /// A joint sits on its position limit (with margin) and the residual is above tolerance.
+    JointLimited = 3,
+    /// NaN/Inf in the target or the solution; the warm start was returned unchanged.
+    NonFinite = 4,
+}
+
+/// Result of an IK call.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct IkOutput {
+    /// Joint position solution (actuator targets), rad.
+    pub q: Vector7<f64>,
+    /// ‖p* − p(q)‖, m.
+    pub residual_pos_m: f64,
+    /// Angle of R* R(q)ᵀ, rad.
+    pub residual_rot_rad: f64,
+    /// DLS iterations performed.
+    pub iterations: u32,
+    /// Manipulability √det(JJᵀ) at the last iterate.
+    pub manipulability: f64,
+    /// How the call ended.
+    pub status: IkStatus,
+}
+
+/// Why an [`Ik`] could not be built for a model.
+#[derive(Debug, thiserror::Error)]
+pub enum IkError {
+    /// A joint or the TCP site is missing, or a joint is not a 1-DOF joint.
+    #[error("model is not a Panda the IK can drive: {0}")]
+    Model(String),
+}
+
+/// The IK solver: configuration, joint addresses and preallocated Jacobian buffers.
+#[derive(Debug)]
+pub struct Ik {
+    cfg: IkConfig,
+    limits: JointLimits,
+    tcp: SiteId,
+    qpos_adr: [usize; 7],
+    dof_adr: [usize; 7],
+    jacp: Vec<f64>,
+    jacr: Vec<f64>,
+    nv: usize,
+    posture: Vector7<f64>,
+}
+
+impl Ik {
+    /// Builds the solver for model `m` (allocates the 3×nv Jacobian buffers once).
+    pub fn new(m: &Model, cfg: IkConfig) -> Result<Ik, IkError> {
+        let tcp = m.site(panda::TCP_SITE).map_err(|e| IkError::Model(e.to_string()))?;
+        let mut qpos_adr = [0; 7];
+        let mut dof_adr = [0; 7];
+        for (i, name) in panda::JOINT_NAMES.iter().enumerate() {
+            let j = m.joint(name).map_err(|e| IkError::Model(e.to_string()))?;
+            qpos_adr[i] = m.joint_qpos_adr(j);
+            dof_adr[i] = m.joint_dof_adr(j);
+        }
+        let limits = JointLimits::from_model(m).map_err(|e| IkError::Model(e.to_string()))?;
+        let nv = m.nv();
+        Ok(Ik {
+            cfg,
+            limits,
+            tcp,
+            qpos_adr,
+            dof_adr,
+            jacp: vec![0.0; 3 * nv],
+            jacr: vec![0.0; 3 * nv],
+            nv,
+            posture: Vector7::from(cfg.posture.unwrap_or(panda::HOME_Q)),
+        })
+    }
+
+    /// The configuration in use.
+    pub fn config(&self) -> &IkConfig {
+        &self.cfg
+    }
+
+    /// The joint limits in use.
+    pub fn limits(&self) -> &JointLimits {
+        &self.limits
+    }
+
+    /// The TCP site id.
+    pub fn tcp_site(&self) -> SiteId {
+        self.tcp
+    }
+
+    /// qpos addresses of joint1..joint7.
+    pub fn qpos_adr(&self) -> &[usize; 7] {
+        &self.qpos_adr
+    }
+
+    /// dof addresses of joint1..joint7.
+    pub fn dof_adr(&self) -> &[usize; 7] {
+        &self.dof_adr
+    }
+
+    /// Forward kinematics of the TCP at `q`, computed in the scratch `d`.
+    pub fn fk(&self, m: &Model, d: &mut Data, q: &Vector7<f64>) -> (Vector3<f64>, UnitQuaternion<f64>) {
+        self.set_q(d, q);
+        kinematics(m, d);
+        (d.site_pos(self.tcp), quat_of(&d.site_rot(self.tcp)))
+    }
+
+    fn set_q(&self, d: &mut Data, q: &Vector7<f64>) {
+        let qpos = d.qpos_mut();
+        for i in 0..7 {
+            qpos[self.qpos_adr[i]] = q[i];
+        }
+    }
+
+    /// One control tick: `iterations_per_tick` DLS iterations from `q_warm`, then the joint
+    /// velocity limit relative to `q_warm`. `d` is scratch data (its qpos is overwritten).
+    pub fn update(
+        &mut self,
+        m: &Model,
+        d: &mut Data,
+        target_pos: &Vector3<f64>,
+        target_quat: &UnitQuaternion<f64>,
+        q_warm: &Vector7<f64>,
+    ) -> IkOutput {
+        let n = self.cfg.iterations_per_tick;
+        let mut out = self.iterate(m, d, target_pos, target_quat, q_warm, n, n, true);
+        if out.status == IkStatus::NonFinite {
+            return out;
+        }
+        let s = self.limits.limit_velocity(q_warm, &mut out.q, self.cfg.dt, self.cfg.velocity_scale);
+        if s < 1.0 {
+            let (p, r) = self.fk(m, d, &out.q);
+            let (ep, er) = residuals(target_pos, target_quat, &p, &r);
+            out.residual_pos_m = ep;
+            out.residual_rot_rad = er;
+            out.status = IkStatus::VelocityLimited;
+        }
+        out
+    }
+
+    /// Iterates to convergence (or `max_iters`) from `q_warm`, respecting position limits.
+    /// Used by the feasibility check and `mimic ik`; no velocity limit. The posture task runs
+    /// for the first half of the iterations only: near singularities the damped null-space
+    /// projector leaks into the task, and the second half polishes the residual to zero.
+    pub fn solve(
+        &mut self,
+        m: &Model,
+        d: &mut Data,
+        target_pos: &Vector3<f64>,
+        target_quat: &UnitQuaternion<f64>,
+        q_warm: &Vector7<f64>,
+        max_iters: u32,
+    ) -> IkOutput {
+        let a = self.iterate(m, d, target_pos, target_quat, q_warm, max_iters, max_iters / 2, true);
+        if a.status == IkStatus::Converged {
+            return a;
+        }
+        // The posture pull can drift along the self-motion into a badly conditioned region;
+        // retry from the warm start without it and keep the better answer.
+        let b = self.iterate(m, d, target_pos, target_quat, q_warm, max_iters, 0, true);
+        better(a, b)
+    }
+
+    /// Like [`Ik::solve`] but without position limits: tells whether a pose is out of reach
+    /// or only out of the joint ranges.
+    pub fn solve_unlimited(
+        &mut self,
+        m: &Model,
+        d: &mut Data,
+        target_pos: &Vector3<f64>,
+        target_quat: &UnitQuaternion<f64>,
+        q_warm: &Vector7<f64>,
+        max_iters: u32,
+    ) -> IkOutput {
+        let a = self.iterate(m, d, target_pos, target_quat, q_warm, max_iters, max_iters / 2, false);
+        if a.status == IkStatus::Converged {
+            return a;
+        }
+        let b = self.iterate(m, d, target_pos, target_quat, q_warm, max_iters, 0, false);
+        better(a, b)
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn iterate(
+        &mut self,
+        m: &Model,
+        d: &mut Data,
+        target_pos: &Vector3<f64>,
+        target_quat: &UnitQuaternion<f64>,
+        q_warm: &Vector7<f64>,
+        max_iters: u32,
+        posture_iters: u32,
+        enforce_limits: bool,
+    ) -> IkOutput {
+        let finite = target_pos.iter().all(|v| v.is_finite())
+            && target_quat.coords.iter().all(|v| v.is_finite())
+            && q_warm.iter().all(|v| v.is_finite());
+        if !finite {
+            return IkOutput {
+                q: *q_warm,
+                residual_pos_m: f64::INFINITY,
+                residual_rot_rad: f64::INFINITY,
+                iterations: 0,
+                manipulability: 0.0,
+                status: IkStatus::NonFinite,
+            };
+        }
+        let margin = self.cfg.limit_margin_rad;
+        let mut q = *q_warm;
+        if enforce_limits {
+            self.limits.clamp_position(&mut q, margin);
+        }
+        let mut iters = 0;
+        let mut w = 0.0;
+        loop {
+            self.set_q(d, &q);
+            kinematics(m, d);
+            let p = d.site_pos(self.tcp);
+            let r = quat_of(&d.site_rot(self.tcp));
+            let ep = target_pos - p;
+            let er = (target_quat * r.inverse()).scaled_axis();
+            let (rp, rr) = (ep.norm(), er.norm());
+            let converged = rp <= self.cfg.tol_pos_m && rr <= self.cfg.tol_rot_rad;
+            if converged || iters >= max_iters {
+                let at_limit = enforce_limits && self.limits.first_position_violation(&q, margin + 1e-12).is_some();
+                let status = if converged {
+                    IkStatus::Converged
+                } else if at_limit {
+                    IkStatus::JointLimited
+                } else {
+                    IkStatus::MaxIterations
+                };
+                return IkOutput { q, residual_pos_m: rp, residual_rot_rad: rr, iterations: iters, manipulability: w, status };
+            }
+            // The site was just placed by `kinematics`; the Jacobian needs exactly that.
+            if d.site_jacobian(m, self.tcp, &mut self.jacp, &mut self.jacr).is_err() {
+                return IkOutput {
+                    q: *q_warm,
+                    residual_pos_m: rp,
+                    residual_rot_rad: rr,
+                    iterations: iters,
+                    manipulability: 0.0,
+                    status: IkStatus::NonFinite,
+                };
+            }
+            let j = self.jacobian();
+            let e = Vector6::new(ep.x, ep.y, ep.z, er.x, er.y, er.z);
+            // Active set for the position limits: a joint whose step would cross its bound is
+            // moved onto the bound and removed from the task, and the step is recomputed with
+            // the remaining joints (at most 7 passes; each one locks at least one joint).
+            let mut active = [true; 7];
+            let mut dq = Vector7::zeros();
+            for _pass in 0..7 {
+                let (step, wm) = self.dls_step(&j, &e, &q, &active, iters < posture_iters);
+                w = wm;
+                dq = step;
+                let amax = dq.amax();
+                if amax > self.cfg.max_step_rad {
+                    dq *= self.cfg.max_step_rad / amax;
+                }
+                if !enforce_limits {
+                    break;
+                }
+                let mut locked_any = false;
+                for i in 0..7 {
+                    if !active[i] {
+                        continue;
+                    }
+                    let lo = self.limits.q_min[i] + margin;
+                    let hi = self.limits.q_max[i] - margin;
+                    let next = q[i] + dq[i];
+                    if next < lo || next > hi {
+                        active[i] = false;
+                        locked_any = true;
+                        q[i] = next.clamp(lo, hi);
+                    }
+                }
+                if !locked_any {
+                    break;
+                }
+            }
+            for i in 0..7 {
+                if active[i] {
+                    q[i] += dq[i];
+                }
+            }
+            if enforce_limits {
+                self.limits.clamp_position(&mut q, margin);
+            }
+            if !q.iter().all(|v| v.is_finite()) {
+                return IkOutput {
+                    q: *q_warm,
+                    residual_pos_m: f64::INFINITY,
+                    residual_rot_rad: f64::INFINITY,
+                    iterations: iters,
+                    manipulability: w,
+                    status: IkStatus::NonFinite,
+                };
+            }
+            iters += 1;
+        }
+    }
+
+    /// The 6×7 task Jacobian of the arm joints, from the row-major 3×nv MuJoCo buffers.
+    fn jacobian(&self) -> Matrix6x7<f64> {
+        let mut j = Matrix6x7::zeros();
+        for c in 0..7 {
+            let a = self.dof_adr[c];
+            for r in 0..3 {
+                j[(r, c)] = self.jacp[r * self.nv + a];
+                j[(r + 3, c)] = self.jacr[r * self.nv + a];
+            }
+        }
+        j
+    }
+
+    /// One damped-least-squares step with the null-space posture term over the `active`
+    /// joints (inactive columns are zeroed); returns (dq, w).
+    fn dls_step(
+        &self,
+        j_full: &Matrix6x7<f64>,
+        e: &Vector6<f64>,
+        q: &Vector7<f64>,
+        active: &[bool; 7],
+        posture: bool,
+    ) -> (Vector7<f64>, f64) {
+        let mut j = *j_full;
+        for (c, on) in active.iter().enumerate() {
+            if !on {
+                j.column_mut(c).fill(0.0);
+            }
+        }
+        let jjt: Matrix6<f64> = j * j.transpose();
+        // w = √det(JJᵀ) = product of the Cholesky factor's diagonal; 0 when not positive definite.
+        let w = match jjt.cholesky() {
+            Some(c) => c.l_dirty().diagonal().iter().product::<f64>().abs(),
+            None => 0.0,
+        };
+        let w0 = self.cfg.manipulability_threshold;
+        // Manipulability-based damping, scaled down with the task error (Levenberg–Marquardt
+        // style) so that near-singular but reachable poses still converge to machine precision.
+        let lambda2 = if w < w0 {
+            let k = 1.0 - w / w0;
+            let err_scale = (e.norm() / self.cfg.damping_error_ref).min(1.0);
+            self.cfg.damping_max * self.cfg.damping_max * k * k * err_scale
+        } else {
+            0.0
+        };
+        let a = jjt + Matrix6::identity() * lambda2.max(1e-12);
+        let Some(chol) = a.cholesky() else {
+            return (Vector7::zeros(), w);
+        };
+        let y = chol.solve(e);
+        let dq_task = j.transpose() * y;
+        if self.cfg.nullspace_gain == 0.0 || !posture {
+            return (dq_task, w);
+        }
+        // N = I − J#J restricted to the active joints.
+        let inv_j = chol.solve(&j);
+        let jpj: Matrix7<f64> = j.transpose() * inv_j;
+        let mut n = Matrix7::identity() - jpj;
+        for (c, on) in active.iter().enumerate() {
+            if !on {
+                n.row_mut(c).fill(0.0);
+                n.column_mut(c).fill(0.0);
+            }
+        }
+        // Fade the posture task out toward singularities: there the damped projector leaks into
+        // the task, and drifting along the self-motion must not push the arm deeper in.
+        let fade = (w / w0).min(1.0);
+        let dq_null = n * ((self.posture - q) * (self.cfg.nullspace_gain * fade * fade));
+        (dq_task + dq_null, w)
+    }
+}
+
+/// The output with the smaller combined residual (metres + radians, both tiny when converged).
+fn better(a: IkOutput, b: IkOutput) -> IkOutput {
+    if b.residual_pos_m + b.residual_rot_rad < a.residual_pos_m + a.residual_rot_rad {
+        b
+    } else {
+        a
+    }
+}
+
+/// Position and orientation residuals between a target and an actual pose.
+pub fn residuals(
+    target_pos: &Vector3<f64>,
+    target_quat: &UnitQuaternion<f64>,
+    p: &Vector3<f64>,
+    r: &UnitQuaternion<f64>,
+) -> (f64, f64) {
+    ((target_pos - p).norm(), target_quat.angle_to(r))
+}
+
+/// A unit quaternion from a (numerically orthonormal) rotation matrix.
+pub fn quat_of(m: &nalgebra::Matrix3<f64>) -> UnitQuaternion<f64> {
+    UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(*m))
+}

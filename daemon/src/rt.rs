@@ -1,0 +1,614 @@
+//! The real-time thread: one loop at 1 kHz that owns MuJoCo.
+//!
+//! [`spawn`] starts the thread once. Everything it touches (model, data, IK buffers, Ruckig,
+//! histograms, the telemetry sink) is allocated before the first tick; afterwards the loop
+//! neither allocates nor frees, takes no locks and does no blocking I/O. Commands arrive on a
+//! lock-free [`ArrayQueue`], events leave on another; consumed plan boxes go back through
+//! [`RtHandle::retired`] so the supervisor frees them.
+//!
+//! # Timing and the overrun policy
+//! Tick k has the absolute deadline `t0 + k·period` on CLOCK_MONOTONIC; the thread sleeps with
+//! `clock_nanosleep(TIMER_ABSTIME)` until `deadline − spin`, then spins (hybrid wait,
+//! [`RtConfig::spin_ns`]). Simulated time advances exactly one `mj_step` (1 ms) per executed
+//! tick, whatever the wall clock does.
+//!
+//! When a tick ends after the next deadline the loop is late (an *overrun*). It then runs up to
+//! [`RtConfig::max_catchup_ticks`] ticks back to back to catch up; if it is still behind, it
+//! *skips* every period whose deadline has already passed (advances the deadline) and counts
+//! them. So `ticks_executed + ticks_skipped == periods_elapsed`, exactly. Skipped periods are
+//! never simulated: the simulation runs slower than the wall clock instead of jumping.
+//!
+//! [`Clock::Fast`] never sleeps (free-running, for tests and batch runs) and produces the
+//! same simulation, tick by tick, as [`Clock::Realtime`].
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+
+use crossbeam::queue::ArrayQueue;
+use mimic_sim::{forward, panda, Data, Model};
+
+use crate::clock::{gettid, now_ns, setup_rt_thread, sleep_until, RtSetupReport};
+use crate::executor::{Executor, ExecutorConfig, Outbox, TickInfo};
+use crate::ik::IkConfig;
+use crate::plan::{skill_name_str, LinearPlan, Plan, SKILL_NAME_LEN};
+use crate::stats::{Counters, LoopStats, SharedStats};
+use crate::telemetry::{ExecState, TelemetrySample, TelemetrySink};
+
+/// How the loop paces itself.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Clock {
+    /// Paced at the model's timestep (1 kHz) on CLOCK_MONOTONIC.
+    #[default]
+    Realtime,
+    /// Free-running: no sleeping; same simulation, as fast as the CPU allows.
+    Fast,
+}
+
+/// Configuration of the real-time thread.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RtConfig {
+    /// MuJoCo scene to load (see `mimic_sim::scene_path`).
+    pub scene: PathBuf,
+    /// Pacing.
+    pub clock: Clock,
+    /// SCHED_FIFO priority (1–99) to request; `None` keeps normal scheduling.
+    pub rt_priority: Option<i32>,
+    /// CPU to pin the thread to.
+    pub cpu: Option<usize>,
+    /// Lock all memory (`mlockall`) before the first tick.
+    pub lock_memory: bool,
+    /// Ticks run back to back when late before periods are skipped (see the module docs).
+    pub max_catchup_ticks: u32,
+    /// Final part of each wait spent spinning instead of sleeping, ns (0 = pure sleep).
+    pub spin_ns: u64,
+    /// Commands read per tick at most.
+    pub commands_per_tick: usize,
+    /// Capacity of the command, event and retired queues.
+    pub queue_capacity: usize,
+    /// Ticks between snapshots written to [`SharedStats`].
+    pub stats_every_ticks: u32,
+    /// Keyframe the arm starts in (`None`: the model's default qpos).
+    pub start_keyframe: Option<String>,
+    /// IK tuning.
+    pub ik: IkConfig,
+    /// Executor tuning.
+    pub executor: ExecutorConfig,
+}
+
+impl RtConfig {
+    /// Defaults for `scene`: realtime clock, no RT privileges requested, catch up 10 ticks,
+    /// 50 µs spin, 8 commands per tick, queues of 64, stats every 10 ticks, start at `home`.
+    pub fn new(scene: impl Into<PathBuf>) -> RtConfig {
+        RtConfig {
+            scene: scene.into(),
+            clock: Clock::Realtime,
+            rt_priority: None,
+            cpu: None,
+            lock_memory: false,
+            max_catchup_ticks: 10,
+            spin_ns: 50_000,
+            commands_per_tick: 8,
+            queue_capacity: 64,
+            stats_every_ticks: 10,
+            start_keyframe: Some(panda::HOME_KEY.to_string()),
+            ik: IkConfig::default(),
+            executor: ExecutorConfig::default(),
+        }
+    }
+}
+
+/// A command to the loop.
+#[derive(Debug)]
+pub enum RtCommand {
+    /// Approach `plan.q_start`, then execute the ProMP (accepted when idle or holding).
+    Run(Box<Plan>),
+    /// Straight Cartesian line from the current commanded pose (accepted when idle or holding).
+    Linear(Box<LinearPlan>),
+    /// Set the gripper opening, m (0 … 0.08).
+    Gripper {
+        /// Opening between the fingers, m.
+        width_m: f64,
+    },
+    /// Smooth jerk-limited stop to rest; the run is abandoned.
+    Stop,
+    /// Fastest jerk-limited stop (full limits); the run is abandoned.
+    EStop,
+    /// Start a new statistics window (`mimic jitter`).
+    ResetWindow,
+    /// End the loop.
+    Shutdown,
+}
+
+/// A consumed box returned to the supervisor, to be dropped off the real-time thread.
+#[derive(Debug)]
+pub enum Retired {
+    /// A finished, stopped or rejected plan.
+    Plan(Box<Plan>),
+    /// A finished, stopped or rejected linear move.
+    Linear(Box<LinearPlan>),
+}
+
+/// Why the loop stopped a motion on its own.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub enum FaultReason {
+    /// The IK residual stayed above the fault threshold.
+    IkDiverged {
+        /// Position residual, m.
+        residual_pos_m: f64,
+        /// Orientation residual, rad.
+        residual_rot_rad: f64,
+    },
+    /// NaN or infinity in a target, the IK or the simulated state.
+    NonFinite,
+    /// MuJoCo reported an error or an instability warning (it may have reset the state).
+    Simulator,
+    /// The arm did not come to rest at the plan's start.
+    SettleTimeout {
+        /// Joint error when giving up, rad.
+        error_rad: f64,
+    },
+    /// Ruckig could not compute a motion.
+    Motion,
+}
+
+impl std::fmt::Display for FaultReason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            FaultReason::IkDiverged { residual_pos_m, residual_rot_rad } => write!(
+                f,
+                "IK diverged (residual {:.1} mm, {:.3} rad): the target left the reachable workspace",
+                residual_pos_m * 1e3,
+                residual_rot_rad
+            ),
+            FaultReason::NonFinite => write!(f, "NaN or infinity in the target or the simulated state"),
+            FaultReason::Simulator => write!(f, "MuJoCo reported an instability; the state was reset"),
+            FaultReason::SettleTimeout { error_rad } => {
+                write!(f, "arm did not settle at the start pose (error {error_rad:.4} rad): blocked or in contact?")
+            }
+            FaultReason::Motion => write!(f, "the jerk-limited motion generator refused the move"),
+        }
+    }
+}
+
+/// Why the loop refused a command.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum RejectReason {
+    /// A motion is in progress; stop it first or wait.
+    Busy,
+    /// The plan failed its structural checks (`Plan::validate`).
+    InvalidPlan,
+    /// The model has no gripper actuator.
+    NoGripper,
+    /// Gripper width outside 0 … 0.08 m.
+    InvalidGripperWidth,
+}
+
+/// Summary of a completed run (ProMP or linear).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RunResult {
+    /// The run's id.
+    pub run_id: u64,
+    /// Skill name (NUL padded); `linear` for linear moves.
+    pub skill: [u8; SKILL_NAME_LEN],
+    /// True for a linear move.
+    pub linear: bool,
+    /// Executed (tracked) ticks.
+    pub ticks: u64,
+    /// Tracked duration, s.
+    pub duration_s: f64,
+    /// Approach and settling time before executing, s.
+    pub approach_s: f64,
+    /// RMS of the TCP position error (actual vs target), m.
+    pub tracking_rms_m: f64,
+    /// Largest TCP position error, m.
+    pub tracking_max_m: f64,
+    /// RMS of the TCP orientation error, rad.
+    pub orientation_rms_rad: f64,
+    /// Largest TCP orientation error, rad.
+    pub orientation_max_rad: f64,
+    /// Largest IK position residual, m.
+    pub ik_residual_max_m: f64,
+    /// Loop overruns during the run.
+    pub overruns: u64,
+    /// Largest joint correction of the canonical start state, rad (see `executor`).
+    pub start_correction_rad: f64,
+    /// Final measured TCP pose `[x, y, z, qw, qx, qy, qz]`.
+    pub final_tcp: [f64; 7],
+    /// blake3 of the deterministic telemetry fields of the tracked phase.
+    pub telemetry_hash: [u8; 32],
+}
+
+impl RunResult {
+    /// The skill name as text.
+    pub fn skill_name(&self) -> &str {
+        skill_name_str(&self.skill)
+    }
+
+    /// The telemetry hash as 64 lower-case hex digits (for logs and `--json`; allocates).
+    pub fn hash_hex(&self) -> String {
+        self.telemetry_hash.iter().map(|b| format!("{b:02x}")).collect()
+    }
+}
+
+/// Something the loop reports.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum RtEvent {
+    /// A run or linear move was accepted and its motion began.
+    Started {
+        /// Run id.
+        run_id: u64,
+        /// Loop tick.
+        tick: u64,
+    },
+    /// The approach finished and the ProMP phase started.
+    Executing {
+        /// Run id.
+        run_id: u64,
+        /// Canonical-state correction, rad.
+        start_correction_rad: f64,
+    },
+    /// The run completed.
+    Finished(RunResult),
+    /// The loop stopped the run on its own (it keeps running and holds the arm).
+    Faulted {
+        /// Run id.
+        run_id: u64,
+        /// Why.
+        reason: FaultReason,
+    },
+    /// A Stop/EStop brought the arm to rest (or it already was).
+    Stopped {
+        /// Run id of the abandoned motion.
+        run_id: u64,
+        /// True for an emergency stop.
+        estop: bool,
+    },
+    /// A command was refused.
+    Rejected {
+        /// Run id of the refused plan (0 for non-motion commands).
+        run_id: u64,
+        /// Why.
+        reason: RejectReason,
+    },
+    /// A gripper command was accepted.
+    GripperCommanded {
+        /// New target opening, m.
+        width_m: f64,
+    },
+    /// The loop fell behind (reported at most once per second).
+    Overrun {
+        /// Loop tick of the latest overrun.
+        tick: u64,
+        /// Overruns since the previous `Overrun` event.
+        overruns: u64,
+        /// Periods skipped since the previous `Overrun` event.
+        skipped: u64,
+        /// Largest lateness in that interval, ns.
+        max_late_ns: u64,
+    },
+}
+
+/// Errors starting the loop.
+#[derive(Debug, thiserror::Error)]
+pub enum RtError {
+    /// The scene or robot model is unusable.
+    #[error("model: {0}")]
+    Model(String),
+    /// A configuration value is out of range.
+    #[error("invalid real-time configuration: {0}")]
+    Config(String),
+    /// The OS refused to create the thread.
+    #[error("could not start the real-time thread: {0}")]
+    Thread(String),
+    /// The thread panicked (a bug).
+    #[error("the real-time thread panicked")]
+    Panicked,
+}
+
+/// The supervisor's side of the loop.
+#[derive(Debug)]
+pub struct RtHandle {
+    /// Commands to the loop (push; the loop reads at most `commands_per_tick` per tick).
+    pub commands: Arc<ArrayQueue<RtCommand>>,
+    /// Events from the loop (poll).
+    pub events: Arc<ArrayQueue<RtEvent>>,
+    /// Consumed plans to free here, off the real-time thread (see [`RtHandle::reclaim`]).
+    pub retired: Arc<ArrayQueue<Retired>>,
+    /// Loop statistics.
+    pub stats: Arc<SharedStats>,
+    /// What the OS granted (priority, memory lock, pinning) and warnings for what it refused.
+    pub setup: RtSetupReport,
+    join: Option<JoinHandle<()>>,
+}
+
+impl RtHandle {
+    /// Queues a command; gives it back when the queue is full.
+    pub fn send(&self, cmd: RtCommand) -> Result<(), RtCommand> {
+        self.commands.push(cmd)
+    }
+
+    /// Next event, if any (never blocks).
+    pub fn poll_event(&self) -> Option<RtEvent> {
+        self.events.pop()
+    }
+
+    /// Frees every retired plan box; returns how many. Call it from the supervisor loop.
+    pub fn reclaim(&self) -> usize {
+        let mut n = 0;
+        while let Some(r) = self.retired.pop() {
+            drop(r);
+            n += 1;
+        }
+        n
+    }
+
+    /// Whether the thread is still running.
+    pub fn is_running(&self) -> bool {
+        self.join.as_ref().is_some_and(|j| !j.is_finished())
+    }
+
+    /// Asks the loop to end and waits for it.
+    pub fn shutdown(mut self) -> Result<(), RtError> {
+        self.stop_and_join()
+    }
+
+    fn stop_and_join(&mut self) -> Result<(), RtError> {
+        if let Some(j) = self.join.take() {
+            // If the queue is full, keep trying: the loop drains it every tick.
+            let mut cmd = RtCommand::Shutdown;
+            while let Err(c) = self.commands.push(cmd) {
+                if j.is_finished() {
+                    break;
+                }
+                cmd = c;
+                std::thread::sleep(std::time::Duration::from_millis(1));
+            }
+            j.join().map_err(|_| RtError::Panicked)?;
+            self.reclaim();
+        }
+        Ok(())
+    }
+}
+
+impl Drop for RtHandle {
+    fn drop(&mut self) {
+        let _ = self.stop_and_join();
+    }
+}
+
+/// Starts the real-time thread.
+///
+/// `make_sink` runs inside the thread before the first tick (IPC ports need not be `Send`).
+/// Returns once the model is loaded and everything is allocated, or the reason it failed.
+pub fn spawn(
+    config: RtConfig,
+    make_sink: Box<dyn FnOnce() -> Box<dyn TelemetrySink> + Send>,
+) -> Result<RtHandle, RtError> {
+    if config.queue_capacity == 0 || config.commands_per_tick == 0 || config.stats_every_ticks == 0 {
+        return Err(RtError::Config(
+            "queue_capacity, commands_per_tick and stats_every_ticks must be at least 1".into(),
+        ));
+    }
+    if let Some(p) = config.rt_priority {
+        if !(1..=99).contains(&p) {
+            return Err(RtError::Config(format!("rt_priority {p} is outside 1..=99")));
+        }
+    }
+    let commands = Arc::new(ArrayQueue::new(config.queue_capacity));
+    let events = Arc::new(ArrayQueue::new(config.queue_capacity.max(16)));
+    let retired = Arc::new(ArrayQueue::new(config.queue_capacity + 8));
+    let stats = Arc::new(SharedStats::new());
+    let (init_tx, init_rx) = std::sync::mpsc::sync_channel::<Result<RtSetupReport, RtError>>(1);
+    let entered = Arc::new(AtomicBool::new(false));
+
+    let th = {
+        let (commands, events, retired, stats, entered) =
+            (commands.clone(), events.clone(), retired.clone(), stats.clone(), entered.clone());
+        std::thread::Builder::new()
+            .name("mimic-rt".into())
+            .spawn(move || {
+                let ready = init(&config, make_sink);
+                match ready {
+                    Ok((report, mut state)) => {
+                        stats.set_tid(gettid());
+                        let _ = init_tx.send(Ok(report));
+                        drop(init_tx);
+                        entered.store(true, Ordering::Release);
+                        state.run(&config, &commands, &events, &retired, &stats);
+                    }
+                    Err(e) => {
+                        let _ = init_tx.send(Err(e));
+                    }
+                }
+            })
+            .map_err(|e| RtError::Thread(e.to_string()))?
+    };
+    let report = match init_rx.recv() {
+        Ok(Ok(r)) => r,
+        Ok(Err(e)) => {
+            let _ = th.join();
+            return Err(e);
+        }
+        Err(_) => {
+            let _ = th.join();
+            return Err(RtError::Panicked);
+        }
+    };
+    // Wait until the thread has released its init resources and entered the loop, so anything
+    // allocated on it from now on is the loop's doing (the allocation test relies on this).
+    while !entered.load(Ordering::Acquire) {
+        std::thread::yield_now();
+    }
+    Ok(RtHandle { commands, events, retired, stats, setup: report, join: Some(th) })
+}
+
+/// Everything the loop owns, built before the first tick.
+struct LoopState {
+    m: Model,
+    d: Data,
+    scratch: Data,
+    exec: Executor,
+    stats: LoopStats,
+    sink: Box<dyn TelemetrySink>,
+    pending: [Option<Retired>; 4],
+}
+
+fn init(
+    cfg: &RtConfig,
+    make_sink: Box<dyn FnOnce() -> Box<dyn TelemetrySink> + Send>,
+) -> Result<(RtSetupReport, LoopState), RtError> {
+    let m = Model::from_xml(&cfg.scene).map_err(|e| RtError::Model(e.to_string()))?;
+    let mut d = Data::new(&m).map_err(|e| RtError::Model(e.to_string()))?;
+    let scratch = Data::new(&m).map_err(|e| RtError::Model(e.to_string()))?;
+    if let Some(k) = &cfg.start_keyframe {
+        d.reset_keyframe(&m, k).map_err(|e| RtError::Model(e.to_string()))?;
+    }
+    forward(&m, &mut d).map_err(|e| RtError::Model(e.to_string()))?;
+    let mut scratch = scratch;
+    scratch.qpos_mut().copy_from_slice(d.qpos());
+    let exec = Executor::new(&m, &d, cfg.executor, cfg.ik)?;
+    let stats = LoopStats::new().map_err(|e| RtError::Config(format!("histograms: {e:?}")))?;
+    let sink = make_sink();
+    // RT settings last: mlockall then also locks what was just allocated.
+    let report = setup_rt_thread(cfg.rt_priority, cfg.lock_memory, cfg.cpu);
+    Ok((report, LoopState { m, d, scratch, exec, stats, sink, pending: [None, None, None, None] }))
+}
+
+impl LoopState {
+    fn run(
+        &mut self,
+        cfg: &RtConfig,
+        commands: &ArrayQueue<RtCommand>,
+        events: &ArrayQueue<RtEvent>,
+        retired: &ArrayQueue<Retired>,
+        shared: &SharedStats,
+    ) {
+        let period = (self.m.timestep() * 1e9).round().max(1.0) as u64;
+        let realtime = cfg.clock == Clock::Realtime;
+        let mut executed: u64 = 0;
+        let mut skipped: u64 = 0;
+        let mut overruns: u64 = 0;
+        let mut n_commands: u64 = 0;
+        let mut events_dropped: u64 = 0;
+        let mut catchup: u32 = 0;
+        let mut prev_wake: Option<u64> = None;
+        let mut last_compute: u64 = 0;
+        let mut sample = TelemetrySample::default();
+        // Overrun event aggregation (at most one event per second of ticks).
+        let (mut ov_pending, mut ov_skipped, mut ov_max_late, mut ov_last_event) = (0u64, 0u64, 0u64, 0u64);
+        let t0 = now_ns();
+        let mut deadline = t0;
+        let mut shutdown = false;
+
+        while !shutdown {
+            let wake = if realtime { sleep_until(deadline, cfg.spin_ns) } else { now_ns() };
+            let lateness = if realtime { wake.saturating_sub(deadline) } else { 0 };
+            let info = TickInfo {
+                tick: executed,
+                overruns,
+                wakeup_lateness_ns: lateness as i64,
+                compute_ns: last_compute,
+            };
+            let mut reset_window = false;
+            {
+                let mut out = Outbox {
+                    events,
+                    retired,
+                    pending: &mut self.pending,
+                    events_dropped: &mut events_dropped,
+                };
+                out.flush();
+                for _ in 0..cfg.commands_per_tick {
+                    let Some(cmd) = commands.pop() else { break };
+                    n_commands += 1;
+                    if matches!(cmd, RtCommand::ResetWindow) {
+                        reset_window = true;
+                    }
+                    if self.exec.command(cmd, &info, &mut out) {
+                        shutdown = true;
+                    }
+                }
+                if reset_window {
+                    self.stats.reset_window();
+                }
+                self.exec
+                    .tick(&self.m, &mut self.d, &mut self.scratch, &info, &mut out, &mut sample);
+                self.sink.publish(&sample);
+            }
+            executed += 1;
+            let end = now_ns();
+            last_compute = end.saturating_sub(wake);
+            self.stats.record(lateness, last_compute, prev_wake.map(|p| wake.saturating_sub(p)));
+            prev_wake = Some(wake);
+
+            deadline += period;
+            if realtime && end >= deadline {
+                overruns += 1;
+                ov_pending += 1;
+                ov_max_late = ov_max_late.max(end - deadline);
+                if catchup < cfg.max_catchup_ticks {
+                    catchup += 1;
+                } else {
+                    // Skip every period whose deadline has already passed.
+                    let behind = (end - deadline) / period + 1;
+                    skipped += behind;
+                    ov_skipped += behind;
+                    deadline += behind * period;
+                    catchup = 0;
+                }
+            } else {
+                catchup = 0;
+            }
+            if ov_pending > 0 && executed >= ov_last_event + 1000 {
+                let e = RtEvent::Overrun {
+                    tick: executed - 1,
+                    overruns: ov_pending,
+                    skipped: ov_skipped,
+                    max_late_ns: ov_max_late,
+                };
+                if events.push(e).is_err() {
+                    events_dropped += 1;
+                }
+                (ov_pending, ov_skipped, ov_max_late, ov_last_event) = (0, 0, 0, executed);
+            }
+
+            // Refresh one histogram's percentiles every 16 ticks: each one every ~0.1 s.
+            if executed % 16 == 0 {
+                self.stats.refresh_one();
+            }
+            if executed % cfg.stats_every_ticks as u64 == 0 || shutdown {
+                let c = Counters {
+                    state: self.exec.state(),
+                    run_id: self.exec.run_id(),
+                    ticks_executed: executed,
+                    ticks_skipped: skipped,
+                    overruns,
+                    commands: n_commands,
+                    events_dropped,
+                    sim_time: self.d.time(),
+                };
+                self.stats.publish(&c, shared);
+            }
+        }
+
+        // Off the hot path from here on.
+        let mut out = Outbox { events, retired, pending: &mut self.pending, events_dropped: &mut events_dropped };
+        self.exec.terminate(&mut out);
+        out.flush();
+        self.stats.refresh_all();
+        let c = Counters {
+            state: ExecState::Terminated,
+            run_id: self.exec.run_id(),
+            ticks_executed: executed,
+            ticks_skipped: skipped,
+            overruns,
+            commands: n_commands,
+            events_dropped,
+            sim_time: self.d.time(),
+        };
+        self.stats.publish(&c, shared);
+    }
+}

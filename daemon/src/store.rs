@@ -1,0 +1,104 @@
+//! The supervisor's skill store: validated skills by name; a re-push replaces.
+
+use std::collections::BTreeMap;
+
+use mimic_promp::{Basis, ProMp};
+use mimic_shm_schema::{packed_index, placement, RejectCode, SchemaError, SkillMessage, MAX_LISTED_SKILLS};
+use nalgebra::{DMatrix, DVector, Quaternion, UnitQuaternion};
+
+/// One stored skill: the ProMP and what the executor needs to run it.
+#[derive(Debug, Clone)]
+pub struct StoredSkill {
+    /// The key.
+    pub name: String,
+    /// Task-space dimension names (e.g. x, y, z, rx, ry, rz).
+    pub dim_names: Vec<String>,
+    /// The learned distribution.
+    pub promp: ProMp,
+    /// Nominal execution time (s).
+    pub duration_s: f64,
+    /// Tool orientation the rotation dims are relative to.
+    pub reference_orientation: UnitQuaternion<f64>,
+    /// Placement mode ([`placement`]).
+    pub placement_mode: u32,
+    /// Start point subtracted during learning (pick-and-place).
+    pub start_point: [f64; 3],
+}
+
+impl StoredSkill {
+    /// Validates a received message and converts it.
+    pub fn from_message(msg: &SkillMessage) -> Result<StoredSkill, SchemaError> {
+        msg.validate()?;
+        let dims = msg.dims as usize;
+        let n = msg.n_basis as usize;
+        let k = dims * n;
+        let dim_names: Vec<String> = msg.dim_names[..dims].iter().map(|d| d.to_string_lossy()).collect();
+        // The executor drives the TCP: the first three dims must be a position.
+        if dims < 3 {
+            return Err(SchemaError::Inconsistent(format!(
+                "skill has {dims} dims; the executor needs at least x, y, z"
+            )));
+        }
+        let promp = ProMp {
+            dims,
+            basis: Basis { n, width: msg.width },
+            mu_w: DVector::from_column_slice(&msg.mu_w[..k]),
+            sigma_w: DMatrix::from_fn(k, k, |i, j| msg.sigma_w_packed[packed_index(k, i, j)]),
+            sigma_y: DMatrix::from_fn(dims, dims, |i, j| msg.sigma_y[i * dims + j]),
+        };
+        let [w, x, y, z] = msg.reference_orientation_wxyz;
+        Ok(StoredSkill {
+            name: msg.name.to_string_lossy(),
+            dim_names,
+            promp,
+            duration_s: msg.duration_s,
+            reference_orientation: UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
+            placement_mode: if msg.placement_mode <= placement::PLACE { msg.placement_mode } else { placement::NONE },
+            start_point: msg.start_point,
+        })
+    }
+}
+
+/// Skills by name, at most [`MAX_LISTED_SKILLS`] (so `mimic skills` can list them all).
+#[derive(Debug, Default)]
+pub struct SkillStore {
+    skills: BTreeMap<String, StoredSkill>,
+}
+
+impl SkillStore {
+    /// An empty store.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Inserts or replaces; returns whether an existing skill was replaced.
+    pub fn insert(&mut self, skill: StoredSkill) -> Result<bool, (RejectCode, String)> {
+        if !self.skills.contains_key(&skill.name) && self.skills.len() >= MAX_LISTED_SKILLS {
+            return Err((
+                RejectCode::StoreFull,
+                format!("the daemon already stores {MAX_LISTED_SKILLS} skills; re-push under an existing name or restart mimicd"),
+            ));
+        }
+        Ok(self.skills.insert(skill.name.clone(), skill).is_some())
+    }
+
+    /// Looks up a skill.
+    pub fn get(&self, name: &str) -> Option<&StoredSkill> {
+        self.skills.get(name)
+    }
+
+    /// Names in sorted order.
+    pub fn names(&self) -> impl Iterator<Item = &str> {
+        self.skills.keys().map(String::as_str)
+    }
+
+    /// Number of stored skills.
+    pub fn len(&self) -> usize {
+        self.skills.len()
+    }
+
+    /// Whether the store is empty.
+    pub fn is_empty(&self) -> bool {
+        self.skills.is_empty()
+    }
+}

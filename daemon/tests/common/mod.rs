@@ -1,0 +1,138 @@
+//! Shared helpers of the real-time tests: LASA plans, a lock-free recording sink, event waits.
+#![allow(dead_code)]
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use crossbeam::queue::ArrayQueue;
+use mimic_daemon::feasibility::{check, FeasibilityOptions, FeasibilityReport};
+use mimic_daemon::plan::Plan;
+use mimic_daemon::rt::{spawn, Clock, RtConfig, RtEvent, RtHandle};
+use mimic_daemon::telemetry::{TelemetrySample, TelemetrySink};
+use mimic_promp::{fit_weights, Basis, Demo, Evaluator};
+use mimic_sim::{panda, scene_path, Data, Model};
+use nalgebra::{DMatrix, UnitQuaternion, Vector3};
+
+/// Path of a LASA shape relative to the workspace (CI keeps `shared/` next to the repo).
+pub fn lasa_path(shape: &str) -> String {
+    format!("{}/../../shared/data/lasa/{shape}.csv", env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Demo `demo` of a LASA shape as (x, y) in metres: scaled so its larger extent is `size_m`,
+/// centred on `centre` (x, y) at height `z`.
+pub fn lasa_xyz(shape: &str, demo: u32, size_m: f64, centre: (f64, f64), z: f64) -> Vec<[f64; 3]> {
+    let text = std::fs::read_to_string(lasa_path(shape)).expect("LASA csv (../shared/data/lasa)");
+    let mut pts = Vec::new();
+    for (i, line) in text.lines().enumerate().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        assert_eq!(f.len(), 4, "line {}", i + 1);
+        if f[0].parse::<u32>().expect("demo") != demo {
+            continue;
+        }
+        pts.push([f[2].parse::<f64>().expect("x") * 1e-3, f[3].parse::<f64>().expect("y") * 1e-3]);
+    }
+    assert!(pts.len() > 100);
+    let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
+    for p in &pts {
+        for k in 0..2 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    let s = size_m / (hi[0] - lo[0]).max(hi[1] - lo[1]);
+    let mid = [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0];
+    pts.iter()
+        .map(|p| [centre.0 + s * (p[0] - mid[0]), centre.1 + s * (p[1] - mid[1]), z])
+        .collect()
+}
+
+/// The TCP orientation of `home` (tool pointing straight down).
+pub fn tool_down() -> UnitQuaternion<f64> {
+    UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0)
+}
+
+/// A 3-D (position) plan fitted with 18 basis functions to a LASA demo.
+pub fn lasa_plan(run_id: u64, shape: &str, size_m: f64, centre: (f64, f64), duration_s: f64) -> Plan {
+    let pts = lasa_xyz(shape, 0, size_m, centre, 0.0007);
+    let y = DMatrix::from_fn(pts.len(), 3, |r, c| pts[r][c]);
+    let demo = Demo::uniform(y).expect("demo");
+    let basis = Basis::new(18, 0.01).expect("basis");
+    let w = fit_weights(&basis, &demo, 1e-6).expect("fit");
+    let mut ev = Evaluator::empty();
+    ev.configure(&basis, 3, w.as_slice()).expect("configure");
+    Plan::new(run_id, shape, ev, duration_s, tool_down())
+}
+
+/// Loads the digits scene for off-loop checks.
+pub fn digits_model() -> (Model, Data) {
+    let m = Model::from_xml(scene_path("digits").expect("scene")).expect("model");
+    let d = Data::new(&m).expect("data");
+    (m, d)
+}
+
+/// Feasibility-checks `plan` (fills `q_start`).
+pub fn checked(mut plan: Plan) -> (Box<Plan>, FeasibilityReport) {
+    let (m, mut d) = digits_model();
+    let rep = check(&m, &mut d, &mut plan, &FeasibilityOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+    (Box::new(plan), rep)
+}
+
+/// A sink that pushes every sample into a lock-free queue (drops when full; never allocates).
+pub struct QueueSink(pub Arc<ArrayQueue<TelemetrySample>>);
+
+impl TelemetrySink for QueueSink {
+    fn publish(&mut self, s: &TelemetrySample) {
+        let _ = self.0.push(*s);
+    }
+}
+
+/// Starts a loop on the digits scene with a recording sink of `capacity` samples.
+pub fn start(clock: Clock, capacity: usize) -> (RtHandle, Arc<ArrayQueue<TelemetrySample>>) {
+    let mut cfg = RtConfig::new(scene_path("digits").expect("scene"));
+    cfg.clock = clock;
+    let q = Arc::new(ArrayQueue::new(capacity.max(1)));
+    let q2 = q.clone();
+    let h = spawn(cfg, Box::new(move || Box::new(QueueSink(q2)) as Box<dyn TelemetrySink>)).expect("spawn");
+    (h, q)
+}
+
+/// Polls events until `pred` matches one (returned) or `timeout` passes (panics). Reclaims
+/// retired plans meanwhile, as a supervisor would.
+pub fn wait_for(h: &RtHandle, timeout: Duration, mut pred: impl FnMut(&RtEvent) -> bool) -> RtEvent {
+    let t0 = Instant::now();
+    loop {
+        while let Some(e) = h.poll_event() {
+            if pred(&e) {
+                return e;
+            }
+            if let RtEvent::Faulted { reason, .. } = e {
+                panic!("unexpected fault: {reason}");
+            }
+        }
+        h.reclaim();
+        assert!(t0.elapsed() < timeout, "timed out waiting for an event");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
+/// Samples currently in the queue, in order.
+pub fn drain(q: &ArrayQueue<TelemetrySample>) -> Vec<TelemetrySample> {
+    let mut v = Vec::with_capacity(q.len());
+    while let Some(s) = q.pop() {
+        v.push(s);
+    }
+    v
+}
+
+/// Position limits check with a tiny tolerance for servo overshoot.
+pub fn within_limits(q: &[f64; 7]) -> bool {
+    (0..7).all(|i| q[i] >= panda::Q_MIN[i] - 1e-3 && q[i] <= panda::Q_MAX[i] + 1e-3)
+}
+
+/// Centre of the A4 sheet where the tests draw.
+pub const SHEET: (f64, f64) = (0.5, 0.0);
+
+/// Convenience: a 3-vector.
+pub fn v3(x: f64, y: f64, z: f64) -> Vector3<f64> {
+    Vector3::new(x, y, z)
+}

@@ -1,0 +1,310 @@
+//! Pinhole camera: back-projection, robust depth lookup and the per-frame offset that moves
+//! the estimator's normalised hand frame into the camera frame (METHOD.md §2).
+//!
+//! Camera frame convention (OpenCV): x right, y down, z forward along the optical axis; a depth
+//! image stores z (not the range along the ray) in units of `depth_scale` metres; 0 = no reading.
+
+use std::path::Path;
+
+use glam::{DVec2, DVec3};
+use serde::{Deserialize, Serialize};
+
+use crate::error::LearnError;
+use crate::hand::{kp, N_KEYPOINTS};
+
+/// Pinhole intrinsics and depth encoding of a recording (`camera.json`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Intrinsics {
+    /// Focal length in pixels along u.
+    pub fx: f64,
+    /// Focal length in pixels along v.
+    pub fy: f64,
+    /// Principal point u (pixels).
+    pub cx: f64,
+    /// Principal point v (pixels).
+    pub cy: f64,
+    /// Image width in pixels.
+    pub width: u32,
+    /// Image height in pixels.
+    pub height: u32,
+    /// Metres per depth unit (0.001 for millimetre PNGs).
+    pub depth_scale: f64,
+}
+
+impl Intrinsics {
+    /// Checks that every number is usable; the message names the field.
+    pub fn validate(&self) -> Result<(), String> {
+        for (name, v) in [("fx", self.fx), ("fy", self.fy), ("depth_scale", self.depth_scale)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{name} = {v}: must be a positive finite number"));
+            }
+        }
+        for (name, v) in [("cx", self.cx), ("cy", self.cy)] {
+            if !v.is_finite() {
+                return Err(format!("{name} = {v}: must be finite"));
+            }
+        }
+        if self.width == 0 || self.height == 0 {
+            return Err(format!("image size {}x{}: must be non-zero", self.width, self.height));
+        }
+        Ok(())
+    }
+
+    /// The camera-frame point at pixel (u, v) whose z equals `depth_m`.
+    pub fn back_project(&self, pixel: DVec2, depth_m: f64) -> DVec3 {
+        DVec3::new(
+            (pixel.x - self.cx) * depth_m / self.fx,
+            (pixel.y - self.cy) * depth_m / self.fy,
+            depth_m,
+        )
+    }
+
+    /// The pixel of a camera-frame point, or `None` behind the camera.
+    pub fn project(&self, p: DVec3) -> Option<DVec2> {
+        (p.z > 1e-9).then(|| DVec2::new(self.fx * p.x / p.z + self.cx, self.fy * p.y / p.z + self.cy))
+    }
+
+    /// Unit viewing ray through pixel (u, v).
+    pub fn ray(&self, pixel: DVec2) -> DVec3 {
+        self.back_project(pixel, 1.0).normalize()
+    }
+}
+
+/// A 16-bit depth image (row-major, `data[v * width + u]`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct DepthImage {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// Depth units per pixel; 0 = no reading.
+    pub data: Vec<u16>,
+}
+
+/// Largest median window radius (a (2r+1)² window must fit the stack buffer).
+pub const MAX_WINDOW_RADIUS: usize = 4;
+
+impl DepthImage {
+    /// An image filled with zeros (no readings).
+    pub fn zeros(width: u32, height: u32) -> Self {
+        DepthImage { width, height, data: vec![0; width as usize * height as usize] }
+    }
+
+    /// The reading at integer pixel (u, v), 0 outside the image.
+    pub fn get(&self, u: i64, v: i64) -> u16 {
+        if u < 0 || v < 0 || u >= self.width as i64 || v >= self.height as i64 {
+            return 0;
+        }
+        self.data[v as usize * self.width as usize + u as usize]
+    }
+
+    /// Median of the non-zero readings in the (2r+1)² window around the pixel nearest to `pixel`
+    /// (a robust statistic: holes and a few flying pixels at the hand's edge do not move it).
+    /// `None` when the window holds no reading.
+    pub fn median_around(&self, pixel: DVec2, radius: usize) -> Option<f64> {
+        if !(pixel.x.is_finite() && pixel.y.is_finite()) {
+            return None;
+        }
+        let r = radius.min(MAX_WINDOW_RADIUS) as i64;
+        let (u0, v0) = (pixel.x.round() as i64, pixel.y.round() as i64);
+        let mut buf = [0u16; (2 * MAX_WINDOW_RADIUS + 1) * (2 * MAX_WINDOW_RADIUS + 1)];
+        let mut n = 0;
+        for v in v0 - r..=v0 + r {
+            for u in u0 - r..=u0 + r {
+                let d = self.get(u, v);
+                if d != 0 {
+                    buf[n] = d;
+                    n += 1;
+                }
+            }
+        }
+        if n == 0 {
+            return None;
+        }
+        let s = &mut buf[..n];
+        s.sort_unstable();
+        Some(if n % 2 == 1 { s[n / 2] as f64 } else { 0.5 * (s[n / 2 - 1] as f64 + s[n / 2] as f64) })
+    }
+
+    /// Decodes a 16-bit grayscale PNG (8-bit grayscale is accepted and widened).
+    pub fn decode_png(bytes: &[u8], path: &Path) -> Result<Self, LearnError> {
+        let decoder = png::Decoder::new(std::io::Cursor::new(bytes));
+        let mut reader = decoder
+            .read_info()
+            .map_err(|e| LearnError::in_file(path, format!("not a readable PNG: {e}")))?;
+        let mut buf = vec![0u8; reader.output_buffer_size()];
+        let info = reader
+            .next_frame(&mut buf)
+            .map_err(|e| LearnError::in_file(path, format!("PNG data corrupt: {e}")))?;
+        let (w, h) = (info.width, info.height);
+        let data = match (info.color_type, info.bit_depth) {
+            (png::ColorType::Grayscale, png::BitDepth::Sixteen) => buf[..info.buffer_size()]
+                .chunks_exact(2)
+                .map(|c| u16::from_be_bytes([c[0], c[1]]))
+                .collect(),
+            (png::ColorType::Grayscale, png::BitDepth::Eight) => {
+                buf[..info.buffer_size()].iter().map(|&b| b as u16).collect()
+            }
+            (c, b) => {
+                return Err(LearnError::in_file(
+                    path,
+                    format!("depth PNG is {c:?} {b:?}; expected 16-bit grayscale (depth units per pixel)"),
+                ))
+            }
+        };
+        Ok(DepthImage { width: w, height: h, data })
+    }
+
+    /// Reads and decodes a depth PNG.
+    pub fn read_png(path: &Path) -> Result<Self, LearnError> {
+        let bytes = std::fs::read(path).map_err(|e| LearnError::io(path, e))?;
+        Self::decode_png(&bytes, path)
+    }
+
+    /// Encodes as a 16-bit grayscale PNG (fast compression: depth frames are many and small).
+    pub fn encode_png(&self) -> Vec<u8> {
+        let mut out = Vec::new();
+        {
+            let mut enc = png::Encoder::new(&mut out, self.width, self.height);
+            enc.set_color(png::ColorType::Grayscale);
+            enc.set_depth(png::BitDepth::Sixteen);
+            enc.set_compression(png::Compression::Fast);
+            enc.set_filter(png::FilterType::Up);
+            // Writing into a Vec cannot fail for a consistent header and buffer.
+            let bytes: Vec<u8> = self.data.iter().flat_map(|d| d.to_be_bytes()).collect();
+            if let Ok(mut w) = enc.write_header() {
+                let _ = w.write_image_data(&bytes);
+            }
+        }
+        out
+    }
+}
+
+/// How the depth image places the normalised hand frame in the camera frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DepthOptions {
+    /// Reference keypoints. Each is back-projected; the per-axis median of their offsets is used,
+    /// so one occluded or mis-detected keypoint does not move the hand. Default: the wrist and
+    /// the four finger MCPs (palm points, rarely hidden).
+    pub reference_keypoints: Vec<usize>,
+    /// Median window radius in pixels (r = 1 → 3×3).
+    pub window_radius: usize,
+    /// Distance from the visible skin to the joint centre along the viewing ray (metres): a depth
+    /// camera sees the surface, the estimator reports joint centres inside the hand.
+    pub surface_to_joint_m: f64,
+}
+
+impl Default for DepthOptions {
+    fn default() -> Self {
+        DepthOptions {
+            reference_keypoints: vec![kp::WRIST, kp::INDEX_MCP, kp::MIDDLE_MCP, kp::RING_MCP, kp::LITTLE_MCP],
+            window_radius: 1,
+            surface_to_joint_m: 0.010,
+        }
+    }
+}
+
+impl DepthOptions {
+    /// Checks the options; the message names the field.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.reference_keypoints.is_empty() {
+            return Err("reference_keypoints: empty; give at least one keypoint index".into());
+        }
+        if let Some(&k) = self.reference_keypoints.iter().find(|&&k| k >= N_KEYPOINTS) {
+            return Err(format!("reference_keypoints: {k} outside 0..{N_KEYPOINTS}"));
+        }
+        if self.window_radius > MAX_WINDOW_RADIUS {
+            return Err(format!("window_radius: {} above {MAX_WINDOW_RADIUS}", self.window_radius));
+        }
+        if !(self.surface_to_joint_m.is_finite() && self.surface_to_joint_m >= 0.0) {
+            return Err(format!("surface_to_joint_m: {} must be ≥ 0", self.surface_to_joint_m));
+        }
+        Ok(())
+    }
+}
+
+/// The translation that moves normalised-frame `landmarks` into the camera frame, from the depth
+/// readings at the reference keypoints' pixels. `Err` lists the keypoints without a reading.
+pub fn hand_offset(
+    landmarks: &[DVec3; N_KEYPOINTS],
+    image: &[DVec2; N_KEYPOINTS],
+    depth: &DepthImage,
+    intr: &Intrinsics,
+    opts: &DepthOptions,
+) -> Result<DVec3, Vec<usize>> {
+    let mut offsets = [DVec3::ZERO; N_KEYPOINTS];
+    let mut n = 0;
+    let mut missing = Vec::new();
+    for &k in &opts.reference_keypoints {
+        let Some(d) = depth.median_around(image[k], opts.window_radius) else {
+            missing.push(k);
+            continue;
+        };
+        let surface = intr.back_project(image[k], d * intr.depth_scale);
+        let joint = surface + surface.normalize() * opts.surface_to_joint_m;
+        offsets[n] = joint - landmarks[k];
+        n += 1;
+    }
+    if n == 0 {
+        return Err(missing);
+    }
+    Ok(median_vec(&mut offsets[..n]))
+}
+
+/// Per-axis median (mean of the middle two for an even count); no allocation.
+fn median_vec(v: &mut [DVec3]) -> DVec3 {
+    let mut out = DVec3::ZERO;
+    let n = v.len();
+    for axis in 0..3 {
+        let mut a = [0.0f64; N_KEYPOINTS];
+        for (i, p) in v.iter().enumerate() {
+            a[i] = p[axis];
+        }
+        let s = &mut a[..n];
+        s.sort_unstable_by(f64::total_cmp);
+        out[axis] = if n % 2 == 1 { s[n / 2] } else { 0.5 * (s[n / 2 - 1] + s[n / 2]) };
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn intr() -> Intrinsics {
+        Intrinsics { fx: 300.0, fy: 310.0, cx: 160.0, cy: 120.0, width: 320, height: 240, depth_scale: 0.001 }
+    }
+
+    #[test]
+    fn project_back_project_round_trip() {
+        let c = intr();
+        let p = DVec3::new(0.1, -0.05, 0.8);
+        let px = c.project(p).unwrap();
+        let q = c.back_project(px, p.z);
+        assert!((p - q).length() < 1e-14);
+    }
+
+    #[test]
+    fn median_ignores_zeros_and_outliers() {
+        let mut img = DepthImage::zeros(10, 10);
+        for (i, v) in [(4, 500), (5, 502), (6, 501), (14, 60000), (15, 0), (16, 503)] {
+            img.data[i + 40] = v;
+        }
+        // The 3×3 window around (5, 4) holds 500, 502, 501, 60000, 503 and zeros.
+        let m = img.median_around(DVec2::new(5.2, 4.4), 1).unwrap();
+        assert_eq!(m, 502.0);
+        assert_eq!(DepthImage::zeros(4, 4).median_around(DVec2::new(1.0, 1.0), 1), None);
+    }
+
+    #[test]
+    fn png_round_trip() {
+        let mut img = DepthImage::zeros(7, 3);
+        for (i, d) in img.data.iter_mut().enumerate() {
+            *d = (i * 3000) as u16;
+        }
+        let bytes = img.encode_png();
+        let back = DepthImage::decode_png(&bytes, Path::new("x.png")).unwrap();
+        assert_eq!(back, img);
+        assert!(DepthImage::decode_png(b"nope", Path::new("x.png")).is_err());
+    }
+}

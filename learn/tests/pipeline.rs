@@ -1,0 +1,89 @@
+//! Whole pipeline: synthetic recordings and LASA → Demos → ProMP → skill file.
+
+use mimic_learn::pipeline::{learn, prepare, Alignment, Input, LearnOptions, PrepareOptions};
+use mimic_learn::synth::{self, SetKind, SynthOptions};
+use mimic_learn::workspace::Workspace;
+use mimic_promp::skill::SkillFile;
+use mimic_promp::FitOptions;
+
+fn learn_opts(n: usize) -> LearnOptions {
+    LearnOptions {
+        name: "test".into(),
+        fit: FitOptions { n_basis: n, ..FitOptions::default() },
+        duration_s: None,
+        created_by: "mimic-learn tests".into(),
+        options: serde_json::json!({ "n_basis": n }),
+    }
+}
+
+#[test]
+fn synthetic_digit_set_learns_a_skill_inside_the_workspace() {
+    let root = tempfile::tempdir().unwrap();
+    let dirs = synth::write_set(SetKind::Digit(3), 4, &SynthOptions { seed: 9, ..Default::default() }, root.path(), |_, _| {}).unwrap();
+    let inputs: Vec<Input> = dirs.into_iter().map(Input::Recording).collect();
+    for align in [Alignment::None, Alignment::Dtw] {
+        let opts = PrepareOptions { align, ..Default::default() };
+        let p = prepare(&inputs, &opts).unwrap();
+        assert_eq!(p.demos.len(), 4);
+        assert!(p.reports.iter().all(|r| r.interpolated >= 3 && r.dropped > 0), "{:?}", p.reports);
+        assert!((1.5..3.0).contains(&p.duration_s), "idle ends trimmed: {}", p.duration_s);
+        assert_eq!(p.placement.mode, "draw");
+        let l = learn(&p, &learn_opts(18)).unwrap();
+        eprintln!("{align:?}: {:?}", l.metrics);
+        // Demos differ in size (6–8 cm), slant and position (±2 cm): the mean is ~1–2 cm off each.
+        assert!(l.metrics.reproduction_error_m < 0.03, "{:?}", l.metrics);
+        assert!(l.metrics.fit_error_m < 0.002, "18 basis functions follow each demo closely");
+        // Every demo point is in the box; the lowest drawing point sits 0.7 mm above the sheet base.
+        let lowest = p.demos.iter().map(|d| d.y.column(2).min()).fold(f64::INFINITY, f64::min);
+        // (Resampling onto the phase grid can only miss the lowest frame, never go below it.)
+        assert!(lowest >= 0.0007 - 1e-12 && lowest < 0.0007 + 5e-4, "lowest {lowest}");
+        for d in &p.demos {
+            for r in 0..d.y.nrows() {
+                let q = glam::DVec3::new(d.y[(r, 0)], d.y[(r, 1)], d.y[(r, 2)]);
+                assert!(Workspace::DRAW.contains(q, 1e-9), "{q}");
+            }
+        }
+        let path = root.path().join("skill.json");
+        l.skill.save(&path).unwrap();
+        let back = SkillFile::load(&path).unwrap();
+        assert_eq!(back.provenance.n_demos, 4);
+        assert_eq!(back.basis.n, 18);
+        assert_eq!(back.provenance.inputs.len(), 4);
+    }
+}
+
+#[test]
+fn place_set_subtracts_starts() {
+    let root = tempfile::tempdir().unwrap();
+    let dirs = synth::write_set(SetKind::Place, 3, &SynthOptions { seed: 4, ..Default::default() }, root.path(), |_, _| {}).unwrap();
+    let inputs: Vec<Input> = dirs.into_iter().map(Input::Recording).collect();
+    let mut opts = PrepareOptions::default();
+    opts.place.mode = mimic_learn::workspace::Mode::Place;
+    opts.place.workspace = Workspace::from_array([0.2, 0.8, -0.6, 0.3, 0.0, 0.5]).unwrap();
+    let p = prepare(&inputs, &opts).unwrap();
+    assert!(p.placement.start_subtracted);
+    let start = p.placement.start_point.unwrap();
+    assert!((start[0] - 0.5).abs() < 0.05 && start[1].abs() < 0.05, "{start:?}");
+    for d in &p.demos {
+        assert!(d.y.row(0).columns(0, 3).norm() < 0.01, "starts near zero after trimming");
+        // Placing ends on the right (−y), ~0.3 m from the start.
+        let end = d.y.row(d.y.nrows() - 1);
+        assert!(end[1] < -0.2, "end {end}");
+    }
+    let l = learn(&p, &learn_opts(12)).unwrap();
+    assert!(l.metrics.reproduction_error_m < 0.05);
+}
+
+#[test]
+fn lasa_angle_learns() {
+    let path = std::path::PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data/lasa/Angle.csv"));
+    let p = prepare(&[Input::Lasa(path)], &PrepareOptions::default()).unwrap();
+    assert_eq!(p.demos.len(), 7);
+    assert_eq!(p.demos[0].y.nrows(), 1000);
+    assert_eq!(p.placement.scale, 1.0);
+    // Tool straight down: the reference orientation is a half turn about x, rotation vectors zero.
+    assert!((p.q_ref.i.abs() - 1.0).abs() < 1e-12);
+    assert!(p.demos.iter().all(|d| d.y.columns(3, 3).amax() < 1e-12));
+    let l = learn(&p, &learn_opts(18)).unwrap();
+    assert!(l.metrics.reproduction_error_m < 0.01, "{:?}", l.metrics);
+}

@@ -1,0 +1,214 @@
+//! Normalised Gaussian radial basis functions over the phase z ∈ [0, 1] (METHOD.md §4).
+
+use nalgebra::DMatrix;
+
+use crate::{PrompError, MAX_BASIS};
+
+/// `n` Gaussian RBFs `exp(−(z − c_i)² / (2h))` with centres evenly spaced on [0, 1]
+/// (`n = 1` → centre 0.5), normalised so they sum to one at every phase.
+///
+/// Because the basis is normalised, adding a constant `c` to every weight of a dimension adds
+/// exactly `c` to that dimension's trajectory (used by [`crate::ProMp::shifted`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Basis {
+    /// Number of basis functions, `1..=MAX_BASIS`.
+    pub n: usize,
+    /// Width h (a variance in phase units; the paper uses 0.01).
+    pub width: f64,
+}
+
+/// Centre of basis function `i` of `n`.
+#[inline]
+pub(crate) fn centre(i: usize, n: usize) -> f64 {
+    if n == 1 {
+        0.5
+    } else {
+        i as f64 * spacing(n)
+    }
+}
+
+/// Distance between neighbouring centres (a multiplication per centre instead of a division).
+#[inline]
+fn spacing(n: usize) -> f64 {
+    1.0 / (n - 1).max(1) as f64
+}
+
+/// Evaluates the normalised basis and its derivative d/dz at `z` into `phi[..n]`, `dphi[..n]`.
+///
+/// The single implementation shared by [`Basis`], [`crate::ProMp`] and [`crate::Evaluator`], so
+/// that all of them produce bit-identical numbers. Exponents are shifted by the nearest centre's
+/// so that the sum never underflows to zero, whatever the width. No allocation, no panic
+/// (callers guarantee `1 <= n <= phi.len()`, `n <= dphi.len()`).
+#[inline]
+pub(crate) fn eval_into(n: usize, width: f64, z: f64, phi: &mut [f64], dphi: &mut [f64]) {
+    let inv_2h = 0.5 / width;
+    let inv_h = 1.0 / width;
+    let mut d2_min = f64::INFINITY;
+    for i in 0..n {
+        let d = z - centre(i, n);
+        // Differences are kept in `dphi` for the second pass.
+        dphi[i] = d;
+        let d2 = d * d;
+        if d2 < d2_min {
+            d2_min = d2;
+        }
+    }
+    let mut s = 0.0;
+    let mut ds = 0.0;
+    for i in 0..n {
+        let d = dphi[i];
+        let g = libm::exp(-(d * d - d2_min) * inv_2h);
+        let dg = -d * inv_h * g;
+        phi[i] = g;
+        dphi[i] = dg;
+        s += g;
+        ds += dg;
+    }
+    // s >= 1 because the nearest centre contributes exp(0).
+    let inv_s = 1.0 / s;
+    let ds_over_s = ds * inv_s;
+    for i in 0..n {
+        let p = phi[i] * inv_s;
+        // d/dz (g/s) = g'/s − (g/s)(s'/s)
+        dphi[i] = dphi[i] * inv_s - p * ds_over_s;
+        phi[i] = p;
+    }
+}
+
+impl Basis {
+    /// A basis of `n` functions of width `width`. Errors if `n` is outside `1..=MAX_BASIS` or the
+    /// width is not positive and finite.
+    pub fn new(n: usize, width: f64) -> Result<Basis, PrompError> {
+        let b = Basis { n, width };
+        b.validate()?;
+        Ok(b)
+    }
+
+    /// Checks the invariants [`Basis::new`] enforces (for a basis built by struct literal).
+    pub fn validate(&self) -> Result<(), PrompError> {
+        if self.n == 0 || self.n > MAX_BASIS {
+            return Err(PrompError::BasisCount {
+                n: self.n,
+                max: MAX_BASIS,
+            });
+        }
+        if !(self.width.is_finite() && self.width > 0.0) {
+            return Err(PrompError::BasisWidth { width: self.width });
+        }
+        Ok(())
+    }
+
+    /// Centres of the basis functions, evenly spaced on [0, 1].
+    pub fn centres(&self) -> Vec<f64> {
+        (0..self.n).map(|i| centre(i, self.n)).collect()
+    }
+
+    /// Normalised basis values φ(z) into `out[..n]` (no allocation). `out` shorter than `n`
+    /// receives only its first `out.len()` values.
+    pub fn values(&self, z: f64, out: &mut [f64]) {
+        let mut phi = [0.0; MAX_BASIS];
+        let mut dphi = [0.0; MAX_BASIS];
+        let n = self.n.min(MAX_BASIS);
+        eval_into(n, self.width, z, &mut phi, &mut dphi);
+        let m = n.min(out.len());
+        out[..m].copy_from_slice(&phi[..m]);
+    }
+
+    /// Derivatives dφ/dz of the normalised basis into `out[..n]` (no allocation).
+    pub fn derivatives(&self, z: f64, out: &mut [f64]) {
+        let mut phi = [0.0; MAX_BASIS];
+        let mut dphi = [0.0; MAX_BASIS];
+        let n = self.n.min(MAX_BASIS);
+        eval_into(n, self.width, z, &mut phi, &mut dphi);
+        let m = n.min(out.len());
+        out[..m].copy_from_slice(&dphi[..m]);
+    }
+
+    /// Values and derivatives at once into fixed arrays (no allocation).
+    pub fn eval(&self, z: f64) -> ([f64; MAX_BASIS], [f64; MAX_BASIS]) {
+        let mut phi = [0.0; MAX_BASIS];
+        let mut dphi = [0.0; MAX_BASIS];
+        eval_into(self.n.min(MAX_BASIS), self.width, z, &mut phi, &mut dphi);
+        (phi, dphi)
+    }
+
+    /// The T×n design matrix Φ with row t = φ(phases[t])ᵀ.
+    pub fn matrix(&self, phases: &[f64]) -> DMatrix<f64> {
+        let n = self.n.min(MAX_BASIS);
+        let mut m = DMatrix::zeros(phases.len(), n);
+        let mut phi = [0.0; MAX_BASIS];
+        let mut dphi = [0.0; MAX_BASIS];
+        for (r, &z) in phases.iter().enumerate() {
+            eval_into(n, self.width, z, &mut phi, &mut dphi);
+            for i in 0..n {
+                m[(r, i)] = phi[i];
+            }
+        }
+        m
+    }
+
+    /// The T×n matrix of derivatives dφ/dz at `phases`.
+    pub fn derivative_matrix(&self, phases: &[f64]) -> DMatrix<f64> {
+        let n = self.n.min(MAX_BASIS);
+        let mut m = DMatrix::zeros(phases.len(), n);
+        let mut phi = [0.0; MAX_BASIS];
+        let mut dphi = [0.0; MAX_BASIS];
+        for (r, &z) in phases.iter().enumerate() {
+            eval_into(n, self.width, z, &mut phi, &mut dphi);
+            for i in 0..n {
+                m[(r, i)] = dphi[i];
+            }
+        }
+        m
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn normalised_and_derivative_matches_finite_difference() {
+        let b = Basis::new(18, 0.01).unwrap();
+        for k in 0..=50 {
+            let z = k as f64 / 50.0;
+            let (phi, dphi) = b.eval(z);
+            let s: f64 = phi[..18].iter().sum();
+            assert!((s - 1.0).abs() < 1e-14, "sum {s}");
+            let ds: f64 = dphi[..18].iter().sum();
+            assert!(ds.abs() < 1e-10, "derivative sum {ds}");
+            let e = 1e-6;
+            let (p1, _) = b.eval(z + e);
+            let (p0, _) = b.eval(z - e);
+            for i in 0..18 {
+                let fd = (p1[i] - p0[i]) / (2.0 * e);
+                assert!((fd - dphi[i]).abs() < 1e-5 * (1.0 + fd.abs()), "i={i} z={z}");
+            }
+        }
+    }
+
+    #[test]
+    fn single_basis_is_constant_one() {
+        let b = Basis::new(1, 0.01).unwrap();
+        let (phi, dphi) = b.eval(0.1);
+        assert_eq!(phi[0], 1.0);
+        assert_eq!(dphi[0], 0.0);
+        assert_eq!(b.centres(), vec![0.5]);
+    }
+
+    #[test]
+    fn tiny_width_does_not_underflow() {
+        let b = Basis::new(4, 1e-9).unwrap();
+        let (phi, _) = b.eval(0.5);
+        let s: f64 = phi[..4].iter().sum();
+        assert!((s - 1.0).abs() < 1e-12 && phi[..4].iter().all(|v| v.is_finite()));
+    }
+
+    #[test]
+    fn rejects_bad_counts_and_widths() {
+        assert!(matches!(Basis::new(0, 0.01), Err(PrompError::BasisCount { .. })));
+        assert!(matches!(Basis::new(65, 0.01), Err(PrompError::BasisCount { .. })));
+        assert!(matches!(Basis::new(5, 0.0), Err(PrompError::BasisWidth { .. })));
+        assert!(matches!(Basis::new(5, f64::NAN), Err(PrompError::BasisWidth { .. })));
+    }
+}

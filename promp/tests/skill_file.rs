@@ -1,0 +1,148 @@
+//! Skill files: round trip and named validation errors.
+
+use mimic_promp::skill::{Placement, Provenance, SkillError, SkillFile, SKILL_FORMAT_VERSION};
+use mimic_promp::{Demo, FitOptions, ProMp};
+use nalgebra::{DMatrix, UnitQuaternion};
+
+fn skill() -> (ProMp, SkillFile) {
+    let demos: Vec<Demo> = (0..4)
+        .map(|k| {
+            let t: Vec<f64> = (0..100).map(|i| i as f64 * 0.01).collect();
+            let y = DMatrix::from_fn(100, 6, |r, c| ((r as f64) * 0.05 * (c + 1) as f64 + k as f64 * 0.3).sin() * 0.1);
+            Demo::new(t, y).unwrap()
+        })
+        .collect();
+    let opts = FitOptions { n_basis: 5, ..FitOptions::default() };
+    let p = ProMp::fit(&demos, &opts).unwrap();
+    let q = UnitQuaternion::from_euler_angles(3.1, 0.1, 0.4);
+    let placement = Placement {
+        mode: "draw".into(),
+        workspace: Some([0.3, 0.6, -0.2, 0.2, 0.0, 0.3]),
+        scale: 0.8,
+        translation: [0.1, 0.0, 0.02],
+        start_subtracted: false,
+        start_point: None,
+    };
+    let prov = Provenance {
+        inputs: vec!["synthetic".into()],
+        options: serde_json::to_value(opts).unwrap(),
+        n_demos: 4,
+        ..Provenance::default()
+    };
+    let s = SkillFile::from_promp("wave-1", &p, 4.0, &q, placement, prov);
+    (p, s)
+}
+
+#[test]
+fn round_trip_is_exact() {
+    let (p, s) = skill();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("wave.json");
+    s.save(&path).unwrap();
+    let back = SkillFile::load(&path).unwrap();
+    assert_eq!(back, s);
+    assert_eq!(back.format_version, SKILL_FORMAT_VERSION);
+    assert_eq!(back.dims, vec!["x", "y", "z", "rx", "ry", "rz"]);
+    let q = back.to_promp().unwrap();
+    assert_eq!(q, p, "weights and covariances must survive JSON bit for bit");
+    let r = back.reference_orientation();
+    assert!((r.angle_to(&UnitQuaternion::from_euler_angles(3.1, 0.1, 0.4))).abs() < 1e-12);
+}
+
+fn expect_invalid(s: &SkillFile, field: &str, reason: &str) {
+    match s.validate() {
+        Err(SkillError::Invalid { field: f, reason: r }) => {
+            assert_eq!(f, field, "reason: {r}");
+            assert!(r.contains(reason), "{f}: {r} (expected {reason:?})");
+        }
+        other => panic!("expected {field} invalid, got {other:?}"),
+    }
+}
+
+#[test]
+fn each_malformed_field_is_named() {
+    let (_, good) = skill();
+    good.validate().unwrap();
+    let d = good.mu_w.len();
+    let mut s = good.clone();
+    s.sigma_w[3][5] = f64::NAN;
+    expect_invalid(&s, "sigma_w[3][5]", "not finite");
+    let mut s = good.clone();
+    s.sigma_w[2][7] += 1.0;
+    expect_invalid(&s, "sigma_w", "not symmetric at (2,7)");
+    let mut s = good.clone();
+    s.sigma_w[4][4] = -3e-2;
+    expect_invalid(&s, "sigma_w", "not positive semi-definite (min eigenvalue -");
+    let mut s = good.clone();
+    s.sigma_w[1].pop();
+    expect_invalid(&s, "sigma_w[1]", &format!("length {}, expected {d}", d - 1));
+    let mut s = good.clone();
+    s.sigma_y.pop();
+    expect_invalid(&s, "sigma_y", "5 rows, expected 6");
+    let mut s = good.clone();
+    s.basis.n = 0;
+    expect_invalid(&s, "basis.n", "0 outside 1..=64");
+    s.basis.n = 65;
+    expect_invalid(&s, "basis.n", "65 outside 1..=64");
+    let mut s = good.clone();
+    s.basis.width = 0.0;
+    expect_invalid(&s, "basis.width", "positive");
+    let mut s = good.clone();
+    s.mu_w.push(0.0);
+    expect_invalid(&s, "mu_w", &format!("length {}, expected dims*n = {d}", d + 1));
+    let mut s = good.clone();
+    s.mu_w[7] = f64::INFINITY;
+    expect_invalid(&s, "mu_w[7]", "not finite");
+    let mut s = good.clone();
+    s.dims.clear();
+    expect_invalid(&s, "dims", "outside 1..=7");
+    let mut s = good.clone();
+    s.dims[2] = "x".into();
+    expect_invalid(&s, "dims[2]", "repeated");
+    let mut s = good.clone();
+    s.name = "bad name".into();
+    expect_invalid(&s, "name", "not allowed");
+    let mut s = good.clone();
+    s.duration_s = 0.0;
+    expect_invalid(&s, "duration_s", "positive");
+    let mut s = good.clone();
+    s.reference_orientation_wxyz = [1.0, 1.0, 0.0, 0.0];
+    expect_invalid(&s, "reference_orientation_wxyz", "unit quaternion");
+    let mut s = good.clone();
+    s.placement.mode = "fly".into();
+    expect_invalid(&s, "placement.mode", "\"fly\"");
+    let mut s = good.clone();
+    s.placement.workspace = Some([0.3, 0.6, 0.2, -0.2, 0.0, 0.3]);
+    expect_invalid(&s, "placement.workspace", "y range");
+    let mut s = good.clone();
+    s.placement.scale = -1.0;
+    expect_invalid(&s, "placement.scale", "> 0");
+    let mut s = good.clone();
+    s.provenance.log_likelihood = f64::NEG_INFINITY;
+    expect_invalid(&s, "provenance.log_likelihood", "not finite");
+    let mut s = good.clone();
+    s.format_version = 2;
+    assert!(matches!(s.validate(), Err(SkillError::Version { found: 2, expected: 1 })));
+}
+
+#[test]
+fn json_errors_name_file_line_and_field() {
+    let (_, good) = skill();
+    let text = good.to_json_string().unwrap();
+    let broken = text.replacen("\"duration_s\": 4.0", "\"duration_s\": \"four\"", 1);
+    assert_ne!(broken, text);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("broken.json");
+    std::fs::write(&path, &broken).unwrap();
+    let msg = SkillFile::load(&path).unwrap_err().to_string();
+    assert!(msg.contains("broken.json: line") && msg.contains("invalid type"), "{msg}");
+    let missing = text.replacen("\"duration_s\": 4.0,", "", 1);
+    let msg = SkillFile::from_json_str(&missing).unwrap_err().to_string();
+    assert!(msg.contains("duration_s"), "{msg}");
+    let msg = SkillFile::load(dir.path().join("nope.json")).unwrap_err().to_string();
+    assert!(msg.contains("nope.json"), "{msg}");
+    // Validation runs on load.
+    let bad = text.replacen("\"n\": 5", "\"n\": 0", 1);
+    let msg = SkillFile::from_json_str(&bad).unwrap_err().to_string();
+    assert!(msg.starts_with("basis.n: 0 outside 1..=64"), "{msg}");
+}

@@ -1,0 +1,511 @@
+//! The commands service: run, move, gripper, stop, e-stop, status, skills, ik, window statistics.
+
+use crate::{check_finite, Header, Name, RejectCode, SchemaError, Text, MAX_DIMS, MAX_LISTED_SKILLS, MAX_VIA_POINTS, N_JOINTS};
+use iceoryx2::prelude::ZeroCopySend;
+
+/// What a [`CommandRequest`] asks for (`kind` field).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum CommandKind {
+    /// Execute a stored skill ([`RunParams`]).
+    Run = 1,
+    /// Straight-line Cartesian move ([`MoveParams`]).
+    Move = 2,
+    /// Set the gripper width (`gripper_width_m`).
+    Gripper = 3,
+    /// Decelerate smoothly and hold.
+    Stop = 4,
+    /// Fastest jerk-limited stop, then hold.
+    EStop = 5,
+    /// Daemon state, stored skills, loop statistics.
+    Status = 6,
+    /// Names of the stored skills.
+    Skills = 7,
+    /// Solve inverse kinematics for a pose ([`IkParams`]), no motion.
+    Ik = 8,
+    /// Start a new statistics window (for `mimic jitter`).
+    ResetWindow = 9,
+    /// Read the statistics of the current window.
+    Window = 10,
+    /// Liveness check.
+    Ping = 11,
+}
+
+impl CommandKind {
+    /// Decodes a wire value.
+    pub fn from_u32(v: u32) -> Option<Self> {
+        use CommandKind::*;
+        Some(match v {
+            1 => Run,
+            2 => Move,
+            3 => Gripper,
+            4 => Stop,
+            5 => EStop,
+            6 => Status,
+            7 => Skills,
+            8 => Ik,
+            9 => ResetWindow,
+            10 => Window,
+            11 => Ping,
+            _ => return None,
+        })
+    }
+}
+
+/// A desired observation to condition the ProMP on (via point or goal), eqs. 10–12.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("mimic::ViaPointMsg")]
+pub struct ViaPointMsg {
+    /// Phase in [0, 1].
+    pub phase: f64,
+    /// Desired value per task dimension (only dims in `mask` are used).
+    pub value: [f64; MAX_DIMS],
+    /// Standard deviation of the observation (metres for positions), > 0; Σ* = σ² I.
+    pub sigma: f64,
+    /// Bit d set ⇔ dimension d is observed (e.g. 0b111 for x, y, z).
+    pub mask: u32,
+    /// Reserved; zero.
+    pub reserved: u32,
+}
+
+impl ViaPointMsg {
+    /// An unused slot.
+    pub const EMPTY: Self = Self { phase: 0.0, value: [0.0; MAX_DIMS], sigma: 0.0, mask: 0, reserved: 0 };
+
+    /// A position (x, y, z) observation.
+    pub fn position(phase: f64, xyz: [f64; 3], sigma_m: f64) -> Self {
+        let mut value = [0.0; MAX_DIMS];
+        value[..3].copy_from_slice(&xyz);
+        Self { phase, value, sigma: sigma_m, mask: 0b111, reserved: 0 }
+    }
+
+    fn validate(&self, field: &'static str) -> Result<(), SchemaError> {
+        check_finite(field, &[self.phase, self.sigma])?;
+        check_finite(field, &self.value)?;
+        if !(0.0..=1.0).contains(&self.phase) {
+            return Err(SchemaError::OutOfRange { field, value: self.phase, expected: "a phase in [0, 1]" });
+        }
+        if self.sigma <= 0.0 {
+            return Err(SchemaError::OutOfRange { field, value: self.sigma, expected: "sigma > 0" });
+        }
+        if self.mask == 0 || self.mask >= (1 << MAX_DIMS) {
+            return Err(SchemaError::Inconsistent(format!(
+                "{field}: dimension mask {:#b} must select 1..={MAX_DIMS} dimensions",
+                self.mask
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// Parameters of [`CommandKind::Run`].
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("mimic::RunParams")]
+pub struct RunParams {
+    /// Name of a stored skill.
+    pub skill: Name,
+    /// Execution time in seconds; 0 = the skill's own duration (divided by `speed`).
+    pub duration_s: f64,
+    /// Speed factor (> 0) applied to the skill's duration when `duration_s` is 0; 0 means 1.
+    pub speed: f64,
+    /// Constant offset added to the trajectory per dimension (pick-and-place shift).
+    pub offset: [f64; MAX_DIMS],
+    /// Seed of the weight sample when `sample` is 1.
+    pub seed: u64,
+    /// Number of used entries of `via`.
+    pub n_via: u32,
+    /// 1: execute a seeded sample of the (conditioned) distribution; 0: its mean.
+    pub sample: u32,
+    /// 1: `goal` is used (an observation at phase 1).
+    pub has_goal: u32,
+    /// Reserved; zero.
+    pub reserved0: u32,
+    /// Via points.
+    pub via: [ViaPointMsg; MAX_VIA_POINTS],
+    /// Goal observation (its phase is forced to 1 by the daemon).
+    pub goal: ViaPointMsg,
+}
+
+/// Parameters of [`CommandKind::Move`] (straight line in Cartesian space).
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("mimic::MoveParams")]
+pub struct MoveParams {
+    /// Target TCP pose x, y, z (m), qw, qx, qy, qz.
+    pub pose: [f64; 7],
+    /// 1: the orientation in `pose` is used; 0: keep the current orientation.
+    pub has_orientation: u32,
+    /// Reserved; zero.
+    pub reserved0: u32,
+    /// Duration in seconds; 0 = chosen by the daemon from the distance.
+    pub duration_s: f64,
+}
+
+/// Parameters of [`CommandKind::Ik`].
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("mimic::IkParams")]
+pub struct IkParams {
+    /// Target TCP pose x, y, z (m), qw, qx, qy, qz.
+    pub pose: [f64; 7],
+    /// Initial joint angles (rad) when `has_seed` is 1, else the arm's current ones.
+    pub seed_q: [f64; N_JOINTS],
+    /// 1: `seed_q` is used.
+    pub has_seed: u32,
+    /// Iteration limit; 0 = default.
+    pub max_iters: u32,
+}
+
+/// A request to the commands service. Only the parameter block matching `kind` is read.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("mimic::CommandRequest")]
+pub struct CommandRequest {
+    /// Protocol header.
+    pub header: Header,
+    /// [`CommandKind`] as `u32`.
+    pub kind: u32,
+    /// Reserved; zero.
+    pub reserved0: u32,
+    /// Run parameters.
+    pub run: RunParams,
+    /// Move parameters.
+    pub motion: MoveParams,
+    /// Gripper width in metres.
+    pub gripper_width_m: f64,
+    /// IK parameters.
+    pub ik: IkParams,
+    /// Reserved for later fields; zero.
+    pub reserved: [u8; 256],
+}
+
+fn check_quat(field: &'static str, q: &[f64]) -> Result<(), SchemaError> {
+    let n = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+    if (n - 1.0).abs() > 1e-3 {
+        return Err(SchemaError::OutOfRange { field, value: n, expected: "a unit quaternion qw,qx,qy,qz (norm 1)" });
+    }
+    Ok(())
+}
+
+impl CommandRequest {
+    /// A zeroed request of `kind`.
+    pub fn new(seq: u64, kind: CommandKind) -> Self {
+        // SAFETY: all-zero bytes are valid for this plain-data struct.
+        let mut r: Self = unsafe { core::mem::zeroed() };
+        r.header = Header::new(seq);
+        r.kind = kind as u32;
+        r
+    }
+
+    /// The decoded kind.
+    pub fn command_kind(&self) -> Option<CommandKind> {
+        CommandKind::from_u32(self.kind)
+    }
+
+    /// Checks header, kind and the parameter block of that kind (finite numbers, phases in
+    /// [0,1], counts within capacity, unit quaternions, UTF-8 names).
+    pub fn validate(&self) -> Result<CommandKind, SchemaError> {
+        self.header.validate()?;
+        let kind = self.command_kind().ok_or(SchemaError::UnknownCommand(self.kind))?;
+        match kind {
+            CommandKind::Run => {
+                let r = &self.run;
+                r.skill.validate_name().map_err(|err| SchemaError::BadName { field: "run.skill", err })?;
+                check_finite("run.duration_s", &[r.duration_s])?;
+                check_finite("run.speed", &[r.speed])?;
+                check_finite("run.offset", &r.offset)?;
+                if r.duration_s < 0.0 {
+                    return Err(SchemaError::OutOfRange { field: "run.duration_s", value: r.duration_s, expected: "> 0 (or 0 for the skill's own)" });
+                }
+                if r.speed < 0.0 {
+                    return Err(SchemaError::OutOfRange { field: "run.speed", value: r.speed, expected: "> 0 (or 0 for 1)" });
+                }
+                if r.n_via as usize > MAX_VIA_POINTS {
+                    return Err(SchemaError::Capacity { field: "run.n_via", value: u64::from(r.n_via), max: MAX_VIA_POINTS as u64 });
+                }
+                if r.sample > 1 || r.has_goal > 1 {
+                    return Err(SchemaError::Inconsistent("run.sample and run.has_goal must be 0 or 1".into()));
+                }
+                for v in &r.via[..r.n_via as usize] {
+                    v.validate("run.via")?;
+                }
+                if r.has_goal == 1 {
+                    r.goal.validate("run.goal")?;
+                }
+            }
+            CommandKind::Move => {
+                check_finite("move.pose", &self.motion.pose)?;
+                check_finite("move.duration_s", &[self.motion.duration_s])?;
+                if self.motion.has_orientation == 1 {
+                    check_quat("move.pose", &self.motion.pose[3..])?;
+                }
+                if self.motion.duration_s < 0.0 {
+                    return Err(SchemaError::OutOfRange { field: "move.duration_s", value: self.motion.duration_s, expected: ">= 0" });
+                }
+            }
+            CommandKind::Gripper => {
+                check_finite("gripper_width_m", &[self.gripper_width_m])?;
+                if !(0.0..=0.2).contains(&self.gripper_width_m) {
+                    return Err(SchemaError::OutOfRange { field: "gripper_width_m", value: self.gripper_width_m, expected: "a width in metres, 0..=0.08 for the Panda hand" });
+                }
+            }
+            CommandKind::Ik => {
+                check_finite("ik.pose", &self.ik.pose)?;
+                check_finite("ik.seed_q", &self.ik.seed_q)?;
+                check_quat("ik.pose", &self.ik.pose[3..])?;
+            }
+            _ => {}
+        }
+        Ok(kind)
+    }
+}
+
+/// Executor states as reported in status and telemetry (`state` fields); the numbering is the
+/// daemon executor's.
+pub mod exec_state {
+    /// No motion commanded yet; holding the start configuration.
+    pub const IDLE: u32 = 0;
+    /// Jerk-limited joint move to a skill's start.
+    pub const APPROACHING: u32 = 1;
+    /// Waiting for the arm to come to rest before executing.
+    pub const SETTLING: u32 = 2;
+    /// Following a skill (phase 0 → 1).
+    pub const EXECUTING: u32 = 3;
+    /// Holding the end of a skill or move.
+    pub const HOLDING: u32 = 4;
+    /// Straight-line Cartesian move.
+    pub const LINEAR: u32 = 5;
+    /// Smooth deceleration after a stop.
+    pub const STOPPING: u32 = 6;
+    /// Fastest jerk-limited deceleration after an e-stop or fault.
+    pub const ESTOPPING: u32 = 7;
+    /// The control loop has ended.
+    pub const TERMINATED: u32 = 8;
+
+    /// A name for a state code.
+    pub fn name(state: u32) -> &'static str {
+        match state {
+            IDLE => "idle",
+            APPROACHING => "approaching",
+            SETTLING => "settling",
+            EXECUTING => "executing",
+            HOLDING => "holding",
+            LINEAR => "linear",
+            STOPPING => "stopping",
+            ESTOPPING => "estopping",
+            TERMINATED => "terminated",
+            _ => "unknown",
+        }
+    }
+
+    /// Whether the arm is moving under a command (not idle/holding/terminated).
+    pub fn is_busy(state: u32) -> bool {
+        matches!(state, APPROACHING | SETTLING | EXECUTING | LINEAR | STOPPING | ESTOPPING)
+    }
+}
+
+/// Percentiles of one timing distribution, in microseconds.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("mimic::Percentiles")]
+pub struct Percentiles {
+    /// Median.
+    pub p50: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// 99.9th percentile.
+    pub p999: f64,
+    /// Maximum.
+    pub max: f64,
+}
+
+/// Loop statistics over a window (cumulative, or since the last reset).
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("mimic::LoopStatsMsg")]
+pub struct LoopStatsMsg {
+    /// Wake-up lateness behind the absolute deadline (µs).
+    pub wakeup_latency_us: Percentiles,
+    /// Compute time of one tick (µs).
+    pub compute_us: Percentiles,
+    /// Period between tick starts (µs).
+    pub period_us: Percentiles,
+    /// Ticks executed.
+    pub executed: u64,
+    /// Ticks skipped by the overrun policy.
+    pub skipped: u64,
+    /// Elapsed periods (executed + skipped when every tick is accounted for).
+    pub elapsed: u64,
+    /// Ticks that missed their deadline.
+    pub overruns: u64,
+    /// Telemetry samples the daemon could not publish (no free slot).
+    pub telemetry_dropped: u64,
+    /// Wall-clock length of the window in seconds.
+    pub window_s: f64,
+}
+
+/// Daemon state for [`CommandKind::Status`].
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("mimic::StatusMsg")]
+pub struct StatusMsg {
+    /// Executor state, see [`exec_state`].
+    pub state: u32,
+    /// 1 realtime clock, 0 fast.
+    pub realtime: u32,
+    /// Run in progress or last run.
+    pub run_id: u64,
+    /// Ticks since start.
+    pub ticks: u64,
+    /// Simulated time (s).
+    pub sim_time: f64,
+    /// Joint angles (rad).
+    pub q: [f64; N_JOINTS],
+    /// TCP pose x, y, z, qw, qx, qy, qz.
+    pub tcp: [f64; 7],
+    /// Gripper opening (m).
+    pub gripper_width_m: f64,
+    /// Statistics since start.
+    pub total: LoopStatsMsg,
+    /// Statistics since the last window reset.
+    pub window: LoopStatsMsg,
+    /// Process id of the daemon.
+    pub pid: u32,
+    /// Number of stored skills.
+    pub n_skills: u32,
+    /// Resident set size of the daemon (bytes).
+    pub rss_bytes: u64,
+    /// Reserved; zero.
+    pub reserved: [u8; 64],
+}
+
+/// Result of [`CommandKind::Ik`].
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("mimic::IkResultMsg")]
+pub struct IkResultMsg {
+    /// Joint angles (rad).
+    pub q: [f64; N_JOINTS],
+    /// Position residual (m).
+    pub residual_pos_m: f64,
+    /// Orientation residual (rad).
+    pub residual_rot_rad: f64,
+    /// 1 converged, 0 not.
+    pub converged: u32,
+    /// Iterations used.
+    pub iterations: u32,
+}
+
+/// Response of the commands service.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("mimic::CommandResponse")]
+pub struct CommandResponse {
+    /// Protocol header; `seq` echoes the request.
+    pub header: Header,
+    /// The request's kind.
+    pub kind: u32,
+    /// 1 accepted, 0 rejected.
+    pub accepted: u32,
+    /// [`RejectCode`] as `u32`.
+    pub code: u32,
+    /// Number of valid entries of `skills`.
+    pub n_skills: u32,
+    /// Run id assigned to an accepted run or move.
+    pub run_id: u64,
+    /// Duration the accepted run will take (s).
+    pub duration_s: f64,
+    /// Why it was rejected (with phase and limit for infeasible runs), or a summary.
+    pub detail: Text,
+    /// For a rejected infeasible run: the first infeasible phase, else -1.
+    pub infeasible_phase: f64,
+    /// Status (filled for Status and Window).
+    pub status: StatusMsg,
+    /// IK result (filled for Ik).
+    pub ik: IkResultMsg,
+    /// Stored skill names (filled for Status and Skills).
+    pub skills: [Name; MAX_LISTED_SKILLS],
+    /// Reserved; zero.
+    pub reserved: [u8; 128],
+}
+
+impl CommandResponse {
+    /// A zeroed response echoing `req`.
+    pub fn for_request(seq: u64, kind: u32) -> Self {
+        // SAFETY: all-zero bytes are valid for this plain-data struct.
+        let mut r: Self = unsafe { core::mem::zeroed() };
+        r.header = Header::new(seq);
+        r.kind = kind;
+        r.infeasible_phase = -1.0;
+        r
+    }
+
+    /// Marks it rejected with a code and reason.
+    pub fn reject(mut self, code: RejectCode, detail: &str) -> Self {
+        self.accepted = 0;
+        self.code = code as u32;
+        self.detail = Text::truncated(detail);
+        self
+    }
+
+    /// The rejection code.
+    pub fn reject_code(&self) -> RejectCode {
+        RejectCode::from_u32(self.code)
+    }
+
+    /// The listed skill names.
+    pub fn skill_names(&self) -> Vec<String> {
+        self.skills[..(self.n_skills as usize).min(MAX_LISTED_SKILLS)]
+            .iter()
+            .map(Name::to_string_lossy)
+            .collect()
+    }
+
+    /// Checks the header.
+    pub fn validate(&self) -> Result<(), SchemaError> {
+        self.header.validate()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn run_request_validation() {
+        let mut r = CommandRequest::new(1, CommandKind::Run);
+        assert_eq!(r.validate().unwrap_err().code(), RejectCode::BadName);
+        r.run.skill = Name::new("angle").unwrap();
+        assert_eq!(r.validate().unwrap(), CommandKind::Run);
+        r.run.n_via = 1;
+        r.run.via[0] = ViaPointMsg::position(1.5, [0.5, 0.0, 0.1], 1e-4);
+        let e = r.validate().unwrap_err();
+        assert_eq!(e.code(), RejectCode::OutOfRange);
+        assert!(e.to_string().contains("phase"), "{e}");
+        r.run.via[0].phase = 0.5;
+        r.validate().unwrap();
+        r.run.via[0].value[1] = f64::NAN;
+        assert_eq!(r.validate().unwrap_err().code(), RejectCode::NotFinite);
+        r.run.via[0].value[1] = 0.0;
+        r.run.n_via = 17;
+        assert_eq!(r.validate().unwrap_err().code(), RejectCode::Capacity);
+        r.kind = 77;
+        assert_eq!(r.validate().unwrap_err().code(), RejectCode::UnknownCommand);
+    }
+
+    #[test]
+    fn ik_and_move_validation() {
+        let mut r = CommandRequest::new(2, CommandKind::Ik);
+        r.ik.pose = [0.5, 0.0, 0.3, 0.0, 1.0, 0.0, 0.0];
+        r.validate().unwrap();
+        r.ik.pose[3] = 1.0;
+        assert_eq!(r.validate().unwrap_err().code(), RejectCode::OutOfRange);
+        let mut m = CommandRequest::new(3, CommandKind::Move);
+        m.motion.pose = [0.5, 0.0, 0.3, 1.0, 0.0, 0.0, 0.0];
+        m.validate().unwrap();
+        m.motion.duration_s = f64::INFINITY;
+        assert_eq!(m.validate().unwrap_err().code(), RejectCode::NotFinite);
+    }
+}

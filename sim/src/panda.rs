@@ -1,0 +1,225 @@
+//! Franka Emika Panda constants shared by the model (`models/panda.xml`), the controller and
+//! the learning side. Values from Franka's datasheet ("Robot and interface specifications").
+
+/// Number of arm joints.
+pub const NJ: usize = 7;
+
+/// Arm joint names in `panda.xml`, base to flange.
+pub const JOINT_NAMES: [&str; NJ] = [
+    "joint1", "joint2", "joint3", "joint4", "joint5", "joint6", "joint7",
+];
+/// Arm position actuators, one per joint, in joint order.
+pub const ACTUATOR_NAMES: [&str; NJ] = [
+    "actuator1",
+    "actuator2",
+    "actuator3",
+    "actuator4",
+    "actuator5",
+    "actuator6",
+    "actuator7",
+];
+/// Link body names `link0` (base) .. `link7` (flange).
+pub const LINK_NAMES: [&str; 8] = [
+    "link0", "link1", "link2", "link3", "link4", "link5", "link6", "link7",
+];
+/// Finger slide joints (0 = closed, [`FINGER_MAX`] = open).
+pub const FINGER_JOINT_NAMES: [&str; 2] = ["finger_joint1", "finger_joint2"];
+/// The hand body and the finger bodies.
+pub const HAND_BODY: &str = "hand";
+/// Left finger body.
+pub const LEFT_FINGER_BODY: &str = "left_finger";
+/// Right finger body.
+pub const RIGHT_FINGER_BODY: &str = "right_finger";
+/// Gripper actuator: `ctrl` is the opening of *each* finger in metres, 0..[`FINGER_MAX`].
+pub const GRIPPER_ACTUATOR: &str = "gripper";
+/// The tool centre point site, between the fingertips.
+pub const TCP_SITE: &str = "tcp";
+/// Keyframe with the arm at [`HOME_Q`] and the fingers open.
+pub const HOME_KEY: &str = "home";
+
+/// Lower joint position limits (rad).
+pub const Q_MIN: [f64; NJ] = [
+    -2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973,
+];
+/// Upper joint position limits (rad).
+pub const Q_MAX: [f64; NJ] = [2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973];
+/// Joint velocity limits (rad/s).
+pub const QD_MAX: [f64; NJ] = [2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61];
+/// Joint acceleration limits (rad/s²).
+pub const QDD_MAX: [f64; NJ] = [15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0];
+/// Joint jerk limits (rad/s³).
+pub const QDDD_MAX: [f64; NJ] = [7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0];
+/// Joint torque limits (N·m); the model's actuator force ranges.
+pub const TAU_MAX: [f64; NJ] = [87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0];
+
+/// Finger opening range per finger (m).
+pub const FINGER_MAX: f64 = 0.04;
+
+/// The `home` configuration: q = (0, −π/4, 0, −3π/4, 0, π/2, π/4).
+pub const HOME_Q: [f64; NJ] = [
+    0.0,
+    -std::f64::consts::FRAC_PI_4,
+    0.0,
+    -3.0 * std::f64::consts::FRAC_PI_4,
+    0.0,
+    std::f64::consts::FRAC_PI_2,
+    std::f64::consts::FRAC_PI_4,
+];
+
+/// Distance from the flange (link7 frame) to the hand frame along z (m).
+pub const FLANGE_D: f64 = 0.107;
+/// Distance from the hand frame to the TCP along the hand's z (m).
+pub const TCP_OFFSET: f64 = 0.1034;
+
+/// Position-actuator stiffness per joint (N·m/rad), as in `panda.xml`.
+pub const KP: [f64; NJ] = [4500.0, 4500.0, 3500.0, 3500.0, 2000.0, 2000.0, 2000.0];
+/// Position-actuator damping per joint (N·m·s/rad), as in `panda.xml`.
+pub const KV: [f64; NJ] = [450.0, 450.0, 350.0, 350.0, 200.0, 200.0, 200.0];
+
+/// Whether `q` lies within the joint position limits (inclusive).
+pub fn within_limits(q: &[f64; NJ]) -> bool {
+    q.iter()
+        .zip(Q_MIN.iter().zip(Q_MAX.iter()))
+        .all(|(q, (lo, hi))| *q >= *lo && *q <= *hi)
+}
+
+/// Seven joint values (positions, velocities, torques) as a fixed-size vector.
+pub type Vector7 = nalgebra::SVector<f64, NJ>;
+/// A 6×7 Jacobian: rows 0..3 linear velocity, rows 3..6 angular velocity (world frame).
+pub type Matrix6x7 = nalgebra::SMatrix<f64, 6, NJ>;
+
+use crate::{ActuatorId, BodyId, Data, Model, SimError, SiteId};
+use nalgebra::{UnitQuaternion, Vector3};
+
+/// The Panda's addresses inside one loaded model (any scene that includes `panda_robot.xml`),
+/// resolved once by name, plus scratch space for the TCP Jacobian. Everything per tick on it is
+/// allocation-free.
+#[derive(Debug, Clone)]
+pub struct Arm {
+    /// `qpos` index of joint1..joint7.
+    pub qpos_adr: [usize; NJ],
+    /// `qvel`/`qfrc_*` index of joint1..joint7.
+    pub dof_adr: [usize; NJ],
+    /// `ctrl` index of actuator1..actuator7.
+    pub actuator: [usize; NJ],
+    /// `qpos` index of finger_joint1 and finger_joint2.
+    pub finger_qpos_adr: [usize; 2],
+    /// The gripper actuator.
+    pub gripper: ActuatorId,
+    /// The `tcp` site.
+    pub tcp: SiteId,
+    /// The `hand` body.
+    pub hand: BodyId,
+    jacp: Vec<f64>,
+    jacr: Vec<f64>,
+    nv: usize,
+}
+
+impl Arm {
+    /// Resolves the Panda's joints, actuators, `tcp` and `hand` in `m`.
+    pub fn new(m: &Model) -> Result<Arm, SimError> {
+        let mut qpos_adr = [0; NJ];
+        let mut dof_adr = [0; NJ];
+        let mut actuator = [0; NJ];
+        for i in 0..NJ {
+            let j = m.joint(JOINT_NAMES[i])?;
+            qpos_adr[i] = m.joint_qpos_adr(j);
+            dof_adr[i] = m.joint_dof_adr(j);
+            actuator[i] = m.actuator(ACTUATOR_NAMES[i])?.index();
+        }
+        let f1 = m.joint(FINGER_JOINT_NAMES[0])?;
+        let f2 = m.joint(FINGER_JOINT_NAMES[1])?;
+        let nv = m.nv();
+        Ok(Arm {
+            qpos_adr,
+            dof_adr,
+            actuator,
+            finger_qpos_adr: [m.joint_qpos_adr(f1), m.joint_qpos_adr(f2)],
+            gripper: m.actuator(GRIPPER_ACTUATOR)?,
+            tcp: m.site(TCP_SITE)?,
+            hand: m.body(HAND_BODY)?,
+            jacp: vec![0.0; 3 * nv],
+            jacr: vec![0.0; 3 * nv],
+            nv,
+        })
+    }
+
+    /// Arm joint positions.
+    pub fn q(&self, d: &Data) -> Vector7 {
+        let qpos = d.qpos();
+        Vector7::from_fn(|i, _| qpos[self.qpos_adr[i]])
+    }
+    /// Arm joint velocities.
+    pub fn qd(&self, d: &Data) -> Vector7 {
+        let qvel = d.qvel();
+        Vector7::from_fn(|i, _| qvel[self.dof_adr[i]])
+    }
+    /// Sets the arm joint positions (call `kinematics`/`forward` afterwards for poses).
+    pub fn set_q(&self, d: &mut Data, q: &Vector7) {
+        let qpos = d.qpos_mut();
+        for i in 0..NJ {
+            qpos[self.qpos_adr[i]] = q[i];
+        }
+    }
+    /// Sets the position-servo targets of actuator1..7 (rad).
+    pub fn set_ctrl(&self, d: &mut Data, q_target: &Vector7) {
+        let ctrl = d.ctrl_mut();
+        for i in 0..NJ {
+            ctrl[self.actuator[i]] = q_target[i];
+        }
+    }
+    /// Sets the gripper target: opening of each finger in m, clamped to 0..[`FINGER_MAX`].
+    pub fn set_gripper(&self, d: &mut Data, opening: f64) {
+        let o = if opening.is_finite() {
+            opening.clamp(0.0, FINGER_MAX)
+        } else {
+            0.0
+        };
+        d.ctrl_mut()[self.gripper.index()] = o;
+    }
+    /// Current finger opening (mean of both fingers, m).
+    pub fn gripper_opening(&self, d: &Data) -> f64 {
+        let qpos = d.qpos();
+        0.5 * (qpos[self.finger_qpos_adr[0]] + qpos[self.finger_qpos_adr[1]])
+    }
+    /// Gravity (and Coriolis) compensation: `qfrc_applied = qfrc_bias` on the arm joints, using
+    /// the bias forces of the last `step`/`forward`. This is what `panda.xml` expects a controller
+    /// to do every tick so the servos hold poses precisely.
+    pub fn compensate_gravity(&self, d: &mut Data) {
+        let mut bias = [0.0; NJ];
+        let qfrc_bias = d.qfrc_bias();
+        for i in 0..NJ {
+            bias[i] = qfrc_bias[self.dof_adr[i]];
+        }
+        let applied = d.qfrc_applied_mut();
+        for i in 0..NJ {
+            applied[self.dof_adr[i]] = bias[i];
+        }
+    }
+    /// TCP position and orientation in the world frame (after kinematics/forward/step).
+    pub fn tcp_pose(&self, d: &Data) -> (Vector3<f64>, UnitQuaternion<f64>) {
+        (d.site_pos(self.tcp), d.site_quat(self.tcp))
+    }
+    /// The 6×7 TCP Jacobian w.r.t. the arm joints (rows: linear, angular; world frame). Needs
+    /// `kinematics` on the current `qpos`. No allocation (uses the scratch made in [`Arm::new`]).
+    pub fn tcp_jacobian(
+        &mut self,
+        m: &Model,
+        d: &mut Data,
+        out: &mut Matrix6x7,
+    ) -> Result<(), SimError> {
+        if m.nv() != self.nv {
+            return Err(SimError::ModelMismatch);
+        }
+        d.site_jacobian(m, self.tcp, &mut self.jacp, &mut self.jacr)?;
+        let nv = self.nv;
+        for c in 0..NJ {
+            let dof = self.dof_adr[c];
+            for r in 0..3 {
+                out[(r, c)] = self.jacp[r * nv + dof];
+                out[(r + 3, c)] = self.jacr[r * nv + dof];
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,198 @@
+//! The Panda model and both scenes load in real MuJoCo 2.2.2 and agree with the Rust constants.
+
+use mimic_sim::{panda, scene, scene_path, Data, Model};
+
+fn load(name: &str) -> Model {
+    let path = scene_path(name).expect("known scene");
+    Model::from_xml(&path).unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
+#[test]
+fn version_is_222() {
+    assert_eq!(mimic_sim::version(), 222);
+    assert_eq!(mimic_sim::EXPECTED_VERSION, 222);
+    mimic_sim::check_version().expect("MuJoCo 2.2.2 linked");
+}
+
+#[test]
+fn all_scenes_load_with_the_panda_and_home() {
+    for name in ["panda", "digits", "place"] {
+        let m = load(name);
+        assert_eq!(m.timestep(), 0.001, "{name}: 1 kHz timestep");
+        let arm = panda::Arm::new(&m).unwrap_or_else(|e| panic!("{name}: {e}"));
+        for b in panda::LINK_NAMES.iter().chain(&[
+            panda::HAND_BODY,
+            panda::LEFT_FINGER_BODY,
+            panda::RIGHT_FINGER_BODY,
+        ]) {
+            m.body(b).unwrap_or_else(|e| panic!("{name}: {e}"));
+        }
+        let mut d = Data::new(&m).expect("data");
+        d.reset_keyframe(&m, panda::HOME_KEY).expect("home key");
+        let q = arm.q(&d);
+        for i in 0..panda::NJ {
+            assert!((q[i] - panda::HOME_Q[i]).abs() < 1e-15, "{name}: home q{i}");
+            assert!(
+                (d.ctrl()[arm.actuator[i]] - panda::HOME_Q[i]).abs() < 1e-15,
+                "{name}: home ctrl{i}"
+            );
+        }
+        assert!(
+            (arm.gripper_opening(&d) - panda::FINGER_MAX).abs() < 1e-15,
+            "{name}: fingers open at home"
+        );
+        assert_eq!(m.nu(), 8, "{name}: 7 arm actuators + gripper");
+    }
+}
+
+#[test]
+fn joint_and_actuator_ranges_match_the_datasheet_constants() {
+    let m = load("panda");
+    for i in 0..panda::NJ {
+        let j = m.joint(panda::JOINT_NAMES[i]).expect("joint");
+        assert_eq!(
+            m.joint_range(j),
+            Some((panda::Q_MIN[i], panda::Q_MAX[i])),
+            "joint{}",
+            i + 1
+        );
+        let a = m.actuator(panda::ACTUATOR_NAMES[i]).expect("actuator");
+        assert_eq!(
+            m.actuator_ctrl_range(a),
+            Some((panda::Q_MIN[i], panda::Q_MAX[i])),
+            "actuator{}",
+            i + 1
+        );
+    }
+    for f in panda::FINGER_JOINT_NAMES {
+        assert_eq!(
+            m.joint_range(m.joint(f).expect("finger")),
+            Some((0.0, panda::FINGER_MAX))
+        );
+    }
+    assert!(panda::within_limits(&panda::HOME_Q));
+    assert_eq!(
+        m.actuator_ctrl_range(m.actuator(panda::GRIPPER_ACTUATOR).expect("gripper")),
+        Some((0.0, panda::FINGER_MAX))
+    );
+}
+
+fn geom_pose(m: &Model, d: &mut Data, name: &str) -> (nalgebra::Vector3<f64>, [f64; 3]) {
+    let g = m.geom(name).expect("geom");
+    mimic_sim::forward(m, d).expect("forward");
+    // SAFETY: geom id from the model; geom_xpos/geom_size have 3*ngeom entries.
+    unsafe {
+        let raw = d.raw();
+        let p = std::slice::from_raw_parts((*raw).geom_xpos, 3 * m.ngeom());
+        let s = std::slice::from_raw_parts((*m.raw()).geom_size, 3 * m.ngeom());
+        let i = g.index();
+        (
+            nalgebra::Vector3::new(p[3 * i], p[3 * i + 1], p[3 * i + 2]),
+            [s[3 * i], s[3 * i + 1], s[3 * i + 2]],
+        )
+    }
+}
+
+#[test]
+fn digits_scene_geometry_matches_scene_constants() {
+    let m = load("digits");
+    let mut d = Data::new(&m).expect("data");
+    d.reset_keyframe(&m, "home").expect("home");
+    let (p, s) = geom_pose(&m, &mut d, scene::SHEET_GEOM);
+    assert!(
+        (p.x - scene::SHEET_CENTER[0]).abs() < 1e-12
+            && (p.y - scene::SHEET_CENTER[1]).abs() < 1e-12
+    );
+    assert!(
+        (2.0 * s[0] - scene::SHEET_SIZE[0]).abs() < 1e-12
+            && (2.0 * s[1] - scene::SHEET_SIZE[1]).abs() < 1e-12
+    );
+    assert!(
+        (p.z + s[2] - scene::SHEET_TOP_Z).abs() < 1e-12,
+        "sheet top at z = {}",
+        p.z + s[2]
+    );
+    let (t, ts) = geom_pose(&m, &mut d, "table");
+    assert!(
+        (t.z + ts[2] - scene::TABLE_TOP_Z).abs() < 1e-12,
+        "table top at z = 0"
+    );
+    assert!((t.x - ts[0] - scene::TABLE_X_MIN).abs() < 1e-12);
+    // The robot base stands on the table at the origin.
+    let base = m.body("link0").expect("link0");
+    assert!(d.body_pos(base).norm() < 1e-12);
+    // Hand and fingers must pass through table and sheet (virtual pen), the arm links must not.
+    // SAFETY: geom ids from the model; contype/conaffinity have ngeom entries.
+    let (ct, ca) = unsafe {
+        (
+            std::slice::from_raw_parts((*m.raw()).geom_contype, m.ngeom()),
+            std::slice::from_raw_parts((*m.raw()).geom_conaffinity, m.ngeom()),
+        )
+    };
+    let collide = |a: &str, b: &str| {
+        let (a, b) = (
+            m.geom(a).expect("geom").index(),
+            m.geom(b).expect("geom").index(),
+        );
+        (ct[a] & ca[b]) != 0 || (ct[b] & ca[a]) != 0
+    };
+    for hand_geom in [
+        "hand_body",
+        "left_pad",
+        "right_pad",
+        "left_knuckle",
+        "right_knuckle",
+    ] {
+        assert!(
+            !collide(hand_geom, "sheet") && !collide(hand_geom, "table"),
+            "{hand_geom} must not touch the sheet"
+        );
+    }
+    assert!(
+        collide("link4_elbow", "table"),
+        "arm links rest on the table"
+    );
+}
+
+#[test]
+fn place_scene_geometry_matches_scene_constants() {
+    let m = load("place");
+    let mut d = Data::new(&m).expect("data");
+    d.reset_keyframe(&m, "home").expect("home");
+    for (i, name) in scene::CUBE_NAMES.iter().enumerate() {
+        let (p, s) = geom_pose(&m, &mut d, name);
+        let b = m.body(name).expect("cube body");
+        for k in 0..3 {
+            assert!(
+                (p[k] - scene::CUBE_POSITIONS[i][k]).abs() < 1e-12,
+                "{name} position"
+            );
+            assert!((2.0 * s[k] - scene::CUBE_SIZE).abs() < 1e-12, "{name} size");
+        }
+        assert!((d.body_pos(b) - p).norm() < 1e-12);
+    }
+    let (t, s) = geom_pose(&m, &mut d, scene::TARGET_GEOM);
+    assert!(
+        (t.x - scene::TARGET_CENTER[0]).abs() < 1e-12
+            && (t.y - scene::TARGET_CENTER[1]).abs() < 1e-12
+    );
+    assert!(
+        (2.0 * s[0] - scene::TARGET_SIZE[0]).abs() < 1e-12
+            && (2.0 * s[1] - scene::TARGET_SIZE[1]).abs() < 1e-12
+    );
+    assert!(scene::in_target(0.5, -0.3) && !scene::in_target(0.5, 0.0));
+    // At home the cubes rest on the table: 4 contacts each, none with the robot.
+    let table = m.geom("table").expect("table");
+    let n = d.contacts();
+    assert_eq!(n, 12, "cube-table contacts at home");
+    for i in 0..n {
+        let c = d.contact(i).expect("contact");
+        assert!(
+            c.geom1 == table || c.geom2 == table,
+            "unexpected contact {:?}",
+            c
+        );
+        assert!(c.pos.z.abs() < 1e-3, "contact on the table top");
+    }
+    assert!(d.contact(n).is_none());
+}

@@ -1,0 +1,203 @@
+//! Shared helpers of the daemon integration tests: spawn a real `mimicd`, learn a LASA skill.
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
+
+use mimic_client::ipc::DaemonClient;
+use mimic_promp::skill::{Placement, Provenance, SkillFile};
+use mimic_promp::{Demo, FitOptions, ProMp};
+use nalgebra::{DMatrix, UnitQuaternion};
+
+/// Directory of the binaries built with this test (`target/<profile>`).
+pub fn bin_dir() -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable path");
+    // target/<profile>/deps/<test> → target/<profile>
+    exe.parent().and_then(|p| p.parent()).expect("target dir").to_path_buf()
+}
+
+/// Path of a workspace binary, with a clear message when it was not built.
+pub fn bin(name: &str) -> PathBuf {
+    let p = bin_dir().join(name);
+    assert!(
+        p.exists(),
+        "{} not found; build the binaries first (`cargo build --bins`, or `--release` for release tests)",
+        p.display()
+    );
+    p
+}
+
+/// A unique instance name for this test process.
+pub fn unique_instance(tag: &str) -> String {
+    static N: AtomicUsize = AtomicUsize::new(0);
+    format!("t{}-{}-{}", std::process::id(), tag, N.fetch_add(1, Ordering::Relaxed))
+}
+
+/// A `mimicd` child process; killed (SIGTERM, then SIGKILL) when dropped.
+pub struct Daemon {
+    /// Its instance name.
+    pub instance: String,
+    /// The child.
+    pub child: Option<Child>,
+    /// Its log file.
+    pub log: PathBuf,
+}
+
+impl Daemon {
+    /// Starts `mimicd --clock <clock> --instance <unique>` and waits until it serves.
+    pub fn spawn(clock: &str, tag: &str) -> Daemon {
+        Self::spawn_on(clock, &unique_instance(tag))
+    }
+
+    /// Starts a daemon on a given instance and waits until it serves.
+    pub fn spawn_on(clock: &str, instance: &str) -> Daemon {
+        let d = Self::start(clock, instance);
+        // Wait for the services (MuJoCo model load + RT thread start).
+        let c = DaemonClient::connect(instance, Duration::from_secs(30));
+        if let Err(e) = c {
+            let log = std::fs::read_to_string(&d.log).unwrap_or_default();
+            panic!("mimicd {instance} did not come up: {e}\n--- log ---\n{log}");
+        }
+        d
+    }
+
+    /// Starts the process without waiting.
+    pub fn start(clock: &str, instance: &str) -> Daemon {
+        let log = std::env::temp_dir().join(format!("mimicd-{instance}.log"));
+        let file = std::fs::File::create(&log).expect("daemon log file");
+        let child = Command::new(bin("mimicd"))
+            .args(["--headless", "--clock", clock, "--instance", instance])
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(file)
+            .spawn()
+            .expect("spawning mimicd");
+        Daemon { instance: instance.to_string(), child: Some(child), log }
+    }
+
+    /// A connected client.
+    pub fn client(&self) -> DaemonClient {
+        DaemonClient::connect(&self.instance, Duration::from_secs(10)).expect("connecting to the test daemon")
+    }
+
+    /// Process id.
+    pub fn pid(&self) -> i32 {
+        self.child.as_ref().map_or(0, |c| c.id() as i32)
+    }
+
+    /// Sends a signal.
+    pub fn signal(&self, sig: i32) {
+        // SAFETY: plain kill(2) on our own child.
+        unsafe {
+            libc::kill(self.pid(), sig);
+        }
+    }
+
+    /// Waits for the process to exit (up to `timeout`) and returns its exit code.
+    pub fn wait_exit(&mut self, timeout: Duration) -> Option<std::process::ExitStatus> {
+        let child = self.child.as_mut()?;
+        let deadline = Instant::now() + timeout;
+        loop {
+            if let Ok(Some(s)) = child.try_wait() {
+                self.child = None;
+                return Some(s);
+            }
+            if Instant::now() >= deadline {
+                return None;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+
+    /// The daemon's log so far.
+    pub fn log_text(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+}
+
+impl Drop for Daemon {
+    fn drop(&mut self) {
+        if self.child.is_some() {
+            self.signal(libc::SIGTERM);
+            if self.wait_exit(Duration::from_secs(5)).is_none() {
+                if let Some(c) = self.child.as_mut() {
+                    let _ = c.kill();
+                    let _ = c.wait();
+                }
+            }
+        }
+    }
+}
+
+/// Tool pointing down (rotation of π about x).
+pub fn tool_down() -> UnitQuaternion<f64> {
+    UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(0.0, 1.0, 0.0, 0.0))
+}
+
+/// Height of the drawing above the table (just above the sheet surface).
+pub const DRAW_Z: f64 = 0.0007;
+
+/// Learns a 3-D (x, y, z) skill from one LASA shape: every demonstration scaled so the shape
+/// spans `size_m`, centred on the sheet at (0.5, 0), at height [`DRAW_Z`]; 18 basis functions.
+pub fn lasa_skill(shape: &str, name: &str, size_m: f64, duration_s: f64) -> (SkillFile, ProMp) {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data/lasa/").to_string() + shape + ".csv";
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("reading {path}: {e}"));
+    let mut rows: Vec<(usize, f64, f64, f64)> = Vec::new();
+    for (i, line) in text.lines().enumerate().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        assert_eq!(f.len(), 4, "{path}:{}: expected demo,t,x_mm,y_mm", i + 1);
+        let p = |s: &str| s.trim().parse::<f64>().unwrap_or_else(|_| panic!("{path}:{}: bad number {s:?}", i + 1));
+        rows.push((p(f[0]) as usize, p(f[1]), p(f[2]), p(f[3])));
+    }
+    let (mut xmin, mut xmax, mut ymin, mut ymax) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for r in &rows {
+        xmin = xmin.min(r.2);
+        xmax = xmax.max(r.2);
+        ymin = ymin.min(r.3);
+        ymax = ymax.max(r.3);
+    }
+    let s = size_m / (xmax - xmin).max(ymax - ymin) ;
+    let (cx, cy) = ((xmin + xmax) / 2.0, (ymin + ymax) / 2.0);
+    let n_demos = rows.iter().map(|r| r.0).max().unwrap_or(0) + 1;
+    let mut demos = Vec::new();
+    for d in 0..n_demos {
+        let pts: Vec<_> = rows.iter().filter(|r| r.0 == d).collect();
+        let t: Vec<f64> = pts.iter().map(|r| r.1).collect();
+        let y = DMatrix::from_fn(pts.len(), 3, |i, j| match j {
+            0 => 0.5 + s * (pts[i].2 - cx),
+            1 => s * (pts[i].3 - cy),
+            _ => DRAW_Z,
+        });
+        demos.push(Demo::new(t, y).expect("LASA demo"));
+    }
+    let promp = ProMp::fit(&demos, &FitOptions::default()).expect("fitting the LASA ProMP");
+    let skill = SkillFile::from_promp(name, &promp, duration_s, &tool_down(), Placement::default(), Provenance::default());
+    (skill, promp)
+}
+
+/// Telemetry samples of one run's executing phase, collected by a polling thread.
+pub fn collect_executing(
+    stream: &mimic_client::ipc::TelemetryStream,
+    run_id: u64,
+    timeout: Duration,
+) -> Vec<mimic_shm_schema::TelemetryMsg> {
+    let mut out = Vec::new();
+    let deadline = Instant::now() + timeout;
+    let mut seen_exec = false;
+    while Instant::now() < deadline {
+        match stream.try_recv().expect("telemetry") {
+            Some(s) => {
+                if s.run_id == run_id && s.state == mimic_shm_schema::exec_state::EXECUTING {
+                    seen_exec = true;
+                    out.push(s);
+                } else if seen_exec && s.run_id == run_id {
+                    return out;
+                }
+            }
+            None => std::thread::sleep(Duration::from_micros(50)),
+        }
+    }
+    out
+}
