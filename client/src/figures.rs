@@ -67,8 +67,12 @@ pub fn ensure_font() -> Result<(), FigureError> {
         let bytes = std::fs::read(&path).map_err(|e| (path.clone(), e.to_string()))?;
         let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
         for style in [FontStyle::Normal, FontStyle::Bold] {
-            plotters::style::register_font(FAMILY, style, bytes)
-                .map_err(|_| (path.clone(), "not a valid TrueType/OpenType font".to_string()))?;
+            plotters::style::register_font(FAMILY, style, bytes).map_err(|_| {
+                (
+                    path.clone(),
+                    "not a valid TrueType/OpenType font".to_string(),
+                )
+            })?;
         }
         Ok(())
     });
@@ -164,7 +168,11 @@ fn equal_aspect(x: (f64, f64), y: (f64, f64)) -> ((f64, f64), (f64, f64)) {
     ((cx - half, cx + half), (cy - half, cy + half))
 }
 
-fn check_finite(figure: &'static str, what: &str, vals: impl Iterator<Item = f64>) -> Result<(), FigureError> {
+fn check_finite(
+    figure: &'static str,
+    what: &str,
+    vals: impl Iterator<Item = f64>,
+) -> Result<(), FigureError> {
     for (i, v) in vals.enumerate() {
         if !v.is_finite() {
             return Err(FigureError::Data {
@@ -224,7 +232,10 @@ pub fn sweep_plot(path: &Path, rows: &[SweepRow]) -> Result<(), FigureError> {
                 .axis_desc_style((FAMILY, 16))
                 .draw()
                 .map_err(e2s)?;
-            let fit: Vec<(f64, f64)> = rows.iter().map(|r| (r.n_basis as f64, r.fit_error_m * 1e3)).collect();
+            let fit: Vec<(f64, f64)> = rows
+                .iter()
+                .map(|r| (r.n_basis as f64, r.fit_error_m * 1e3))
+                .collect();
             let rep: Vec<(f64, f64)> = rows
                 .iter()
                 .map(|r| (r.n_basis as f64, r.reproduction_error_m * 1e3))
@@ -233,12 +244,14 @@ pub fn sweep_plot(path: &Path, rows: &[SweepRow]) -> Result<(), FigureError> {
                 .map_err(e2s)?
                 .label("fit error (per-demo weights)")
                 .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE.stroke_width(2)));
-            c.draw_series(fit.iter().map(|&p| Circle::new(p, 3, BLUE.filled()))).map_err(e2s)?;
+            c.draw_series(fit.iter().map(|&p| Circle::new(p, 3, BLUE.filled())))
+                .map_err(e2s)?;
             c.draw_series(LineSeries::new(rep.clone(), RED.stroke_width(2)))
                 .map_err(e2s)?
                 .label("reproduction error (ProMP mean)")
                 .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED.stroke_width(2)));
-            c.draw_series(rep.iter().map(|&p| Circle::new(p, 3, RED.filled()))).map_err(e2s)?;
+            c.draw_series(rep.iter().map(|&p| Circle::new(p, 3, RED.filled())))
+                .map_err(e2s)?;
             c.configure_series_labels()
                 .label_font((FAMILY, 14))
                 .background_style(WHITE.mix(0.85))
@@ -259,9 +272,14 @@ pub fn sweep_plot(path: &Path, rows: &[SweepRow]) -> Result<(), FigureError> {
                 .axis_desc_style((FAMILY, 16))
                 .draw()
                 .map_err(e2s)?;
-            let ll: Vec<(f64, f64)> = rows.iter().map(|r| (r.n_basis as f64, r.log_likelihood)).collect();
-            c.draw_series(LineSeries::new(ll.clone(), GREEN.stroke_width(2))).map_err(e2s)?;
-            c.draw_series(ll.iter().map(|&p| Circle::new(p, 3, GREEN.filled()))).map_err(e2s)?;
+            let ll: Vec<(f64, f64)> = rows
+                .iter()
+                .map(|r| (r.n_basis as f64, r.log_likelihood))
+                .collect();
+            c.draw_series(LineSeries::new(ll.clone(), GREEN.stroke_width(2)))
+                .map_err(e2s)?;
+            c.draw_series(ll.iter().map(|&p| Circle::new(p, 3, GREEN.filled())))
+                .map_err(e2s)?;
             Ok(())
         }};
     }
@@ -331,15 +349,24 @@ pub fn demos_and_mean_panels(path: &Path, panels: &[Panel]) -> Result<(), Figure
                     .map_err(e2s)?;
                 let step = (p.band.len() / 200).max(1);
                 c.draw_series(p.band.iter().step_by(step).map(|(a, b)| {
-                    Rectangle::new([(a[0], a[1]), (b[0], b[1])], RGBColor(120, 170, 255).mix(0.25).filled())
+                    Rectangle::new(
+                        [(a[0], a[1]), (b[0], b[1])],
+                        RGBColor(120, 170, 255).mix(0.25).filled(),
+                    )
                 }))
                 .map_err(e2s)?;
                 for d in &p.demos {
-                    c.draw_series(LineSeries::new(d.iter().map(|q| (q[0], q[1])), RGBColor(110, 110, 110).stroke_width(1)))
-                        .map_err(e2s)?;
-                }
-                c.draw_series(LineSeries::new(p.mean.iter().map(|q| (q[0], q[1])), BLUE.stroke_width(3)))
+                    c.draw_series(LineSeries::new(
+                        d.iter().map(|q| (q[0], q[1])),
+                        RGBColor(110, 110, 110).stroke_width(1),
+                    ))
                     .map_err(e2s)?;
+                }
+                c.draw_series(LineSeries::new(
+                    p.mean.iter().map(|q| (q[0], q[1])),
+                    BLUE.stroke_width(3),
+                ))
+                .map_err(e2s)?;
             }
             Ok(())
         }};
@@ -367,8 +394,16 @@ pub fn pose_axes_plot(
             ),
         });
     }
-    check_finite(FIG, "positions", positions.iter().flat_map(|p| [p.x, p.y, p.z]))?;
-    check_finite(FIG, "rotations", rotations.iter().flat_map(|q| [q.w, q.i, q.j, q.k]))?;
+    check_finite(
+        FIG,
+        "positions",
+        positions.iter().flat_map(|p| [p.x, p.y, p.z]),
+    )?;
+    check_finite(
+        FIG,
+        "rotations",
+        rotations.iter().flat_map(|q| [q.w, q.i, q.j, q.k]),
+    )?;
     let xr = range_of(positions.iter().map(|p| p.x), 0.15).unwrap_or((0.0, 1.0));
     let yr = range_of(positions.iter().map(|p| p.y), 0.15).unwrap_or((0.0, 1.0));
     let zr = range_of(positions.iter().map(|p| p.z), 0.15).unwrap_or((0.0, 1.0));
@@ -378,7 +413,13 @@ pub fn pose_axes_plot(
     let axis_len = 0.15 * half;
     let k = n_frames.clamp(1, positions.len());
     let idx: Vec<usize> = (0..k)
-        .map(|i| if k == 1 { 0 } else { i * (positions.len() - 1) / (k - 1) })
+        .map(|i| {
+            if k == 1 {
+                0
+            } else {
+                i * (positions.len() - 1) / (k - 1)
+            }
+        })
         .collect();
     macro_rules! body {
         ($root:expr) => {{
@@ -424,12 +465,20 @@ pub fn pose_axes_plot(
 
 /// An executed TCP path (red, thin) over the ProMP mean (blue, thick): the table's x–y plane
 /// (mm, top view) and the height z against phase. Inputs in metres, both non-empty.
-pub fn paths_overlay(path: &Path, executed: &[[f64; 3]], mean: &[[f64; 3]]) -> Result<(), FigureError> {
+pub fn paths_overlay(
+    path: &Path,
+    executed: &[[f64; 3]],
+    mean: &[[f64; 3]],
+) -> Result<(), FigureError> {
     const FIG: &str = "paths_overlay";
     if executed.is_empty() || mean.is_empty() {
         return Err(FigureError::Data {
             figure: FIG,
-            reason: format!("executed has {} samples, mean {}; both must be non-empty", executed.len(), mean.len()),
+            reason: format!(
+                "executed has {} samples, mean {}; both must be non-empty",
+                executed.len(),
+                mean.len()
+            ),
         });
     }
     check_finite(FIG, "executed", executed.iter().flatten().copied())?;
@@ -460,14 +509,20 @@ pub fn paths_overlay(path: &Path, executed: &[[f64; 3]], mean: &[[f64; 3]]) -> R
                 .axis_desc_style((FAMILY, 15))
                 .draw()
                 .map_err(e2s)?;
-            c.draw_series(LineSeries::new(me.iter().map(|p| (p[0], p[1])), BLUE.stroke_width(4)))
-                .map_err(e2s)?
-                .label("ProMP mean")
-                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE.stroke_width(4)));
-            c.draw_series(LineSeries::new(ex.iter().map(|p| (p[0], p[1])), RED.stroke_width(2)))
-                .map_err(e2s)?
-                .label("executed")
-                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED.stroke_width(2)));
+            c.draw_series(LineSeries::new(
+                me.iter().map(|p| (p[0], p[1])),
+                BLUE.stroke_width(4),
+            ))
+            .map_err(e2s)?
+            .label("ProMP mean")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE.stroke_width(4)));
+            c.draw_series(LineSeries::new(
+                ex.iter().map(|p| (p[0], p[1])),
+                RED.stroke_width(2),
+            ))
+            .map_err(e2s)?
+            .label("executed")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED.stroke_width(2)));
             c.configure_series_labels()
                 .label_font((FAMILY, 14))
                 .background_style(WHITE.mix(0.85))
@@ -488,14 +543,24 @@ pub fn paths_overlay(path: &Path, executed: &[[f64; 3]], mean: &[[f64; 3]]) -> R
                 .axis_desc_style((FAMILY, 15))
                 .draw()
                 .map_err(e2s)?;
-            let phase = |i: usize, len: usize| if len > 1 { i as f64 / (len - 1) as f64 } else { 0.0 };
+            let phase = |i: usize, len: usize| {
+                if len > 1 {
+                    i as f64 / (len - 1) as f64
+                } else {
+                    0.0
+                }
+            };
             c.draw_series(LineSeries::new(
-                me.iter().enumerate().map(|(i, p)| (phase(i, me.len()), p[2])),
+                me.iter()
+                    .enumerate()
+                    .map(|(i, p)| (phase(i, me.len()), p[2])),
                 BLUE.stroke_width(4),
             ))
             .map_err(e2s)?;
             c.draw_series(LineSeries::new(
-                ex.iter().enumerate().map(|(i, p)| (phase(i, ex.len()), p[2])),
+                ex.iter()
+                    .enumerate()
+                    .map(|(i, p)| (phase(i, ex.len()), p[2])),
                 RED.stroke_width(2),
             ))
             .map_err(e2s)?;
@@ -539,7 +604,12 @@ pub fn targets_plot(
     if let Some(o) = original {
         check_finite(FIG, "original", o.iter().flatten().copied())?;
     }
-    let t = [table[0] * 1e3, table[1] * 1e3, table[2] * 1e3, table[3] * 1e3];
+    let t = [
+        table[0] * 1e3,
+        table[1] * 1e3,
+        table[2] * 1e3,
+        table[3] * 1e3,
+    ];
     let xs = means
         .iter()
         .flatten()
@@ -557,12 +627,22 @@ pub fn targets_plot(
     let xr = range_of(xs, 0.05).unwrap_or((0.0, 1.0));
     let yr = range_of(ys, 0.05).unwrap_or((0.0, 1.0));
     let (xr, yr) = equal_aspect(xr, yr);
-    let palette = [RED, GREEN, MAGENTA, CYAN, RGBColor(255, 140, 0), RGBColor(128, 0, 128)];
+    let palette = [
+        RED,
+        GREEN,
+        MAGENTA,
+        CYAN,
+        RGBColor(255, 140, 0),
+        RGBColor(128, 0, 128),
+    ];
     macro_rules! body {
         ($root:expr) => {{
             let root = $root;
             let mut c = ChartBuilder::on(root)
-                .caption("Placing ProMP conditioned on new targets (top view)", (FAMILY, 20))
+                .caption(
+                    "Placing ProMP conditioned on new targets (top view)",
+                    (FAMILY, 20),
+                )
                 .margin(14)
                 .x_label_area_size(44)
                 .y_label_area_size(64)
@@ -575,22 +655,40 @@ pub fn targets_plot(
                 .axis_desc_style((FAMILY, 15))
                 .draw()
                 .map_err(e2s)?;
-            c.draw_series([Rectangle::new([(t[0], t[2]), (t[1], t[3])], RGBColor(222, 200, 160).mix(0.5).filled())])
-                .map_err(e2s)?
-                .label("table")
-                .legend(|(x, y)| Rectangle::new([(x, y - 5), (x + 20, y + 5)], RGBColor(222, 200, 160).filled()));
+            c.draw_series([Rectangle::new(
+                [(t[0], t[2]), (t[1], t[3])],
+                RGBColor(222, 200, 160).mix(0.5).filled(),
+            )])
+            .map_err(e2s)?
+            .label("table")
+            .legend(|(x, y)| {
+                Rectangle::new(
+                    [(x, y - 5), (x + 20, y + 5)],
+                    RGBColor(222, 200, 160).filled(),
+                )
+            });
             if let Some(o) = original {
-                c.draw_series(LineSeries::new(o.iter().map(|p| (p[0] * 1e3, p[1] * 1e3)), BLUE.stroke_width(3)))
-                    .map_err(e2s)?
-                    .label("learned mean")
-                    .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE.stroke_width(3)));
+                c.draw_series(LineSeries::new(
+                    o.iter().map(|p| (p[0] * 1e3, p[1] * 1e3)),
+                    BLUE.stroke_width(3),
+                ))
+                .map_err(e2s)?
+                .label("learned mean")
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE.stroke_width(3)));
             }
             for (i, (m, tg)) in means.iter().zip(targets).enumerate() {
                 let col = palette[i % palette.len()];
-                c.draw_series(LineSeries::new(m.iter().map(|p| (p[0] * 1e3, p[1] * 1e3)), col.stroke_width(2)))
-                    .map_err(e2s)?;
-                c.draw_series([Cross::new((tg[0] * 1e3, tg[1] * 1e3), 8, col.stroke_width(3))])
-                    .map_err(e2s)?;
+                c.draw_series(LineSeries::new(
+                    m.iter().map(|p| (p[0] * 1e3, p[1] * 1e3)),
+                    col.stroke_width(2),
+                ))
+                .map_err(e2s)?;
+                c.draw_series([Cross::new(
+                    (tg[0] * 1e3, tg[1] * 1e3),
+                    8,
+                    col.stroke_width(3),
+                )])
+                .map_err(e2s)?;
             }
             c.configure_series_labels()
                 .label_font((FAMILY, 14))
@@ -655,8 +753,14 @@ mod tests {
         assert!(matches!(sweep_plot(&p, &[]), Err(FigureError::Data { .. })));
         let mut bad = rows.clone();
         bad[3].log_likelihood = f64::NAN;
-        assert!(sweep_plot(&p, &bad).unwrap_err().to_string().contains("not finite"));
-        assert!(matches!(sweep_plot(&tmp("x.jpg"), &rows), Err(FigureError::Format { .. })));
+        assert!(sweep_plot(&p, &bad)
+            .unwrap_err()
+            .to_string()
+            .contains("not finite"));
+        assert!(matches!(
+            sweep_plot(&tmp("x.jpg"), &rows),
+            Err(FigureError::Format { .. })
+        ));
     }
 
     #[test]
@@ -666,8 +770,13 @@ mod tests {
                 let mean = circle(200, 30.0, [d as f64, 0.0]);
                 Panel {
                     title: format!("digit {d}"),
-                    demos: (0..3).map(|k| circle(150, 28.0 + k as f64 * 2.0, [d as f64, 0.0])).collect(),
-                    band: mean.iter().map(|p| ([p[0] - 2.0, p[1] - 2.0], [p[0] + 2.0, p[1] + 2.0])).collect(),
+                    demos: (0..3)
+                        .map(|k| circle(150, 28.0 + k as f64 * 2.0, [d as f64, 0.0]))
+                        .collect(),
+                    band: mean
+                        .iter()
+                        .map(|p| ([p[0] - 2.0, p[1] - 2.0], [p[0] + 2.0, p[1] + 2.0]))
+                        .collect(),
                     mean,
                 }
             })
@@ -697,8 +806,13 @@ mod tests {
 
     #[test]
     fn overlay_and_targets_write_png() {
-        let mean: Vec<[f64; 3]> = (0..200).map(|i| [0.4 + i as f64 * 1e-4, 0.01 * (i as f64 * 0.05).sin(), 0.05]).collect();
-        let exec: Vec<[f64; 3]> = mean.iter().map(|p| [p[0] + 5e-4, p[1], p[2] + 2e-4]).collect();
+        let mean: Vec<[f64; 3]> = (0..200)
+            .map(|i| [0.4 + i as f64 * 1e-4, 0.01 * (i as f64 * 0.05).sin(), 0.05])
+            .collect();
+        let exec: Vec<[f64; 3]> = mean
+            .iter()
+            .map(|p| [p[0] + 5e-4, p[1], p[2] + 2e-4])
+            .collect();
         let p = tmp("overlay.png");
         paths_overlay(&p, &exec, &mean).unwrap();
         assert_png(&p, 1500, 760);
@@ -706,10 +820,14 @@ mod tests {
         let targets = [[0.5, -0.2, 0.05], [0.55, -0.25, 0.05], [0.45, -0.3, 0.05]];
         let means: Vec<Vec<[f64; 3]>> = targets
             .iter()
-            .map(|t| (0..50).map(|i| {
-                let s = i as f64 / 49.0;
-                [0.5 + s * (t[0] - 0.5), s * t[1], 0.1]
-            }).collect())
+            .map(|t| {
+                (0..50)
+                    .map(|i| {
+                        let s = i as f64 / 49.0;
+                        [0.5 + s * (t[0] - 0.5), s * t[1], 0.1]
+                    })
+                    .collect()
+            })
             .collect();
         let p = tmp("targets.png");
         targets_plot(&p, [0.2, 0.8, -0.4, 0.4], &means, &targets, Some(&mean)).unwrap();

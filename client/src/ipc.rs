@@ -22,9 +22,10 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use mimic_promp::skill::SkillFile;
 use mimic_shm_schema::{
-    daemon_node_name, exec_state, placement, qos, service_name, CommandKind, CommandRequest, CommandResponse, EventKind,
-    EventMsg, LoopStatsMsg, Name, RejectCode, RunResultMsg, SchemaError, Service as Svc, SkillAck, SkillMessage,
-    StatusMsg, TelemetryMsg, ViaPointMsg, MAX_DIMS, MAX_VIA_POINTS,
+    daemon_node_name, exec_state, placement, qos, service_name, CommandKind, CommandRequest,
+    CommandResponse, EventKind, EventMsg, LoopStatsMsg, Name, RejectCode, RunResultMsg,
+    SchemaError, Service as Svc, SkillAck, SkillMessage, StatusMsg, TelemetryMsg, ViaPointMsg,
+    MAX_DIMS, MAX_VIA_POINTS,
 };
 use serde::Serialize;
 
@@ -35,7 +36,9 @@ pub type Ipc = ipc::Service;
 #[derive(Debug, thiserror::Error)]
 pub enum ClientError {
     /// No live daemon serves the instance.
-    #[error("no mimicd serves instance {instance:?}; start one with `mimicd --instance {instance}`")]
+    #[error(
+        "no mimicd serves instance {instance:?}; start one with `mimicd --instance {instance}`"
+    )]
     NoDaemon {
         /// The instance.
         instance: String,
@@ -86,7 +89,11 @@ pub fn daemon_alive(instance: &str) -> bool {
     let mut alive = false;
     let _ = Node::<Ipc>::list(Config::global_config(), |state| {
         if let NodeState::Alive(view) = state {
-            if view.details().as_ref().is_some_and(|d| d.name().as_str() == wanted) {
+            if view
+                .details()
+                .as_ref()
+                .is_some_and(|d| d.name().as_str() == wanted)
+            {
                 alive = true;
                 return CallbackProgression::Stop;
             }
@@ -132,17 +139,28 @@ pub struct RunRequest {
 impl RunRequest {
     /// The mean of skill `name` at its own duration.
     pub fn new(name: &str) -> Self {
-        Self { skill: name.to_string(), ..Self::default() }
+        Self {
+            skill: name.to_string(),
+            ..Self::default()
+        }
     }
 
     /// Encodes into the wire request.
     pub fn to_wire(&self, seq: u64) -> Result<CommandRequest, ClientError> {
         let mut r = CommandRequest::new(seq, CommandKind::Run);
-        r.run.skill = Name::new(&self.skill).map_err(|err| SchemaError::BadName { field: "skill", err })?;
+        r.run.skill = Name::new(&self.skill).map_err(|err| SchemaError::BadName {
+            field: "skill",
+            err,
+        })?;
         r.run.duration_s = self.duration_s.unwrap_or(0.0);
         r.run.speed = self.speed.unwrap_or(0.0);
         if self.via.len() > MAX_VIA_POINTS {
-            return Err(SchemaError::Capacity { field: "via", value: self.via.len() as u64, max: MAX_VIA_POINTS as u64 }.into());
+            return Err(SchemaError::Capacity {
+                field: "via",
+                value: self.via.len() as u64,
+                max: MAX_VIA_POINTS as u64,
+            }
+            .into());
         }
         r.run.n_via = self.via.len() as u32;
         for (slot, v) in r.run.via.iter_mut().zip(&self.via) {
@@ -259,7 +277,12 @@ pub struct LoopStats {
 
 impl From<&LoopStatsMsg> for LoopStats {
     fn from(m: &LoopStatsMsg) -> Self {
-        let p = |x: &mimic_shm_schema::Percentiles| PercentilesUs { p50: x.p50, p99: x.p99, p999: x.p999, max: x.max };
+        let p = |x: &mimic_shm_schema::Percentiles| PercentilesUs {
+            p50: x.p50,
+            p99: x.p99,
+            p999: x.p999,
+            max: x.max,
+        };
         LoopStats {
             wakeup_latency_us: p(&m.wakeup_latency_us),
             compute_us: p(&m.compute_us),
@@ -374,7 +397,8 @@ pub struct DaemonClient {
     skills: Client<Ipc, SkillMessage, (), SkillAck, ()>,
     commands: Client<Ipc, CommandRequest, (), CommandResponse, ()>,
     events: Subscriber<Ipc, EventMsg, ()>,
-    telemetry_svc: iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, TelemetryMsg, ()>,
+    telemetry_svc:
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, TelemetryMsg, ()>,
     node: Node<Ipc>,
     seq: u64,
     /// Timeout of each request/response exchange.
@@ -386,16 +410,39 @@ fn sname(instance: &str, s: Svc) -> Result<ServiceName, ClientError> {
 }
 
 /// Copies a skill file into a wire message (capacities and symmetry are checked here).
-pub fn skill_to_message(skill: &SkillFile, seq: u64, out: &mut SkillMessage) -> Result<(), SchemaError> {
+pub fn skill_to_message(
+    skill: &SkillFile,
+    seq: u64,
+    out: &mut SkillMessage,
+) -> Result<(), SchemaError> {
     let dims: Vec<&str> = skill.dims.iter().map(String::as_str).collect();
+    // Capacities first: they are the most useful reason for an oversized skill.
+    if dims.is_empty() || dims.len() > MAX_DIMS {
+        return Err(SchemaError::Capacity {
+            field: "dims",
+            value: dims.len() as u64,
+            max: MAX_DIMS as u64,
+        });
+    }
+    if skill.basis.n == 0 || skill.basis.n > mimic_shm_schema::MAX_BASIS {
+        return Err(SchemaError::Capacity {
+            field: "basis.n",
+            value: skill.basis.n as u64,
+            max: mimic_shm_schema::MAX_BASIS as u64,
+        });
+    }
     let k = skill.mu_w.len();
     let ok_rows = skill.sigma_w.len() == k && skill.sigma_w.iter().all(|r| r.len() == k);
     if !ok_rows {
-        return Err(SchemaError::Inconsistent(format!("sigma_w must be {k}x{k} (the length of mu_w)")));
+        return Err(SchemaError::Inconsistent(format!(
+            "sigma_w must be {k}x{k} (the length of mu_w)"
+        )));
     }
     let dn = dims.len();
     if skill.sigma_y.len() != dn || skill.sigma_y.iter().any(|r| r.len() != dn) {
-        return Err(SchemaError::Inconsistent(format!("sigma_y must be {dn}x{dn} (one row per dim)")));
+        return Err(SchemaError::Inconsistent(format!(
+            "sigma_y must be {dn}x{dn} (one row per dim)"
+        )));
     }
     out.fill(
         seq,
@@ -439,7 +486,9 @@ impl DaemonClient {
     }
 
     fn try_connect(instance: &str) -> Result<DaemonClient, ClientError> {
-        let no_daemon = || ClientError::NoDaemon { instance: instance.to_string() };
+        let no_daemon = || ClientError::NoDaemon {
+            instance: instance.to_string(),
+        };
         if !daemon_alive(instance) {
             return Err(no_daemon());
         }
@@ -470,8 +519,14 @@ impl DaemonClient {
             .publish_subscribe::<TelemetryMsg>()
             .open()
             .map_err(|_| no_daemon())?;
-        let skills = skills_svc.client_builder().create().map_err(ipc("skills client"))?;
-        let commands = commands_svc.client_builder().create().map_err(ipc("commands client"))?;
+        let skills = skills_svc
+            .client_builder()
+            .create()
+            .map_err(ipc("skills client"))?;
+        let commands = commands_svc
+            .client_builder()
+            .create()
+            .map_err(ipc("commands client"))?;
         let events = events_svc
             .subscriber_builder()
             .buffer_size(qos::EVENTS_BUFFER)
@@ -501,17 +556,29 @@ impl DaemonClient {
 
     fn timeout(&self, what: &'static str) -> ClientError {
         if daemon_alive(&self.instance) {
-            ClientError::Timeout { instance: self.instance.clone(), what, timeout: self.request_timeout }
+            ClientError::Timeout {
+                instance: self.instance.clone(),
+                what,
+                timeout: self.request_timeout,
+            }
         } else {
-            ClientError::NoDaemon { instance: self.instance.clone() }
+            ClientError::NoDaemon {
+                instance: self.instance.clone(),
+            }
         }
     }
 
     /// Sends a skill message written in place by `fill` and returns the daemon's answer, accepted
     /// or not (for tests that send deliberately broken messages).
-    pub fn push_raw(&mut self, fill: impl FnOnce(&mut SkillMessage)) -> Result<SkillAck, ClientError> {
+    pub fn push_raw(
+        &mut self,
+        fill: impl FnOnce(&mut SkillMessage),
+    ) -> Result<SkillAck, ClientError> {
         let seq = self.next_seq();
-        let mut req = self.skills.loan_uninit().map_err(ipc("loaning a skill request"))?;
+        let mut req = self
+            .skills
+            .loan_uninit()
+            .map_err(ipc("loaning a skill request"))?;
         // SAFETY: SkillMessage is plain data; all-zero bytes are valid.
         let msg = unsafe { mimic_shm_schema::zero_in_place(req.payload_mut()) };
         msg.header = mimic_shm_schema::Header::new(seq);
@@ -542,12 +609,18 @@ impl DaemonClient {
         });
         // A skill that does not fit the wire format never reaches the daemon's store: report the
         // local reason (the daemon rejected the half-filled message anyway).
-        local.map_err(|e| ClientError::Rejected { code: e.code(), detail: e.to_string() })?;
+        local.map_err(|e| ClientError::Rejected {
+            code: e.code(),
+            detail: e.to_string(),
+        })?;
         let ack = ack?;
         if ack.accepted == 1 {
             Ok(ack)
         } else {
-            Err(ClientError::Rejected { code: ack.reject_code(), detail: ack.detail.to_string_lossy() })
+            Err(ClientError::Rejected {
+                code: ack.reject_code(),
+                detail: ack.detail.to_string_lossy(),
+            })
         }
     }
 
@@ -555,7 +628,10 @@ impl DaemonClient {
     pub fn command_raw(&mut self, mut req: CommandRequest) -> Result<CommandResponse, ClientError> {
         let seq = self.next_seq();
         req.header.seq = seq;
-        let pending = self.commands.send_copy(req).map_err(ipc("sending the command"))?;
+        let pending = self
+            .commands
+            .send_copy(req)
+            .map_err(ipc("sending the command"))?;
         let deadline = Instant::now() + self.request_timeout;
         loop {
             if let Some(resp) = pending.receive().map_err(ipc("receiving the response"))? {
@@ -576,7 +652,10 @@ impl DaemonClient {
         if r.accepted == 1 {
             Ok(r)
         } else {
-            Err(ClientError::Rejected { code: r.reject_code(), detail: r.detail.to_string_lossy() })
+            Err(ClientError::Rejected {
+                code: r.reject_code(),
+                detail: r.detail.to_string_lossy(),
+            })
         }
     }
 
@@ -588,7 +667,11 @@ impl DaemonClient {
     pub fn run(&mut self, req: &RunRequest) -> Result<RunAck, ClientError> {
         let wire = req.to_wire(0)?;
         let r = self.command(wire)?;
-        Ok(RunAck { run_id: r.run_id, duration_s: r.duration_s, detail: r.detail.to_string_lossy() })
+        Ok(RunAck {
+            run_id: r.run_id,
+            duration_s: r.duration_s,
+            detail: r.detail.to_string_lossy(),
+        })
     }
 
     /// Starts a straight-line move to `pose` (x,y,z[,qw,qx,qy,qz]); `duration_s` 0 = automatic.
@@ -600,12 +683,21 @@ impl DaemonClient {
                 r.motion.pose.copy_from_slice(pose);
                 r.motion.has_orientation = 1;
             }
-            n => return Err(SchemaError::Inconsistent(format!("pose has {n} numbers; give x,y,z or x,y,z,qw,qx,qy,qz")).into()),
+            n => {
+                return Err(SchemaError::Inconsistent(format!(
+                    "pose has {n} numbers; give x,y,z or x,y,z,qw,qx,qy,qz"
+                ))
+                .into())
+            }
         }
         r.motion.duration_s = duration_s;
         r.validate()?;
         let resp = self.command(r)?;
-        Ok(RunAck { run_id: resp.run_id, duration_s: resp.duration_s, detail: resp.detail.to_string_lossy() })
+        Ok(RunAck {
+            run_id: resp.run_id,
+            duration_s: resp.duration_s,
+            detail: resp.detail.to_string_lossy(),
+        })
     }
 
     /// Sets the gripper opening (m).
@@ -614,7 +706,11 @@ impl DaemonClient {
         r.gripper_width_m = width_m;
         r.validate()?;
         let resp = self.command(r)?;
-        Ok(RunAck { run_id: resp.run_id, duration_s: resp.duration_s, detail: resp.detail.to_string_lossy() })
+        Ok(RunAck {
+            run_id: resp.run_id,
+            duration_s: resp.duration_s,
+            detail: resp.detail.to_string_lossy(),
+        })
     }
 
     /// Smooth stop.
@@ -629,7 +725,8 @@ impl DaemonClient {
 
     /// Daemon status.
     pub fn status(&mut self) -> Result<Status, ClientError> {
-        self.simple(CommandKind::Status).map(|r| Status::from_wire(&r))
+        self.simple(CommandKind::Status)
+            .map(|r| Status::from_wire(&r))
     }
 
     /// Stored skill names.
@@ -643,7 +740,11 @@ impl DaemonClient {
     }
 
     /// Solves IK for `pose` (x,y,z,qw,qx,qy,qz) from `seed_q` or the current configuration.
-    pub fn ik(&mut self, pose: [f64; 7], seed_q: Option<[f64; 7]>) -> Result<IkAnswer, ClientError> {
+    pub fn ik(
+        &mut self,
+        pose: [f64; 7],
+        seed_q: Option<[f64; 7]>,
+    ) -> Result<IkAnswer, ClientError> {
         let mut r = CommandRequest::new(0, CommandKind::Ik);
         r.ik.pose = pose;
         if let Some(q) = seed_q {
@@ -653,7 +754,10 @@ impl DaemonClient {
         r.validate()?;
         let resp = self.command_raw(r)?;
         if resp.accepted == 0 && resp.reject_code() != RejectCode::IkFailed {
-            return Err(ClientError::Rejected { code: resp.reject_code(), detail: resp.detail.to_string_lossy() });
+            return Err(ClientError::Rejected {
+                code: resp.reject_code(),
+                detail: resp.detail.to_string_lossy(),
+            });
         }
         let ik = resp.ik;
         Ok(IkAnswer {
@@ -672,7 +776,8 @@ impl DaemonClient {
 
     /// Statistics of the current window.
     pub fn window(&mut self) -> Result<LoopStats, ClientError> {
-        self.simple(CommandKind::Window).map(|r| LoopStats::from(&r.status.window))
+        self.simple(CommandKind::Window)
+            .map(|r| LoopStats::from(&r.status.window))
     }
 
     /// Subscribes to telemetry (`buffer` samples, at most the service's limit).
@@ -695,7 +800,11 @@ impl DaemonClient {
     }
 
     /// Waits until run `run_id` finishes; a fault or stop of that run is an error.
-    pub fn wait_finished(&mut self, run_id: u64, timeout: Duration) -> Result<RunResult, ClientError> {
+    pub fn wait_finished(
+        &mut self,
+        run_id: u64,
+        timeout: Duration,
+    ) -> Result<RunResult, ClientError> {
         let deadline = Instant::now() + timeout;
         let mut last_alive_check = Instant::now();
         loop {
@@ -706,10 +815,18 @@ impl DaemonClient {
                 match ev.event_kind() {
                     Some(EventKind::Finished) => return Ok(RunResult::from_wire(&ev)),
                     Some(EventKind::Fault) => {
-                        return Err(ClientError::RunEnded { run_id, kind: "fault", detail: ev.detail.to_string_lossy() })
+                        return Err(ClientError::RunEnded {
+                            run_id,
+                            kind: "fault",
+                            detail: ev.detail.to_string_lossy(),
+                        })
                     }
                     Some(EventKind::Stopped) => {
-                        return Err(ClientError::RunEnded { run_id, kind: "stopped", detail: ev.detail.to_string_lossy() })
+                        return Err(ClientError::RunEnded {
+                            run_id,
+                            kind: "stopped",
+                            detail: ev.detail.to_string_lossy(),
+                        })
                     }
                     Some(EventKind::Rejected) => {
                         return Err(ClientError::Rejected {
@@ -721,12 +838,18 @@ impl DaemonClient {
                 }
             }
             if Instant::now() >= deadline {
-                return Err(ClientError::Timeout { instance: self.instance.clone(), what: "run completion", timeout });
+                return Err(ClientError::Timeout {
+                    instance: self.instance.clone(),
+                    what: "run completion",
+                    timeout,
+                });
             }
             if last_alive_check.elapsed() > Duration::from_millis(500) {
                 last_alive_check = Instant::now();
                 if !daemon_alive(&self.instance) {
-                    return Err(ClientError::NoDaemon { instance: self.instance.clone() });
+                    return Err(ClientError::NoDaemon {
+                        instance: self.instance.clone(),
+                    });
                 }
             }
             let _ = self.node.wait(Duration::from_millis(1));
@@ -742,7 +865,11 @@ impl DaemonClient {
                 return Ok(s);
             }
             if Instant::now() >= deadline {
-                return Err(ClientError::Timeout { instance: self.instance.clone(), what: "idle", timeout });
+                return Err(ClientError::Timeout {
+                    instance: self.instance.clone(),
+                    what: "idle",
+                    timeout,
+                });
             }
             std::thread::sleep(Duration::from_millis(10));
         }
@@ -755,7 +882,9 @@ pub const VIA_DIMS: usize = MAX_DIMS;
 /// iceoryx2 logs a warning about its optional config file; clients keep only errors.
 fn quiet_iceoryx2() {
     static ONCE: std::sync::Once = std::sync::Once::new();
-    ONCE.call_once(|| iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error));
+    ONCE.call_once(|| {
+        iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error)
+    });
 }
 
 /// Short pause between response polls: spin briefly (low latency), then yield.

@@ -20,7 +20,12 @@ pub struct Prepared {
 /// A reason to refuse a run.
 pub type Refusal = (RejectCode, String);
 
-fn observation(v: &ViaPointMsg, phase: f64, dims: usize, what: &str) -> Result<Observation, Refusal> {
+fn observation(
+    v: &ViaPointMsg,
+    phase: f64,
+    dims: usize,
+    what: &str,
+) -> Result<Observation, Refusal> {
     let mut obs_dims = Vec::new();
     let mut value = Vec::new();
     for d in 0..MAX_DIMS {
@@ -36,7 +41,12 @@ fn observation(v: &ViaPointMsg, phase: f64, dims: usize, what: &str) -> Result<O
         }
     }
     // Σ* = σ² I: the request carries a standard deviation.
-    Ok(Observation::position(phase, &obs_dims, &value, v.sigma * v.sigma))
+    Ok(Observation::position(
+        phase,
+        &obs_dims,
+        &value,
+        v.sigma * v.sigma,
+    ))
 }
 
 /// Applies a run request to a skill. The request has been validated by the schema already.
@@ -49,32 +59,53 @@ pub fn prepare(skill: &StoredSkill, run: &RunParams) -> Result<Prepared, Refusal
         skill.duration_s / speed
     };
     if !(duration_s.is_finite() && duration_s > 0.0 && duration_s <= 3600.0) {
-        return Err((RejectCode::OutOfRange, format!("duration {duration_s} s is outside (0, 3600]")));
+        return Err((
+            RejectCode::OutOfRange,
+            format!("duration {duration_s} s is outside (0, 3600]"),
+        ));
     }
     if let Some(d) = (dims..MAX_DIMS).find(|&d| run.offset[d] != 0.0) {
-        return Err((RejectCode::Inconsistent, format!("offset on dimension {d} but the skill has {dims} dims")));
+        return Err((
+            RejectCode::Inconsistent,
+            format!("offset on dimension {d} but the skill has {dims} dims"),
+        ));
     }
-    let shifted = skill
-        .promp
-        .shifted(&run.offset[..dims])
-        .map_err(|e| (RejectCode::Conditioning, format!("shifting the skill failed: {e}")))?;
+    let shifted = skill.promp.shifted(&run.offset[..dims]).map_err(|e| {
+        (
+            RejectCode::Conditioning,
+            format!("shifting the skill failed: {e}"),
+        )
+    })?;
     let mut obs = Vec::new();
-    for (i, v) in run.via[..(run.n_via as usize).min(run.via.len())].iter().enumerate() {
+    for (i, v) in run.via[..(run.n_via as usize).min(run.via.len())]
+        .iter()
+        .enumerate()
+    {
         obs.push(observation(v, v.phase, dims, &format!("via point {i}"))?);
     }
     if run.has_goal == 1 {
         obs.push(observation(&run.goal, 1.0, dims, "goal")?);
     }
-    let promp = shifted
-        .condition(&obs)
-        .map_err(|e| (RejectCode::Conditioning, format!("conditioning on {} observation(s) failed: {e}", obs.len())))?;
+    let promp = shifted.condition(&obs).map_err(|e| {
+        (
+            RejectCode::Conditioning,
+            format!("conditioning on {} observation(s) failed: {e}", obs.len()),
+        )
+    })?;
     let weights = if run.sample == 1 {
         promp.sample_weights(run.seed)
     } else {
         promp.mu_w.clone()
     };
     if let Some(i) = weights.iter().position(|w| !w.is_finite()) {
-        return Err((RejectCode::Conditioning, format!("weight {i} became non-finite after conditioning")));
+        return Err((
+            RejectCode::Conditioning,
+            format!("weight {i} became non-finite after conditioning"),
+        ));
     }
-    Ok(Prepared { weights: weights.as_slice().to_vec(), promp, duration_s })
+    Ok(Prepared {
+        weights: weights.as_slice().to_vec(),
+        promp,
+        duration_s,
+    })
 }

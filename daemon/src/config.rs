@@ -96,8 +96,14 @@ pub enum ConfigError {
 impl FileConfig {
     /// Reads and parses a TOML file.
     pub fn load(path: &Path) -> Result<FileConfig, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io { path: path.to_path_buf(), source })?;
-        toml::from_str(&text).map_err(|e| ConfigError::Parse { path: path.to_path_buf(), message: e.to_string() })
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        toml::from_str(&text).map_err(|e| ConfigError::Parse {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })
     }
 }
 
@@ -105,23 +111,38 @@ impl DaemonConfig {
     /// Resolves flags (`Some` = given on the command line) over the file over defaults.
     pub fn resolve(cli: FileConfig, file: FileConfig) -> Result<DaemonConfig, ConfigError> {
         let cfg = DaemonConfig {
-            instance: cli.instance.or(file.instance).unwrap_or_else(|| "default".into()),
+            instance: cli
+                .instance
+                .or(file.instance)
+                .unwrap_or_else(|| "default".into()),
             scene: cli.scene.or(file.scene).unwrap_or_else(|| "digits".into()),
             clock: cli.clock.or(file.clock).unwrap_or(ClockArg::Realtime),
             rt_priority: cli.rt_priority.or(file.rt_priority),
             cpu: cli.cpu.or(file.cpu),
-            log_format: cli.log_format.or(file.log_format).unwrap_or(LogFormat::Text),
-            max_catchup_ticks: cli.max_catchup_ticks.or(file.max_catchup_ticks).unwrap_or(10),
+            log_format: cli
+                .log_format
+                .or(file.log_format)
+                .unwrap_or(LogFormat::Text),
+            max_catchup_ticks: cli
+                .max_catchup_ticks
+                .or(file.max_catchup_ticks)
+                .unwrap_or(10),
             feasibility_samples: cli.feasibility_samples.or(file.feasibility_samples),
         };
-        mimic_shm_schema::validate_instance(&cfg.instance).map_err(|e| ConfigError::Invalid(e.to_string()))?;
+        mimic_shm_schema::validate_instance(&cfg.instance)
+            .map_err(|e| ConfigError::Invalid(e.to_string()))?;
         if let Some(p) = cfg.rt_priority {
             if !(1..=99).contains(&p) {
-                return Err(ConfigError::Invalid(format!("rt_priority {p} is outside 1..=99 (SCHED_FIFO)")));
+                return Err(ConfigError::Invalid(format!(
+                    "rt_priority {p} is outside 1..=99 (SCHED_FIFO)"
+                )));
             }
         }
         if cfg.max_catchup_ticks > 1000 {
-            return Err(ConfigError::Invalid(format!("max_catchup_ticks {} is above 1000", cfg.max_catchup_ticks)));
+            return Err(ConfigError::Invalid(format!(
+                "max_catchup_ticks {} is above 1000",
+                cfg.max_catchup_ticks
+            )));
         }
         Ok(cfg)
     }
@@ -133,8 +154,12 @@ mod tests {
 
     #[test]
     fn flags_override_file() {
-        let file: FileConfig = toml::from_str("instance = \"a\"\nclock = \"fast\"\ncpu = 1\n").unwrap();
-        let cli = FileConfig { instance: Some("b".into()), ..FileConfig::default() };
+        let file: FileConfig =
+            toml::from_str("instance = \"a\"\nclock = \"fast\"\ncpu = 1\n").unwrap();
+        let cli = FileConfig {
+            instance: Some("b".into()),
+            ..FileConfig::default()
+        };
         let c = DaemonConfig::resolve(cli, file).unwrap();
         assert_eq!(c.instance, "b");
         assert_eq!(c.clock, ClockArg::Fast);
@@ -145,7 +170,10 @@ mod tests {
     fn bad_values_are_named() {
         let e = toml::from_str::<FileConfig>("clok = \"fast\"").unwrap_err();
         assert!(e.to_string().contains("clok"));
-        let cli = FileConfig { instance: Some("bad name".into()), ..FileConfig::default() };
+        let cli = FileConfig {
+            instance: Some("bad name".into()),
+            ..FileConfig::default()
+        };
         assert!(DaemonConfig::resolve(cli, FileConfig::default()).is_err());
     }
 }

@@ -70,8 +70,8 @@ impl Default for ExecutorConfig {
             approach_scale: 0.3,
             stop_scale: 0.5,
             estop_scale: 1.0,
-            settle_tol_rad: 1e-3,
-            settle_vel_tol: 1e-2,
+            settle_tol_rad: 2e-5,
+            settle_vel_tol: 1e-3,
             settle_ticks: 20,
             settle_timeout_ticks: 3000,
             fault_residual_pos_m: 0.01,
@@ -178,6 +178,7 @@ pub struct Executor {
     gripper_ctrl_per_m: f64,
     gripper_ctrl_range: (f64, f64),
     finger_qpos: Option<[usize; 2]>,
+    object_qpos: Option<usize>,
     gripper_width_cmd: f64,
     q_cmd: Vector7<f64>,
     qd_cmd: Vector7<f64>,
@@ -265,6 +266,8 @@ impl Executor {
             (Ok(a), Ok(b)) => Some([m.joint_qpos_adr(a), m.joint_qpos_adr(b)]),
             _ => None,
         };
+        // The object the place demo manipulates: its free joint's x, y, z go into telemetry.
+        let object_qpos = m.joint(&format!("{}_joint", mimic_sim::scene::CUBE_NAMES[0])).ok().map(|j| m.joint_qpos_adr(j));
         let q = Vector7::from_fn(|i, _| d.qpos()[qpos_adr[i]]);
         let gripper_width_cmd = finger_qpos.map(|f| d.qpos()[f[0]] + d.qpos()[f[1]]).unwrap_or(0.0);
         Ok(Executor {
@@ -282,6 +285,7 @@ impl Executor {
             gripper_ctrl_per_m,
             gripper_ctrl_range,
             finger_qpos,
+            object_qpos,
             gripper_width_cmd,
             q_cmd: q,
             qd_cmd: Vector7::zeros(),
@@ -529,6 +533,8 @@ impl Executor {
     ) {
         let mut tracked = false;
         let mut finished_run = false;
+        // Samples report the state the tick ran in (transitions show on the next sample).
+        let tick_state = self.state;
         match self.state {
             ExecState::Idle | ExecState::Holding | ExecState::Terminated => {
                 self.qd_cmd = Vector7::zeros();
@@ -681,7 +687,7 @@ impl Executor {
             sim_time: d.time(),
             run_id: self.run_id,
             phase: if tracked { self.phase } else { 0.0 },
-            state: self.state as u8,
+            state: tick_state as u8,
             q: q.into(),
             qd: qd.into(),
             q_cmd: self.q_cmd.into(),
@@ -692,6 +698,7 @@ impl Executor {
             gripper_width,
             wakeup_lateness_ns: info.wakeup_lateness_ns,
             compute_ns: info.compute_ns,
+            object_pos: self.object_qpos.map_or([0.0; 3], |a| [d.qpos()[a], d.qpos()[a + 1], d.qpos()[a + 2]]),
         };
 
         if let Err(e) = step_res {

@@ -150,7 +150,7 @@ impl std::fmt::Display for Infeasible {
             ),
             InfeasibleKind::Velocity { joint, required, limit, min_duration_s } => write!(
                 f,
-                "phase {z:.2}: {} would need {required:.2} rad/s (limit {limit:.3}) at duration {:.1} s — slow \
+                "phase {z:.2}: {} would need {required:.2} rad/s (limit {limit:.3}) at duration {:.2} s — slow \
                  down (--duration ≥ {:.1} s)",
                 joint_name(joint),
                 self.duration_s,

@@ -66,7 +66,9 @@ struct Cli {
 fn init_logging(format: LogFormat) {
     let filter = tracing_subscriber::EnvFilter::try_from_env("MIMICD_LOG")
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
-    let builder = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr);
+    let builder = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr);
     match format {
         LogFormat::Json => builder.json().init(),
         LogFormat::Text => builder.init(),
@@ -108,7 +110,10 @@ fn main() -> ExitCode {
     match run(&cfg) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            let code = if e.downcast_ref::<ServiceError>().is_some_and(|s| matches!(s, ServiceError::AlreadyRunning { .. })) {
+            let code = if e
+                .downcast_ref::<ServiceError>()
+                .is_some_and(|s| matches!(s, ServiceError::AlreadyRunning { .. }))
+            {
                 EXIT_UNAVAILABLE
             } else {
                 1
@@ -122,16 +127,28 @@ fn main() -> ExitCode {
 
 fn run(cfg: &DaemonConfig) -> anyhow::Result<()> {
     mimic_sim::check_version().context("MuJoCo library")?;
-    let scene = mimic_sim::scene_path(&cfg.scene)
-        .with_context(|| format!("scene {:?}: use digits, place or a path to an MJCF file", cfg.scene))?;
+    let scene = mimic_sim::scene_path(&cfg.scene).with_context(|| {
+        format!(
+            "scene {:?}: use digits, place or a path to an MJCF file",
+            cfg.scene
+        )
+    })?;
 
     // Dead daemons and clients leave shared memory behind; clean it, then refuse to start twice.
     let scan = scan_nodes(&cfg.instance)?;
     if scan.cleaned > 0 || scan.failed > 0 {
-        tracing::info!(cleaned = scan.cleaned, failed = scan.failed, "removed stale iceoryx2 resources of dead processes");
+        tracing::info!(
+            cleaned = scan.cleaned,
+            failed = scan.failed,
+            "removed stale iceoryx2 resources of dead processes"
+        );
     }
     if let Some(pid) = scan.live_daemon_pid {
-        return Err(ServiceError::AlreadyRunning { instance: cfg.instance.clone(), pid }.into());
+        return Err(ServiceError::AlreadyRunning {
+            instance: cfg.instance.clone(),
+            pid,
+        }
+        .into());
     }
     let services = Services::create(&cfg.instance)?;
 
@@ -167,7 +184,11 @@ fn run(cfg: &DaemonConfig) -> anyhow::Result<()> {
     );
     let sup_cfg = SupervisorConfig {
         instance: cfg.instance.clone(),
-        clock: if cfg.clock == ClockArg::Realtime { Clock::Realtime } else { Clock::Fast },
+        clock: if cfg.clock == ClockArg::Realtime {
+            Clock::Realtime
+        } else {
+            Clock::Fast
+        },
         feasibility: feasibility_options(ik_cfg, cfg.feasibility_samples),
     };
     let mut sup = Supervisor::new(sup_cfg, services, handle, &scene, dropped)?;

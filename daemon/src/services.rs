@@ -11,8 +11,8 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::server::Server;
 use iceoryx2::prelude::*;
 use mimic_shm_schema::{
-    daemon_node_name, qos, service_name, CommandRequest, CommandResponse, EventMsg, Header, Service as Svc,
-    SkillAck, SkillMessage, TelemetryMsg,
+    daemon_node_name, qos, service_name, CommandRequest, CommandResponse, EventMsg, Header,
+    Service as Svc, SkillAck, SkillMessage, TelemetryMsg,
 };
 
 use crate::telemetry::{TelemetrySample, TelemetrySink};
@@ -74,15 +74,19 @@ pub fn scan_nodes(instance: &str) -> Result<Scan, ServiceError> {
         match state {
             NodeState::Alive(view) => {
                 if let Some(d) = view.details() {
-                    if d.name().as_str() == wanted && d.process_id().value() as u32 != std::process::id() {
+                    if d.name().as_str() == wanted
+                        && d.process_id().value() as u32 != std::process::id()
+                    {
                         scan.live_daemon_pid = Some(d.process_id().value() as u32);
                     }
                 }
             }
-            NodeState::Dead(view) => match view.blocking_remove_stale_resources(Duration::from_millis(500)) {
-                Ok(()) => scan.cleaned += 1,
-                Err(_) => scan.failed += 1,
-            },
+            NodeState::Dead(view) => {
+                match view.blocking_remove_stale_resources(Duration::from_millis(500)) {
+                    Ok(()) => scan.cleaned += 1,
+                    Err(_) => scan.failed += 1,
+                }
+            }
             NodeState::Inaccessible(_) | NodeState::Undefined(_) => {}
         }
         CallbackProgression::Continue
@@ -97,7 +101,11 @@ pub fn daemon_alive(instance: &str) -> bool {
     let mut alive = false;
     let _ = Node::<Ipc>::list(Config::global_config(), |state| {
         if let NodeState::Alive(view) = state {
-            if view.details().as_ref().is_some_and(|d| d.name().as_str() == wanted) {
+            if view
+                .details()
+                .as_ref()
+                .is_some_and(|d| d.name().as_str() == wanted)
+            {
                 alive = true;
                 return CallbackProgression::Stop;
             }
@@ -118,7 +126,8 @@ pub struct Services {
     /// Events publisher.
     pub events: EventsPublisher,
     /// Keeps the telemetry service alive while the RT thread's publisher comes and goes.
-    pub telemetry_factory: iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, TelemetryMsg, ()>,
+    pub telemetry_factory:
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, TelemetryMsg, ()>,
     event_seq: u64,
     /// Events that could not be published.
     pub events_dropped: u64,
@@ -133,7 +142,10 @@ fn sname(instance: &str, s: Svc) -> Result<ServiceName, ServiceError> {
 pub fn telemetry_service(
     node: &Node<Ipc>,
     instance: &str,
-) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, TelemetryMsg, ()>, ServiceError> {
+) -> Result<
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, TelemetryMsg, ()>,
+    ServiceError,
+> {
     node.service_builder(&sname(instance, Svc::Telemetry)?)
         .publish_subscribe::<TelemetryMsg>()
         .max_publishers(qos::MAX_PUBLISHERS)
@@ -158,9 +170,15 @@ impl Services {
             .map_err(|e| ipc_err("creating the node")(format!("{e:?}")))?;
         let busy = |what: &str, e: String| {
             if e.contains("ExceedsMaxSupported") || e.contains("ExceedsMaxNumberOf") {
-                ServiceError::AlreadyRunning { instance: instance.to_string(), pid: 0 }
+                ServiceError::AlreadyRunning {
+                    instance: instance.to_string(),
+                    pid: 0,
+                }
             } else {
-                ServiceError::Ipc { what: what.to_string(), detail: e }
+                ServiceError::Ipc {
+                    what: what.to_string(),
+                    detail: e,
+                }
             }
         };
         let skills_svc = node
@@ -214,7 +232,15 @@ impl Services {
             .create()
             .map_err(|e| busy("events publisher", format!("{e:?}")))?;
         let telemetry_factory = telemetry_service(&node, instance)?;
-        Ok(Services { node, skills, commands, events, telemetry_factory, event_seq: 0, events_dropped: 0 })
+        Ok(Services {
+            node,
+            skills,
+            commands,
+            events,
+            telemetry_factory,
+            event_seq: 0,
+            events_dropped: 0,
+        })
     }
 
     /// Publishes one event (never blocks; a failure is counted).
@@ -233,7 +259,9 @@ impl Services {
 pub struct IpcTelemetrySink {
     // Field order matters: the publisher must drop before the node.
     publisher: Option<TelemetryPublisher>,
-    _factory: Option<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, TelemetryMsg, ()>>,
+    _factory: Option<
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, TelemetryMsg, ()>,
+    >,
     _node: Option<Node<Ipc>>,
     dropped: u64,
     shared_dropped: Arc<AtomicU64>,
@@ -242,9 +270,13 @@ pub struct IpcTelemetrySink {
 impl IpcTelemetrySink {
     /// Creates a node `mimicd/<instance>/rt` and a telemetry publisher. On failure the sink
     /// discards everything (the loop must run anyway) and the error is returned for logging.
-    pub fn create(instance: &str, shared_dropped: Arc<AtomicU64>) -> (IpcTelemetrySink, Option<String>) {
+    pub fn create(
+        instance: &str,
+        shared_dropped: Arc<AtomicU64>,
+    ) -> (IpcTelemetrySink, Option<String>) {
         let make = || -> Result<IpcTelemetrySink, ServiceError> {
-            let name = NodeName::new(&format!("mimicd/{instance}/rt")).map_err(|e| ipc_err("node name")(format!("{e:?}")))?;
+            let name = NodeName::new(&format!("mimicd/{instance}/rt"))
+                .map_err(|e| ipc_err("node name")(format!("{e:?}")))?;
             let node = NodeBuilder::new()
                 .name(&name)
                 .signal_handling_mode(SignalHandlingMode::Disabled)
@@ -268,7 +300,13 @@ impl IpcTelemetrySink {
         match make() {
             Ok(s) => (s, None),
             Err(e) => (
-                IpcTelemetrySink { publisher: None, _factory: None, _node: None, dropped: 0, shared_dropped },
+                IpcTelemetrySink {
+                    publisher: None,
+                    _factory: None,
+                    _node: None,
+                    dropped: 0,
+                    shared_dropped,
+                },
                 Some(e.to_string()),
             ),
         }
@@ -300,12 +338,15 @@ pub fn to_wire(s: &TelemetrySample, dropped: u64, out: &mut TelemetryMsg) {
     out.wakeup_lateness_ns = s.wakeup_lateness_ns;
     out.compute_ns = s.compute_ns;
     out.dropped = dropped;
-    out.reserved = [0; 64];
+    out.object_pos = s.object_pos;
+    out.reserved = [0; 40];
 }
 
 impl TelemetrySink for IpcTelemetrySink {
     fn publish(&mut self, sample: &TelemetrySample) {
-        let Some(publisher) = &self.publisher else { return };
+        let Some(publisher) = &self.publisher else {
+            return;
+        };
         match publisher.loan_uninit() {
             Ok(mut slot) => {
                 // SAFETY: TelemetryMsg is plain data; zero is a valid value, then every field is set.

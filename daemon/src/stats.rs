@@ -244,6 +244,8 @@ pub struct Counters {
     pub ticks_executed: u64,
     /// Skipped periods.
     pub ticks_skipped: u64,
+    /// Periods elapsed, from the deadline arithmetic (`(deadline − t0) / period`).
+    pub periods_elapsed: u64,
     /// Overruns.
     pub overruns: u64,
     /// Commands consumed.
@@ -335,9 +337,7 @@ impl LoopStats {
         shared.run_id.store(c.run_id, Ordering::Relaxed);
         shared.ticks_executed.store(c.ticks_executed, Ordering::Relaxed);
         shared.ticks_skipped.store(c.ticks_skipped, Ordering::Relaxed);
-        shared
-            .periods_elapsed
-            .store(c.ticks_executed + c.ticks_skipped, Ordering::Relaxed);
+        shared.periods_elapsed.store(c.periods_elapsed, Ordering::Relaxed);
         shared.overruns.store(c.overruns, Ordering::Relaxed);
         shared.commands.store(c.commands, Ordering::Relaxed);
         shared.events_dropped.store(c.events_dropped, Ordering::Relaxed);
@@ -363,7 +363,7 @@ mod tests {
         s.refresh_all();
         let shared = SharedStats::new();
         s.publish(
-            &Counters { ticks_executed: 1000, ticks_skipped: 3, ..Default::default() },
+            &Counters { ticks_executed: 1000, ticks_skipped: 3, periods_elapsed: 1003, ..Default::default() },
             &shared,
         );
         let snap = shared.snapshot();

@@ -3,7 +3,9 @@
 use std::collections::BTreeMap;
 
 use mimic_promp::{Basis, ProMp};
-use mimic_shm_schema::{packed_index, placement, RejectCode, SchemaError, SkillMessage, MAX_LISTED_SKILLS};
+use mimic_shm_schema::{
+    packed_index, placement, RejectCode, SchemaError, SkillMessage, MAX_LISTED_SKILLS,
+};
 use nalgebra::{DMatrix, DVector, Quaternion, UnitQuaternion};
 
 /// One stored skill: the ProMP and what the executor needs to run it.
@@ -32,7 +34,10 @@ impl StoredSkill {
         let dims = msg.dims as usize;
         let n = msg.n_basis as usize;
         let k = dims * n;
-        let dim_names: Vec<String> = msg.dim_names[..dims].iter().map(|d| d.to_string_lossy()).collect();
+        let dim_names: Vec<String> = msg.dim_names[..dims]
+            .iter()
+            .map(|d| d.to_string_lossy())
+            .collect();
         // The executor drives the TCP: the first three dims must be a position.
         if dims < 3 {
             return Err(SchemaError::Inconsistent(format!(
@@ -41,7 +46,10 @@ impl StoredSkill {
         }
         let promp = ProMp {
             dims,
-            basis: Basis { n, width: msg.width },
+            basis: Basis {
+                n,
+                width: msg.width,
+            },
             mu_w: DVector::from_column_slice(&msg.mu_w[..k]),
             sigma_w: DMatrix::from_fn(k, k, |i, j| msg.sigma_w_packed[packed_index(k, i, j)]),
             sigma_y: DMatrix::from_fn(dims, dims, |i, j| msg.sigma_y[i * dims + j]),
@@ -53,7 +61,11 @@ impl StoredSkill {
             promp,
             duration_s: msg.duration_s,
             reference_orientation: UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
-            placement_mode: if msg.placement_mode <= placement::PLACE { msg.placement_mode } else { placement::NONE },
+            placement_mode: if msg.placement_mode <= placement::PLACE {
+                msg.placement_mode
+            } else {
+                placement::NONE
+            },
             start_point: msg.start_point,
         })
     }

@@ -15,15 +15,16 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use crate::Vector7;
 use iceoryx2::port::subscriber::Subscriber;
 use mimic_promp::Evaluator;
 use mimic_shm_schema::{
-    exec_state, CommandKind, CommandRequest, CommandResponse, EventKind, EventMsg, LoopStatsMsg, Name, Percentiles,
-    RejectCode, RunResultMsg, SkillAck, SkillMessage, StatusMsg, TelemetryMsg, Text, MAX_LISTED_SKILLS,
+    exec_state, CommandKind, CommandRequest, CommandResponse, EventKind, EventMsg, LoopStatsMsg,
+    Name, Percentiles, RejectCode, RunResultMsg, SkillAck, SkillMessage, StatusMsg, TelemetryMsg,
+    Text, MAX_LISTED_SKILLS,
 };
 use mimic_sim::{Data, Model};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
-use crate::Vector7;
 
 use crate::condition;
 use crate::feasibility::{self, FeasibilityOptions};
@@ -86,7 +87,15 @@ fn percentiles_us(p: &crate::stats::Percentiles) -> Percentiles {
     }
 }
 
-fn loop_stats(t: &TimingStats, executed: u64, skipped: u64, elapsed: u64, overruns: u64, dropped: u64, window_s: f64) -> LoopStatsMsg {
+fn loop_stats(
+    t: &TimingStats,
+    executed: u64,
+    skipped: u64,
+    elapsed: u64,
+    overruns: u64,
+    dropped: u64,
+    window_s: f64,
+) -> LoopStatsMsg {
     LoopStatsMsg {
         wakeup_latency_us: percentiles_us(&t.wakeup_lateness),
         compute_us: percentiles_us(&t.compute),
@@ -105,7 +114,11 @@ pub fn rss_bytes() -> u64 {
     let page = 4096;
     std::fs::read_to_string("/proc/self/statm")
         .ok()
-        .and_then(|s| s.split_whitespace().nth(1).and_then(|v| v.parse::<u64>().ok()))
+        .and_then(|s| {
+            s.split_whitespace()
+                .nth(1)
+                .and_then(|v| v.parse::<u64>().ok())
+        })
         .map_or(0, |pages| pages * page)
 }
 
@@ -139,9 +152,11 @@ impl Supervisor {
         telemetry_dropped: Arc<AtomicU64>,
     ) -> anyhow::Result<Supervisor> {
         use anyhow::Context;
-        let m = Model::from_xml(scene).with_context(|| format!("loading {} for the feasibility check", scene.display()))?;
+        let m = Model::from_xml(scene)
+            .with_context(|| format!("loading {} for the feasibility check", scene.display()))?;
         let d = Data::new(&m).context("allocating MuJoCo data for the feasibility check")?;
-        let ik = Ik::new(&m, cfg.feasibility.ik).context("building the IK for the feasibility check")?;
+        let ik =
+            Ik::new(&m, cfg.feasibility.ik).context("building the IK for the feasibility check")?;
         let telemetry = svc
             .telemetry_factory
             .subscriber_builder()
@@ -163,7 +178,10 @@ impl Supervisor {
             telemetry,
             last_sample: None,
             telemetry_dropped,
-            window: Window { start: Instant::now(), base },
+            window: Window {
+                start: Instant::now(),
+                base,
+            },
             last_cleanup: Instant::now(),
         })
     }
@@ -179,7 +197,13 @@ impl Supervisor {
         }
         tracing::info!("termination requested: stopping the arm");
         self.stop_arm(Duration::from_secs(10));
-        let ev = EventMsg::new(0, EventKind::Shutdown, 0, Name::empty(), "mimicd is shutting down; arm at rest");
+        let ev = EventMsg::new(
+            0,
+            EventKind::Shutdown,
+            0,
+            Name::empty(),
+            "mimicd is shutting down; arm at rest",
+        );
         self.svc.publish_event(ev);
         Ok(())
     }
@@ -195,7 +219,10 @@ impl Supervisor {
             // Clients that died (kill -9) leave ports behind; free their slots.
             let c = self.svc.node.try_cleanup_dead_nodes();
             if c.cleanups > 0 {
-                tracing::info!(cleaned = c.cleanups, "removed stale resources of dead clients");
+                tracing::info!(
+                    cleaned = c.cleanups,
+                    "removed stale resources of dead clients"
+                );
             }
             self.last_cleanup = Instant::now();
         }
@@ -216,7 +243,10 @@ impl Supervisor {
             self.forward_events();
             self.rt.reclaim();
             let s = self.rt.stats.snapshot();
-            if matches!(s.state, ExecState::Idle | ExecState::Holding | ExecState::Terminated) {
+            if matches!(
+                s.state,
+                ExecState::Idle | ExecState::Holding | ExecState::Terminated
+            ) {
                 tracing::info!(state = s.state.name(), "arm at rest");
                 return;
             }
@@ -246,7 +276,11 @@ impl Supervisor {
     }
 
     fn handle_skill(&mut self, msg: &SkillMessage, seq: u64) -> SkillAck {
-        let name = if msg.name.as_str().is_ok() { msg.name } else { Name::empty() };
+        let name = if msg.name.as_str().is_ok() {
+            msg.name
+        } else {
+            Name::empty()
+        };
         let n = self.store.len();
         let skill = match StoredSkill::from_message(msg) {
             Ok(s) => s,
@@ -331,26 +365,41 @@ impl Supervisor {
                 Ok((run_id, duration_s)) => {
                     resp.run_id = run_id;
                     resp.duration_s = duration_s;
-                    resp.detail = Text::truncated(&format!("moving in a straight line for {duration_s:.2} s"));
+                    resp.detail = Text::truncated(&format!(
+                        "moving in a straight line for {duration_s:.2} s"
+                    ));
                     resp
                 }
                 Err((code, why)) => resp.reject(code, &why),
             },
-            CommandKind::Gripper => match self.rt.send(RtCommand::Gripper { width_m: msg.gripper_width_m }) {
+            CommandKind::Gripper => match self.rt.send(RtCommand::Gripper {
+                width_m: msg.gripper_width_m,
+            }) {
                 Ok(()) => {
-                    resp.detail = Text::truncated(&format!("gripper to {:.4} m", msg.gripper_width_m));
+                    resp.detail =
+                        Text::truncated(&format!("gripper to {:.4} m", msg.gripper_width_m));
                     resp
                 }
-                Err(_) => resp.reject(RejectCode::Busy, "the real-time command queue is full; retry"),
+                Err(_) => resp.reject(
+                    RejectCode::Busy,
+                    "the real-time command queue is full; retry",
+                ),
             },
             CommandKind::Stop | CommandKind::EStop => {
-                let cmd = if kind == CommandKind::Stop { RtCommand::Stop } else { RtCommand::EStop };
+                let cmd = if kind == CommandKind::Stop {
+                    RtCommand::Stop
+                } else {
+                    RtCommand::EStop
+                };
                 match self.rt.send(cmd) {
                     Ok(()) => {
                         resp.run_id = self.rt.stats.snapshot().run_id;
                         resp
                     }
-                    Err(_) => resp.reject(RejectCode::Busy, "the real-time command queue is full; retry"),
+                    Err(_) => resp.reject(
+                        RejectCode::Busy,
+                        "the real-time command queue is full; retry",
+                    ),
                 }
             }
             CommandKind::Status | CommandKind::Skills => {
@@ -363,10 +412,16 @@ impl Supervisor {
             }
             CommandKind::ResetWindow => match self.rt.send(RtCommand::ResetWindow) {
                 Ok(()) => {
-                    self.window = Window { start: Instant::now(), base: self.rt.stats.snapshot() };
+                    self.window = Window {
+                        start: Instant::now(),
+                        base: self.rt.stats.snapshot(),
+                    };
                     resp
                 }
-                Err(_) => resp.reject(RejectCode::Busy, "the real-time command queue is full; retry"),
+                Err(_) => resp.reject(
+                    RejectCode::Busy,
+                    "the real-time command queue is full; retry",
+                ),
             },
             CommandKind::Ik => {
                 self.solve_ik(msg, &mut resp);
@@ -389,7 +444,15 @@ impl Supervisor {
             q: [0.0; 7],
             tcp: [0.0; 7],
             gripper_width_m: 0.0,
-            total: loop_stats(&s.cumulative, s.ticks_executed, s.ticks_skipped, s.periods_elapsed, s.overruns, dropped, 0.0),
+            total: loop_stats(
+                &s.cumulative,
+                s.ticks_executed,
+                s.ticks_skipped,
+                s.periods_elapsed,
+                s.overruns,
+                dropped,
+                0.0,
+            ),
             window: loop_stats(
                 &s.window,
                 s.ticks_executed - b.ticks_executed.min(s.ticks_executed),
@@ -421,13 +484,24 @@ impl Supervisor {
     fn busy(&self) -> Option<String> {
         let s = self.rt.stats.snapshot();
         exec_state::is_busy(wire_state(s.state as u8)).then(|| {
-            format!("the arm is {} (run {}); wait for it to finish or `mimic stop`", s.state.name(), s.run_id)
+            format!(
+                "the arm is {} (run {}); wait for it to finish or `mimic stop`",
+                s.state.name(),
+                s.run_id
+            )
         })
     }
 
-    fn start_run(&mut self, msg: &CommandRequest) -> Result<(u64, f64, String), (RejectCode, String, f64)> {
+    fn start_run(
+        &mut self,
+        msg: &CommandRequest,
+    ) -> Result<(u64, f64, String), (RejectCode, String, f64)> {
         let no_phase = |(c, s): Refusal| (c, s, -1.0);
-        let name = msg.run.skill.as_str().map_err(|e| (RejectCode::BadName, e.to_string(), -1.0))?;
+        let name = msg
+            .run
+            .skill
+            .as_str()
+            .map_err(|e| (RejectCode::BadName, e.to_string(), -1.0))?;
         let skill = self.store.get(name).ok_or_else(|| {
             let known: Vec<&str> = self.store.names().collect();
             (
@@ -445,22 +519,46 @@ impl Supervisor {
         }
         let mut evaluator = Evaluator::empty();
         evaluator
-            .configure(&prepared.promp.basis, prepared.promp.dims, &prepared.weights)
-            .map_err(|e| (RejectCode::Conditioning, format!("loading the weights failed: {e}"), -1.0))?;
+            .configure(
+                &prepared.promp.basis,
+                prepared.promp.dims,
+                &prepared.weights,
+            )
+            .map_err(|e| {
+                (
+                    RejectCode::Conditioning,
+                    format!("loading the weights failed: {e}"),
+                    -1.0,
+                )
+            })?;
         let run_id = self.next_run_id;
-        let mut plan = Box::new(Plan::new(run_id, name, evaluator, prepared.duration_s, skill.reference_orientation));
+        let mut plan = Box::new(Plan::new(
+            run_id,
+            name,
+            evaluator,
+            prepared.duration_s,
+            skill.reference_orientation,
+        ));
         let report = feasibility::check(&self.m, &mut self.d, &mut plan, &self.cfg.feasibility)
             .map_err(|inf| (RejectCode::Infeasible, inf.to_string(), inf.phase))?;
         let duration_s = plan.duration_s;
         let skill_name = msg.run.skill;
-        self.rt
-            .send(RtCommand::Run(plan))
-            .map_err(|_| (RejectCode::Busy, "the real-time command queue is full; retry".to_string(), -1.0))?;
+        self.rt.send(RtCommand::Run(plan)).map_err(|_| {
+            (
+                RejectCode::Busy,
+                "the real-time command queue is full; retry".to_string(),
+                -1.0,
+            )
+        })?;
         self.next_run_id += 1;
         self.run_skills.insert(run_id, skill_name);
         let detail = format!(
             "run {run_id}: {name} for {duration_s:.2} s ({}), peak joint speed {:.0}% of limit",
-            if msg.run.sample == 1 { format!("sample seed {}", msg.run.seed) } else { "mean".into() },
+            if msg.run.sample == 1 {
+                format!("sample seed {}", msg.run.seed)
+            } else {
+                "mean".into()
+            },
             report.peak_velocity_ratio * 100.0
         );
         tracing::info!(run_id, skill = name, duration_s, "run accepted");
@@ -475,18 +573,33 @@ impl Supervisor {
         }
         let p = &msg.motion.pose;
         let target_pos = Vector3::new(p[0], p[1], p[2]);
-        let current = self.last_sample.map(|s| s.tcp_target).filter(|t| t.iter().all(|v| v.is_finite()) && t[3..].iter().any(|v| *v != 0.0));
+        let current = self
+            .last_sample
+            .map(|s| s.tcp_target)
+            .filter(|t| t.iter().all(|v| v.is_finite()) && t[3..].iter().any(|v| *v != 0.0));
         let target_quat = if msg.motion.has_orientation == 1 {
             UnitQuaternion::from_quaternion(Quaternion::new(p[3], p[4], p[5], p[6]))
         } else if let Some(c) = current {
             UnitQuaternion::from_quaternion(Quaternion::new(c[3], c[4], c[5], c[6]))
         } else {
-            return Err((RejectCode::Busy, "no telemetry yet to keep the current orientation; give qw,qx,qy,qz".into()));
+            return Err((
+                RejectCode::Busy,
+                "no telemetry yet to keep the current orientation; give qw,qx,qy,qz".into(),
+            ));
         };
         // Reachability of the goal with the loop's IK (the line itself is followed by the loop).
-        let seed = self.last_sample.map_or(Vector7::from(mimic_sim::panda::HOME_Q), |s| Vector7::from(s.q));
-        let out = self.ik.solve(&self.m, &mut self.d, &target_pos, &target_quat, &seed, 300);
-        if out.residual_pos_m > 1e-3 || out.residual_rot_rad > 1e-2 || out.status == IkStatus::NonFinite {
+        let seed = self
+            .last_sample
+            .map_or(Vector7::from(mimic_sim::panda::HOME_Q), |s| {
+                Vector7::from(s.q)
+            });
+        let out = self
+            .ik
+            .solve(&self.m, &mut self.d, &target_pos, &target_quat, &seed, 300);
+        if out.residual_pos_m > 1e-3
+            || out.residual_rot_rad > 1e-2
+            || out.status == IkStatus::NonFinite
+        {
             return Err((
                 RejectCode::Infeasible,
                 format!(
@@ -500,19 +613,36 @@ impl Supervisor {
             msg.motion.duration_s
         } else {
             // 10 cm/s, at least half a second.
-            let dist = current.map_or(0.3, |c| (Vector3::new(c[0], c[1], c[2]) - target_pos).norm());
+            let dist = current.map_or(0.3, |c| {
+                (Vector3::new(c[0], c[1], c[2]) - target_pos).norm()
+            });
             (dist / 0.1).max(0.5)
         };
         let run_id = self.next_run_id;
-        let plan = Box::new(LinearPlan { run_id, target_pos, target_quat, duration_s });
-        plan.validate().map_err(|e| (RejectCode::OutOfRange, e.to_string()))?;
-        self.rt
-            .send(RtCommand::Linear(plan))
-            .map_err(|_| (RejectCode::Busy, "the real-time command queue is full; retry".to_string()))?;
+        let plan = Box::new(LinearPlan {
+            run_id,
+            target_pos,
+            target_quat,
+            duration_s,
+        });
+        plan.validate()
+            .map_err(|e| (RejectCode::OutOfRange, e.to_string()))?;
+        self.rt.send(RtCommand::Linear(plan)).map_err(|_| {
+            (
+                RejectCode::Busy,
+                "the real-time command queue is full; retry".to_string(),
+            )
+        })?;
         self.next_run_id += 1;
         let name = Name::truncated("linear");
         self.run_skills.insert(run_id, name);
-        self.svc.publish_event(EventMsg::new(0, EventKind::Accepted, run_id, name, "linear move"));
+        self.svc.publish_event(EventMsg::new(
+            0,
+            EventKind::Accepted,
+            run_id,
+            name,
+            "linear move",
+        ));
         Ok((run_id, duration_s))
     }
 
@@ -523,10 +653,19 @@ impl Supervisor {
         let seed = if msg.ik.has_seed == 1 {
             Vector7::from(msg.ik.seed_q)
         } else {
-            self.last_sample.map_or(Vector7::from(mimic_sim::panda::HOME_Q), |s| Vector7::from(s.q))
+            self.last_sample
+                .map_or(Vector7::from(mimic_sim::panda::HOME_Q), |s| {
+                    Vector7::from(s.q)
+                })
         };
-        let iters = if msg.ik.max_iters == 0 { 500 } else { msg.ik.max_iters.min(10_000) };
-        let out = self.ik.solve(&self.m, &mut self.d, &pos, &quat, &seed, iters);
+        let iters = if msg.ik.max_iters == 0 {
+            500
+        } else {
+            msg.ik.max_iters.min(10_000)
+        };
+        let out = self
+            .ik
+            .solve(&self.m, &mut self.d, &pos, &quat, &seed, iters);
         resp.ik.q = out.q.into();
         resp.ik.residual_pos_m = out.residual_pos_m;
         resp.ik.residual_rot_rad = out.residual_rot_rad;
@@ -559,11 +698,20 @@ impl Supervisor {
         while let Some(ev) = self.rt.poll_event() {
             match ev {
                 RtEvent::Started { run_id, tick } => {
-                    let mut e = EventMsg::new(0, EventKind::Started, run_id, self.skill_of(run_id), "motion started");
+                    let mut e = EventMsg::new(
+                        0,
+                        EventKind::Started,
+                        run_id,
+                        self.skill_of(run_id),
+                        "motion started",
+                    );
                     e.tick = tick;
                     self.svc.publish_event(e);
                 }
-                RtEvent::Executing { run_id, start_correction_rad } => {
+                RtEvent::Executing {
+                    run_id,
+                    start_correction_rad,
+                } => {
                     tracing::debug!(run_id, start_correction_rad, "executing");
                 }
                 RtEvent::Finished(r) => {
@@ -573,7 +721,11 @@ impl Supervisor {
                         EventKind::Finished,
                         r.run_id,
                         name,
-                        &format!("tracking rms {:.3} mm, max {:.3} mm", r.tracking_rms_m * 1e3, r.tracking_max_m * 1e3),
+                        &format!(
+                            "tracking rms {:.3} mm, max {:.3} mm",
+                            r.tracking_rms_m * 1e3,
+                            r.tracking_max_m * 1e3
+                        ),
                     );
                     e.result = result_to_wire(&r);
                     tracing::info!(run_id = r.run_id, rms_mm = r.tracking_rms_m * 1e3, max_mm = r.tracking_max_m * 1e3, hash = %r.hash_hex(), "run finished");
@@ -582,27 +734,52 @@ impl Supervisor {
                 }
                 RtEvent::Faulted { run_id, reason } => {
                     tracing::warn!(run_id, "fault: {reason}");
-                    let e = EventMsg::new(0, EventKind::Fault, run_id, self.skill_of(run_id), &reason.to_string());
+                    let e = EventMsg::new(
+                        0,
+                        EventKind::Fault,
+                        run_id,
+                        self.skill_of(run_id),
+                        &reason.to_string(),
+                    );
                     self.run_skills.remove(&run_id);
                     self.svc.publish_event(e);
                 }
                 RtEvent::Stopped { run_id, estop } => {
-                    let what = if estop { "emergency stop: arm at rest" } else { "stopped: arm at rest" };
+                    let what = if estop {
+                        "emergency stop: arm at rest"
+                    } else {
+                        "stopped: arm at rest"
+                    };
                     tracing::info!(run_id, estop, "stopped");
-                    let e = EventMsg::new(0, EventKind::Stopped, run_id, self.skill_of(run_id), what);
+                    let e =
+                        EventMsg::new(0, EventKind::Stopped, run_id, self.skill_of(run_id), what);
                     self.run_skills.remove(&run_id);
                     self.svc.publish_event(e);
                 }
                 RtEvent::Rejected { run_id, reason } => {
                     let why = format!("the real-time loop refused the command: {reason:?}");
                     tracing::warn!(run_id, "{why}");
-                    let mut e = EventMsg::new(0, EventKind::Rejected, run_id, self.skill_of(run_id), &why);
+                    let mut e =
+                        EventMsg::new(0, EventKind::Rejected, run_id, self.skill_of(run_id), &why);
                     e.code = RejectCode::Busy as u32;
                     self.svc.publish_event(e);
                 }
-                RtEvent::GripperCommanded { width_m } => tracing::info!(width_m, "gripper commanded"),
-                RtEvent::Overrun { tick, overruns, skipped, max_late_ns } => {
-                    tracing::warn!(tick, overruns, skipped, max_late_us = max_late_ns / 1000, "control loop fell behind");
+                RtEvent::GripperCommanded { width_m } => {
+                    tracing::info!(width_m, "gripper commanded")
+                }
+                RtEvent::Overrun {
+                    tick,
+                    overruns,
+                    skipped,
+                    max_late_ns,
+                } => {
+                    tracing::warn!(
+                        tick,
+                        overruns,
+                        skipped,
+                        max_late_us = max_late_ns / 1000,
+                        "control loop fell behind"
+                    );
                 }
             }
         }
@@ -616,7 +793,10 @@ impl Supervisor {
 
 /// Feasibility options for a scene (the loop's IK tuning, optional sample count).
 pub fn feasibility_options(ik: IkConfig, samples: Option<usize>) -> FeasibilityOptions {
-    let mut o = FeasibilityOptions { ik, ..FeasibilityOptions::default() };
+    let mut o = FeasibilityOptions {
+        ik,
+        ..FeasibilityOptions::default()
+    };
     if let Some(n) = samples {
         o.samples = n.max(2);
     }

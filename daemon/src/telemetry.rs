@@ -95,6 +95,9 @@ pub struct TelemetrySample {
     pub wakeup_lateness_ns: i64,
     /// Time spent computing the previous tick (commands → telemetry), ns.
     pub compute_ns: u64,
+    /// Position of the scene's manipulated object (first of `mimic_sim::scene::CUBE_NAMES`), m;
+    /// zeros when the scene has none.
+    pub object_pos: [f64; 3],
 }
 
 /// Receives one [`TelemetrySample`] per tick from the real-time thread.

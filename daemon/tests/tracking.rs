@@ -43,3 +43,50 @@ fn lasa_angle_tracks_within_a_millimetre() {
         assert!(within_limits(&s.q));
     }
 }
+
+#[test]
+fn linear_move_is_straight_and_gripper_reaches_its_width() {
+    use mimic_daemon::plan::LinearPlan;
+    let (h, tel) = start(Clock::Fast, 100_000);
+    let goal = v3(0.45, 0.1, 0.15);
+    h.send(RtCommand::Gripper { width_m: 0.03 }).expect("queue");
+    h.send(RtCommand::Linear(Box::new(LinearPlan {
+        run_id: 5,
+        target_pos: goal,
+        target_quat: tool_down(),
+        duration_s: 2.0,
+    })))
+    .expect("queue");
+    let RtEvent::Finished(r) = wait_for(&h, Duration::from_secs(60), |e| matches!(e, RtEvent::Finished(_))) else {
+        unreachable!()
+    };
+    let t = h.stats.snapshot().ticks_executed;
+    while h.stats.snapshot().ticks_executed < t + 500 {
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    h.shutdown().expect("shutdown");
+    eprintln!("linear: rms {:.3} mm max {:.3} mm", r.tracking_rms_m * 1e3, r.tracking_max_m * 1e3);
+    assert!(r.linear && r.skill_name() == "linear" && r.ticks == 2000);
+    assert!(r.tracking_max_m < 3e-3);
+    let end = nalgebra::Vector3::new(r.final_tcp[0], r.final_tcp[1], r.final_tcp[2]);
+    assert!((end - goal).norm() < 2e-3, "ended at {end}");
+
+    let samples = drain(&tel);
+    let line: Vec<_> = samples.iter().filter(|s| s.state == ExecState::Linear as u8).collect();
+    let p0 = nalgebra::Vector3::new(line[0].tcp_target[0], line[0].tcp_target[1], line[0].tcp_target[2]);
+    let dir = (goal - p0).normalize();
+    for s in &line {
+        let p = nalgebra::Vector3::new(s.tcp_target[0], s.tcp_target[1], s.tcp_target[2]);
+        let off = (p - p0) - dir * (p - p0).dot(&dir);
+        assert!(off.norm() < 1e-9, "target left the line by {}", off.norm());
+    }
+    // Minimum-jerk timing: slow at both ends, fastest in the middle.
+    let speed = |i: usize| {
+        let a = &line[i].tcp_target;
+        let b = &line[i + 1].tcp_target;
+        ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2) + (b[2] - a[2]).powi(2)).sqrt()
+    };
+    assert!(speed(5) < 0.1 * speed(1000) && speed(1990) < 0.1 * speed(1000));
+    let last = samples.last().expect("samples");
+    assert!((last.gripper_width - 0.03).abs() < 1e-3, "gripper at {}", last.gripper_width);
+}

@@ -37,7 +37,11 @@ fn bench(c: &mut Criterion) {
     c.bench_function("fit/10x1000x6_n18", |b| {
         b.iter(|| ProMp::fit(black_box(&demos), &opts).expect("fit"))
     });
-    let one = [Observation::all_dims(1.0, &[0.1, 0.2, 0.3, 0.0, 0.0, 0.0], 1e-8)];
+    let one = [Observation::all_dims(
+        1.0,
+        &[0.1, 0.2, 0.3, 0.0, 0.0, 0.0],
+        1e-8,
+    )];
     c.bench_function("condition/1_via_6d", |b| {
         b.iter(|| p.condition(black_box(&one)).expect("condition"))
     });
@@ -69,7 +73,9 @@ fn bench(c: &mut Criterion) {
             s.sample(black_box(seed))
         })
     });
-    c.bench_function("sample/sampler_setup_cholesky_108", |b| b.iter(|| p.sampler()));
+    c.bench_function("sample/sampler_setup_cholesky_108", |b| {
+        b.iter(|| p.sampler())
+    });
 }
 
 criterion_group!(benches, bench);

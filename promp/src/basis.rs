@@ -182,7 +182,10 @@ mod tests {
             let (p0, _) = b.eval(z - e);
             for i in 0..18 {
                 let fd = (p1[i] - p0[i]) / (2.0 * e);
-                assert!((fd - dphi[i]).abs() < 1e-5 * (1.0 + fd.abs()), "i={i} z={z}");
+                assert!(
+                    (fd - dphi[i]).abs() < 1e-5 * (1.0 + fd.abs()),
+                    "i={i} z={z}"
+                );
             }
         }
     }
@@ -206,9 +209,21 @@ mod tests {
 
     #[test]
     fn rejects_bad_counts_and_widths() {
-        assert!(matches!(Basis::new(0, 0.01), Err(PrompError::BasisCount { .. })));
-        assert!(matches!(Basis::new(65, 0.01), Err(PrompError::BasisCount { .. })));
-        assert!(matches!(Basis::new(5, 0.0), Err(PrompError::BasisWidth { .. })));
-        assert!(matches!(Basis::new(5, f64::NAN), Err(PrompError::BasisWidth { .. })));
+        assert!(matches!(
+            Basis::new(0, 0.01),
+            Err(PrompError::BasisCount { .. })
+        ));
+        assert!(matches!(
+            Basis::new(65, 0.01),
+            Err(PrompError::BasisCount { .. })
+        ));
+        assert!(matches!(
+            Basis::new(5, 0.0),
+            Err(PrompError::BasisWidth { .. })
+        ));
+        assert!(matches!(
+            Basis::new(5, f64::NAN),
+            Err(PrompError::BasisWidth { .. })
+        ));
     }
 }

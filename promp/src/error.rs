@@ -4,7 +4,9 @@
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PrompError {
     /// The number of basis functions is outside `1..=MAX_BASIS`.
-    #[error("basis.n: {n} outside 1..={max}; choose between 1 and {max} basis functions per dimension")]
+    #[error(
+        "basis.n: {n} outside 1..={max}; choose between 1 and {max} basis functions per dimension"
+    )]
     BasisCount {
         /// Requested number of basis functions.
         n: usize,
@@ -29,7 +31,9 @@ pub enum PrompError {
     #[error("no demonstrations given; a ProMP needs at least 2")]
     NoDemos,
     /// Fewer than two demonstrations (a covariance needs at least two).
-    #[error("only {got} demonstration(s) given; a ProMP needs at least 2 to estimate a covariance")]
+    #[error(
+        "only {got} demonstration(s) given; a ProMP needs at least 2 to estimate a covariance"
+    )]
     TooFewDemos {
         /// Number of demonstrations given.
         got: usize,

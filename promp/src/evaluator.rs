@@ -3,7 +3,7 @@
 use nalgebra::SVector;
 
 use crate::basis::eval_into;
-use crate::{Basis, PrompError, ProMp, MAX_BASIS, MAX_DIMS};
+use crate::{Basis, ProMp, PrompError, MAX_BASIS, MAX_DIMS};
 
 /// Evaluates one weight vector's trajectory (position and d/dz) at a phase, allocation-free.
 ///
@@ -38,10 +38,18 @@ impl Evaluator {
     /// Loads a basis and weights (stacked per dimension, length `dims * basis.n`). Not for the
     /// real-time path only because it validates; it does not allocate either. On error the
     /// evaluator is left unchanged.
-    pub fn configure(&mut self, basis: &Basis, dims: usize, weights: &[f64]) -> Result<(), PrompError> {
+    pub fn configure(
+        &mut self,
+        basis: &Basis,
+        dims: usize,
+        weights: &[f64],
+    ) -> Result<(), PrompError> {
         basis.validate()?;
         if dims == 0 || dims > MAX_DIMS {
-            return Err(PrompError::DimsCount { dims, max: MAX_DIMS });
+            return Err(PrompError::DimsCount {
+                dims,
+                max: MAX_DIMS,
+            });
         }
         let len = dims * basis.n;
         if weights.len() != len {
@@ -52,7 +60,10 @@ impl Evaluator {
             });
         }
         if let Some(index) = weights.iter().position(|v| !v.is_finite()) {
-            return Err(PrompError::NonFiniteParameter { what: "weights", index });
+            return Err(PrompError::NonFiniteParameter {
+                what: "weights",
+                index,
+            });
         }
         self.n = basis.n;
         self.dims = dims;

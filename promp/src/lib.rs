@@ -10,9 +10,13 @@
 //!
 //! Pure library: no I/O except [`skill::SkillFile::load`]/[`skill::SkillFile::save`], never prints.
 
+// Numeric loops index several arrays in lockstep; explicit indices read like the equations.
+#![allow(clippy::needless_range_loop)]
+
 mod basis;
 mod error;
 mod evaluator;
+mod kernels;
 pub mod metrics;
 mod model;
 pub mod skill;

@@ -6,7 +6,7 @@
 
 use nalgebra::{Cholesky, DVector};
 
-use crate::{fit_weights, Demo, FitOptions, PrompError, ProMp, MAX_DIMS};
+use crate::{fit_weights, Demo, FitOptions, ProMp, PrompError, MAX_DIMS};
 
 /// Default error dimensions: `0..min(3, dims)`.
 pub fn position_dims(dims: usize) -> Vec<usize> {
@@ -86,7 +86,11 @@ pub fn fit_error(
 
 /// Mean reproduction error of the ProMP mean over `err_dims` (see
 /// [`Metrics::reproduction_error_m`]).
-pub fn reproduction_error(p: &ProMp, demos: &[Demo], err_dims: &[usize]) -> Result<f64, PrompError> {
+pub fn reproduction_error(
+    p: &ProMp,
+    demos: &[Demo],
+    err_dims: &[usize],
+) -> Result<f64, PrompError> {
     check(p, demos, err_dims)?;
     let (mut sum, mut count) = (0.0, 0usize);
     let mut y = [0.0; MAX_DIMS];

@@ -31,7 +31,13 @@ impl Demo {
     pub fn uniform(y: DMatrix<f64>) -> Result<Demo, PrompError> {
         let n = y.nrows();
         let t = (0..n)
-            .map(|i| if n > 1 { i as f64 / (n - 1) as f64 } else { 0.0 })
+            .map(|i| {
+                if n > 1 {
+                    i as f64 / (n - 1) as f64
+                } else {
+                    0.0
+                }
+            })
             .collect();
         Demo::new(t, y)
     }
@@ -434,7 +440,9 @@ impl Observation {
         }
         for (j, &d) in self.dims.iter().enumerate() {
             if d >= dims {
-                return Err(bad(format!("dims[{j}] = {d}, but the ProMP has {dims} dimensions")));
+                return Err(bad(format!(
+                    "dims[{j}] = {d}, but the ProMP has {dims} dimensions"
+                )));
             }
             if self.dims[..j].contains(&d) {
                 return Err(bad(format!("dims[{j}] = {d} repeated")));
@@ -442,14 +450,20 @@ impl Observation {
         }
         let k = self.dims.len();
         if self.value.len() != k {
-            return Err(bad(format!("value has {} entries, expected {k}", self.value.len())));
+            return Err(bad(format!(
+                "value has {} entries, expected {k}",
+                self.value.len()
+            )));
         }
         if let Some((j, v)) = self.value.iter().enumerate().find(|(_, v)| !v.is_finite()) {
             return Err(bad(format!("value[{j}] = {v} is not finite")));
         }
         if let Some(vel) = &self.velocity {
             if vel.len() != k {
-                return Err(bad(format!("velocity has {} entries, expected {k}", vel.len())));
+                return Err(bad(format!(
+                    "velocity has {} entries, expected {k}",
+                    vel.len()
+                )));
             }
             if let Some((j, v)) = vel.iter().enumerate().find(|(_, v)| !v.is_finite()) {
                 return Err(bad(format!("velocity[{j}] = {v} is not finite")));
@@ -472,7 +486,8 @@ impl Observation {
 }
 
 impl ProMp {
-    /// A ProMP from its parameters, checked: shapes, finiteness, symmetric PSD covariances.
+    /// A ProMP from its parameters, checked: shapes, finiteness, symmetric PSD covariances
+    /// (symmetric within 1e-9 relative; the stored matrices are then made exactly symmetric).
     pub fn new(
         basis: Basis,
         dims: usize,
@@ -480,7 +495,7 @@ impl ProMp {
         sigma_w: DMatrix<f64>,
         sigma_y: DMatrix<f64>,
     ) -> Result<ProMp, PrompError> {
-        let p = ProMp {
+        let mut p = ProMp {
             dims,
             basis,
             mu_w,
@@ -488,6 +503,10 @@ impl ProMp {
             sigma_y,
         };
         p.validate()?;
+        // Within the validation tolerance, make the covariances exactly symmetric (conditioning
+        // then keeps them so).
+        symmetrise(&mut p.sigma_w);
+        symmetrise(&mut p.sigma_y);
         Ok(p)
     }
 
@@ -650,7 +669,14 @@ impl ProMp {
     pub fn mean_at(&self, z: f64) -> DVector<f64> {
         let mut y = [0.0; MAX_DIMS];
         let mut dy = [0.0; MAX_DIMS];
-        Self::eval_weights(&self.basis, self.dims, self.mu_w.as_slice(), z, &mut y, &mut dy);
+        Self::eval_weights(
+            &self.basis,
+            self.dims,
+            self.mu_w.as_slice(),
+            z,
+            &mut y,
+            &mut dy,
+        );
         DVector::from_column_slice(&y[..self.dims.min(MAX_DIMS)])
     }
 
@@ -658,7 +684,14 @@ impl ProMp {
     pub fn mean_velocity_at(&self, z: f64) -> DVector<f64> {
         let mut y = [0.0; MAX_DIMS];
         let mut dy = [0.0; MAX_DIMS];
-        Self::eval_weights(&self.basis, self.dims, self.mu_w.as_slice(), z, &mut y, &mut dy);
+        Self::eval_weights(
+            &self.basis,
+            self.dims,
+            self.mu_w.as_slice(),
+            z,
+            &mut y,
+            &mut dy,
+        );
         DVector::from_column_slice(&dy[..self.dims.min(MAX_DIMS)])
     }
 
@@ -778,17 +811,7 @@ impl ProMp {
         let sig = self.sigma_w.as_slice();
         let mut bt = vec![0.0; dn * m];
         for (r, (d, h)) in rows.iter().enumerate() {
-            let out = &mut bt[r * dn..(r + 1) * dn];
-            for (i, &hi) in h.iter().enumerate().take(n) {
-                if hi == 0.0 {
-                    continue;
-                }
-                let src = d * n + i;
-                let col = &sig[src * dn..(src + 1) * dn];
-                for (o, c) in out.iter_mut().zip(col) {
-                    *o += hi * c;
-                }
-            }
+            crate::kernels::add_combination(&mut bt[r * dn..(r + 1) * dn], sig, dn, d * n, &h[..n]);
         }
         // S += H Σ_ω Hᵀ ; residual y* − H μ.
         let mut resid = ystar;
@@ -809,9 +832,11 @@ impl ProMp {
             resid[r2] -= hm;
         }
         symmetrise(&mut s);
-        let not_pd = || PrompError::NotPositiveDefinite {
+        let not_pd = || {
+            PrompError::NotPositiveDefinite {
             what: "Σ* + Ψᵀ Σ_ω Ψ",
             detail: "innovation covariance could not be factorised; check sigma_w and the observations' sigma".into(),
+        }
         };
         let l = Cholesky::new(s).ok_or_else(not_pd)?.l();
         // Ct = Bt L⁻ᵀ (so that C = L⁻¹ H Σ_ω), by forward substitution on whole columns.
@@ -829,7 +854,7 @@ impl ProMp {
                 }
             }
             let ljj = l[(j, j)];
-            if !(ljj > 0.0) {
+            if ljj.is_nan() || ljj <= 0.0 {
                 return Err(not_pd());
             }
             let inv = 1.0 / ljj;
@@ -854,16 +879,10 @@ impl ProMp {
                 *x += vk * c;
             }
         }
-        // Σ* = Σ − Cᵀ C as one dense GEMM (nalgebra hands it to `matrixmultiply`, which uses the
-        // CPU's vector units; Ct is padded to ≥ 6 columns so that path is taken), then the lower
-        // triangle is mirrored so the result is exactly symmetric.
-        let mp = m.max(6);
-        let mut ctm = DMatrix::zeros(dn, mp);
-        ctm.as_mut_slice()[..dn * m].copy_from_slice(&ct);
-        let ctt = ctm.transpose();
+        // Σ* = Σ − Cᵀ C over the whole matrix: (i, j) and (j, i) use the same products in the
+        // same order, so the exactly symmetric Σ_ω stays exactly symmetric.
         let mut sigma_w = self.sigma_w.clone();
-        sigma_w.gemm(-1.0, &ctm, &ctt, 1.0);
-        mirror_lower(sigma_w.as_mut_slice(), dn);
+        crate::kernels::sub_gram(sigma_w.as_mut_slice(), &ct, dn, m);
         // Σ_ω was finite, so a NaN/∞ anywhere in C shows up on the diagonal (Σ_jj − Σ_k C_kj²).
         let finite = mu_w.as_slice().iter().all(|x| x.is_finite())
             && (0..dn).all(|j| sigma_w[(j, j)].is_finite());
@@ -925,22 +944,6 @@ impl ProMp {
             }
         }
         Ok(p)
-    }
-}
-
-/// Copies the lower triangle of the column-major k×k matrix `a` onto its upper triangle, in tiles
-/// so both sides stay in cache.
-fn mirror_lower(a: &mut [f64], k: usize) {
-    const TILE: usize = 16;
-    for jb in (0..k).step_by(TILE) {
-        for ib in (jb..k).step_by(TILE) {
-            for j in jb..(jb + TILE).min(k) {
-                for i in ib.max(j + 1)..(ib + TILE).min(k) {
-                    // a[(j, i)] (row j, column i) = a[(i, j)]
-                    a[i * k + j] = a[j * k + i];
-                }
-            }
-        }
     }
 }
 

@@ -275,7 +275,10 @@ impl SkillFile {
             });
         }
         if self.name.is_empty() || self.name.len() > 63 {
-            return Err(invalid("name", format!("length {} outside 1..=63", self.name.len())));
+            return Err(invalid(
+                "name",
+                format!("length {} outside 1..=63", self.name.len()),
+            ));
         }
         if let Some(ch) = self
             .name
@@ -289,7 +292,10 @@ impl SkillFile {
         }
         let dims = self.dims.len();
         if dims == 0 || dims > MAX_DIMS {
-            return Err(invalid("dims", format!("{dims} entries, outside 1..={MAX_DIMS}")));
+            return Err(invalid(
+                "dims",
+                format!("{dims} entries, outside 1..={MAX_DIMS}"),
+            ));
         }
         for (i, s) in self.dims.iter().enumerate() {
             if s.is_empty() {
@@ -324,7 +330,10 @@ impl SkillFile {
         if !(self.duration_s.is_finite() && self.duration_s > 0.0) {
             return Err(invalid(
                 "duration_s",
-                format!("{} is not a positive finite number of seconds", self.duration_s),
+                format!(
+                    "{} is not a positive finite number of seconds",
+                    self.duration_s
+                ),
             ));
         }
         for (i, &v) in self.reference_orientation_wxyz.iter().enumerate() {
@@ -363,7 +372,10 @@ impl SkillFile {
             }
         }
         if !(pl.scale.is_finite() && pl.scale > 0.0) {
-            return Err(invalid("placement.scale", format!("{} must be > 0", pl.scale)));
+            return Err(invalid(
+                "placement.scale",
+                format!("{} must be > 0", pl.scale),
+            ));
         }
         for (i, &v) in pl.translation.iter().enumerate() {
             check_finite(&format!("placement.translation[{i}]"), v)?;

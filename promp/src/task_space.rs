@@ -5,7 +5,10 @@ use nalgebra::{UnitQuaternion, Vector3};
 
 /// Pose from a task-space vector `y = [x, y, z, rx, ry, rz]`; missing entries count as 0
 /// (a 3-D position-only vector keeps the reference orientation).
-pub fn pose_from_task(y: &[f64], q_ref: &UnitQuaternion<f64>) -> (Vector3<f64>, UnitQuaternion<f64>) {
+pub fn pose_from_task(
+    y: &[f64],
+    q_ref: &UnitQuaternion<f64>,
+) -> (Vector3<f64>, UnitQuaternion<f64>) {
     let g = |i: usize| y.get(i).copied().unwrap_or(0.0);
     let p = Vector3::new(g(0), g(1), g(2));
     let r = Vector3::new(g(3), g(4), g(5));
@@ -54,7 +57,10 @@ pub fn task_trajectory(
     poses: &[(Vector3<f64>, UnitQuaternion<f64>)],
     q_ref: &UnitQuaternion<f64>,
 ) -> Vec<[f64; 6]> {
-    let mut rows: Vec<[f64; 6]> = poses.iter().map(|(p, q)| task_from_pose(p, q, q_ref)).collect();
+    let mut rows: Vec<[f64; 6]> = poses
+        .iter()
+        .map(|(p, q)| task_from_pose(p, q, q_ref))
+        .collect();
     let mut rv: Vec<[f64; 3]> = rows.iter().map(|r| [r[3], r[4], r[5]]).collect();
     unwrap_rotation_vectors(&mut rv);
     for (row, v) in rows.iter_mut().zip(rv) {
@@ -85,7 +91,10 @@ mod tests {
                 [s.x, s.y, s.z]
             })
             .collect();
-        let raw_jump = rv.windows(2).map(|w| (w[1][2] - w[0][2]).abs()).fold(0.0, f64::max);
+        let raw_jump = rv
+            .windows(2)
+            .map(|w| (w[1][2] - w[0][2]).abs())
+            .fold(0.0, f64::max);
         assert!(raw_jump > 6.0);
         unwrap_rotation_vectors(&mut rv);
         for (k, v) in rv.iter().enumerate() {

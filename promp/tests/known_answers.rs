@@ -55,11 +55,17 @@ fn trajectory_in_span_is_reproduced() {
     let basis = Basis::new(12, 0.01).unwrap();
     let w: Vec<f64> = (0..24).map(|i| (i as f64 * 0.7).cos()).collect();
     // Non-uniform, non-unit time stamps: time normalisation must map them onto [0, 1].
-    let t: Vec<f64> = (0..300).map(|i| 2.0 + (i as f64 * 0.01).powf(1.3)).collect();
+    let t: Vec<f64> = (0..300)
+        .map(|i| 2.0 + (i as f64 * 0.01).powf(1.3))
+        .collect();
     let d = demo_from_weights(&basis, 2, &w, &t);
     let p = ProMp::fit(&[d.clone(), d.clone()], &opts(12, 0.0)).unwrap();
     for (k, wk) in w.iter().enumerate() {
-        assert!((p.mu_w[k] - wk).abs() < 1e-9, "weight {k}: {} vs {wk}", p.mu_w[k]);
+        assert!(
+            (p.mu_w[k] - wk).abs() < 1e-9,
+            "weight {k}: {} vs {wk}",
+            p.mu_w[k]
+        );
     }
     let z = d.phases();
     let m = p.mean_trajectory(&z);
@@ -100,13 +106,27 @@ fn conditioning_passes_through_via_point_and_shrinks_covariance() {
         .unwrap();
     let m = c.mean_at(0.63);
     for d in 0..3 {
-        assert!((m[d] - target[d]).abs() <= 1e-9, "dim {d}: {} vs {}", m[d], target[d]);
+        assert!(
+            (m[d] - target[d]).abs() <= 1e-9,
+            "dim {d}: {} vs {}",
+            m[d],
+            target[d]
+        );
     }
     let after = c.cov_at(0.63);
     for d in 0..3 {
-        assert!(after[(d, d)] < 1e-3 * before[(d, d)], "dim {d}: {} -> {}", before[(d, d)], after[(d, d)]);
+        assert!(
+            after[(d, d)] < 1e-3 * before[(d, d)],
+            "dim {d}: {} -> {}",
+            before[(d, d)],
+            after[(d, d)]
+        );
     }
-    assert_eq!(c.sigma_w, c.sigma_w.transpose(), "Σ must stay exactly symmetric");
+    assert_eq!(
+        c.sigma_w,
+        c.sigma_w.transpose(),
+        "Σ must stay exactly symmetric"
+    );
     // self unchanged
     assert_eq!(p.cov_at(0.63), before);
     // Several via points at once, with a velocity (30 demos: enough variance for 7 constraints).
@@ -120,8 +140,16 @@ fn conditioning_passes_through_via_point_and_shrinks_covariance() {
     let m0 = c.mean_at(0.0);
     let m1 = c.mean_at(1.0);
     for d in 0..3 {
-        assert!((m0[d] - [0.0, 0.1, 0.2][d]).abs() <= 1e-9, "start {d}: {}", m0[d]);
-        assert!((m1[d] - [1.0, 1.1, 1.2][d]).abs() <= 1e-9, "end {d}: {}", m1[d]);
+        assert!(
+            (m0[d] - [0.0, 0.1, 0.2][d]).abs() <= 1e-9,
+            "start {d}: {}",
+            m0[d]
+        );
+        assert!(
+            (m1[d] - [1.0, 1.1, 1.2][d]).abs() <= 1e-9,
+            "end {d}: {}",
+            m1[d]
+        );
     }
     assert!((c.mean_at(0.5)[1] - 0.7).abs() <= 1e-9);
     assert!((c.mean_velocity_at(0.5)[1] - 2.0).abs() <= 1e-7);
@@ -152,7 +180,9 @@ fn conditioning_a_dimension_leaves_uncorrelated_dimensions_alone() {
         }
     }
     let p = ProMp::new(basis, 2, mu, sigma.clone(), DMatrix::identity(2, 2) * 1e-6).unwrap();
-    let c = p.condition(&[Observation::position(0.4, &[0], &[3.0], 1e-12)]).unwrap();
+    let c = p
+        .condition(&[Observation::position(0.4, &[0], &[3.0], 1e-12)])
+        .unwrap();
     assert!((c.mean_at(0.4)[0] - 3.0).abs() <= 1e-9);
     for i in n..2 * n {
         assert_eq!(c.mu_w[i], p.mu_w[i]);
@@ -168,8 +198,17 @@ fn conditioning_a_dimension_leaves_uncorrelated_dimensions_alone() {
             sigma[(n + j, i)] = v;
         }
     }
-    let p2 = ProMp::new(basis, 2, p.mu_w.clone(), sigma, DMatrix::identity(2, 2) * 1e-6).unwrap();
-    let c2 = p2.condition(&[Observation::position(0.4, &[0], &[3.0], 1e-12)]).unwrap();
+    let p2 = ProMp::new(
+        basis,
+        2,
+        p.mu_w.clone(),
+        sigma,
+        DMatrix::identity(2, 2) * 1e-6,
+    )
+    .unwrap();
+    let c2 = p2
+        .condition(&[Observation::position(0.4, &[0], &[3.0], 1e-12)])
+        .unwrap();
     assert!((c2.mean_at(0.4)[1] - p2.mean_at(0.4)[1]).abs() > 1e-3);
 }
 
@@ -192,10 +231,21 @@ fn samples_match_mean_and_covariance() {
     cov /= (n - 1) as f64;
     for i in 0..6 {
         let tol = 5.0 * (sigma[(i, i)] / n as f64).sqrt();
-        assert!((mean[i] - mu[i]).abs() < tol, "mean {i}: {} vs {}", mean[i], mu[i]);
+        assert!(
+            (mean[i] - mu[i]).abs() < tol,
+            "mean {i}: {} vs {}",
+            mean[i],
+            mu[i]
+        );
         for j in 0..6 {
-            let tol = 6.0 * ((sigma[(i, i)] * sigma[(j, j)] + sigma[(i, j)].powi(2)) / n as f64).sqrt();
-            assert!((cov[(i, j)] - sigma[(i, j)]).abs() < tol, "cov ({i},{j}): {} vs {}", cov[(i, j)], sigma[(i, j)]);
+            let tol =
+                6.0 * ((sigma[(i, i)] * sigma[(j, j)] + sigma[(i, j)].powi(2)) / n as f64).sqrt();
+            assert!(
+                (cov[(i, j)] - sigma[(i, j)]).abs() < tol,
+                "cov ({i},{j}): {} vs {}",
+                cov[(i, j)],
+                sigma[(i, j)]
+            );
         }
     }
 }
@@ -211,7 +261,9 @@ fn same_seed_same_bits_and_rank_deficient_sampling_works() {
     assert_ne!(bits(&a), bits(&c));
     assert!(a.iter().all(|x| x.is_finite()));
     // A conditioned, nearly singular Σ_ω still samples, close to the via point.
-    let cp = p.condition(&[Observation::all_dims(0.5, &[0.0, 0.0, 0.0], 1e-12)]).unwrap();
+    let cp = p
+        .condition(&[Observation::all_dims(0.5, &[0.0, 0.0, 0.0], 1e-12)])
+        .unwrap();
     let tr = cp.sample_trajectory(3, &[0.5]);
     for d in 0..3 {
         assert!(tr[(0, d)].abs() < 1e-3, "{}", tr[(0, d)]);
@@ -278,7 +330,10 @@ fn covariance_spreads_like_the_demos() {
             let vals: Vec<f64> = demos.iter().map(|x| x.y[(r, d)]).collect();
             let m = vals.iter().sum::<f64>() / vals.len() as f64;
             let var = vals.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (vals.len() - 1) as f64;
-            assert!((sd[(r, d)] - var.sqrt()).abs() < 1e-6 * (1.0 + var.sqrt()), "r={r} d={d}");
+            assert!(
+                (sd[(r, d)] - var.sqrt()).abs() < 1e-6 * (1.0 + var.sqrt()),
+                "r={r} d={d}"
+            );
         }
     }
 }

@@ -8,7 +8,10 @@ use mimic_promp::{Basis, Demo, FitOptions, ProMp};
 use nalgebra::{DMatrix, DVector};
 
 fn lasa_dir() -> PathBuf {
-    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data/lasa"))
+    PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../shared/data/lasa"
+    ))
 }
 
 /// Parses `demo,t,x_mm,y_mm` into one 2-D demo (mm) per demo index.
@@ -17,7 +20,13 @@ fn load_shape(path: &PathBuf) -> Vec<Demo> {
     let mut rows: Vec<(usize, f64, f64, f64)> = Vec::new();
     for (i, line) in text.lines().enumerate().skip(1) {
         let f: Vec<&str> = line.split(',').collect();
-        assert_eq!(f.len(), 4, "{}:{}: expected 4 fields", path.display(), i + 1);
+        assert_eq!(
+            f.len(),
+            4,
+            "{}:{}: expected 4 fields",
+            path.display(),
+            i + 1
+        );
         let num = |k: usize| -> f64 {
             f[k].trim()
                 .parse()
@@ -43,10 +52,19 @@ fn shapes() -> Vec<(String, Vec<Demo>)> {
         .filter(|p| p.extension().is_some_and(|x| x == "csv"))
         .collect();
     paths.sort();
-    assert!(paths.len() >= 16, "expected 16 LASA shapes, found {}", paths.len());
+    assert!(
+        paths.len() >= 16,
+        "expected 16 LASA shapes, found {}",
+        paths.len()
+    );
     paths
         .iter()
-        .map(|p| (p.file_stem().unwrap().to_string_lossy().into_owned(), load_shape(p)))
+        .map(|p| {
+            (
+                p.file_stem().unwrap().to_string_lossy().into_owned(),
+                load_shape(p),
+            )
+        })
         .collect()
 }
 
@@ -63,7 +81,11 @@ fn dense_reference(demos: &[Demo], n: usize, h: f64, lambda: f64) -> (f64, f64) 
             let z = (t - t0) / span;
             let g: Vec<f64> = (0..n)
                 .map(|i| {
-                    let c = if n == 1 { 0.5 } else { i as f64 / (n - 1) as f64 };
+                    let c = if n == 1 {
+                        0.5
+                    } else {
+                        i as f64 / (n - 1) as f64
+                    };
                     (-(z - c).powi(2) / (2.0 * h)).exp()
                 })
                 .collect();
@@ -84,11 +106,16 @@ fn dense_reference(demos: &[Demo], n: usize, h: f64, lambda: f64) -> (f64, f64) 
         let psi = psi_of(demo);
         let tau = DVector::from_column_slice(demo.y.as_slice()); // column-major: dim-stacked
         let a = psi.transpose() * &psi + DMatrix::identity(n * dims, n * dims) * lambda;
-        let w = a.lu().solve(&(psi.transpose() * &tau)).expect("dense system solvable");
+        let w = a
+            .lu()
+            .solve(&(psi.transpose() * &tau))
+            .expect("dense system solvable");
         let fit = &psi * &w;
         let rows = demo.t.len();
         for r in 0..rows {
-            let e: f64 = (0..dims).map(|d| (fit[d * rows + r] - tau[d * rows + r]).powi(2)).sum();
+            let e: f64 = (0..dims)
+                .map(|d| (fit[d * rows + r] - tau[d * rows + r]).powi(2))
+                .sum();
             fit_sum += e.sqrt();
             count += 1.0;
         }
@@ -101,7 +128,9 @@ fn dense_reference(demos: &[Demo], n: usize, h: f64, lambda: f64) -> (f64, f64) 
         let m = psi * &mean;
         let rows = tau.len() / dims;
         for r in 0..rows {
-            let e: f64 = (0..dims).map(|d| (m[d * rows + r] - tau[d * rows + r]).powi(2)).sum();
+            let e: f64 = (0..dims)
+                .map(|d| (m[d * rows + r] - tau[d * rows + r]).powi(2))
+                .sum();
             rep_sum += e.sqrt();
         }
     }
@@ -121,7 +150,12 @@ fn every_shape_matches_dense_least_squares_and_fit_error_falls_with_basis_count(
         let m = metrics::evaluate(&p, &demos, &opts).unwrap();
         let (fit_ref, rep_ref) = dense_reference(&demos, 18, opts.width, opts.ridge_lambda);
         let rel = |a: f64, b: f64| (a - b).abs() / b.abs();
-        assert!(rel(m.fit_error_m, fit_ref) < 0.05, "{name}: fit {} vs {}", m.fit_error_m, fit_ref);
+        assert!(
+            rel(m.fit_error_m, fit_ref) < 0.05,
+            "{name}: fit {} vs {}",
+            m.fit_error_m,
+            fit_ref
+        );
         assert!(
             rel(m.reproduction_error_m, rep_ref) < 0.05,
             "{name}: reproduction {} vs {}",
@@ -142,16 +176,28 @@ fn every_shape_matches_dense_least_squares_and_fit_error_falls_with_basis_count(
         }
         let mut best = f64::INFINITY;
         for (k, &e) in errs.iter().enumerate() {
-            assert!(e <= 1.06 * best, "{name}: fit error with {} basis {e} above best {best}", k + 4);
+            assert!(
+                e <= 1.06 * best,
+                "{name}: fit error with {} basis {e} above best {best}",
+                k + 4
+            );
             best = best.min(e);
         }
         assert!(errs[14] < 0.1 * errs[0], "{name}: {errs:?}");
         per_shape.push(errs);
     }
     let shapes = per_shape.len() as f64;
-    let mean: Vec<f64> = (0..15).map(|k| per_shape.iter().map(|e| e[k]).sum::<f64>() / shapes).collect();
+    let mean: Vec<f64> = (0..15)
+        .map(|k| per_shape.iter().map(|e| e[k]).sum::<f64>() / shapes)
+        .collect();
     for k in 1..15 {
-        assert!(mean[k] < mean[k - 1], "mean fit error with {} basis {} not below {}", k + 4, mean[k], mean[k - 1]);
+        assert!(
+            mean[k] < mean[k - 1],
+            "mean fit error with {} basis {} not below {}",
+            k + 4,
+            mean[k],
+            mean[k - 1]
+        );
     }
 }
 
@@ -176,7 +222,10 @@ fn lasa_as_six_d_poses_with_constant_orientation() {
     let p = ProMp::fit(&six, &opts).unwrap();
     assert_eq!(p.dims, 6);
     let m = metrics::evaluate(&p, &six, &opts).unwrap();
-    assert!(m.fit_error_m < 2e-3 && m.reproduction_error_m < 2e-2, "{m:?}");
+    assert!(
+        m.fit_error_m < 2e-3 && m.reproduction_error_m < 2e-2,
+        "{m:?}"
+    );
     assert!(m.log_likelihood.is_finite());
     let mid = p.mean_at(0.5);
     // The ridge term shrinks constants by a relative ~1e-9.
@@ -187,9 +236,17 @@ fn lasa_as_six_d_poses_with_constant_orientation() {
     // has almost no variance to move).
     let target = [mid[0] + 2e-3, mid[1] - 1e-3];
     let c = p
-        .condition(&[mimic_promp::Observation::position(0.5, &[0, 1], &target, 1e-12)])
+        .condition(&[mimic_promp::Observation::position(
+            0.5,
+            &[0, 1],
+            &target,
+            1e-12,
+        )])
         .unwrap();
     let e = c.mean_at(0.5);
-    assert!((e[0] - target[0]).abs() < 1e-9 && (e[1] - target[1]).abs() < 1e-9, "{e}");
+    assert!(
+        (e[0] - target[0]).abs() < 1e-9 && (e[1] - target[1]).abs() < 1e-9,
+        "{e}"
+    );
     let _ = Basis::new(18, 0.01).unwrap();
 }

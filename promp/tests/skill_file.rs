@@ -8,11 +8,16 @@ fn skill() -> (ProMp, SkillFile) {
     let demos: Vec<Demo> = (0..4)
         .map(|k| {
             let t: Vec<f64> = (0..100).map(|i| i as f64 * 0.01).collect();
-            let y = DMatrix::from_fn(100, 6, |r, c| ((r as f64) * 0.05 * (c + 1) as f64 + k as f64 * 0.3).sin() * 0.1);
+            let y = DMatrix::from_fn(100, 6, |r, c| {
+                ((r as f64) * 0.05 * (c + 1) as f64 + k as f64 * 0.3).sin() * 0.1
+            });
             Demo::new(t, y).unwrap()
         })
         .collect();
-    let opts = FitOptions { n_basis: 5, ..FitOptions::default() };
+    let opts = FitOptions {
+        n_basis: 5,
+        ..FitOptions::default()
+    };
     let p = ProMp::fit(&demos, &opts).unwrap();
     let q = UnitQuaternion::from_euler_angles(3.1, 0.1, 0.4);
     let placement = Placement {
@@ -44,14 +49,20 @@ fn round_trip_is_exact() {
     assert_eq!(back.format_version, SKILL_FORMAT_VERSION);
     assert_eq!(back.dims, vec!["x", "y", "z", "rx", "ry", "rz"]);
     let q = back.to_promp().unwrap();
-    assert_eq!(q, p, "weights and covariances must survive JSON bit for bit");
+    assert_eq!(
+        q, p,
+        "weights and covariances must survive JSON bit for bit"
+    );
     let r = back.reference_orientation();
     assert!((r.angle_to(&UnitQuaternion::from_euler_angles(3.1, 0.1, 0.4))).abs() < 1e-12);
 }
 
 fn expect_invalid(s: &SkillFile, field: &str, reason: &str) {
     match s.validate() {
-        Err(SkillError::Invalid { field: f, reason: r }) => {
+        Err(SkillError::Invalid {
+            field: f,
+            reason: r,
+        }) => {
             assert_eq!(f, field, "reason: {r}");
             assert!(r.contains(reason), "{f}: {r} (expected {reason:?})");
         }
@@ -72,7 +83,11 @@ fn each_malformed_field_is_named() {
     expect_invalid(&s, "sigma_w", "not symmetric at (2,7)");
     let mut s = good.clone();
     s.sigma_w[4][4] = -3e-2;
-    expect_invalid(&s, "sigma_w", "not positive semi-definite (min eigenvalue -");
+    expect_invalid(
+        &s,
+        "sigma_w",
+        "not positive semi-definite (min eigenvalue -",
+    );
     let mut s = good.clone();
     s.sigma_w[1].pop();
     expect_invalid(&s, "sigma_w[1]", &format!("length {}, expected {d}", d - 1));
@@ -89,7 +104,11 @@ fn each_malformed_field_is_named() {
     expect_invalid(&s, "basis.width", "positive");
     let mut s = good.clone();
     s.mu_w.push(0.0);
-    expect_invalid(&s, "mu_w", &format!("length {}, expected dims*n = {d}", d + 1));
+    expect_invalid(
+        &s,
+        "mu_w",
+        &format!("length {}, expected dims*n = {d}", d + 1),
+    );
     let mut s = good.clone();
     s.mu_w[7] = f64::INFINITY;
     expect_invalid(&s, "mu_w[7]", "not finite");
@@ -122,7 +141,13 @@ fn each_malformed_field_is_named() {
     expect_invalid(&s, "provenance.log_likelihood", "not finite");
     let mut s = good.clone();
     s.format_version = 2;
-    assert!(matches!(s.validate(), Err(SkillError::Version { found: 2, expected: 1 })));
+    assert!(matches!(
+        s.validate(),
+        Err(SkillError::Version {
+            found: 2,
+            expected: 1
+        })
+    ));
 }
 
 #[test]
@@ -135,11 +160,16 @@ fn json_errors_name_file_line_and_field() {
     let path = dir.path().join("broken.json");
     std::fs::write(&path, &broken).unwrap();
     let msg = SkillFile::load(&path).unwrap_err().to_string();
-    assert!(msg.contains("broken.json: line") && msg.contains("invalid type"), "{msg}");
+    assert!(
+        msg.contains("broken.json: line") && msg.contains("invalid type"),
+        "{msg}"
+    );
     let missing = text.replacen("\"duration_s\": 4.0,", "", 1);
     let msg = SkillFile::from_json_str(&missing).unwrap_err().to_string();
     assert!(msg.contains("duration_s"), "{msg}");
-    let msg = SkillFile::load(dir.path().join("nope.json")).unwrap_err().to_string();
+    let msg = SkillFile::load(dir.path().join("nope.json"))
+        .unwrap_err()
+        .to_string();
     assert!(msg.contains("nope.json"), "{msg}");
     // Validation runs on load.
     let bad = text.replacen("\"n\": 5", "\"n\": 0", 1);

@@ -33,9 +33,16 @@ pub struct PsdError {
 /// positive definite, so rounding cannot make a rank-deficient covariance (few demonstrations)
 /// fail; a matrix with an eigenvalue below about `−δ` fails at some pivot. `scratch` must hold
 /// `packed_len(k)` values (the lower factor, row-major).
-pub fn check_psd_packed(k: usize, a: &[f64], rel_tol: f64, scratch: &mut [f64]) -> Result<(), PsdError> {
+pub fn check_psd_packed(
+    k: usize,
+    a: &[f64],
+    rel_tol: f64,
+    scratch: &mut [f64],
+) -> Result<(), PsdError> {
     debug_assert!(a.len() >= packed_len(k) && scratch.len() >= packed_len(k));
-    let max_diag = (0..k).map(|i| a[packed_index(k, i, i)]).fold(0.0_f64, f64::max);
+    let max_diag = (0..k)
+        .map(|i| a[packed_index(k, i, i)])
+        .fold(0.0_f64, f64::max);
     let delta = rel_tol * max_diag.max(1e-300);
     // lower factor, row-major: row i starts at i(i+1)/2 and holds columns 0..=i
     let row = |i: usize| i * (i + 1) / 2;
@@ -52,7 +59,11 @@ pub fn check_psd_packed(k: usize, a: &[f64], rel_tol: f64, scratch: &mut [f64]) 
             s -= li.iter().zip(lj).map(|(x, y)| x * y).sum::<f64>();
             if i == j {
                 if !(s > 0.0) {
-                    return Err(PsdError { index: i, pivot: s - delta, tolerance: delta });
+                    return Err(PsdError {
+                        index: i,
+                        pivot: s - delta,
+                        tolerance: delta,
+                    });
                 }
                 scratch[ri + i] = s.sqrt();
             } else {
@@ -96,11 +107,17 @@ mod tests {
     #[test]
     fn psd_checks() {
         let mut scratch = vec![0.0; 64];
-        let pd = pack(&[vec![4.0, 2.0, 0.0], vec![2.0, 3.0, 0.5], vec![0.0, 0.5, 1.0]]);
+        let pd = pack(&[
+            vec![4.0, 2.0, 0.0],
+            vec![2.0, 3.0, 0.5],
+            vec![0.0, 0.5, 1.0],
+        ]);
         assert!(check_psd_packed(3, &pd, 1e-9, &mut scratch).is_ok());
         // rank one (semi-definite): v vᵀ
         let v = [1.0, 2.0, 3.0];
-        let r1: Vec<Vec<f64>> = (0..3).map(|i| (0..3).map(|j| v[i] * v[j]).collect()).collect();
+        let r1: Vec<Vec<f64>> = (0..3)
+            .map(|i| (0..3).map(|j| v[i] * v[j]).collect())
+            .collect();
         assert!(check_psd_packed(3, &pack(&r1), 1e-9, &mut scratch).is_ok());
         // indefinite: eigenvalues 3 and -1
         let ind = pack(&[vec![1.0, 2.0], vec![2.0, 1.0]]);

@@ -1,6 +1,9 @@
 //! The commands service: run, move, gripper, stop, e-stop, status, skills, ik, window statistics.
 
-use crate::{check_finite, Header, Name, RejectCode, SchemaError, Text, MAX_DIMS, MAX_LISTED_SKILLS, MAX_VIA_POINTS, N_JOINTS};
+use crate::{
+    check_finite, Header, Name, RejectCode, SchemaError, Text, MAX_DIMS, MAX_LISTED_SKILLS,
+    MAX_VIA_POINTS, N_JOINTS,
+};
 use iceoryx2::prelude::ZeroCopySend;
 
 /// What a [`CommandRequest`] asks for (`kind` field).
@@ -71,23 +74,43 @@ pub struct ViaPointMsg {
 
 impl ViaPointMsg {
     /// An unused slot.
-    pub const EMPTY: Self = Self { phase: 0.0, value: [0.0; MAX_DIMS], sigma: 0.0, mask: 0, reserved: 0 };
+    pub const EMPTY: Self = Self {
+        phase: 0.0,
+        value: [0.0; MAX_DIMS],
+        sigma: 0.0,
+        mask: 0,
+        reserved: 0,
+    };
 
     /// A position (x, y, z) observation.
     pub fn position(phase: f64, xyz: [f64; 3], sigma_m: f64) -> Self {
         let mut value = [0.0; MAX_DIMS];
         value[..3].copy_from_slice(&xyz);
-        Self { phase, value, sigma: sigma_m, mask: 0b111, reserved: 0 }
+        Self {
+            phase,
+            value,
+            sigma: sigma_m,
+            mask: 0b111,
+            reserved: 0,
+        }
     }
 
     fn validate(&self, field: &'static str) -> Result<(), SchemaError> {
         check_finite(field, &[self.phase, self.sigma])?;
         check_finite(field, &self.value)?;
         if !(0.0..=1.0).contains(&self.phase) {
-            return Err(SchemaError::OutOfRange { field, value: self.phase, expected: "a phase in [0, 1]" });
+            return Err(SchemaError::OutOfRange {
+                field,
+                value: self.phase,
+                expected: "a phase in [0, 1]",
+            });
         }
         if self.sigma <= 0.0 {
-            return Err(SchemaError::OutOfRange { field, value: self.sigma, expected: "sigma > 0" });
+            return Err(SchemaError::OutOfRange {
+                field,
+                value: self.sigma,
+                expected: "sigma > 0",
+            });
         }
         if self.mask == 0 || self.mask >= (1 << MAX_DIMS) {
             return Err(SchemaError::Inconsistent(format!(
@@ -184,7 +207,11 @@ pub struct CommandRequest {
 fn check_quat(field: &'static str, q: &[f64]) -> Result<(), SchemaError> {
     let n = q.iter().map(|v| v * v).sum::<f64>().sqrt();
     if (n - 1.0).abs() > 1e-3 {
-        return Err(SchemaError::OutOfRange { field, value: n, expected: "a unit quaternion qw,qx,qy,qz (norm 1)" });
+        return Err(SchemaError::OutOfRange {
+            field,
+            value: n,
+            expected: "a unit quaternion qw,qx,qy,qz (norm 1)",
+        });
     }
     Ok(())
 }
@@ -208,25 +235,46 @@ impl CommandRequest {
     /// [0,1], counts within capacity, unit quaternions, UTF-8 names).
     pub fn validate(&self) -> Result<CommandKind, SchemaError> {
         self.header.validate()?;
-        let kind = self.command_kind().ok_or(SchemaError::UnknownCommand(self.kind))?;
+        let kind = self
+            .command_kind()
+            .ok_or(SchemaError::UnknownCommand(self.kind))?;
         match kind {
             CommandKind::Run => {
                 let r = &self.run;
-                r.skill.validate_name().map_err(|err| SchemaError::BadName { field: "run.skill", err })?;
+                r.skill
+                    .validate_name()
+                    .map_err(|err| SchemaError::BadName {
+                        field: "run.skill",
+                        err,
+                    })?;
                 check_finite("run.duration_s", &[r.duration_s])?;
                 check_finite("run.speed", &[r.speed])?;
                 check_finite("run.offset", &r.offset)?;
                 if r.duration_s < 0.0 {
-                    return Err(SchemaError::OutOfRange { field: "run.duration_s", value: r.duration_s, expected: "> 0 (or 0 for the skill's own)" });
+                    return Err(SchemaError::OutOfRange {
+                        field: "run.duration_s",
+                        value: r.duration_s,
+                        expected: "> 0 (or 0 for the skill's own)",
+                    });
                 }
                 if r.speed < 0.0 {
-                    return Err(SchemaError::OutOfRange { field: "run.speed", value: r.speed, expected: "> 0 (or 0 for 1)" });
+                    return Err(SchemaError::OutOfRange {
+                        field: "run.speed",
+                        value: r.speed,
+                        expected: "> 0 (or 0 for 1)",
+                    });
                 }
                 if r.n_via as usize > MAX_VIA_POINTS {
-                    return Err(SchemaError::Capacity { field: "run.n_via", value: u64::from(r.n_via), max: MAX_VIA_POINTS as u64 });
+                    return Err(SchemaError::Capacity {
+                        field: "run.n_via",
+                        value: u64::from(r.n_via),
+                        max: MAX_VIA_POINTS as u64,
+                    });
                 }
                 if r.sample > 1 || r.has_goal > 1 {
-                    return Err(SchemaError::Inconsistent("run.sample and run.has_goal must be 0 or 1".into()));
+                    return Err(SchemaError::Inconsistent(
+                        "run.sample and run.has_goal must be 0 or 1".into(),
+                    ));
                 }
                 for v in &r.via[..r.n_via as usize] {
                     v.validate("run.via")?;
@@ -242,13 +290,21 @@ impl CommandRequest {
                     check_quat("move.pose", &self.motion.pose[3..])?;
                 }
                 if self.motion.duration_s < 0.0 {
-                    return Err(SchemaError::OutOfRange { field: "move.duration_s", value: self.motion.duration_s, expected: ">= 0" });
+                    return Err(SchemaError::OutOfRange {
+                        field: "move.duration_s",
+                        value: self.motion.duration_s,
+                        expected: ">= 0",
+                    });
                 }
             }
             CommandKind::Gripper => {
                 check_finite("gripper_width_m", &[self.gripper_width_m])?;
                 if !(0.0..=0.2).contains(&self.gripper_width_m) {
-                    return Err(SchemaError::OutOfRange { field: "gripper_width_m", value: self.gripper_width_m, expected: "a width in metres, 0..=0.08 for the Panda hand" });
+                    return Err(SchemaError::OutOfRange {
+                        field: "gripper_width_m",
+                        value: self.gripper_width_m,
+                        expected: "a width in metres, 0..=0.08 for the Panda hand",
+                    });
                 }
             }
             CommandKind::Ik => {
@@ -302,7 +358,10 @@ pub mod exec_state {
 
     /// Whether the arm is moving under a command (not idle/holding/terminated).
     pub fn is_busy(state: u32) -> bool {
-        matches!(state, APPROACHING | SETTLING | EXECUTING | LINEAR | STOPPING | ESTOPPING)
+        matches!(
+            state,
+            APPROACHING | SETTLING | EXECUTING | LINEAR | STOPPING | ESTOPPING
+        )
     }
 }
 

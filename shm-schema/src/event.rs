@@ -44,8 +44,11 @@ pub struct TelemetryMsg {
     pub compute_ns: u64,
     /// Samples dropped so far because no slot was free.
     pub dropped: u64,
+    /// Position (x, y, z, m) of the scene's manipulated object (`cube0` in `scene_place`); zeros
+    /// when the scene has none.
+    pub object_pos: [f64; 3],
     /// Reserved for more robots / fields; zero.
-    pub reserved: [u8; 64],
+    pub reserved: [u8; 40],
 }
 
 impl TelemetryMsg {
@@ -146,7 +149,10 @@ impl RunResultMsg {
     /// The telemetry hash as lowercase hex.
     pub fn hash_hex(&self) -> String {
         let n = (self.hash_len as usize).min(32);
-        self.telemetry_hash[..n].iter().map(|b| format!("{b:02x}")).collect()
+        self.telemetry_hash[..n]
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect()
     }
 }
 

@@ -148,7 +148,12 @@ pub struct Header {
 impl Header {
     /// A header of the current protocol version.
     pub const fn new(seq: u64) -> Self {
-        Self { magic: MAGIC, version: PROTOCOL_VERSION, seq, reserved: [0; 4] }
+        Self {
+            magic: MAGIC,
+            version: PROTOCOL_VERSION,
+            seq,
+            reserved: [0; 4],
+        }
     }
 
     /// Checks magic and version.
@@ -157,7 +162,10 @@ impl Header {
             return Err(SchemaError::BadMagic(self.magic));
         }
         if self.version != PROTOCOL_VERSION {
-            return Err(SchemaError::VersionMismatch { got: self.version, expected: PROTOCOL_VERSION });
+            return Err(SchemaError::VersionMismatch {
+                got: self.version,
+                expected: PROTOCOL_VERSION,
+            });
         }
         Ok(())
     }
@@ -323,7 +331,9 @@ impl SchemaError {
     /// The machine-readable code sent to the peer.
     pub fn code(&self) -> RejectCode {
         match self {
-            SchemaError::BadMagic(_) | SchemaError::VersionMismatch { .. } => RejectCode::VersionMismatch,
+            SchemaError::BadMagic(_) | SchemaError::VersionMismatch { .. } => {
+                RejectCode::VersionMismatch
+            }
             SchemaError::NotFinite { .. } => RejectCode::NotFinite,
             SchemaError::Capacity { .. } => RejectCode::Capacity,
             SchemaError::Inconsistent(_) => RejectCode::Inconsistent,
@@ -338,7 +348,11 @@ impl SchemaError {
 /// Checks that every value of `values` is finite.
 pub(crate) fn check_finite(field: &'static str, values: &[f64]) -> Result<(), SchemaError> {
     match values.iter().position(|v| !v.is_finite()) {
-        Some(index) => Err(SchemaError::NotFinite { field, index, value: values[index] }),
+        Some(index) => Err(SchemaError::NotFinite {
+            field,
+            index,
+            value: values[index],
+        }),
         None => Ok(()),
     }
 }
@@ -346,7 +360,11 @@ pub(crate) fn check_finite(field: &'static str, values: &[f64]) -> Result<(), Sc
 /// Checks `1 <= value <= max`.
 pub(crate) fn check_count(field: &'static str, value: u32, max: usize) -> Result<(), SchemaError> {
     if value == 0 || value as usize > max {
-        Err(SchemaError::Capacity { field, value: u64::from(value), max: max as u64 })
+        Err(SchemaError::Capacity {
+            field,
+            value: u64::from(value),
+            max: max as u64,
+        })
     } else {
         Ok(())
     }

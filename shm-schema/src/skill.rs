@@ -115,10 +115,18 @@ impl SkillMessage {
         self.name = Name::new(name).map_err(|err| SchemaError::BadName { field: "name", err })?;
         let dims = dim_names.len();
         if dims == 0 || dims > MAX_DIMS {
-            return Err(SchemaError::Capacity { field: "dims", value: dims as u64, max: MAX_DIMS as u64 });
+            return Err(SchemaError::Capacity {
+                field: "dims",
+                value: dims as u64,
+                max: MAX_DIMS as u64,
+            });
         }
         if n_basis == 0 || n_basis > MAX_BASIS {
-            return Err(SchemaError::Capacity { field: "basis.n", value: n_basis as u64, max: MAX_BASIS as u64 });
+            return Err(SchemaError::Capacity {
+                field: "basis.n",
+                value: n_basis as u64,
+                max: MAX_BASIS as u64,
+            });
         }
         let k = dims * n_basis;
         if mu_w.len() != k {
@@ -165,24 +173,43 @@ impl SkillMessage {
     /// [`PSD_REL_TOL`]). Allocates one scratch buffer for the factor; no I/O.
     pub fn validate(&self) -> Result<(), SchemaError> {
         self.header.validate()?;
-        self.name.validate_name().map_err(|err| SchemaError::BadName { field: "name", err })?;
+        self.name
+            .validate_name()
+            .map_err(|err| SchemaError::BadName { field: "name", err })?;
         check_count("dims", self.dims, MAX_DIMS)?;
         check_count("basis.n", self.n_basis, MAX_BASIS)?;
         let dims = self.dims as usize;
         let k = self.n_weights();
         for dn in &self.dim_names[..dims] {
-            dn.validate_name().map_err(|err| SchemaError::BadName { field: "dims", err })?;
+            dn.validate_name()
+                .map_err(|err| SchemaError::BadName { field: "dims", err })?;
         }
         check_finite("basis.width", &[self.width])?;
         if self.width <= 0.0 {
-            return Err(SchemaError::OutOfRange { field: "basis.width", value: self.width, expected: "> 0" });
+            return Err(SchemaError::OutOfRange {
+                field: "basis.width",
+                value: self.width,
+                expected: "> 0",
+            });
         }
         check_finite("duration_s", &[self.duration_s])?;
         if self.duration_s <= 0.0 {
-            return Err(SchemaError::OutOfRange { field: "duration_s", value: self.duration_s, expected: "> 0" });
+            return Err(SchemaError::OutOfRange {
+                field: "duration_s",
+                value: self.duration_s,
+                expected: "> 0",
+            });
         }
-        check_finite("reference_orientation_wxyz", &self.reference_orientation_wxyz)?;
-        let norm = self.reference_orientation_wxyz.iter().map(|v| v * v).sum::<f64>().sqrt();
+        check_finite(
+            "reference_orientation_wxyz",
+            &self.reference_orientation_wxyz,
+        )?;
+        let norm = self
+            .reference_orientation_wxyz
+            .iter()
+            .map(|v| v * v)
+            .sum::<f64>()
+            .sqrt();
         if (norm - 1.0).abs() > 1e-6 {
             return Err(SchemaError::OutOfRange {
                 field: "reference_orientation_wxyz",
@@ -198,23 +225,34 @@ impl SkillMessage {
         for i in 0..dims {
             let d = self.sigma_y[i * dims + i];
             if d < 0.0 {
-                return Err(SchemaError::OutOfRange { field: "sigma_y (diagonal)", value: d, expected: ">= 0" });
+                return Err(SchemaError::OutOfRange {
+                    field: "sigma_y (diagonal)",
+                    value: d,
+                    expected: ">= 0",
+                });
             }
             for j in 0..i {
                 let (a, b) = (self.sigma_y[i * dims + j], self.sigma_y[j * dims + i]);
                 if (a - b).abs() > SYMMETRY_REL_TOL * a.abs().max(b.abs()) {
-                    return Err(SchemaError::Inconsistent(format!("sigma_y is not symmetric at ({i},{j})")));
+                    return Err(SchemaError::Inconsistent(format!(
+                        "sigma_y is not symmetric at ({i},{j})"
+                    )));
                 }
             }
         }
         for i in 0..k {
             let d = self.sigma_w_packed[packed_index(k, i, i)];
             if d < 0.0 {
-                return Err(SchemaError::OutOfRange { field: "sigma_w (diagonal)", value: d, expected: ">= 0" });
+                return Err(SchemaError::OutOfRange {
+                    field: "sigma_w (diagonal)",
+                    value: d,
+                    expected: ">= 0",
+                });
             }
         }
         let mut scratch = vec![0.0; nk];
-        check_psd_packed(k, &self.sigma_w_packed[..nk], PSD_REL_TOL, &mut scratch).map_err(SchemaError::NotPsd)?;
+        check_psd_packed(k, &self.sigma_w_packed[..nk], PSD_REL_TOL, &mut scratch)
+            .map_err(SchemaError::NotPsd)?;
         Ok(())
     }
 }
@@ -300,7 +338,13 @@ mod tests {
             3.0,
             [1.0, 0.0, 0.0, 0.0],
             &mu,
-            |i, j| if i == j { 1e-4 } else { 1e-5 / (1.0 + (i as f64 - j as f64).abs()) },
+            |i, j| {
+                if i == j {
+                    1e-4
+                } else {
+                    1e-5 / (1.0 + (i as f64 - j as f64).abs())
+                }
+            },
             |i, j| if i == j { 1e-8 } else { 0.0 },
         )
         .unwrap();
@@ -337,7 +381,10 @@ mod tests {
 
         let mut bad = m.clone();
         bad.header.version = 99;
-        assert_eq!(bad.validate().unwrap_err().code(), RejectCode::VersionMismatch);
+        assert_eq!(
+            bad.validate().unwrap_err().code(),
+            RejectCode::VersionMismatch
+        );
 
         let mut bad = m.clone();
         bad.name.bytes[0] = 0xfe;
@@ -361,9 +408,26 @@ mod tests {
     fn asymmetric_input_is_refused_when_packing() {
         let mut m = SkillMessage::new_boxed();
         let err = m
-            .fill(1, "s", &["x"], 2, 0.01, 1.0, [1.0, 0.0, 0.0, 0.0], &[0.0, 0.0], |i, j| {
-                if i < j { 1.0 } else if i > j { 0.0 } else { 2.0 }
-            }, |_, _| 0.0)
+            .fill(
+                1,
+                "s",
+                &["x"],
+                2,
+                0.01,
+                1.0,
+                [1.0, 0.0, 0.0, 0.0],
+                &[0.0, 0.0],
+                |i, j| {
+                    if i < j {
+                        1.0
+                    } else if i > j {
+                        0.0
+                    } else {
+                        2.0
+                    }
+                },
+                |_, _| 0.0,
+            )
             .unwrap_err();
         assert!(err.to_string().contains("not symmetric"), "{err}");
     }

@@ -129,8 +129,14 @@ mod tests {
     fn round_trip_and_limits() {
         let n = Name::new("angle").unwrap();
         assert_eq!(n.as_str().unwrap(), "angle");
-        assert_eq!(Name::new(&"x".repeat(63)).unwrap().as_str().unwrap().len(), 63);
-        assert!(matches!(Name::new(&"x".repeat(64)), Err(TextError::TooLong { .. })));
+        assert_eq!(
+            Name::new(&"x".repeat(63)).unwrap().as_str().unwrap().len(),
+            63
+        );
+        assert!(matches!(
+            Name::new(&"x".repeat(64)),
+            Err(TextError::TooLong { .. })
+        ));
         assert_eq!(Name::empty().validate_name(), Err(TextError::Empty));
         let mut bad = Name::empty();
         bad.bytes = [b'a'; NAME_CAP];

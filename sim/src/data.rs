@@ -156,6 +156,16 @@ impl Data {
         Ok(())
     }
 
+    /// Copies the whole simulation state of `src` (same model) into `self` without allocating
+    /// (`mj_copyData` into existing memory), e.g. to run a look-ahead on a scratch `Data`.
+    pub fn copy_from(&mut self, m: &Model, src: &Data) -> Result<(), SimError> {
+        self.same_model(m)?;
+        src.same_model(m)?;
+        // SAFETY: both made from m; mj_copyData writes into the existing destination buffers.
+        unsafe { ffi::mj_copyData(self.ptr.as_ptr(), m.raw(), src.ptr.as_ptr()) };
+        Ok(())
+    }
+
     /// Joint positions (`nq`).
     pub fn qpos(&self) -> &[f64] {
         // SAFETY: mjData arrays have the model's sizes and live as long as self.

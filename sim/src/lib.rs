@@ -14,6 +14,8 @@
 //! # Ok::<(), mimic_sim::SimError>(())
 //! ```
 
+#![warn(missing_docs)]
+
 pub mod ffi;
 
 mod data;

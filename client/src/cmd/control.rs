@@ -55,7 +55,9 @@ pub struct PushArgs {
 
 /// `mimic run`.
 #[derive(Debug, clap::Args)]
-#[command(after_help = "Examples:\n  mimic run angle --wait\n  mimic run angle --duration 6 --via 0.5:0.5,0.02,0.01:0.0001 --wait\n  mimic run place --offset 0.1,0,0 --goal 0.6,-0.2,0.05\n  mimic run angle --sample --seed 7 --wait --json")]
+#[command(
+    after_help = "Examples:\n  mimic run angle --wait\n  mimic run angle --duration 6 --via 0.5:0.5,0.02,0.01:0.0001 --wait\n  mimic run place --offset 0.1,0,0 --goal 0.6,-0.2,0.05\n  mimic run angle --sample --seed 7 --wait --json"
+)]
 pub struct RunArgs {
     /// Name of a pushed skill.
     pub name: String,
@@ -156,12 +158,25 @@ fn usage(msg: impl Into<String>) -> anyhow::Error {
 
 fn numbers(text: &str, what: &str, n: &[usize]) -> anyhow::Result<Vec<f64>> {
     let v: Result<Vec<f64>, _> = text.split(',').map(|s| s.trim().parse::<f64>()).collect();
-    let v = v.map_err(|_| usage(format!("{what}: {text:?} is not a comma-separated list of numbers")))?;
+    let v = v.map_err(|_| {
+        usage(format!(
+            "{what}: {text:?} is not a comma-separated list of numbers"
+        ))
+    })?;
     if !n.contains(&v.len()) {
-        return Err(usage(format!("{what}: expected {} numbers, got {}", n.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(" or "), v.len())));
+        return Err(usage(format!(
+            "{what}: expected {} numbers, got {}",
+            n.iter()
+                .map(|x| x.to_string())
+                .collect::<Vec<_>>()
+                .join(" or "),
+            v.len()
+        )));
     }
     if v.iter().any(|x| !x.is_finite()) {
-        return Err(usage(format!("{what}: {text:?} contains a non-finite number")));
+        return Err(usage(format!(
+            "{what}: {text:?} contains a non-finite number"
+        )));
     }
     Ok(v)
 }
@@ -170,7 +185,9 @@ fn xyz_sigma(text: &str, what: &str) -> anyhow::Result<([f64; 3], f64)> {
     let mut parts = text.split(':');
     let xyz = numbers(parts.next().unwrap_or(""), what, &[3])?;
     let sigma = match parts.next() {
-        Some(s) => s.parse::<f64>().map_err(|_| usage(format!("{what}: sigma {s:?} is not a number")))?,
+        Some(s) => s
+            .parse::<f64>()
+            .map_err(|_| usage(format!("{what}: sigma {s:?} is not a number")))?,
         None => DEFAULT_VIA_SIGMA_M,
     };
     if parts.next().is_some() {
@@ -184,9 +201,15 @@ pub fn parse_via(text: &str) -> anyhow::Result<Via> {
     let (phase, rest) = text
         .split_once(':')
         .ok_or_else(|| usage(format!("--via {text:?}: expected PHASE:x,y,z[:sigma_m]")))?;
-    let phase: f64 = phase.parse().map_err(|_| usage(format!("--via {text:?}: phase {phase:?} is not a number")))?;
+    let phase: f64 = phase
+        .parse()
+        .map_err(|_| usage(format!("--via {text:?}: phase {phase:?} is not a number")))?;
     let (xyz, sigma_m) = xyz_sigma(rest, "--via")?;
-    Ok(Via { phase, xyz, sigma_m })
+    Ok(Via {
+        phase,
+        xyz,
+        sigma_m,
+    })
 }
 
 /// Maps a client error onto the CLI's exit codes.
@@ -226,9 +249,14 @@ pub fn run(command: &Command, global: &Global) -> anyhow::Result<()> {
 }
 
 fn push(a: &PushArgs, global: &Global) -> anyhow::Result<()> {
-    let text = std::fs::read(&a.skill).with_context(|| format!("reading skill file {}", a.skill.display()))?;
+    let text = std::fs::read(&a.skill)
+        .with_context(|| format!("reading skill file {}", a.skill.display()))?;
     let text = String::from_utf8(text).map_err(|e| {
-        anyhow::anyhow!("{} is not a skill file: not UTF-8 text (byte {})", a.skill.display(), e.utf8_error().valid_up_to())
+        anyhow::anyhow!(
+            "{} is not a skill file: not UTF-8 text (byte {})",
+            a.skill.display(),
+            e.utf8_error().valid_up_to()
+        )
     })?;
     // Parsed without local validation: the daemon validates and says why it refuses.
     let mut skill: SkillFile = serde_json::from_str(&text).map_err(|e| {
@@ -250,7 +278,11 @@ fn push(a: &PushArgs, global: &Global) -> anyhow::Result<()> {
             "skills_stored": ack.n_skills, "detail": ack.detail.to_string_lossy(),
         }));
     } else {
-        println!("{}{}", ack.detail.to_string_lossy(), if ack.replaced == 1 { " (replaced)" } else { "" });
+        println!(
+            "{}{}",
+            ack.detail.to_string_lossy(),
+            if ack.replaced == 1 { " (replaced)" } else { "" }
+        );
     }
     Ok(())
 }
@@ -264,7 +296,11 @@ fn run_skill(a: &RunArgs, global: &Global) -> anyhow::Result<()> {
     }
     if let Some(g) = &a.goal {
         let (xyz, sigma_m) = xyz_sigma(g, "--goal")?;
-        req.goal = Some(Via { phase: 1.0, xyz, sigma_m });
+        req.goal = Some(Via {
+            phase: 1.0,
+            xyz,
+            sigma_m,
+        });
     }
     if let Some(o) = &a.offset {
         let v = numbers(o, "--offset", &[3])?;
@@ -282,7 +318,9 @@ fn run_skill(a: &RunArgs, global: &Global) -> anyhow::Result<()> {
     let ack = client.run(&req).map_err(to_exit)?;
     if !a.wait {
         if global.json {
-            print_json(&serde_json::json!({"accepted": true, "run_id": ack.run_id, "duration_s": ack.duration_s, "detail": ack.detail}));
+            print_json(
+                &serde_json::json!({"accepted": true, "run_id": ack.run_id, "duration_s": ack.duration_s, "detail": ack.detail}),
+            );
         } else {
             println!("{}", ack.detail);
         }
@@ -291,7 +329,9 @@ fn run_skill(a: &RunArgs, global: &Global) -> anyhow::Result<()> {
     if !global.json {
         eprintln!("{}", ack.detail);
     }
-    let result = client.wait_finished(ack.run_id, Duration::from_secs_f64(a.timeout)).map_err(to_exit)?;
+    let result = client
+        .wait_finished(ack.run_id, Duration::from_secs_f64(a.timeout))
+        .map_err(to_exit)?;
     if global.json {
         print_json(&serde_json::to_value(&result)?);
     } else {
@@ -313,7 +353,9 @@ fn run_skill(a: &RunArgs, global: &Global) -> anyhow::Result<()> {
 fn move_cmd(a: &MoveArgs, global: &Global) -> anyhow::Result<()> {
     let pose = numbers(&a.pose, "--pose", &[3, 7])?;
     let mut client = connect(global)?;
-    let ack = client.move_to(&pose, a.duration.unwrap_or(0.0)).map_err(to_exit)?;
+    let ack = client
+        .move_to(&pose, a.duration.unwrap_or(0.0))
+        .map_err(to_exit)?;
     if a.wait {
         let timeout = Duration::from_secs_f64(ack.duration_s + 30.0);
         let r = client.wait_finished(ack.run_id, timeout).map_err(to_exit)?;
@@ -321,10 +363,18 @@ fn move_cmd(a: &MoveArgs, global: &Global) -> anyhow::Result<()> {
             print_json(&serde_json::to_value(&r)?);
         } else {
             let p = r.final_tcp;
-            println!("arrived at {:.4},{:.4},{:.4} (tracking max {:.3} mm)", p[0], p[1], p[2], r.tracking_max_m * 1e3);
+            println!(
+                "arrived at {:.4},{:.4},{:.4} (tracking max {:.3} mm)",
+                p[0],
+                p[1],
+                p[2],
+                r.tracking_max_m * 1e3
+            );
         }
     } else if global.json {
-        print_json(&serde_json::json!({"accepted": true, "run_id": ack.run_id, "duration_s": ack.duration_s}));
+        print_json(
+            &serde_json::json!({"accepted": true, "run_id": ack.run_id, "duration_s": ack.duration_s}),
+        );
     } else {
         println!("{}", ack.detail);
     }
@@ -335,10 +385,18 @@ fn gripper(a: &GripperArgs, global: &Global) -> anyhow::Result<()> {
     let width = match a.width.as_str() {
         "open" => 0.08,
         "close" => 0.0,
-        w => w.parse::<f64>().map_err(|_| usage(format!("gripper: {w:?} is not open, close or a width in metres")))?,
+        w => w.parse::<f64>().map_err(|_| {
+            usage(format!(
+                "gripper: {w:?} is not open, close or a width in metres"
+            ))
+        })?,
     };
     let mut client = connect(global)?;
-    let stream = if a.wait { Some(client.subscribe_telemetry(64).map_err(to_exit)?) } else { None };
+    let stream = if a.wait {
+        Some(client.subscribe_telemetry(64).map_err(to_exit)?)
+    } else {
+        None
+    };
     client.gripper(width).map_err(to_exit)?;
     let mut reached = None;
     if let Some(stream) = stream {
@@ -347,13 +405,20 @@ fn gripper(a: &GripperArgs, global: &Global) -> anyhow::Result<()> {
         let mut last = f64::NAN;
         let mut still = 0;
         while Instant::now() < deadline {
-            if let Some(s) = stream.recv_timeout(Duration::from_millis(50)).map_err(to_exit)? {
+            if let Some(s) = stream
+                .recv_timeout(Duration::from_millis(50))
+                .map_err(to_exit)?
+            {
                 let w = s.gripper_width_m;
                 if (w - width).abs() < 1e-3 {
                     reached = Some(w);
                     break;
                 }
-                still = if (w - last).abs() < 1e-6 { still + 1 } else { 0 };
+                still = if (w - last).abs() < 1e-6 {
+                    still + 1
+                } else {
+                    0
+                };
                 last = w;
                 if still > 200 {
                     reached = Some(w);
@@ -366,7 +431,9 @@ fn gripper(a: &GripperArgs, global: &Global) -> anyhow::Result<()> {
         }
     }
     if global.json {
-        print_json(&serde_json::json!({"accepted": true, "target_width_m": width, "width_m": reached}));
+        print_json(
+            &serde_json::json!({"accepted": true, "target_width_m": width, "width_m": reached}),
+        );
     } else {
         match reached {
             Some(w) => println!("gripper at {w:.4} m"),
@@ -399,17 +466,40 @@ fn status(global: &Global) -> anyhow::Result<()> {
         return Ok(());
     }
     let l = &s.loop_stats;
-    println!("instance   {} (pid {}, {} clock, rss {:.1} MB)", global.instance, s.pid, s.clock, s.rss_bytes as f64 / 1e6);
+    println!(
+        "instance   {} (pid {}, {} clock, rss {:.1} MB)",
+        global.instance,
+        s.pid,
+        s.clock,
+        s.rss_bytes as f64 / 1e6
+    );
     println!("state      {} (run {})", s.state, s.run_id);
-    println!("ticks      {} executed, {} skipped, {} overruns; sim time {:.3} s", l.ticks, l.skipped, l.overruns, s.sim_time);
+    println!(
+        "ticks      {} executed, {} skipped, {} overruns; sim time {:.3} s",
+        l.ticks, l.skipped, l.overruns, s.sim_time
+    );
     println!(
         "tcp        {:.4} {:.4} {:.4}  quat {:.4} {:.4} {:.4} {:.4}",
         s.tcp[0], s.tcp[1], s.tcp[2], s.tcp[3], s.tcp[4], s.tcp[5], s.tcp[6]
     );
-    for (name, p) in [("wakeup", &l.wakeup_latency_us), ("compute", &l.compute_us), ("period", &l.period_us)] {
-        println!("{name:<10} p50 {:.1} µs  p99 {:.1} µs  p99.9 {:.1} µs  max {:.1} µs", p.p50, p.p99, p.p999, p.max);
+    for (name, p) in [
+        ("wakeup", &l.wakeup_latency_us),
+        ("compute", &l.compute_us),
+        ("period", &l.period_us),
+    ] {
+        println!(
+            "{name:<10} p50 {:.1} µs  p99 {:.1} µs  p99.9 {:.1} µs  max {:.1} µs",
+            p.p50, p.p99, p.p999, p.max
+        );
     }
-    println!("skills     {}", if s.skills.is_empty() { "(none)".to_string() } else { s.skills.join(", ") });
+    println!(
+        "skills     {}",
+        if s.skills.is_empty() {
+            "(none)".to_string()
+        } else {
+            s.skills.join(", ")
+        }
+    );
     Ok(())
 }
 
@@ -431,7 +521,9 @@ fn skills(global: &Global) -> anyhow::Result<()> {
 fn watch(a: &WatchArgs, global: &Global) -> anyhow::Result<()> {
     let client = connect(global)?;
     let stream = client.subscribe_telemetry(256).map_err(to_exit)?;
-    let end = a.seconds.map(|s| Instant::now() + Duration::from_secs_f64(s.max(0.0)));
+    let end = a
+        .seconds
+        .map(|s| Instant::now() + Duration::from_secs_f64(s.max(0.0)));
     let mut next = Instant::now();
     let mut latest = None;
     let mut last_data = Instant::now();
@@ -440,8 +532,12 @@ fn watch(a: &WatchArgs, global: &Global) -> anyhow::Result<()> {
             latest = Some(s);
             last_data = Instant::now();
         }
-        if last_data.elapsed() > Duration::from_secs(2) && !crate::ipc::daemon_alive(&global.instance) {
-            return Err(to_exit(ClientError::NoDaemon { instance: global.instance.clone() }));
+        if last_data.elapsed() > Duration::from_secs(2)
+            && !crate::ipc::daemon_alive(&global.instance)
+        {
+            return Err(to_exit(ClientError::NoDaemon {
+                instance: global.instance.clone(),
+            }));
         }
         if Instant::now() >= next {
             next += Duration::from_millis(100);
@@ -474,14 +570,33 @@ fn watch(a: &WatchArgs, global: &Global) -> anyhow::Result<()> {
 
 /// CSV header of `mimic record`.
 pub fn csv_header() -> String {
-    let mut cols = vec!["tick".to_string(), "sim_time".into(), "run_id".into(), "phase".into(), "state".into()];
+    let mut cols = vec![
+        "tick".to_string(),
+        "sim_time".into(),
+        "run_id".into(),
+        "phase".into(),
+        "state".into(),
+    ];
     for pre in ["q", "qd", "q_cmd"] {
         cols.extend((1..=7).map(|i| format!("{pre}{i}")));
     }
     for pre in ["target", "actual"] {
-        cols.extend(["x", "y", "z", "qw", "qx", "qy", "qz"].iter().map(|c| format!("{pre}_{c}")));
+        cols.extend(
+            ["x", "y", "z", "qw", "qx", "qy", "qz"]
+                .iter()
+                .map(|c| format!("{pre}_{c}")),
+        );
     }
-    cols.extend(["ik_residual_pos_m", "ik_residual_rot_rad", "gripper_width_m", "wakeup_lateness_ns", "compute_ns"].map(String::from));
+    cols.extend(
+        [
+            "ik_residual_pos_m",
+            "ik_residual_rot_rad",
+            "gripper_width_m",
+            "wakeup_lateness_ns",
+            "compute_ns",
+        ]
+        .map(String::from),
+    );
     cols.join(",")
 }
 
@@ -490,8 +605,11 @@ fn record(a: &RecordArgs, global: &Global) -> anyhow::Result<()> {
         return Err(usage("--seconds must be a positive number"));
     }
     let client = connect(global)?;
-    let stream = client.subscribe_telemetry(mimic_shm_schema::qos::TELEMETRY_BUFFER).map_err(to_exit)?;
-    let file = std::fs::File::create(&a.output).with_context(|| format!("creating {}", a.output.display()))?;
+    let stream = client
+        .subscribe_telemetry(mimic_shm_schema::qos::TELEMETRY_BUFFER)
+        .map_err(to_exit)?;
+    let file = std::fs::File::create(&a.output)
+        .with_context(|| format!("creating {}", a.output.display()))?;
     let mut w = std::io::BufWriter::new(file);
     writeln!(w, "{}", csv_header())?;
     let end = Instant::now() + Duration::from_secs_f64(a.seconds);
@@ -504,14 +622,31 @@ fn record(a: &RecordArgs, global: &Global) -> anyhow::Result<()> {
                 }
             }
             last_tick = Some(s.tick);
-            let mut line = format!("{},{},{},{},{}", s.tick, s.sim_time, s.run_id, s.phase, exec_state::name(s.state));
-            for v in s.q.iter().chain(&s.qd).chain(&s.q_cmd).chain(&s.tcp_target).chain(&s.tcp_actual) {
+            let mut line = format!(
+                "{},{},{},{},{}",
+                s.tick,
+                s.sim_time,
+                s.run_id,
+                s.phase,
+                exec_state::name(s.state)
+            );
+            for v in
+                s.q.iter()
+                    .chain(&s.qd)
+                    .chain(&s.q_cmd)
+                    .chain(&s.tcp_target)
+                    .chain(&s.tcp_actual)
+            {
                 line.push(',');
                 line.push_str(&v.to_string());
             }
             line.push_str(&format!(
                 ",{},{},{},{},{}",
-                s.ik_residual_pos_m, s.ik_residual_rot_rad, s.gripper_width_m, s.wakeup_lateness_ns, s.compute_ns
+                s.ik_residual_pos_m,
+                s.ik_residual_rot_rad,
+                s.gripper_width_m,
+                s.wakeup_lateness_ns,
+                s.compute_ns
             ));
             writeln!(w, "{line}")?;
             rows += 1;
@@ -520,9 +655,14 @@ fn record(a: &RecordArgs, global: &Global) -> anyhow::Result<()> {
     }
     w.flush()?;
     if global.json {
-        print_json(&serde_json::json!({"file": a.output.display().to_string(), "rows": rows, "gaps": gaps}));
+        print_json(
+            &serde_json::json!({"file": a.output.display().to_string(), "rows": rows, "gaps": gaps}),
+        );
     } else {
-        println!("wrote {rows} samples to {} ({gaps} gaps)", a.output.display());
+        println!(
+            "wrote {rows} samples to {} ({gaps} gaps)",
+            a.output.display()
+        );
     }
     Ok(())
 }
@@ -576,9 +716,19 @@ fn jitter(a: &JitterArgs, global: &Global) -> anyhow::Result<()> {
             "window_s": w.window_s, "telemetry_dropped": w.telemetry_dropped,
         }));
     } else {
-        println!("window {:.2} s: {} ticks executed, {} skipped, {} periods, {} overruns", w.window_s, w.ticks, w.skipped, w.elapsed, w.overruns);
-        for (name, p) in [("wakeup", &w.wakeup_latency_us), ("compute", &w.compute_us), ("period", &w.period_us)] {
-            println!("{name:<8} p50 {:.1} µs  p99 {:.1} µs  p99.9 {:.1} µs  max {:.1} µs", p.p50, p.p99, p.p999, p.max);
+        println!(
+            "window {:.2} s: {} ticks executed, {} skipped, {} periods, {} overruns",
+            w.window_s, w.ticks, w.skipped, w.elapsed, w.overruns
+        );
+        for (name, p) in [
+            ("wakeup", &w.wakeup_latency_us),
+            ("compute", &w.compute_us),
+            ("period", &w.period_us),
+        ] {
+            println!(
+                "{name:<8} p50 {:.1} µs  p99 {:.1} µs  p99.9 {:.1} µs  max {:.1} µs",
+                p.p50, p.p99, p.p999, p.max
+            );
         }
     }
     Ok(())

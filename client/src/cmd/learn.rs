@@ -1,6 +1,6 @@
 //! `mimic learn`: demonstrations → ProMP skill file (METHOD.md §2–§4).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::Context;
 use mimic_learn::pipeline::{self, Alignment, Input, LearnOptions, PrepareOptions};
@@ -9,6 +9,7 @@ use mimic_promp::{FitOptions, ProMp, MAX_BASIS};
 use serde::Serialize;
 
 use crate::exit::{Exit, UNAVAILABLE};
+use crate::figures::{self, SweepRow};
 use crate::Global;
 
 /// Input format of `mimic learn`.
@@ -125,19 +126,6 @@ pub struct Args {
     /// With --sweep: write the Figure-5 plot here (default: <output>.sweep.png).
     #[arg(long, value_name = "FILE.png", requires = "sweep")]
     pub plot: Option<PathBuf>,
-}
-
-/// One row of the basis-count sweep.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct SweepRow {
-    /// Basis functions per dimension.
-    pub n_basis: usize,
-    /// Mean fit error of each demo's own weights (m).
-    pub fit_error_m: f64,
-    /// Mean error of the ProMP mean against the demos (m).
-    pub reproduction_error_m: f64,
-    /// Log-likelihood of the demos under the ProMP.
-    pub log_likelihood: f64,
 }
 
 fn usage(msg: impl Into<String>) -> anyhow::Error {
@@ -297,7 +285,7 @@ pub fn run(args: &Args, global: &Global) -> anyhow::Result<()> {
             });
         }
         let path = args.plot.clone().unwrap_or_else(|| args.output.with_extension("sweep.png"));
-        write_sweep_plot(&path, &rows, &name)?;
+        figures::sweep_plot(&path, &rows).with_context(|| format!("writing the sweep plot {}", path.display()))?;
         plot_path = Some(path);
     }
 
@@ -362,10 +350,4 @@ pub fn run(args: &Args, global: &Global) -> anyhow::Result<()> {
         println!("  wrote {}", args.output.display());
     }
     Ok(())
-}
-
-/// The Figure-5 plot of a sweep.
-fn write_sweep_plot(path: &Path, rows: &[SweepRow], _title: &str) -> anyhow::Result<()> {
-    let _ = (path, rows);
-    anyhow::bail!("--plot: the figures module is not available yet")
 }

@@ -15,7 +15,10 @@ use nalgebra::{DMatrix, UnitQuaternion};
 pub fn bin_dir() -> PathBuf {
     let exe = std::env::current_exe().expect("test executable path");
     // target/<profile>/deps/<test> → target/<profile>
-    exe.parent().and_then(|p| p.parent()).expect("target dir").to_path_buf()
+    exe.parent()
+        .and_then(|p| p.parent())
+        .expect("target dir")
+        .to_path_buf()
 }
 
 /// Path of a workspace binary, with a clear message when it was not built.
@@ -32,7 +35,12 @@ pub fn bin(name: &str) -> PathBuf {
 /// A unique instance name for this test process.
 pub fn unique_instance(tag: &str) -> String {
     static N: AtomicUsize = AtomicUsize::new(0);
-    format!("t{}-{}-{}", std::process::id(), tag, N.fetch_add(1, Ordering::Relaxed))
+    format!(
+        "t{}-{}-{}",
+        std::process::id(),
+        tag,
+        N.fetch_add(1, Ordering::Relaxed)
+    )
 }
 
 /// A `mimicd` child process; killed (SIGTERM, then SIGKILL) when dropped.
@@ -74,12 +82,17 @@ impl Daemon {
             .stderr(file)
             .spawn()
             .expect("spawning mimicd");
-        Daemon { instance: instance.to_string(), child: Some(child), log }
+        Daemon {
+            instance: instance.to_string(),
+            child: Some(child),
+            log,
+        }
     }
 
     /// A connected client.
     pub fn client(&self) -> DaemonClient {
-        DaemonClient::connect(&self.instance, Duration::from_secs(10)).expect("connecting to the test daemon")
+        DaemonClient::connect(&self.instance, Duration::from_secs(10))
+            .expect("connecting to the test daemon")
     }
 
     /// Process id.
@@ -142,13 +155,19 @@ pub const DRAW_Z: f64 = 0.0007;
 /// Learns a 3-D (x, y, z) skill from one LASA shape: every demonstration scaled so the shape
 /// spans `size_m`, centred on the sheet at (0.5, 0), at height [`DRAW_Z`]; 18 basis functions.
 pub fn lasa_skill(shape: &str, name: &str, size_m: f64, duration_s: f64) -> (SkillFile, ProMp) {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data/lasa/").to_string() + shape + ".csv";
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data/lasa/").to_string()
+        + shape
+        + ".csv";
     let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("reading {path}: {e}"));
     let mut rows: Vec<(usize, f64, f64, f64)> = Vec::new();
     for (i, line) in text.lines().enumerate().skip(1) {
         let f: Vec<&str> = line.split(',').collect();
         assert_eq!(f.len(), 4, "{path}:{}: expected demo,t,x_mm,y_mm", i + 1);
-        let p = |s: &str| s.trim().parse::<f64>().unwrap_or_else(|_| panic!("{path}:{}: bad number {s:?}", i + 1));
+        let p = |s: &str| {
+            s.trim()
+                .parse::<f64>()
+                .unwrap_or_else(|_| panic!("{path}:{}: bad number {s:?}", i + 1))
+        };
         rows.push((p(f[0]) as usize, p(f[1]), p(f[2]), p(f[3])));
     }
     let (mut xmin, mut xmax, mut ymin, mut ymax) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
@@ -158,7 +177,7 @@ pub fn lasa_skill(shape: &str, name: &str, size_m: f64, duration_s: f64) -> (Ski
         ymin = ymin.min(r.3);
         ymax = ymax.max(r.3);
     }
-    let s = size_m / (xmax - xmin).max(ymax - ymin) ;
+    let s = size_m / (xmax - xmin).max(ymax - ymin);
     let (cx, cy) = ((xmin + xmax) / 2.0, (ymin + ymax) / 2.0);
     let n_demos = rows.iter().map(|r| r.0).max().unwrap_or(0) + 1;
     let mut demos = Vec::new();
@@ -173,7 +192,14 @@ pub fn lasa_skill(shape: &str, name: &str, size_m: f64, duration_s: f64) -> (Ski
         demos.push(Demo::new(t, y).expect("LASA demo"));
     }
     let promp = ProMp::fit(&demos, &FitOptions::default()).expect("fitting the LASA ProMP");
-    let skill = SkillFile::from_promp(name, &promp, duration_s, &tool_down(), Placement::default(), Provenance::default());
+    let skill = SkillFile::from_promp(
+        name,
+        &promp,
+        duration_s,
+        &tool_down(),
+        Placement::default(),
+        Provenance::default(),
+    );
     (skill, promp)
 }
 

@@ -309,7 +309,7 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
     let mut daemon = None;
     let mut instance = None;
     let mut daemon_exit_code = None;
-    let mut drawn: Vec<Vec<[f64; 2]>> = vec![Vec::new(); skills.len()];
+    let mut executed: Vec<Vec<draw::Sample>> = vec![Vec::new(); skills.len()];
     if !a.no_run {
         progress.stage("connecting to mimicd");
         let mut guard = DaemonGuard::acquire(&global.instance, "digits", &a.out)?;
@@ -319,7 +319,7 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
             DaemonKind::Existing => format!("using the mimicd serving instance {:?}", guard.instance),
             DaemonKind::Private => format!("no mimicd served {:?}: started a private headless one ({:?}, fast clock)", global.instance, guard.instance),
         });
-        let res = draw_all(&mut guard, &skills, &mut rows, &mut drawn, &progress);
+        let res = draw_all(&mut guard, &skills, &mut rows, &mut executed, &progress);
         let stop = guard.shutdown();
         res?;
         daemon_exit_code = stop?;
@@ -330,7 +330,7 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
     }
 
     progress.stage("figures");
-    let figures = super::figures::digits(&a.out, &skills, &rows, &drawn, &sweep)?;
+    let figures = super::figures::digits(&a.out, &skills, &rows, &executed, &sweep)?;
     progress.inc(1);
     mark("figures", &mut lap);
     progress.finish();
@@ -380,7 +380,7 @@ fn draw_all(
     guard: &mut DaemonGuard,
     skills: &[LearnedSkill],
     rows: &mut [DrawRow],
-    drawn: &mut [Vec<[f64; 2]>],
+    executed: &mut [Vec<draw::Sample>],
     progress: &Progress,
 ) -> anyhow::Result<()> {
     let client = &mut guard.client;
@@ -391,7 +391,7 @@ fn draw_all(
     for (i, s) in skills.iter().enumerate() {
         progress.stage(format!("drawing {}", s.name));
         let off = rows[i].offset_m;
-        draw_one(client, &stream, s, off, &mut rows[i], &mut drawn[i])?;
+        executed[i] = draw_one(client, &stream, s, off, &mut rows[i])?;
         progress.inc(1);
     }
     Ok(())
@@ -404,8 +404,7 @@ pub fn draw_one(
     s: &LearnedSkill,
     off: [f64; 3],
     row: &mut DrawRow,
-    drawn: &mut Vec<[f64; 2]>,
-) -> anyhow::Result<()> {
+) -> anyhow::Result<Vec<draw::Sample>> {
     let q_ref = s.learned.skill.reference_orientation();
     let start = draw::start_pose(&s.learned.promp, &q_ref, off);
     let mut above = start;
@@ -415,16 +414,16 @@ pub fn draw_one(
     let ex = draw::run_skill(client, stream, &req)?;
     row.set_executed(&ex);
     let z0 = mimic_sim::scene::SHEET_TOP_Z;
-    *drawn = draw::drawn_path(&ex.samples, z0, mimic_sim::scene::PEN_CONTACT_TOL);
+    let drawn = draw::drawn_path(&ex.samples, z0, mimic_sim::scene::PEN_CONTACT_TOL);
     row.drawn_samples = drawn.len();
     let mean: Vec<[f64; 2]> = {
         let m = s.learned.promp.mean_trajectory(&draw::phases(2000));
         (0..m.nrows()).map(|r| [m[(r, 0)] + off[0], m[(r, 1)] + off[1]]).collect()
     };
-    row.drawn_to_mean_rms_m = draw::rms_to_polyline(drawn, &mean);
+    row.drawn_to_mean_rms_m = draw::rms_to_polyline(&drawn, &mean);
     let f = ex.result.final_tcp;
     draw::move_to(client, &[f[0], f[1], f[2] + LIFT_M, f[3], f[4], f[5], f[6]])?;
-    Ok(())
+    Ok(ex.samples)
 }
 
 fn print_human(rep: &DigitsReport, out: &Path) {

@@ -129,8 +129,12 @@ pub fn draw_table(rows: &[DrawRow]) -> String {
 pub struct SweepPoint {
     /// Basis functions per dimension.
     pub n_basis: usize,
+    /// Mean over skills of the fit error with each demonstration's own weights (m).
+    pub fit_error_m: f64,
     /// Mean over skills of the reproduction error of the mean (m).
     pub reproduction_error_m: f64,
+    /// Mean over skills of the total log-likelihood of the demonstrations.
+    pub log_likelihood: f64,
     /// Mean over skills of the log-likelihood per sample.
     pub log_likelihood_per_sample: f64,
 }
@@ -139,13 +143,13 @@ pub struct SweepPoint {
 /// (in parallel over counts × skills).
 pub fn sweep(sets: &[&[Demo]], counts: &[usize], base: &FitOptions) -> anyhow::Result<Vec<SweepPoint>> {
     let jobs: Vec<(usize, usize)> = counts.iter().flat_map(|&n| (0..sets.len()).map(move |s| (n, s))).collect();
-    let figures: Vec<(usize, f64, f64)> = jobs
+    let figures: Vec<(usize, [f64; 4])> = jobs
         .par_iter()
-        .map(|&(n, s)| -> anyhow::Result<(usize, f64, f64)> {
+        .map(|&(n, s)| -> anyhow::Result<(usize, [f64; 4])> {
             let opts = FitOptions { n_basis: n, ..*base };
             let p = ProMp::fit(sets[s], &opts).with_context(|| format!("fitting with {n} basis functions"))?;
             let m = metrics::evaluate(&p, sets[s], &opts).with_context(|| format!("evaluating with {n} basis functions"))?;
-            Ok((n, m.reproduction_error_m, m.log_likelihood_per_sample))
+            Ok((n, [m.fit_error_m, m.reproduction_error_m, m.log_likelihood, m.log_likelihood_per_sample]))
         })
         .collect::<anyhow::Result<_>>()?;
     Ok(counts
@@ -153,10 +157,13 @@ pub fn sweep(sets: &[&[Demo]], counts: &[usize], base: &FitOptions) -> anyhow::R
         .map(|&n| {
             let of_n: Vec<_> = figures.iter().filter(|f| f.0 == n).collect();
             let k = of_n.len().max(1) as f64;
+            let avg = |i: usize| of_n.iter().map(|f| f.1[i]).sum::<f64>() / k;
             SweepPoint {
                 n_basis: n,
-                reproduction_error_m: of_n.iter().map(|f| f.1).sum::<f64>() / k,
-                log_likelihood_per_sample: of_n.iter().map(|f| f.2).sum::<f64>() / k,
+                fit_error_m: avg(0),
+                reproduction_error_m: avg(1),
+                log_likelihood: avg(2),
+                log_likelihood_per_sample: avg(3),
             }
         })
         .collect())

@@ -1,0 +1,13 @@
+#!/usr/bin/env bash
+# Runs the ProMP side-by-side benchmark: mimic-promp (Rust, release build) against the PyPI
+# package movement_primitives, in one invocation on identical data. Installs the Python
+# dependencies (movement_primitives, numpy, scipy) with pip if they are missing.
+# Usage: bench/run_promp_compare.sh [--repeat R] [--n-basis N] [--json]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PY=${PYTHON:-python3}
+if ! "$PY" -c 'import movement_primitives, numpy, scipy' 2>/dev/null; then
+    echo "installing movement_primitives numpy scipy with pip" >&2
+    "$PY" -m pip install --quiet movement_primitives numpy scipy
+fi
+exec "$PY" bench/promp_vs_movement_primitives.py "$@"

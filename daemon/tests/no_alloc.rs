@@ -1,0 +1,113 @@
+//! The real-time thread neither allocates nor frees after it has started.
+//!
+//! A counting global allocator records every alloc/realloc/dealloc made on the RT thread
+//! (identified by its Linux thread id, published in `SharedStats`). The test then drives the
+//! loop through every state: approach, execute, finish, linear move, gripper, stop, e-stop,
+//! rejected commands, window resets.
+
+mod common;
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicI32, AtomicU64, Ordering};
+use std::time::Duration;
+
+use common::*;
+use mimic_daemon::plan::LinearPlan;
+use mimic_daemon::rt::{Clock, RtCommand, RtEvent};
+
+static RT_TID: AtomicI32 = AtomicI32::new(-1);
+static RT_ALLOCS: AtomicU64 = AtomicU64::new(0);
+static RT_FREES: AtomicU64 = AtomicU64::new(0);
+
+struct Counting;
+
+fn on_rt() -> bool {
+    let t = RT_TID.load(Ordering::Relaxed);
+    // SAFETY: gettid has no preconditions.
+    t > 0 && unsafe { libc::syscall(libc::SYS_gettid) as i32 } == t
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        if on_rt() {
+            RT_ALLOCS.fetch_add(1, Ordering::Relaxed);
+        }
+        System.alloc(l)
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        if on_rt() {
+            RT_FREES.fetch_add(1, Ordering::Relaxed);
+        }
+        System.dealloc(p, l)
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        if on_rt() {
+            RT_ALLOCS.fetch_add(1, Ordering::Relaxed);
+        }
+        System.realloc(p, l, n)
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn counts() -> (u64, u64) {
+    (RT_ALLOCS.load(Ordering::Relaxed), RT_FREES.load(Ordering::Relaxed))
+}
+
+#[test]
+fn rt_thread_does_not_allocate_after_start() {
+    let (plan, _) = checked(lasa_plan(1, "Angle", 0.08, SHEET, 1.0));
+    let (h, _tel) = start(Clock::Fast, 1024);
+    RT_TID.store(h.stats.rt_tid(), Ordering::SeqCst);
+    assert!(h.stats.rt_tid() > 0);
+    // The sink's queue fills up after 1024 samples; pushes then fail without allocating.
+
+    // A full run, with a window reset and a rejected second run on the way.
+    h.send(RtCommand::ResetWindow).expect("queue");
+    h.send(RtCommand::Run(plan.clone())).expect("queue");
+    h.send(RtCommand::Run(plan.clone())).expect("queue");
+    wait_for(&h, Duration::from_secs(60), |e| matches!(e, RtEvent::Finished(_)));
+
+    // Gripper, a linear move, then stop mid-way; another run stopped by an e-stop.
+    h.send(RtCommand::Gripper { width_m: 0.02 }).expect("queue");
+    h.send(RtCommand::Gripper { width_m: 1.0 }).expect("queue");
+    let lin = LinearPlan { run_id: 2, target_pos: v3(0.45, 0.05, 0.1), target_quat: tool_down(), duration_s: 1.0 };
+    h.send(RtCommand::Linear(Box::new(lin))).expect("queue");
+    wait_for(&h, Duration::from_secs(60), |e| matches!(e, RtEvent::Finished(_)));
+    h.send(RtCommand::Linear(Box::new(LinearPlan { target_pos: v3(0.5, 0.0, 0.2), ..lin }))).expect("queue");
+    wait_for(&h, Duration::from_secs(60), |e| matches!(e, RtEvent::Started { .. }));
+    std::thread::sleep(Duration::from_millis(5));
+    h.send(RtCommand::Stop).expect("queue");
+    wait_for(&h, Duration::from_secs(60), |e| matches!(e, RtEvent::Stopped { .. }));
+    let mut p3 = plan;
+    p3.run_id = 3;
+    h.send(RtCommand::Run(p3)).expect("queue");
+    wait_for(&h, Duration::from_secs(60), |e| matches!(e, RtEvent::Executing { .. }));
+    h.send(RtCommand::EStop).expect("queue");
+    wait_for(&h, Duration::from_secs(60), |e| matches!(e, RtEvent::Stopped { .. }));
+    let ticks_before = h.stats.snapshot().ticks_executed;
+    while h.stats.snapshot().ticks_executed < ticks_before + 2000 {
+        std::thread::sleep(Duration::from_millis(1));
+    }
+
+    let (allocs, frees) = counts();
+    let ticks = h.stats.snapshot().ticks_executed;
+    // Shutdown frees the loop's state on its own thread; that is after the loop, not in it.
+    RT_TID.store(-1, Ordering::SeqCst);
+    h.shutdown().expect("shutdown");
+    eprintln!("{ticks} ticks: {allocs} allocations, {frees} frees on the RT thread");
+    assert!(ticks > 3000);
+    assert_eq!((allocs, frees), (0, 0));
+
+    // The detector itself works: allocating on a thread registered as "RT" is counted.
+    let t = std::thread::spawn(|| {
+        // SAFETY: gettid has no preconditions.
+        RT_TID.store(unsafe { libc::syscall(libc::SYS_gettid) as i32 }, Ordering::SeqCst);
+        let v: Vec<u8> = Vec::with_capacity(64);
+        drop(std::hint::black_box(v));
+        RT_TID.store(-1, Ordering::SeqCst);
+    });
+    t.join().expect("thread");
+    assert!(counts().0 >= 1 && counts().1 >= 1);
+}

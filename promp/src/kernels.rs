@@ -1,0 +1,147 @@
+//! Small dense kernels of the conditioning update, written so the compiler vectorises them.
+//!
+//! Each kernel has one generic body; on x86-64 CPUs with AVX2 the same body is compiled a second
+//! time with AVX2 enabled and picked at run time. Only IEEE multiplications and additions are
+//! used, in the same order in both versions (no fused multiply-add), so results are bit-identical
+//! on every machine.
+
+/// `out[:, j] -= Σ_k ct_k[j] · ct_k` for every column j of the column-major d×d matrix `out`,
+/// where `ct` holds m columns `ct_k` of length d (so `out −= Cᵀ C` with `Cᵀ = [ct_0 … ct_{m−1}]`).
+///
+/// Element (i, j) and element (j, i) are computed from the same products in the same order, so a
+/// symmetric `out` stays exactly symmetric.
+pub(crate) fn sub_gram(out: &mut [f64], ct: &[f64], d: usize, m: usize) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the running CPU supports AVX2, checked just above.
+            unsafe { sub_gram_avx2(out, ct, d, m) };
+            return;
+        }
+    }
+    sub_gram_body(out, ct, d, m);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn sub_gram_avx2(out: &mut [f64], ct: &[f64], d: usize, m: usize) {
+    sub_gram_body(out, ct, d, m);
+}
+
+#[inline(always)]
+fn sub_gram_body(out: &mut [f64], ct: &[f64], d: usize, m: usize) {
+    if d == 0 || out.len() < d * d || ct.len() < d * m {
+        return;
+    }
+    for j in 0..d {
+        let col = &mut out[j * d..(j + 1) * d];
+        let mut k = 0;
+        while k + 4 <= m {
+            let c0 = &ct[k * d..(k + 1) * d];
+            let c1 = &ct[(k + 1) * d..(k + 2) * d];
+            let c2 = &ct[(k + 2) * d..(k + 3) * d];
+            let c3 = &ct[(k + 3) * d..(k + 4) * d];
+            let (a0, a1, a2, a3) = (c0[j], c1[j], c2[j], c3[j]);
+            for ((((x, p0), p1), p2), p3) in col.iter_mut().zip(c0).zip(c1).zip(c2).zip(c3) {
+                *x -= (a0 * p0 + a1 * p1) + (a2 * p2 + a3 * p3);
+            }
+            k += 4;
+        }
+        while k < m {
+            let c0 = &ct[k * d..(k + 1) * d];
+            let a0 = c0[j];
+            for (x, p0) in col.iter_mut().zip(c0) {
+                *x -= a0 * p0;
+            }
+            k += 1;
+        }
+    }
+}
+
+/// `out += Σ_i h[i] · cols[:, base + i]` for i in 0..h.len(), where `cols` is a column-major
+/// matrix with columns of length `d` (one row of `H Σ_ω`, using Σ_ω's symmetry).
+pub(crate) fn add_combination(out: &mut [f64], cols: &[f64], d: usize, base: usize, h: &[f64]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the running CPU supports AVX2, checked just above.
+            unsafe { add_combination_avx2(out, cols, d, base, h) };
+            return;
+        }
+    }
+    add_combination_body(out, cols, d, base, h);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn add_combination_avx2(out: &mut [f64], cols: &[f64], d: usize, base: usize, h: &[f64]) {
+    add_combination_body(out, cols, d, base, h);
+}
+
+#[inline(always)]
+fn add_combination_body(out: &mut [f64], cols: &[f64], d: usize, base: usize, h: &[f64]) {
+    let n = h.len();
+    if out.len() < d || cols.len() < (base + n) * d {
+        return;
+    }
+    let out = &mut out[..d];
+    let col = |i: usize| &cols[(base + i) * d..(base + i + 1) * d];
+    let mut i = 0;
+    while i + 4 <= n {
+        let (c0, c1, c2, c3) = (col(i), col(i + 1), col(i + 2), col(i + 3));
+        let (a0, a1, a2, a3) = (h[i], h[i + 1], h[i + 2], h[i + 3]);
+        for ((((x, p0), p1), p2), p3) in out.iter_mut().zip(c0).zip(c1).zip(c2).zip(c3) {
+            *x += (a0 * p0 + a1 * p1) + (a2 * p2 + a3 * p3);
+        }
+        i += 4;
+    }
+    while i < n {
+        let (c0, a0) = (col(i), h[i]);
+        for (x, p0) in out.iter_mut().zip(c0) {
+            *x += a0 * p0;
+        }
+        i += 1;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn kernels_match_naive_and_keep_symmetry() {
+        let d = 13;
+        let m = 7;
+        let ct: Vec<f64> = (0..d * m)
+            .map(|i| ((i * 37 % 11) as f64 - 5.0) * 0.1)
+            .collect();
+        let mut a = vec![0.0; d * d];
+        for j in 0..d {
+            for i in 0..d {
+                a[j * d + i] = 1.0 / (1.0 + (i as f64 - j as f64).abs());
+            }
+        }
+        let mut naive = a.clone();
+        for j in 0..d {
+            for i in 0..d {
+                for k in 0..m {
+                    naive[j * d + i] -= ct[k * d + j] * ct[k * d + i];
+                }
+            }
+        }
+        sub_gram(&mut a, &ct, d, m);
+        for j in 0..d {
+            for i in 0..d {
+                assert!((a[j * d + i] - naive[j * d + i]).abs() < 1e-12);
+                assert_eq!(a[j * d + i].to_bits(), a[i * d + j].to_bits());
+            }
+        }
+        let h = [0.5, -1.0, 2.0, 0.25, 3.0];
+        let mut out = vec![1.0; d];
+        add_combination(&mut out, &naive, d, 2, &h);
+        for r in 0..d {
+            let e: f64 = 1.0 + (0..5).map(|i| h[i] * naive[(2 + i) * d + r]).sum::<f64>();
+            assert!((out[r] - e).abs() < 1e-12);
+        }
+    }
+}
