@@ -683,12 +683,20 @@ pub fn targets_plot(
                     col.stroke_width(2),
                 ))
                 .map_err(e2s)?;
-                c.draw_series([Cross::new(
-                    (tg[0] * 1e3, tg[1] * 1e3),
-                    8,
-                    col.stroke_width(3),
-                )])
-                .map_err(e2s)?;
+                let cross = c
+                    .draw_series([Cross::new(
+                        (tg[0] * 1e3, tg[1] * 1e3),
+                        8,
+                        col.stroke_width(3),
+                    )])
+                    .map_err(e2s)?;
+                if i == 0 {
+                    cross
+                        .label("conditioned mean → target (×)")
+                        .legend(move |(x, y)| {
+                            PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2))
+                        });
+                }
             }
             c.configure_series_labels()
                 .label_font((FAMILY, 14))
@@ -719,10 +727,17 @@ mod tests {
         assert!(buf[..frame.buffer_size()].iter().any(|&b| b < 200));
     }
 
+    /// A fresh path under a per-process directory (removed by [`cleanup`] at the end of a test).
     fn tmp(name: &str) -> PathBuf {
         let dir = std::env::temp_dir().join(format!("mimic-figures-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         dir.join(name)
+    }
+
+    fn cleanup(paths: &[&Path]) {
+        for p in paths {
+            let _ = std::fs::remove_file(p);
+        }
     }
 
     fn circle(n: usize, r: f64, c: [f64; 2]) -> Vec<[f64; 2]> {
@@ -761,6 +776,7 @@ mod tests {
             sweep_plot(&tmp("x.jpg"), &rows),
             Err(FigureError::Format { .. })
         ));
+        cleanup(&[&p, &s]);
     }
 
     #[test]
@@ -785,6 +801,7 @@ mod tests {
         demos_and_mean_panels(&p, &panels).unwrap();
         assert_png(&p, 360 * 5, 360 * 2);
         assert!(demos_and_mean_panels(&p, &[Panel::default()]).is_err());
+        cleanup(&[&p]);
     }
 
     #[test]
@@ -802,6 +819,7 @@ mod tests {
         pose_axes_plot(&p, &pos, &rot, 12).unwrap();
         assert_png(&p, 1000, 800);
         assert!(pose_axes_plot(&p, &pos, &rot[..3], 12).is_err());
+        cleanup(&[&p]);
     }
 
     #[test]
@@ -817,6 +835,7 @@ mod tests {
         paths_overlay(&p, &exec, &mean).unwrap();
         assert_png(&p, 1500, 760);
         assert!(paths_overlay(&p, &[], &mean).is_err());
+        cleanup(&[&p]);
         let targets = [[0.5, -0.2, 0.05], [0.55, -0.25, 0.05], [0.45, -0.3, 0.05]];
         let means: Vec<Vec<[f64; 3]>> = targets
             .iter()
@@ -833,5 +852,6 @@ mod tests {
         targets_plot(&p, [0.2, 0.8, -0.4, 0.4], &means, &targets, Some(&mean)).unwrap();
         assert_png(&p, 1000, 900);
         assert!(targets_plot(&p, [0.8, 0.2, -0.4, 0.4], &means, &targets, None).is_err());
+        cleanup(&[&p]);
     }
 }

@@ -4,12 +4,16 @@ use std::path::Path;
 use std::process::{Command, Output};
 
 fn mimic(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_mimic")).args(args).output().expect("run mimic")
+    Command::new(env!("CARGO_BIN_EXE_mimic"))
+        .args(args)
+        .output()
+        .expect("run mimic")
 }
 
 fn json(out: &Output) -> serde_json::Value {
     let text = String::from_utf8_lossy(&out.stdout);
-    serde_json::from_str(text.trim()).unwrap_or_else(|e| panic!("stdout is not one JSON object ({e}): {text}"))
+    serde_json::from_str(text.trim())
+        .unwrap_or_else(|e| panic!("stdout is not one JSON object ({e}): {text}"))
 }
 
 /// A fresh scratch folder for one test (removed when dropped).
@@ -33,29 +37,68 @@ impl Drop for Scratch {
     }
 }
 
-const LASA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data/lasa/Angle.csv");
+const LASA: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../../shared/data/lasa/Angle.csv"
+);
 
 #[test]
 fn synth_then_learn_recordings() {
     let dir = Scratch::new("synth");
     let set = dir.path().join("d7");
-    let out = mimic(&["synth", "digits", "--digit", "7", "--demos", "3", "--seed", "2", "-o", set.to_str().unwrap(), "--json"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = mimic(&[
+        "synth",
+        "digits",
+        "--digit",
+        "7",
+        "--demos",
+        "3",
+        "--seed",
+        "2",
+        "-o",
+        set.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let v = json(&out);
     assert_eq!(v["n_recordings"], 3);
     for i in 0..3 {
         let d = set.join(format!("demo_{i:02}"));
-        for f in ["keypoints.jsonl", "camera.json", "table.json", "ground_truth.csv", "depth/000000.png"] {
+        for f in [
+            "keypoints.jsonl",
+            "camera.json",
+            "table.json",
+            "ground_truth.csv",
+            "depth/000000.png",
+        ] {
             assert!(d.join(f).exists(), "{f} missing in {}", d.display());
         }
     }
     let skill = dir.path().join("seven.json");
     let mut args = vec!["learn", "--format", "recording"];
-    let demos: Vec<String> = (0..3).map(|i| set.join(format!("demo_{i:02}")).display().to_string()).collect();
+    let demos: Vec<String> = (0..3)
+        .map(|i| set.join(format!("demo_{i:02}")).display().to_string())
+        .collect();
     args.extend(demos.iter().map(String::as_str));
-    args.extend(["--basis", "18", "--align", "dtw", "-o", skill.to_str().unwrap(), "--json"]);
+    args.extend([
+        "--basis",
+        "18",
+        "--align",
+        "dtw",
+        "-o",
+        skill.to_str().unwrap(),
+        "--json",
+    ]);
     let out = mimic(&args);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stdout));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
     let v = json(&out);
     assert_eq!(v["n_demos"], 3);
     assert_eq!(v["n_basis"], 18);
@@ -70,7 +113,20 @@ fn synth_then_learn_recordings() {
     assert_eq!(s.provenance.options["align"], "dtw");
     // The same seed writes the same files.
     let again = dir.path().join("again");
-    assert!(mimic(&["synth", "digits", "--digit", "7", "--demos", "1", "--seed", "2", "-o", again.to_str().unwrap()]).status.success());
+    assert!(mimic(&[
+        "synth",
+        "digits",
+        "--digit",
+        "7",
+        "--demos",
+        "1",
+        "--seed",
+        "2",
+        "-o",
+        again.to_str().unwrap()
+    ])
+    .status
+    .success());
     let a = std::fs::read(set.join("demo_00/keypoints.jsonl")).unwrap();
     let b = std::fs::read(again.join("demo_00/keypoints.jsonl")).unwrap();
     assert!(a == b, "synth is deterministic");
@@ -80,11 +136,37 @@ fn synth_then_learn_recordings() {
 fn learn_lasa_human_and_json() {
     let dir = Scratch::new("lasa");
     let skill = dir.path().join("angle.json");
-    let out = mimic(&["learn", "--format", "lasa", LASA, "--basis", "12", "-o", skill.to_str().unwrap()]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = mimic(&[
+        "learn",
+        "--format",
+        "lasa",
+        LASA,
+        "--basis",
+        "12",
+        "-o",
+        skill.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(text.contains("7 demonstrations") && text.contains("reproduction error"), "{text}");
-    let out = mimic(&["learn", "--json", "--format", "lasa", LASA, "--basis", "12", "-o", skill.to_str().unwrap()]);
+    assert!(
+        text.contains("7 demonstrations") && text.contains("reproduction error"),
+        "{text}"
+    );
+    let out = mimic(&[
+        "learn",
+        "--json",
+        "--format",
+        "lasa",
+        LASA,
+        "--basis",
+        "12",
+        "-o",
+        skill.to_str().unwrap(),
+    ]);
     let v = json(&out);
     assert_eq!(v["n_demos"], 7);
     assert!(Path::new(&skill).exists());
@@ -92,7 +174,12 @@ fn learn_lasa_human_and_json() {
 
 fn fails(args: &[&str], code: i32, want: &[&str]) {
     let out = mimic(args);
-    assert_eq!(out.status.code(), Some(code), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(
+        out.status.code(),
+        Some(code),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let err = String::from_utf8_lossy(&out.stderr);
     for w in want {
         assert!(err.contains(w), "{args:?}: stderr {err:?} lacks {w:?}");
@@ -109,20 +196,85 @@ fn bad_input_exit_codes() {
         std::fs::write(&p, text).unwrap();
         p.display().to_string()
     };
-    let one = write("one.csv", "t,x,y,z,qw,qx,qy,qz\n0,0,0,0,1,0,0,0\n1,0.1,0,0,1,0,0,0\n");
-    fails(&["learn", "--format", "poses", &one, "-o", o], 1, &["at least 2"]);
-    let nan = write("nan.csv", "demo,t,x_mm,y_mm\n0,0,1,2\n0,0.1,inf,2\n1,0,1,2\n1,0.1,1,2\n");
-    fails(&["learn", "--format", "lasa", &nan, "-o", o], 1, &["nan.csv:3", "not finite"]);
+    let one = write(
+        "one.csv",
+        "t,x,y,z,qw,qx,qy,qz\n0,0,0,0,1,0,0,0\n1,0.1,0,0,1,0,0,0\n",
+    );
+    fails(
+        &["learn", "--format", "poses", &one, "-o", o],
+        1,
+        &["at least 2"],
+    );
+    let nan = write(
+        "nan.csv",
+        "demo,t,x_mm,y_mm\n0,0,1,2\n0,0.1,inf,2\n1,0,1,2\n1,0.1,1,2\n",
+    );
+    fails(
+        &["learn", "--format", "lasa", &nan, "-o", o],
+        1,
+        &["nan.csv:3", "not finite"],
+    );
     let empty = write("empty.csv", "");
-    fails(&["learn", "--format", "poses", &empty, "-o", o], 1, &["empty.csv", "empty"]);
-    let dims = write("dims.csv", "t,x,y,z,qw,qx,qy,qz\n0,0,0,0,1,0,0,0\n0.1,0,0,1,0,0\n");
-    fails(&["learn", "--format", "poses", &dims, "-o", o], 1, &["dims.csv:3", "fields"]);
-    fails(&["learn", "--format", "lasa", LASA, "--basis", "0", "-o", o], 2, &["--basis 0", "1..=64"]);
-    fails(&["learn", "--format", "lasa", LASA, "--basis", "65", "-o", o], 2, &["--basis 65"]);
-    fails(&["learn", "--format", "lasa", LASA, "--workspace", "0,1,2", "-o", o], 2, &["--workspace"]);
-    fails(&["learn", "--format", "lasa", LASA, "--sweep", "9:3", "-o", o], 2, &["--sweep"]);
-    fails(&["learn", "--format", "recording", dir.path().join("nope").to_str().unwrap(), "-o", o], 1, &["nope"]);
-    fails(&["synth", "digits", "--digit", "12", "-o", o], 2, &["--digit 12"]);
+    fails(
+        &["learn", "--format", "poses", &empty, "-o", o],
+        1,
+        &["empty.csv", "empty"],
+    );
+    let dims = write(
+        "dims.csv",
+        "t,x,y,z,qw,qx,qy,qz\n0,0,0,0,1,0,0,0\n0.1,0,0,1,0,0\n",
+    );
+    fails(
+        &["learn", "--format", "poses", &dims, "-o", o],
+        1,
+        &["dims.csv:3", "fields"],
+    );
+    fails(
+        &["learn", "--format", "lasa", LASA, "--basis", "0", "-o", o],
+        2,
+        &["--basis 0", "1..=64"],
+    );
+    fails(
+        &["learn", "--format", "lasa", LASA, "--basis", "65", "-o", o],
+        2,
+        &["--basis 65"],
+    );
+    fails(
+        &[
+            "learn",
+            "--format",
+            "lasa",
+            LASA,
+            "--workspace",
+            "0,1,2",
+            "-o",
+            o,
+        ],
+        2,
+        &["--workspace"],
+    );
+    fails(
+        &["learn", "--format", "lasa", LASA, "--sweep", "9:3", "-o", o],
+        2,
+        &["--sweep"],
+    );
+    fails(
+        &[
+            "learn",
+            "--format",
+            "recording",
+            dir.path().join("nope").to_str().unwrap(),
+            "-o",
+            o,
+        ],
+        1,
+        &["nope"],
+    );
+    fails(
+        &["synth", "digits", "--digit", "12", "-o", o],
+        2,
+        &["--digit 12"],
+    );
     // JSON errors go to stdout as one object with the exit code.
     let out = mimic(&["learn", "--json", "--format", "poses", &one, "-o", o]);
     assert_eq!(out.status.code(), Some(1));

@@ -2,7 +2,10 @@
 
 /// Nanoseconds on CLOCK_MONOTONIC (a vDSO call: no syscall, no allocation).
 pub fn now_ns() -> u64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
     // SAFETY: `ts` is a valid, writable timespec; CLOCK_MONOTONIC always exists on Linux.
     unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
@@ -65,10 +68,16 @@ pub struct RtSetupReport {
 }
 
 /// Applies the optional real-time settings to the calling thread; never fails.
-pub fn setup_rt_thread(priority: Option<i32>, lock_memory: bool, cpu: Option<usize>) -> RtSetupReport {
+pub fn setup_rt_thread(
+    priority: Option<i32>,
+    lock_memory: bool,
+    cpu: Option<usize>,
+) -> RtSetupReport {
     let mut rep = RtSetupReport::default();
     if let Some(prio) = priority {
-        let param = libc::sched_param { sched_priority: prio };
+        let param = libc::sched_param {
+            sched_priority: prio,
+        };
         // SAFETY: `param` is valid; pid 0 means the calling thread.
         let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
         if rc == 0 {

@@ -22,10 +22,10 @@
 //! [`RunResult::start_correction_rad`]. This is a simulator-only canonicalisation — a real
 //! robot would start from its measured state.
 
+use crate::Vector7;
 use crossbeam::queue::ArrayQueue;
 use mimic_sim::{forward, panda, step, ActuatorId, Data, Model};
 use nalgebra::{UnitQuaternion, Vector3};
-use crate::Vector7;
 
 use crate::ik::{residuals, Ik, IkConfig, IkStatus};
 use crate::limits::JointLimits;
@@ -207,7 +207,10 @@ pub struct Executor {
 
 impl std::fmt::Debug for Executor {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Executor").field("state", &self.state).field("run_id", &self.run_id).finish()
+        f.debug_struct("Executor")
+            .field("state", &self.state)
+            .field("run_id", &self.run_id)
+            .finish()
     }
 }
 
@@ -230,7 +233,12 @@ fn actuator_params(m: &Model, a: ActuatorId) -> (f64, f64, f64) {
 
 impl Executor {
     /// Builds the executor for model `m` and puts the arm at rest at its current `d.qpos`.
-    pub fn new(m: &Model, d: &Data, cfg: ExecutorConfig, ik_cfg: IkConfig) -> Result<Executor, RtError> {
+    pub fn new(
+        m: &Model,
+        d: &Data,
+        cfg: ExecutorConfig,
+        ik_cfg: IkConfig,
+    ) -> Result<Executor, RtError> {
         let dt = m.timestep();
         let ik = Ik::new(m, IkConfig { dt, ..ik_cfg }).map_err(model_err)?;
         let limits = *ik.limits();
@@ -262,14 +270,22 @@ impl Executor {
             }
             gripper_ctrl_range = m.actuator_ctrl_range(g).unwrap_or((f64::MIN, f64::MAX));
         }
-        let finger_qpos = match (m.joint(panda::FINGER_JOINT_NAMES[0]), m.joint(panda::FINGER_JOINT_NAMES[1])) {
+        let finger_qpos = match (
+            m.joint(panda::FINGER_JOINT_NAMES[0]),
+            m.joint(panda::FINGER_JOINT_NAMES[1]),
+        ) {
             (Ok(a), Ok(b)) => Some([m.joint_qpos_adr(a), m.joint_qpos_adr(b)]),
             _ => None,
         };
         // The object the place demo manipulates: its free joint's x, y, z go into telemetry.
-        let object_qpos = m.joint(&format!("{}_joint", mimic_sim::scene::CUBE_NAMES[0])).ok().map(|j| m.joint_qpos_adr(j));
+        let object_qpos = m
+            .joint(&format!("{}_joint", mimic_sim::scene::CUBE_NAMES[0]))
+            .ok()
+            .map(|j| m.joint_qpos_adr(j));
         let q = Vector7::from_fn(|i, _| d.qpos()[qpos_adr[i]]);
-        let gripper_width_cmd = finger_qpos.map(|f| d.qpos()[f[0]] + d.qpos()[f[1]]).unwrap_or(0.0);
+        let gripper_width_cmd = finger_qpos
+            .map(|f| d.qpos()[f[0]] + d.qpos()[f[1]])
+            .unwrap_or(0.0);
         Ok(Executor {
             cfg,
             dt,
@@ -342,8 +358,13 @@ impl Executor {
     }
 
     fn begin_stop(&mut self, scale: f64) {
-        self.motion
-            .start_stop(&self.q_cmd, &self.qd_cmd, &self.qdd_cmd, &self.limits, scale);
+        self.motion.start_stop(
+            &self.q_cmd,
+            &self.qd_cmd,
+            &self.qdd_cmd,
+            &self.limits,
+            scale,
+        );
     }
 
     /// Handles one command. Returns `true` for `Shutdown`. `ResetWindow` is the loop's business
@@ -352,10 +373,16 @@ impl Executor {
         match cmd {
             RtCommand::Run(plan) => {
                 if self.busy() {
-                    out.emit(RtEvent::Rejected { run_id: plan.run_id, reason: RejectReason::Busy });
+                    out.emit(RtEvent::Rejected {
+                        run_id: plan.run_id,
+                        reason: RejectReason::Busy,
+                    });
                     out.retire(Retired::Plan(plan));
                 } else if plan.validate().is_err() {
-                    out.emit(RtEvent::Rejected { run_id: plan.run_id, reason: RejectReason::InvalidPlan });
+                    out.emit(RtEvent::Rejected {
+                        run_id: plan.run_id,
+                        reason: RejectReason::InvalidPlan,
+                    });
                     out.retire(Retired::Plan(plan));
                 } else {
                     self.retire_current(out);
@@ -373,15 +400,24 @@ impl Executor {
                     self.state = ExecState::Approaching;
                     self.approach_started_tick = info.tick;
                     self.hold_after_stop_is_fault = false;
-                    out.emit(RtEvent::Started { run_id: self.run_id, tick: info.tick });
+                    out.emit(RtEvent::Started {
+                        run_id: self.run_id,
+                        tick: info.tick,
+                    });
                 }
             }
             RtCommand::Linear(lin) => {
                 if self.busy() {
-                    out.emit(RtEvent::Rejected { run_id: lin.run_id, reason: RejectReason::Busy });
+                    out.emit(RtEvent::Rejected {
+                        run_id: lin.run_id,
+                        reason: RejectReason::Busy,
+                    });
                     out.retire(Retired::Linear(lin));
                 } else if lin.validate().is_err() {
-                    out.emit(RtEvent::Rejected { run_id: lin.run_id, reason: RejectReason::InvalidPlan });
+                    out.emit(RtEvent::Rejected {
+                        run_id: lin.run_id,
+                        reason: RejectReason::InvalidPlan,
+                    });
                     out.retire(Retired::Linear(lin));
                 } else {
                     self.retire_current(out);
@@ -392,16 +428,28 @@ impl Executor {
                     self.begin_tracked_motion(info);
                     self.state = ExecState::Linear;
                     self.hold_after_stop_is_fault = false;
-                    out.emit(RtEvent::Started { run_id: self.run_id, tick: info.tick });
+                    out.emit(RtEvent::Started {
+                        run_id: self.run_id,
+                        tick: info.tick,
+                    });
                 }
             }
             RtCommand::Gripper { width_m } => match self.gripper {
-                Some(_) if width_m.is_finite() && (0.0..=2.0 * panda::FINGER_MAX).contains(&width_m) => {
+                Some(_)
+                    if width_m.is_finite()
+                        && (0.0..=2.0 * panda::FINGER_MAX).contains(&width_m) =>
+                {
                     self.gripper_width_cmd = width_m;
                     out.emit(RtEvent::GripperCommanded { width_m });
                 }
-                Some(_) => out.emit(RtEvent::Rejected { run_id: 0, reason: RejectReason::InvalidGripperWidth }),
-                None => out.emit(RtEvent::Rejected { run_id: 0, reason: RejectReason::NoGripper }),
+                Some(_) => out.emit(RtEvent::Rejected {
+                    run_id: 0,
+                    reason: RejectReason::InvalidGripperWidth,
+                }),
+                None => out.emit(RtEvent::Rejected {
+                    run_id: 0,
+                    reason: RejectReason::NoGripper,
+                }),
             },
             RtCommand::Stop => self.stop(self.cfg.stop_scale, ExecState::Stopping, out),
             RtCommand::EStop => self.stop(self.cfg.estop_scale, ExecState::EStopping, out),
@@ -414,7 +462,10 @@ impl Executor {
     fn stop(&mut self, scale: f64, next: ExecState, out: &mut Outbox<'_>) {
         match self.state {
             ExecState::Idle | ExecState::Holding | ExecState::Terminated => {
-                out.emit(RtEvent::Stopped { run_id: self.run_id, estop: next == ExecState::EStopping });
+                out.emit(RtEvent::Stopped {
+                    run_id: self.run_id,
+                    estop: next == ExecState::EStopping,
+                });
             }
             ExecState::Stopping | ExecState::EStopping if next == ExecState::Stopping => {}
             _ => {
@@ -442,7 +493,10 @@ impl Executor {
     }
 
     fn fault(&mut self, reason: FaultReason, out: &mut Outbox<'_>) {
-        out.emit(RtEvent::Faulted { run_id: self.run_id, reason });
+        out.emit(RtEvent::Faulted {
+            run_id: self.run_id,
+            reason,
+        });
         self.retire_current(out);
         self.begin_stop(self.cfg.estop_scale);
         self.state = ExecState::EStopping;
@@ -472,7 +526,9 @@ impl Executor {
             let nv = m.nv();
             let ws = (*raw).qacc_warmstart;
             if !ws.is_null() {
-                std::slice::from_raw_parts_mut(ws, nv).iter_mut().for_each(|v| *v = 0.0);
+                std::slice::from_raw_parts_mut(ws, nv)
+                    .iter_mut()
+                    .for_each(|v| *v = 0.0);
             }
         }
         self.q_cmd = *q_start;
@@ -488,7 +544,11 @@ impl Executor {
         {
             let ctrl = d.ctrl_mut();
             for i in 0..7 {
-                let ff = if self.cfg.velocity_feedforward { self.kv_over_kp[i] * self.qd_cmd[i] } else { 0.0 };
+                let ff = if self.cfg.velocity_feedforward {
+                    self.kv_over_kp[i] * self.qd_cmd[i]
+                } else {
+                    0.0
+                };
                 ctrl[self.act[i]] = self.q_cmd[i] + ff;
             }
             if let Some(g) = self.gripper {
@@ -540,41 +600,46 @@ impl Executor {
                 self.qd_cmd = Vector7::zeros();
                 self.qdd_cmd = Vector7::zeros();
             }
-            ExecState::Approaching | ExecState::Stopping | ExecState::EStopping => match self.motion.update() {
-                Ok(s) => {
-                    self.q_cmd = s.q;
-                    self.qd_cmd = s.qd;
-                    self.qdd_cmd = s.qdd;
-                    if s.finished {
-                        self.qd_cmd = Vector7::zeros();
-                        self.qdd_cmd = Vector7::zeros();
-                        match self.state {
-                            ExecState::Approaching => {
-                                self.state = ExecState::Settling;
-                                self.settle_count = 0;
-                                self.settle_elapsed = 0;
-                            }
-                            st => {
-                                if !self.hold_after_stop_is_fault {
-                                    out.emit(RtEvent::Stopped {
-                                        run_id: self.run_id,
-                                        estop: st == ExecState::EStopping,
-                                    });
+            ExecState::Approaching | ExecState::Stopping | ExecState::EStopping => {
+                match self.motion.update() {
+                    Ok(s) => {
+                        self.q_cmd = s.q;
+                        self.qd_cmd = s.qd;
+                        self.qdd_cmd = s.qdd;
+                        if s.finished {
+                            self.qd_cmd = Vector7::zeros();
+                            self.qdd_cmd = Vector7::zeros();
+                            match self.state {
+                                ExecState::Approaching => {
+                                    self.state = ExecState::Settling;
+                                    self.settle_count = 0;
+                                    self.settle_elapsed = 0;
                                 }
-                                self.state = ExecState::Holding;
+                                st => {
+                                    if !self.hold_after_stop_is_fault {
+                                        out.emit(RtEvent::Stopped {
+                                            run_id: self.run_id,
+                                            estop: st == ExecState::EStopping,
+                                        });
+                                    }
+                                    self.state = ExecState::Holding;
+                                }
                             }
                         }
                     }
+                    Err(_) => {
+                        // Ruckig refused (should not happen with finite states): hold where we are.
+                        self.qd_cmd = Vector7::zeros();
+                        self.qdd_cmd = Vector7::zeros();
+                        self.retire_current(out);
+                        out.emit(RtEvent::Faulted {
+                            run_id: self.run_id,
+                            reason: FaultReason::Motion,
+                        });
+                        self.state = ExecState::Holding;
+                    }
                 }
-                Err(_) => {
-                    // Ruckig refused (should not happen with finite states): hold where we are.
-                    self.qd_cmd = Vector7::zeros();
-                    self.qdd_cmd = Vector7::zeros();
-                    self.retire_current(out);
-                    out.emit(RtEvent::Faulted { run_id: self.run_id, reason: FaultReason::Motion });
-                    self.state = ExecState::Holding;
-                }
-            },
+            }
             ExecState::Settling => {
                 let q_start = self.plan.as_ref().map(|p| p.q_start).unwrap_or(self.q_cmd);
                 self.q_cmd = q_start;
@@ -622,7 +687,8 @@ impl Executor {
                     match self.linear.as_ref() {
                         Some(l) => {
                             if self.run_ticks_total == 0 {
-                                self.run_ticks_total = ((l.duration_s / self.dt).round() as u64).max(1);
+                                self.run_ticks_total =
+                                    ((l.duration_s / self.dt).round() as u64).max(1);
                             }
                             let tau = (k as f64 / self.run_ticks_total as f64).min(1.0);
                             self.phase = tau;
@@ -679,7 +745,10 @@ impl Executor {
         let q = Vector7::from_fn(|i, _| d.qpos()[self.qpos_adr[i]]);
         let qd = Vector7::from_fn(|i, _| d.qvel()[self.dof_adr[i]]);
         let (p_act, q_act) = self.ik.fk(m, scratch, &q);
-        let gripper_width = self.finger_qpos.map(|f| d.qpos()[f[0]] + d.qpos()[f[1]]).unwrap_or(0.0);
+        let gripper_width = self
+            .finger_qpos
+            .map(|f| d.qpos()[f[0]] + d.qpos()[f[1]])
+            .unwrap_or(0.0);
 
         *sample = TelemetrySample {
             tick: info.tick,
@@ -698,7 +767,9 @@ impl Executor {
             gripper_width,
             wakeup_lateness_ns: info.wakeup_lateness_ns,
             compute_ns: info.compute_ns,
-            object_pos: self.object_qpos.map_or([0.0; 3], |a| [d.qpos()[a], d.qpos()[a + 1], d.qpos()[a + 2]]),
+            object_pos: self.object_qpos.map_or([0.0; 3], |a| {
+                [d.qpos()[a], d.qpos()[a + 1], d.qpos()[a + 2]]
+            }),
         };
 
         if let Err(e) = step_res {
@@ -708,7 +779,10 @@ impl Executor {
             self.qd_cmd = Vector7::zeros();
             self.qdd_cmd = Vector7::zeros();
             self.retire_current(out);
-            out.emit(RtEvent::Faulted { run_id: self.run_id, reason: FaultReason::Simulator });
+            out.emit(RtEvent::Faulted {
+                run_id: self.run_id,
+                reason: FaultReason::Simulator,
+            });
             self.state = ExecState::Holding;
             return;
         }
@@ -732,14 +806,22 @@ impl Executor {
                     linear: self.state == ExecState::Linear,
                     ticks: tr.n,
                     duration_s: tr.n as f64 * self.dt,
-                    approach_s: if self.state == ExecState::Linear { 0.0 } else { self.approach_s },
+                    approach_s: if self.state == ExecState::Linear {
+                        0.0
+                    } else {
+                        self.approach_s
+                    },
                     tracking_rms_m: (tr.sum_sq_pos / n).sqrt(),
                     tracking_max_m: tr.max_pos,
                     orientation_rms_rad: (tr.sum_sq_rot / n).sqrt(),
                     orientation_max_rad: tr.max_rot,
                     ik_residual_max_m: tr.max_ik_pos,
                     overruns: info.overruns - self.overruns_at_start,
-                    start_correction_rad: if self.state == ExecState::Linear { 0.0 } else { self.start_correction },
+                    start_correction_rad: if self.state == ExecState::Linear {
+                        0.0
+                    } else {
+                        self.start_correction
+                    },
                     final_tcp: sample.tcp_actual,
                     telemetry_hash: hash,
                 };
@@ -770,7 +852,13 @@ fn hash_sample(h: &mut blake3::Hasher, s: &TelemetrySample) {
     };
     put(s.run_tick);
     put(s.phase.to_bits());
-    for v in s.q.iter().chain(&s.qd).chain(&s.q_cmd).chain(&s.tcp_target).chain(&s.tcp_actual) {
+    for v in
+        s.q.iter()
+            .chain(&s.qd)
+            .chain(&s.q_cmd)
+            .chain(&s.tcp_target)
+            .chain(&s.tcp_actual)
+    {
         put(v.to_bits());
     }
     put(s.ik_residual_pos.to_bits());

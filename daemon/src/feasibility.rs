@@ -5,8 +5,8 @@
 //! (residual above tolerance), a joint position limit (with the IK's margin), or a joint
 //! velocity limit at the requested duration (with the duration that would work).
 
-use mimic_sim::{panda, Data, Model};
 use crate::Vector7;
+use mimic_sim::{panda, Data, Model};
 
 use crate::ik::{Ik, IkConfig};
 use crate::plan::{Plan, PlanError};
@@ -188,7 +188,12 @@ impl From<&PlanError> for PlanErrorKind {
 
 /// Checks `plan` over `opts.samples` phases with the loop's IK; on success writes
 /// `plan.q_start` and returns what the plan needs. `d` is scratch data of model `m`.
-pub fn check(m: &Model, d: &mut Data, plan: &mut Plan, opts: &FeasibilityOptions) -> Result<FeasibilityReport, Infeasible> {
+pub fn check(
+    m: &Model,
+    d: &mut Data,
+    plan: &mut Plan,
+    opts: &FeasibilityOptions,
+) -> Result<FeasibilityReport, Infeasible> {
     let invalid = |e: &PlanError, plan: &Plan| Infeasible {
         phase: 0.0,
         duration_s: plan.duration_s,
@@ -224,24 +229,37 @@ pub fn check(m: &Model, d: &mut Data, plan: &mut Plan, opts: &FeasibilityOptions
     for i in 0..samples {
         let z = i as f64 / (samples - 1) as f64;
         let t = plan.target_at(z);
-        let iters = if i == 0 { opts.max_iters * 10 } else { opts.max_iters };
+        let iters = if i == 0 {
+            opts.max_iters * 10
+        } else {
+            opts.max_iters
+        };
         let sol = ik.solve(m, d, &t.pos, &t.quat, &q, iters);
         if !(sol.residual_pos_m <= opts.tol_pos_m && sol.residual_rot_rad <= opts.tol_rot_rad) {
             // Distinguish "beyond the joint ranges" from "beyond reach".
             let free = ik.solve_unlimited(m, d, &t.pos, &t.quat, &q, iters);
             if free.residual_pos_m <= opts.tol_pos_m && free.residual_rot_rad <= opts.tol_rot_rad {
-                if let Some((joint, value, limit)) = limits.first_position_violation(&free.q, margin) {
+                if let Some((joint, value, limit)) =
+                    limits.first_position_violation(&free.q, margin)
+                {
                     return Err(Infeasible {
                         phase: z,
                         duration_s: plan.duration_s,
-                        kind: InfeasibleKind::JointLimit { joint, value, limit },
+                        kind: InfeasibleKind::JointLimit {
+                            joint,
+                            value,
+                            limit,
+                        },
                     });
                 }
             }
             return Err(Infeasible {
                 phase: z,
                 duration_s: plan.duration_s,
-                kind: InfeasibleKind::Unreachable { residual_m: sol.residual_pos_m, residual_rad: sol.residual_rot_rad },
+                kind: InfeasibleKind::Unreachable {
+                    residual_m: sol.residual_pos_m,
+                    residual_rad: sol.residual_rot_rad,
+                },
             });
         }
         rep.max_residual_pos_m = rep.max_residual_pos_m.max(sol.residual_pos_m);
@@ -276,7 +294,12 @@ pub fn check(m: &Model, d: &mut Data, plan: &mut Plan, opts: &FeasibilityOptions
         return Err(Infeasible {
             phase: z,
             duration_s: plan.duration_s,
-            kind: InfeasibleKind::Velocity { joint, required, limit, min_duration_s: rep.min_duration_s },
+            kind: InfeasibleKind::Velocity {
+                joint,
+                required,
+                limit,
+                min_duration_s: rep.min_duration_s,
+            },
         });
     }
     plan.q_start = Vector7::from(rep.q_start);

@@ -17,7 +17,7 @@ use crate::limits::JointLimits;
 /// Tuning of the IK; see the module docs for the meaning of each term.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct IkConfig {
-    /// DLS iterations per control tick ([`Ik::update`]).
+    /// Most DLS iterations per control tick ([`Ik::update`]; it stops early below the tick tolerance).
     pub iterations_per_tick: u32,
     /// Damping λ at a singularity (w = 0).
     pub damping_max: f64,
@@ -34,10 +34,15 @@ pub struct IkConfig {
     pub max_step_rad: f64,
     /// Fraction of Franka's joint velocity limits [`Ik::update`] may use.
     pub velocity_scale: f64,
-    /// Convergence tolerance on the position error, m.
+    /// Convergence tolerance of [`Ik::solve`] on the position error, m.
     pub tol_pos_m: f64,
-    /// Convergence tolerance on the orientation error, rad.
+    /// Convergence tolerance of [`Ik::solve`] on the orientation error, rad.
     pub tol_rot_rad: f64,
+    /// Early-exit tolerance of [`Ik::update`] (per tick) on the position error, m: far below
+    /// the servo's tracking error, and it saves iterations while the target moves slowly.
+    pub tick_tol_pos_m: f64,
+    /// Early-exit tolerance of [`Ik::update`] on the orientation error, rad.
+    pub tick_tol_rot_rad: f64,
     /// Control period used for the velocity limit, s.
     pub dt: f64,
     /// Null-space posture; `None` uses `mimic_sim::panda::HOME_Q`.
@@ -47,7 +52,7 @@ pub struct IkConfig {
 impl Default for IkConfig {
     fn default() -> Self {
         IkConfig {
-            iterations_per_tick: 3,
+            iterations_per_tick: 2,
             damping_max: 0.05,
             manipulability_threshold: 0.01,
             damping_error_ref: 1e-3,
@@ -57,6 +62,8 @@ impl Default for IkConfig {
             velocity_scale: 1.0,
             tol_pos_m: 1e-9,
             tol_rot_rad: 1e-9,
+            tick_tol_pos_m: 1e-8,
+            tick_tol_rot_rad: 1e-7,
             dt: 0.001,
             posture: None,
         }
@@ -122,7 +129,9 @@ pub struct Ik {
 impl Ik {
     /// Builds the solver for model `m` (allocates the 3×nv Jacobian buffers once).
     pub fn new(m: &Model, cfg: IkConfig) -> Result<Ik, IkError> {
-        let tcp = m.site(panda::TCP_SITE).map_err(|e| IkError::Model(e.to_string()))?;
+        let tcp = m
+            .site(panda::TCP_SITE)
+            .map_err(|e| IkError::Model(e.to_string()))?;
         let mut qpos_adr = [0; 7];
         let mut dof_adr = [0; 7];
         for (i, name) in panda::JOINT_NAMES.iter().enumerate() {
@@ -171,7 +180,12 @@ impl Ik {
     }
 
     /// Forward kinematics of the TCP at `q`, computed in the scratch `d`.
-    pub fn fk(&self, m: &Model, d: &mut Data, q: &Vector7<f64>) -> (Vector3<f64>, UnitQuaternion<f64>) {
+    pub fn fk(
+        &self,
+        m: &Model,
+        d: &mut Data,
+        q: &Vector7<f64>,
+    ) -> (Vector3<f64>, UnitQuaternion<f64>) {
         self.set_q(d, q);
         kinematics(m, d);
         (d.site_pos(self.tcp), quat_of(&d.site_rot(self.tcp)))
@@ -195,11 +209,14 @@ impl Ik {
         q_warm: &Vector7<f64>,
     ) -> IkOutput {
         let n = self.cfg.iterations_per_tick;
-        let mut out = self.iterate(m, d, target_pos, target_quat, q_warm, n, n, true);
+        let tol = (self.cfg.tick_tol_pos_m, self.cfg.tick_tol_rot_rad);
+        let mut out = self.iterate(m, d, target_pos, target_quat, q_warm, n, n, true, tol);
         if out.status == IkStatus::NonFinite {
             return out;
         }
-        let s = self.limits.limit_velocity(q_warm, &mut out.q, self.cfg.dt, self.cfg.velocity_scale);
+        let s =
+            self.limits
+                .limit_velocity(q_warm, &mut out.q, self.cfg.dt, self.cfg.velocity_scale);
         if s < 1.0 {
             let (p, r) = self.fk(m, d, &out.q);
             let (ep, er) = residuals(target_pos, target_quat, &p, &r);
@@ -223,13 +240,24 @@ impl Ik {
         q_warm: &Vector7<f64>,
         max_iters: u32,
     ) -> IkOutput {
-        let a = self.iterate(m, d, target_pos, target_quat, q_warm, max_iters, max_iters / 2, true);
+        let tol = (self.cfg.tol_pos_m, self.cfg.tol_rot_rad);
+        let a = self.iterate(
+            m,
+            d,
+            target_pos,
+            target_quat,
+            q_warm,
+            max_iters,
+            max_iters / 2,
+            true,
+            tol,
+        );
         if a.status == IkStatus::Converged {
             return a;
         }
         // The posture pull can drift along the self-motion into a badly conditioned region;
         // retry from the warm start without it and keep the better answer.
-        let b = self.iterate(m, d, target_pos, target_quat, q_warm, max_iters, 0, true);
+        let b = self.iterate(m, d, target_pos, target_quat, q_warm, max_iters, 0, true, tol);
         better(a, b)
     }
 
@@ -244,11 +272,22 @@ impl Ik {
         q_warm: &Vector7<f64>,
         max_iters: u32,
     ) -> IkOutput {
-        let a = self.iterate(m, d, target_pos, target_quat, q_warm, max_iters, max_iters / 2, false);
+        let tol = (self.cfg.tol_pos_m, self.cfg.tol_rot_rad);
+        let a = self.iterate(
+            m,
+            d,
+            target_pos,
+            target_quat,
+            q_warm,
+            max_iters,
+            max_iters / 2,
+            false,
+            tol,
+        );
         if a.status == IkStatus::Converged {
             return a;
         }
-        let b = self.iterate(m, d, target_pos, target_quat, q_warm, max_iters, 0, false);
+        let b = self.iterate(m, d, target_pos, target_quat, q_warm, max_iters, 0, false, tol);
         better(a, b)
     }
 
@@ -263,6 +302,7 @@ impl Ik {
         max_iters: u32,
         posture_iters: u32,
         enforce_limits: bool,
+        tol: (f64, f64),
     ) -> IkOutput {
         let finite = target_pos.iter().all(|v| v.is_finite())
             && target_quat.coords.iter().all(|v| v.is_finite())
@@ -292,9 +332,13 @@ impl Ik {
             let ep = target_pos - p;
             let er = (target_quat * r.inverse()).scaled_axis();
             let (rp, rr) = (ep.norm(), er.norm());
-            let converged = rp <= self.cfg.tol_pos_m && rr <= self.cfg.tol_rot_rad;
+            let converged = rp <= tol.0 && rr <= tol.1;
             if converged || iters >= max_iters {
-                let at_limit = enforce_limits && self.limits.first_position_violation(&q, margin + 1e-12).is_some();
+                let at_limit = enforce_limits
+                    && self
+                        .limits
+                        .first_position_violation(&q, margin + 1e-12)
+                        .is_some();
                 let status = if converged {
                     IkStatus::Converged
                 } else if at_limit {
@@ -302,10 +346,19 @@ impl Ik {
                 } else {
                     IkStatus::MaxIterations
                 };
-                return IkOutput { q, residual_pos_m: rp, residual_rot_rad: rr, iterations: iters, manipulability: w, status };
+                return IkOutput {
+                    q,
+                    residual_pos_m: rp,
+                    residual_rot_rad: rr,
+                    iterations: iters,
+                    manipulability: w,
+                    status,
+                };
             }
             // The site was just placed by `kinematics`; the Jacobian needs exactly that.
-            if d.site_jacobian(m, self.tcp, &mut self.jacp, &mut self.jacr).is_err() {
+            if d.site_jacobian(m, self.tcp, &mut self.jacp, &mut self.jacr)
+                .is_err()
+            {
                 return IkOutput {
                     q: *q_warm,
                     residual_pos_m: rp,

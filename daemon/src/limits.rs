@@ -1,8 +1,8 @@
 //! Joint limits of the arm: position (from the model, with a safety margin), velocity,
 //! acceleration and jerk (Franka's published limits), and the per-tick limiter.
 
-use mimic_sim::{panda, Model};
 use crate::Vector7;
+use mimic_sim::{panda, Model};
 
 use crate::RtError;
 
@@ -66,7 +66,11 @@ impl JointLimits {
     }
 
     /// First joint outside `[q_min + margin, q_max − margin]`: (joint index, value, violated limit).
-    pub fn first_position_violation(&self, q: &Vector7<f64>, margin: f64) -> Option<(usize, f64, f64)> {
+    pub fn first_position_violation(
+        &self,
+        q: &Vector7<f64>,
+        margin: f64,
+    ) -> Option<(usize, f64, f64)> {
         (0..7).find_map(|i| {
             if q[i] < self.q_min[i] + margin {
                 Some((i, q[i], self.q_min[i] + margin))
@@ -80,7 +84,13 @@ impl JointLimits {
 
     /// Limits the step from `q_prev` to `q` so no joint exceeds `scale · qd_max` over `dt`,
     /// scaling the whole step uniformly (keeps the Cartesian direction). Returns the scale used.
-    pub fn limit_velocity(&self, q_prev: &Vector7<f64>, q: &mut Vector7<f64>, dt: f64, scale: f64) -> f64 {
+    pub fn limit_velocity(
+        &self,
+        q_prev: &Vector7<f64>,
+        q: &mut Vector7<f64>,
+        dt: f64,
+        scale: f64,
+    ) -> f64 {
         let mut s: f64 = 1.0;
         for i in 0..7 {
             let step = (q[i] - q_prev[i]).abs();

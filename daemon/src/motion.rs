@@ -44,7 +44,10 @@ pub struct JointMotion {
 
 impl std::fmt::Debug for JointMotion {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("JointMotion").field("active", &self.active).field("last", &self.last).finish()
+        f.debug_struct("JointMotion")
+            .field("active", &self.active)
+            .field("last", &self.last)
+            .finish()
     }
 }
 
@@ -90,7 +93,10 @@ impl JointMotion {
         set7(&mut self.input.max_acceleration, &(limits.qdd_max * scale));
         set7(&mut self.input.max_jerk, &(limits.qddd_max * scale));
         self.input.target_velocity.iter_mut().for_each(|v| *v = 0.0);
-        self.input.target_acceleration.iter_mut().for_each(|v| *v = 0.0);
+        self.input
+            .target_acceleration
+            .iter_mut()
+            .for_each(|v| *v = 0.0);
     }
 
     /// Time-synchronised jerk-limited move from the current state to `target` (at rest), under
@@ -142,7 +148,11 @@ impl JointMotion {
     /// `finished = true`.
     pub fn update(&mut self) -> Result<MotionStep, MotionError> {
         if !self.active {
-            return if self.last.finished { Ok(self.last) } else { Err(MotionError::Inactive) };
+            return if self.last.finished {
+                Ok(self.last)
+            } else {
+                Err(MotionError::Inactive)
+            };
         }
         let res = self.otg.update(&self.input, &mut self.output);
         let finished = match res {

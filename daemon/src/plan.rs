@@ -4,9 +4,9 @@
 //! and handed to the loop through the command queue; the loop returns the boxes through
 //! [`crate::rt::RtHandle::retired`] so they are freed off the real-time thread.
 
+use crate::Vector7;
 use mimic_promp::{task_space::pose_from_task, Evaluator};
 use nalgebra::{UnitQuaternion, Vector3};
-use crate::Vector7;
 
 /// Capacity of a skill name in bytes (UTF-8, NUL padded).
 pub const SKILL_NAME_LEN: usize = 64;
@@ -121,7 +121,11 @@ fn check_duration(d: f64) -> Result<(), PlanError> {
     if d.is_finite() && (MIN_DURATION_S..=MAX_DURATION_S).contains(&d) {
         Ok(())
     } else {
-        Err(PlanError::Duration { value: d, min: MIN_DURATION_S, max: MAX_DURATION_S })
+        Err(PlanError::Duration {
+            value: d,
+            min: MIN_DURATION_S,
+            max: MAX_DURATION_S,
+        })
     }
 }
 
@@ -159,11 +163,21 @@ impl Plan {
             return Err(PlanError::NotConfigured);
         }
         if self.evaluator.dims() != self.dims {
-            return Err(PlanError::DimsMismatch { dims: self.dims, evaluator: self.evaluator.dims() });
+            return Err(PlanError::DimsMismatch {
+                dims: self.dims,
+                evaluator: self.evaluator.dims(),
+            });
         }
         check_duration(self.duration_s)?;
-        if !self.reference_orientation.coords.iter().all(|v| v.is_finite()) {
-            return Err(PlanError::NonFinite { field: "reference_orientation" });
+        if !self
+            .reference_orientation
+            .coords
+            .iter()
+            .all(|v| v.is_finite())
+        {
+            return Err(PlanError::NonFinite {
+                field: "reference_orientation",
+            });
         }
         if !self.q_start.iter().all(|v| v.is_finite()) {
             return Err(PlanError::NonFinite { field: "q_start" });
@@ -177,7 +191,11 @@ impl Plan {
         let n = self.dims.min(6);
         let (pos, quat) = pose_from_task(&y.as_slice()[..n], &self.reference_orientation);
         let inv_t = 1.0 / self.duration_s;
-        TargetPose { pos, quat, lin_vel: Vector3::new(dy[0], dy[1], dy[2]) * inv_t }
+        TargetPose {
+            pos,
+            quat,
+            lin_vel: Vector3::new(dy[0], dy[1], dy[2]) * inv_t,
+        }
     }
 }
 
@@ -186,10 +204,14 @@ impl LinearPlan {
     pub fn validate(&self) -> Result<(), PlanError> {
         check_duration(self.duration_s)?;
         if !self.target_pos.iter().all(|v| v.is_finite()) {
-            return Err(PlanError::NonFinite { field: "target_pos" });
+            return Err(PlanError::NonFinite {
+                field: "target_pos",
+            });
         }
         if !self.target_quat.coords.iter().all(|v| v.is_finite()) {
-            return Err(PlanError::NonFinite { field: "target_quat" });
+            return Err(PlanError::NonFinite {
+                field: "target_quat",
+            });
         }
         Ok(())
     }

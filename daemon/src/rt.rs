@@ -229,11 +229,17 @@ impl RunResult {
 
     /// The telemetry hash as 64 lower-case hex digits (for logs and `--json`; allocates).
     pub fn hash_hex(&self) -> String {
-        self.telemetry_hash.iter().map(|b| format!("{b:02x}")).collect()
+        self.telemetry_hash
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect()
     }
 }
 
 /// Something the loop reports.
+// Events are plain Copy values in a preallocated queue; boxing the large `Finished` variant
+// would allocate on the real-time thread.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum RtEvent {
     /// A run or linear move was accepted and its motion began.
@@ -387,14 +393,17 @@ pub fn spawn(
     config: RtConfig,
     make_sink: Box<dyn FnOnce() -> Box<dyn TelemetrySink> + Send>,
 ) -> Result<RtHandle, RtError> {
-    if config.queue_capacity == 0 || config.commands_per_tick == 0 || config.stats_every_ticks == 0 {
+    if config.queue_capacity == 0 || config.commands_per_tick == 0 || config.stats_every_ticks == 0
+    {
         return Err(RtError::Config(
             "queue_capacity, commands_per_tick and stats_every_ticks must be at least 1".into(),
         ));
     }
     if let Some(p) = config.rt_priority {
         if !(1..=99).contains(&p) {
-            return Err(RtError::Config(format!("rt_priority {p} is outside 1..=99")));
+            return Err(RtError::Config(format!(
+                "rt_priority {p} is outside 1..=99"
+            )));
         }
     }
     let commands = Arc::new(ArrayQueue::new(config.queue_capacity));
@@ -405,8 +414,13 @@ pub fn spawn(
     let entered = Arc::new(AtomicBool::new(false));
 
     let th = {
-        let (commands, events, retired, stats, entered) =
-            (commands.clone(), events.clone(), retired.clone(), stats.clone(), entered.clone());
+        let (commands, events, retired, stats, entered) = (
+            commands.clone(),
+            events.clone(),
+            retired.clone(),
+            stats.clone(),
+            entered.clone(),
+        );
         std::thread::Builder::new()
             .name("mimic-rt".into())
             .spawn(move || {
@@ -442,7 +456,14 @@ pub fn spawn(
     while !entered.load(Ordering::Acquire) {
         std::thread::yield_now();
     }
-    Ok(RtHandle { commands, events, retired, stats, setup: report, join: Some(th) })
+    Ok(RtHandle {
+        commands,
+        events,
+        retired,
+        stats,
+        setup: report,
+        join: Some(th),
+    })
 }
 
 /// Everything the loop owns, built before the first tick.
@@ -464,7 +485,8 @@ fn init(
     let mut d = Data::new(&m).map_err(|e| RtError::Model(e.to_string()))?;
     let scratch = Data::new(&m).map_err(|e| RtError::Model(e.to_string()))?;
     if let Some(k) = &cfg.start_keyframe {
-        d.reset_keyframe(&m, k).map_err(|e| RtError::Model(e.to_string()))?;
+        d.reset_keyframe(&m, k)
+            .map_err(|e| RtError::Model(e.to_string()))?;
     }
     forward(&m, &mut d).map_err(|e| RtError::Model(e.to_string()))?;
     let mut scratch = scratch;
@@ -474,7 +496,18 @@ fn init(
     let sink = make_sink();
     // RT settings last: mlockall then also locks what was just allocated.
     let report = setup_rt_thread(cfg.rt_priority, cfg.lock_memory, cfg.cpu);
-    Ok((report, LoopState { m, d, scratch, exec, stats, sink, pending: [None, None, None, None] }))
+    Ok((
+        report,
+        LoopState {
+            m,
+            d,
+            scratch,
+            exec,
+            stats,
+            sink,
+            pending: [None, None, None, None],
+        },
+    ))
 }
 
 impl LoopState {
@@ -498,14 +531,23 @@ impl LoopState {
         let mut last_compute: u64 = 0;
         let mut sample = TelemetrySample::default();
         // Overrun event aggregation (at most one event per second of ticks).
-        let (mut ov_pending, mut ov_skipped, mut ov_max_late, mut ov_last_event) = (0u64, 0u64, 0u64, 0u64);
+        let (mut ov_pending, mut ov_skipped, mut ov_max_late, mut ov_last_event) =
+            (0u64, 0u64, 0u64, 0u64);
         let t0 = now_ns();
         let mut deadline = t0;
         let mut shutdown = false;
 
         while !shutdown {
-            let wake = if realtime { sleep_until(deadline, cfg.spin_ns) } else { now_ns() };
-            let lateness = if realtime { wake.saturating_sub(deadline) } else { 0 };
+            let wake = if realtime {
+                sleep_until(deadline, cfg.spin_ns)
+            } else {
+                now_ns()
+            };
+            let lateness = if realtime {
+                wake.saturating_sub(deadline)
+            } else {
+                0
+            };
             let info = TickInfo {
                 tick: executed,
                 overruns,
@@ -534,14 +576,24 @@ impl LoopState {
                 if reset_window {
                     self.stats.reset_window();
                 }
-                self.exec
-                    .tick(&self.m, &mut self.d, &mut self.scratch, &info, &mut out, &mut sample);
+                self.exec.tick(
+                    &self.m,
+                    &mut self.d,
+                    &mut self.scratch,
+                    &info,
+                    &mut out,
+                    &mut sample,
+                );
                 self.sink.publish(&sample);
             }
             executed += 1;
             let end = now_ns();
             last_compute = end.saturating_sub(wake);
-            self.stats.record(lateness, last_compute, prev_wake.map(|p| wake.saturating_sub(p)));
+            self.stats.record(
+                lateness,
+                last_compute,
+                prev_wake.map(|p| wake.saturating_sub(p)),
+            );
             prev_wake = Some(wake);
 
             deadline += period;
@@ -576,16 +628,20 @@ impl LoopState {
             }
 
             // Refresh one histogram's percentiles every 16 ticks: each one every ~0.1 s.
-            if executed % 16 == 0 {
+            if executed.is_multiple_of(16) {
                 self.stats.refresh_one();
             }
-            if executed % cfg.stats_every_ticks as u64 == 0 || shutdown {
+            if executed.is_multiple_of(cfg.stats_every_ticks as u64) || shutdown {
                 let c = Counters {
                     state: self.exec.state(),
                     run_id: self.exec.run_id(),
                     ticks_executed: executed,
                     ticks_skipped: skipped,
-                    periods_elapsed: if realtime { (deadline - t0) / period } else { executed },
+                    periods_elapsed: if realtime {
+                        (deadline - t0) / period
+                    } else {
+                        executed
+                    },
                     overruns,
                     commands: n_commands,
                     events_dropped,
@@ -596,7 +652,12 @@ impl LoopState {
         }
 
         // Off the hot path from here on.
-        let mut out = Outbox { events, retired, pending: &mut self.pending, events_dropped: &mut events_dropped };
+        let mut out = Outbox {
+            events,
+            retired,
+            pending: &mut self.pending,
+            events_dropped: &mut events_dropped,
+        };
         self.exec.terminate(&mut out);
         out.flush();
         self.stats.refresh_all();
@@ -605,7 +666,11 @@ impl LoopState {
             run_id: self.exec.run_id(),
             ticks_executed: executed,
             ticks_skipped: skipped,
-            periods_elapsed: if realtime { (deadline - t0) / period } else { executed },
+            periods_elapsed: if realtime {
+                (deadline - t0) / period
+            } else {
+                executed
+            },
             overruns,
             commands: n_commands,
             events_dropped,

@@ -339,7 +339,18 @@ pub fn to_wire(s: &TelemetrySample, dropped: u64, out: &mut TelemetryMsg) {
     out.compute_ns = s.compute_ns;
     out.dropped = dropped;
     out.object_pos = s.object_pos;
-    out.reserved = [0; 40];
+    out.stamp_ns = monotonic_ns();
+    out.reserved = [0; 32];
+}
+
+/// CLOCK_MONOTONIC in nanoseconds (vDSO call: no syscall, no allocation).
+pub fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: valid pointer to a timespec.
+    unsafe {
+        libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts);
+    }
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
 impl TelemetrySink for IpcTelemetrySink {

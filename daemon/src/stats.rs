@@ -162,7 +162,9 @@ pub struct SharedStats {
 
 impl std::fmt::Debug for SharedStats {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("SharedStats").field("snapshot", &self.snapshot()).finish()
+        f.debug_struct("SharedStats")
+            .field("snapshot", &self.snapshot())
+            .finish()
     }
 }
 
@@ -267,7 +269,9 @@ pub struct LoopStats {
 
 impl std::fmt::Debug for LoopStats {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("LoopStats").field("cached", &self.cached).finish()
+        f.debug_struct("LoopStats")
+            .field("cached", &self.cached)
+            .finish()
     }
 }
 
@@ -335,14 +339,26 @@ impl LoopStats {
         shared.begin();
         shared.state.store(c.state as u8, Ordering::Relaxed);
         shared.run_id.store(c.run_id, Ordering::Relaxed);
-        shared.ticks_executed.store(c.ticks_executed, Ordering::Relaxed);
-        shared.ticks_skipped.store(c.ticks_skipped, Ordering::Relaxed);
-        shared.periods_elapsed.store(c.periods_elapsed, Ordering::Relaxed);
+        shared
+            .ticks_executed
+            .store(c.ticks_executed, Ordering::Relaxed);
+        shared
+            .ticks_skipped
+            .store(c.ticks_skipped, Ordering::Relaxed);
+        shared
+            .periods_elapsed
+            .store(c.periods_elapsed, Ordering::Relaxed);
         shared.overruns.store(c.overruns, Ordering::Relaxed);
         shared.commands.store(c.commands, Ordering::Relaxed);
-        shared.events_dropped.store(c.events_dropped, Ordering::Relaxed);
-        shared.sim_time_bits.store(c.sim_time.to_bits(), Ordering::Relaxed);
-        shared.window_ticks.store(self.window_ticks, Ordering::Relaxed);
+        shared
+            .events_dropped
+            .store(c.events_dropped, Ordering::Relaxed);
+        shared
+            .sim_time_bits
+            .store(c.sim_time.to_bits(), Ordering::Relaxed);
+        shared
+            .window_ticks
+            .store(self.window_ticks, Ordering::Relaxed);
         for (a, p) in shared.hist.iter().zip(self.cached.iter()) {
             a.store(p);
         }
@@ -363,7 +379,12 @@ mod tests {
         s.refresh_all();
         let shared = SharedStats::new();
         s.publish(
-            &Counters { ticks_executed: 1000, ticks_skipped: 3, periods_elapsed: 1003, ..Default::default() },
+            &Counters {
+                ticks_executed: 1000,
+                ticks_skipped: 3,
+                periods_elapsed: 1003,
+                ..Default::default()
+            },
             &shared,
         );
         let snap = shared.snapshot();

@@ -118,9 +118,6 @@ impl TelemetrySink for NullSink {
 }
 
 /// Converts a position and quaternion into the `[x, y, z, qw, qx, qy, qz]` telemetry layout.
-pub fn pose7(
-    p: &nalgebra::Vector3<f64>,
-    q: &nalgebra::UnitQuaternion<f64>,
-) -> [f64; 7] {
+pub fn pose7(p: &nalgebra::Vector3<f64>, q: &nalgebra::UnitQuaternion<f64>) -> [f64; 7] {
     [p.x, p.y, p.z, q.w, q.i, q.j, q.k]
 }

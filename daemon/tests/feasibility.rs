@@ -31,16 +31,27 @@ fn too_fast_plan_names_joint_phase_and_a_duration_that_works() {
     let err = check(&m, &mut d, &mut plan, &FeasibilityOptions::default()).expect_err("too fast");
     let msg = err.to_string();
     eprintln!("{msg}");
-    let InfeasibleKind::Velocity { joint, required, limit, min_duration_s } = err.kind else {
+    let InfeasibleKind::Velocity {
+        joint,
+        required,
+        limit,
+        min_duration_s,
+    } = err.kind
+    else {
         panic!("expected a velocity violation, got {err:?}")
     };
     assert!(joint < 7 && required > limit);
-    assert!(msg.starts_with("phase ") && msg.contains("rad/s") && msg.contains("slow down (--duration ≥"));
+    assert!(
+        msg.starts_with("phase ")
+            && msg.contains("rad/s")
+            && msg.contains("slow down (--duration ≥")
+    );
     assert!(msg.contains(&format!("joint{}", joint + 1)));
     assert!((0.0..=1.0).contains(&err.phase));
     // The suggested duration passes.
     let mut slower = lasa_plan(2, "Angle", 0.08, SHEET, min_duration_s * 1.02);
-    check(&m, &mut d, &mut slower, &FeasibilityOptions::default()).expect("suggested duration works");
+    check(&m, &mut d, &mut slower, &FeasibilityOptions::default())
+        .expect("suggested duration works");
 }
 
 #[test]
@@ -70,10 +81,15 @@ fn rotation_beyond_joint7_is_a_joint_limit() {
     ev.configure(&basis, 6, &w).expect("configure");
     let mut plan = Plan::new(4, "twist", ev, 20.0, tool_down());
     let (m, mut d) = digits_model();
-    let err = check(&m, &mut d, &mut plan, &FeasibilityOptions::default()).expect_err("joint7 limit");
+    let err =
+        check(&m, &mut d, &mut plan, &FeasibilityOptions::default()).expect_err("joint7 limit");
     eprintln!("{err}");
     match err.kind {
-        InfeasibleKind::JointLimit { joint, value, limit } => {
+        InfeasibleKind::JointLimit {
+            joint,
+            value,
+            limit,
+        } => {
             assert_eq!(joint, 6);
             assert!(value.abs() > limit.abs());
             assert!(err.to_string().contains("joint7 would need"));
@@ -87,7 +103,8 @@ fn rotation_beyond_joint7_is_a_joint_limit() {
 fn malformed_plan_is_refused_with_a_reason() {
     let mut plan = lasa_plan(5, "Angle", 0.08, SHEET, f64::NAN);
     let (m, mut d) = digits_model();
-    let err = check(&m, &mut d, &mut plan, &FeasibilityOptions::default()).expect_err("nan duration");
+    let err =
+        check(&m, &mut d, &mut plan, &FeasibilityOptions::default()).expect_err("nan duration");
     assert!(matches!(err.kind, InfeasibleKind::Invalid(_)));
     assert!(err.to_string().contains("duration"));
 }

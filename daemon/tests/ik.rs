@@ -35,14 +35,21 @@ fn random_reachable_poses_converge_to_micrometres() {
     let mut rng = Rng(7);
     let mut worst = (0.0f64, 0.0f64);
     for trial in 0..100 {
-        let q_true = Vector7::from_fn(|i, _| rng.range(limits.q_min[i] + 0.15, limits.q_max[i] - 0.15));
+        let q_true =
+            Vector7::from_fn(|i, _| rng.range(limits.q_min[i] + 0.15, limits.q_max[i] - 0.15));
         let (p, r) = ik.fk(&m, &mut d, &q_true);
         // Warm start near the answer, as the loop and the feasibility check do.
         let mut warm = q_true + Vector7::from_fn(|_, _| rng.range(-0.2, 0.2));
         limits.clamp_position(&mut warm, 0.05);
         let out = ik.solve(&m, &mut d, &p, &r, &warm, 500);
         if out.residual_pos_m > 1e-6 {
-            eprintln!("q_true {:?}\nwarm {:?}\nout {:?}\nw {}", q_true.as_slice(), warm.as_slice(), out.q.as_slice(), out.manipulability);
+            eprintln!(
+                "q_true {:?}\nwarm {:?}\nout {:?}\nw {}",
+                q_true.as_slice(),
+                warm.as_slice(),
+                out.q.as_slice(),
+                out.manipulability
+            );
         }
         assert!(
             out.residual_pos_m <= 1e-6 && out.residual_rot_rad <= 1e-6,
@@ -55,8 +62,15 @@ fn random_reachable_poses_converge_to_micrometres() {
         // The reported residual is the truth: recompute it independently.
         let (p2, r2) = ik.fk(&m, &mut d, &out.q);
         assert!((p2 - p).norm() <= 1e-6 && r2.angle_to(&r) <= 1e-6);
-        assert!(limits.first_position_violation(&out.q, 0.0).is_none(), "trial {trial}: {:?}", out.q);
-        worst = (worst.0.max(out.residual_pos_m), worst.1.max(out.residual_rot_rad));
+        assert!(
+            limits.first_position_violation(&out.q, 0.0).is_none(),
+            "trial {trial}: {:?}",
+            out.q
+        );
+        worst = (
+            worst.0.max(out.residual_pos_m),
+            worst.1.max(out.residual_rot_rad),
+        );
     }
     eprintln!("worst residual {:.2e} m, {:.2e} rad", worst.0, worst.1);
 }
@@ -72,7 +86,13 @@ fn joint_limits_hold_for_targets_beyond_them() {
     let (p, r) = ik.fk(&m, &mut d, &q);
     let out = ik.solve(&m, &mut d, &p, &r, &Vector7::from(panda::HOME_Q), 300);
     assert!(out.q.iter().all(|v| v.is_finite()));
-    assert!(limits.first_position_violation(&out.q, margin - 1e-12).is_none(), "{:?}", out.q);
+    assert!(
+        limits
+            .first_position_violation(&out.q, margin - 1e-12)
+            .is_none(),
+        "{:?}",
+        out.q
+    );
     // Per tick, the step also respects Franka's velocity limits.
     let warm = Vector7::from(panda::HOME_Q);
     let far = Vector3::new(0.3, 0.3, 0.3);
@@ -106,14 +126,29 @@ fn near_singular_and_unreachable_targets_stay_bounded() {
     }
     assert!(max_step <= 2.61 * 0.001 + 1e-12, "step {max_step}");
     let one_shot = ik.solve(&m, &mut d, &target_p, &target_r, &q, 1);
-    assert!((one_shot.q - q).amax() < 0.5, "first damped step {:?}", one_shot.q - q);
+    assert!(
+        (one_shot.q - q).amax() < 0.5,
+        "first damped step {:?}",
+        one_shot.q - q
+    );
     assert!(one_shot.manipulability < ik.config().manipulability_threshold);
     let (p_end, r_end) = ik.fk(&m, &mut d, &warm);
-    assert!((p_end - target_p).norm() < 1e-3, "position error {}", (p_end - target_p).norm());
+    assert!(
+        (p_end - target_p).norm() < 1e-3,
+        "position error {}",
+        (p_end - target_p).norm()
+    );
     assert!(r_end.angle_to(&target_r) < 0.02);
 
     // Far outside the workspace: the solution stays finite and inside the limits.
-    let out = ik.solve(&m, &mut d, &Vector3::new(2.0, 0.0, 0.5), &r, &Vector7::from(panda::HOME_Q), 300);
+    let out = ik.solve(
+        &m,
+        &mut d,
+        &Vector3::new(2.0, 0.0, 0.5),
+        &r,
+        &Vector7::from(panda::HOME_Q),
+        300,
+    );
     assert!(out.q.iter().all(|v| v.is_finite()));
     assert!(limits.first_position_violation(&out.q, 0.0).is_none());
     assert!(out.residual_pos_m > 0.5);

@@ -52,7 +52,10 @@ unsafe impl GlobalAlloc for Counting {
 static GLOBAL: Counting = Counting;
 
 fn counts() -> (u64, u64) {
-    (RT_ALLOCS.load(Ordering::Relaxed), RT_FREES.load(Ordering::Relaxed))
+    (
+        RT_ALLOCS.load(Ordering::Relaxed),
+        RT_FREES.load(Ordering::Relaxed),
+    )
 }
 
 #[test]
@@ -67,25 +70,46 @@ fn rt_thread_does_not_allocate_after_start() {
     h.send(RtCommand::ResetWindow).expect("queue");
     h.send(RtCommand::Run(plan.clone())).expect("queue");
     h.send(RtCommand::Run(plan.clone())).expect("queue");
-    wait_for(&h, Duration::from_secs(60), |e| matches!(e, RtEvent::Finished(_)));
+    wait_for(&h, Duration::from_secs(60), |e| {
+        matches!(e, RtEvent::Finished(_))
+    });
 
     // Gripper, a linear move, then stop mid-way; another run stopped by an e-stop.
     h.send(RtCommand::Gripper { width_m: 0.02 }).expect("queue");
     h.send(RtCommand::Gripper { width_m: 1.0 }).expect("queue");
-    let lin = LinearPlan { run_id: 2, target_pos: v3(0.45, 0.05, 0.1), target_quat: tool_down(), duration_s: 1.0 };
+    let lin = LinearPlan {
+        run_id: 2,
+        target_pos: v3(0.45, 0.05, 0.1),
+        target_quat: tool_down(),
+        duration_s: 1.0,
+    };
     h.send(RtCommand::Linear(Box::new(lin))).expect("queue");
-    wait_for(&h, Duration::from_secs(60), |e| matches!(e, RtEvent::Finished(_)));
-    h.send(RtCommand::Linear(Box::new(LinearPlan { target_pos: v3(0.5, 0.0, 0.2), ..lin }))).expect("queue");
-    wait_for(&h, Duration::from_secs(60), |e| matches!(e, RtEvent::Started { .. }));
+    wait_for(&h, Duration::from_secs(60), |e| {
+        matches!(e, RtEvent::Finished(_))
+    });
+    h.send(RtCommand::Linear(Box::new(LinearPlan {
+        target_pos: v3(0.5, 0.0, 0.2),
+        ..lin
+    })))
+    .expect("queue");
+    wait_for(&h, Duration::from_secs(60), |e| {
+        matches!(e, RtEvent::Started { .. })
+    });
     std::thread::sleep(Duration::from_millis(5));
     h.send(RtCommand::Stop).expect("queue");
-    wait_for(&h, Duration::from_secs(60), |e| matches!(e, RtEvent::Stopped { .. }));
+    wait_for(&h, Duration::from_secs(60), |e| {
+        matches!(e, RtEvent::Stopped { .. })
+    });
     let mut p3 = plan;
     p3.run_id = 3;
     h.send(RtCommand::Run(p3)).expect("queue");
-    wait_for(&h, Duration::from_secs(60), |e| matches!(e, RtEvent::Executing { .. }));
+    wait_for(&h, Duration::from_secs(60), |e| {
+        matches!(e, RtEvent::Executing { .. })
+    });
     h.send(RtCommand::EStop).expect("queue");
-    wait_for(&h, Duration::from_secs(60), |e| matches!(e, RtEvent::Stopped { .. }));
+    wait_for(&h, Duration::from_secs(60), |e| {
+        matches!(e, RtEvent::Stopped { .. })
+    });
     let ticks_before = h.stats.snapshot().ticks_executed;
     while h.stats.snapshot().ticks_executed < ticks_before + 2000 {
         std::thread::sleep(Duration::from_millis(1));
@@ -103,7 +127,10 @@ fn rt_thread_does_not_allocate_after_start() {
     // The detector itself works: allocating on a thread registered as "RT" is counted.
     let t = std::thread::spawn(|| {
         // SAFETY: gettid has no preconditions.
-        RT_TID.store(unsafe { libc::syscall(libc::SYS_gettid) as i32 }, Ordering::SeqCst);
+        RT_TID.store(
+            unsafe { libc::syscall(libc::SYS_gettid) as i32 },
+            Ordering::SeqCst,
+        );
         let v: Vec<u8> = Vec::with_capacity(64);
         drop(std::hint::black_box(v));
         RT_TID.store(-1, Ordering::SeqCst);

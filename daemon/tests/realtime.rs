@@ -14,7 +14,9 @@ use mimic_sim::{panda, scene_path};
 
 fn run_to_end(h: &mimic_daemon::rt::RtHandle, plan: Box<mimic_daemon::plan::Plan>) -> RunResult {
     h.send(RtCommand::Run(plan)).expect("queue");
-    match wait_for(h, Duration::from_secs(60), |e| matches!(e, RtEvent::Finished(_))) {
+    match wait_for(h, Duration::from_secs(60), |e| {
+        matches!(e, RtEvent::Finished(_))
+    }) {
         RtEvent::Finished(r) => r,
         _ => unreachable!(),
     }
@@ -37,10 +39,18 @@ fn same_plan_gives_identical_telemetry_in_both_clocks() {
     let c = run_to_end(&rt, plan.clone());
     rt.shutdown().expect("shutdown");
 
-    eprintln!("hash {} (fast) {} (fast again) {} (realtime)", a.hash_hex(), b.hash_hex(), c.hash_hex());
+    eprintln!(
+        "hash {} (fast) {} (fast again) {} (realtime)",
+        a.hash_hex(),
+        b.hash_hex(),
+        c.hash_hex()
+    );
     assert_eq!(a.ticks, 1500);
     assert_eq!(a.telemetry_hash, b.telemetry_hash, "repeated run differs");
-    assert_eq!(a.telemetry_hash, c.telemetry_hash, "realtime differs from fast");
+    assert_eq!(
+        a.telemetry_hash, c.telemetry_hash,
+        "realtime differs from fast"
+    );
     assert_eq!(a.tracking_rms_m.to_bits(), c.tracking_rms_m.to_bits());
     assert_eq!(a.final_tcp, c.final_tcp);
 
@@ -75,7 +85,11 @@ fn realtime_bookkeeping_adds_up() {
     let last = Arc::new(AtomicU64::new(0));
     let l2 = last.clone();
     let t0 = Instant::now();
-    let h = spawn(cfg, Box::new(move || Box::new(SlowSink(l2)) as Box<dyn TelemetrySink>)).expect("spawn");
+    let h = spawn(
+        cfg,
+        Box::new(move || Box::new(SlowSink(l2)) as Box<dyn TelemetrySink>),
+    )
+    .expect("spawn");
     std::thread::sleep(Duration::from_millis(1000));
     h.send(RtCommand::ResetWindow).expect("queue");
     std::thread::sleep(Duration::from_millis(1000));
@@ -87,18 +101,31 @@ fn realtime_bookkeeping_adds_up() {
     eprintln!("{s:#?}");
     assert_eq!(s.state, ExecState::Terminated);
     assert_eq!(s.ticks_executed + s.ticks_skipped, s.periods_elapsed);
-    assert_eq!(live.ticks_executed + live.ticks_skipped, live.periods_elapsed);
-    assert!(s.ticks_skipped > 0 && s.overruns > 0, "the slow sink must force skips");
+    assert_eq!(
+        live.ticks_executed + live.ticks_skipped,
+        live.periods_elapsed
+    );
+    assert!(
+        s.ticks_skipped > 0 && s.overruns > 0,
+        "the slow sink must force skips"
+    );
     assert!(s.ticks_executed > 100);
     // Deadlines follow the wall clock (skipping keeps them from falling behind).
     assert!((s.periods_elapsed as f64) < wall * 1000.0 + 50.0);
     assert_eq!(last.load(Ordering::Relaxed) + 1, s.ticks_executed);
     // Simulated time advanced exactly one step per executed tick.
     assert!((s.sim_time - s.ticks_executed as f64 * 0.001).abs() < 1e-9);
-    for p in [s.cumulative.wakeup_lateness, s.cumulative.compute, s.cumulative.period] {
+    for p in [
+        s.cumulative.wakeup_lateness,
+        s.cumulative.compute,
+        s.cumulative.period,
+    ] {
         assert!(p.count > 0 && p.p50_ns > 0 && p.p99_ns >= p.p50_ns && p.max_ns >= p.p999_ns);
     }
-    assert!(s.cumulative.period.max_ns >= 3_000_000, "the 3 ms stall shows in the period");
+    assert!(
+        s.cumulative.period.max_ns >= 3_000_000,
+        "the 3 ms stall shows in the period"
+    );
     assert!(s.window.compute.count > 0 && s.window.compute.count < s.cumulative.compute.count);
     assert_eq!(s.commands, 2);
 }
@@ -107,14 +134,23 @@ fn stop_mid_run(estop: bool) -> (usize, TelemetrySample) {
     let (plan, _) = checked(lasa_plan(7, "Angle", 0.08, SHEET, 4.0));
     let (h, tel) = start(Clock::Fast, 400_000);
     h.send(RtCommand::Run(plan)).expect("queue");
-    wait_for(&h, Duration::from_secs(60), |e| matches!(e, RtEvent::Executing { .. }));
+    wait_for(&h, Duration::from_secs(60), |e| {
+        matches!(e, RtEvent::Executing { .. })
+    });
     // Let it draw for a while (fast clock: tens of ms are hundreds of ticks).
     let t_exec = h.stats.snapshot().ticks_executed;
     while h.stats.snapshot().ticks_executed < t_exec + 1500 {
         std::thread::sleep(Duration::from_millis(1));
     }
-    h.send(if estop { RtCommand::EStop } else { RtCommand::Stop }).expect("queue");
-    let ev = wait_for(&h, Duration::from_secs(60), |e| matches!(e, RtEvent::Stopped { .. }));
+    h.send(if estop {
+        RtCommand::EStop
+    } else {
+        RtCommand::Stop
+    })
+    .expect("queue");
+    let ev = wait_for(&h, Duration::from_secs(60), |e| {
+        matches!(e, RtEvent::Stopped { .. })
+    });
     assert_eq!(ev, RtEvent::Stopped { run_id: 7, estop });
     let t_stop = h.stats.snapshot().ticks_executed;
     while h.stats.snapshot().ticks_executed < t_stop + 500 {
@@ -122,9 +158,15 @@ fn stop_mid_run(estop: bool) -> (usize, TelemetrySample) {
     }
     h.shutdown().expect("shutdown");
     let samples = drain(&tel);
-    let braking = if estop { ExecState::EStopping } else { ExecState::Stopping } as u8;
+    let braking = if estop {
+        ExecState::EStopping
+    } else {
+        ExecState::Stopping
+    } as u8;
     let n_brake = samples.iter().filter(|s| s.state == braking).count();
-    assert!(samples.iter().all(|s| s.state != ExecState::Executing as u8 || s.phase < 0.9));
+    assert!(samples
+        .iter()
+        .all(|s| s.state != ExecState::Executing as u8 || s.phase < 0.9));
     for w in samples.windows(2) {
         // Commanded joint speeds stay within Franka's limits through the whole stop.
         for i in 0..7 {
@@ -135,7 +177,11 @@ fn stop_mid_run(estop: bool) -> (usize, TelemetrySample) {
     }
     let last = *samples.last().expect("samples");
     assert_eq!(last.state, ExecState::Holding as u8);
-    assert!(last.qd.iter().all(|v| v.abs() < 1e-3), "not at rest: {:?}", last.qd);
+    assert!(
+        last.qd.iter().all(|v| v.abs() < 1e-3),
+        "not at rest: {:?}",
+        last.qd
+    );
     (n_brake, last)
 }
 
@@ -154,22 +200,67 @@ fn busy_loop_rejects_a_second_run_and_stop_when_idle_is_acknowledged() {
     let (h, _) = start(Clock::Fast, 1);
     h.send(RtCommand::Stop).expect("queue");
     assert_eq!(
-        wait_for(&h, Duration::from_secs(10), |e| matches!(e, RtEvent::Stopped { .. })),
-        RtEvent::Stopped { run_id: 0, estop: false }
+        wait_for(&h, Duration::from_secs(10), |e| matches!(
+            e,
+            RtEvent::Stopped { .. }
+        )),
+        RtEvent::Stopped {
+            run_id: 0,
+            estop: false
+        }
     );
     h.send(RtCommand::Run(plan.clone())).expect("queue");
     let mut second = plan;
     second.run_id = 22;
     h.send(RtCommand::Run(second)).expect("queue");
-    let ev = wait_for(&h, Duration::from_secs(10), |e| matches!(e, RtEvent::Rejected { .. }));
+    let ev = wait_for(&h, Duration::from_secs(10), |e| {
+        matches!(e, RtEvent::Rejected { .. })
+    });
     assert!(matches!(ev, RtEvent::Rejected { run_id: 22, .. }), "{ev:?}");
     h.send(RtCommand::Gripper { width_m: 0.5 }).expect("queue");
-    let ev = wait_for(&h, Duration::from_secs(10), |e| matches!(e, RtEvent::Rejected { .. }));
+    let ev = wait_for(&h, Duration::from_secs(10), |e| {
+        matches!(e, RtEvent::Rejected { .. })
+    });
     assert!(matches!(ev, RtEvent::Rejected { run_id: 0, .. }));
-    let r = match wait_for(&h, Duration::from_secs(60), |e| matches!(e, RtEvent::Finished(_))) {
+    let r = match wait_for(&h, Duration::from_secs(60), |e| {
+        matches!(e, RtEvent::Finished(_))
+    }) {
         RtEvent::Finished(r) => r,
         _ => unreachable!(),
     };
     assert_eq!(r.run_id, 21);
     h.shutdown().expect("shutdown");
+}
+
+#[test]
+fn unreachable_linear_target_faults_and_the_loop_keeps_running() {
+    use mimic_daemon::plan::LinearPlan;
+    use mimic_daemon::rt::FaultReason;
+    let (h, tel) = start(Clock::Fast, 100_000);
+    let far = LinearPlan { run_id: 9, target_pos: v3(1.6, 0.0, 0.3), target_quat: tool_down(), duration_s: 2.0 };
+    h.send(RtCommand::Linear(Box::new(far))).expect("queue");
+    let ev = wait_for(&h, Duration::from_secs(60), |e| matches!(e, RtEvent::Faulted { .. }));
+    let RtEvent::Faulted { run_id, reason } = ev else { unreachable!() };
+    assert_eq!(run_id, 9);
+    assert!(matches!(reason, FaultReason::IkDiverged { residual_pos_m, .. } if residual_pos_m > 0.01), "{reason:?}");
+    eprintln!("fault: {reason}");
+    // The loop brakes to a stop and accepts the next command.
+    let back = LinearPlan { run_id: 10, target_pos: v3(0.4, 0.0, 0.3), ..far };
+    let t0 = Instant::now();
+    loop {
+        if h.stats.snapshot().state == ExecState::Holding {
+            break;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(30), "never came to rest");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    h.send(RtCommand::Linear(Box::new(back))).expect("queue");
+    let RtEvent::Finished(r) = wait_for(&h, Duration::from_secs(60), |e| matches!(e, RtEvent::Finished(_))) else {
+        unreachable!()
+    };
+    assert_eq!(r.run_id, 10);
+    h.shutdown().expect("shutdown");
+    let samples = drain(&tel);
+    assert!(samples.iter().any(|s| s.state == ExecState::EStopping as u8));
+    assert!(samples.iter().all(|s| within_limits(&s.q) && s.q.iter().all(|v| v.is_finite())));
 }

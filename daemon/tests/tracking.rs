@@ -14,8 +14,12 @@ fn lasa_angle_tracks_within_a_millimetre() {
     assert!(rep.peak_velocity_ratio < 1.0);
     let (h, tel) = start(Clock::Fast, 200_000);
     h.send(RtCommand::Run(plan)).expect("queue");
-    let ev = wait_for(&h, Duration::from_secs(120), |e| matches!(e, RtEvent::Finished(_)));
-    let RtEvent::Finished(r) = ev else { unreachable!() };
+    let ev = wait_for(&h, Duration::from_secs(120), |e| {
+        matches!(e, RtEvent::Finished(_))
+    });
+    let RtEvent::Finished(r) = ev else {
+        unreachable!()
+    };
     eprintln!(
         "tracking rms {:.3} mm max {:.3} mm, orientation rms {:.2e} rad, approach {:.2} s, correction {:.2e} rad",
         r.tracking_rms_m * 1e3,
@@ -34,12 +38,21 @@ fn lasa_angle_tracks_within_a_millimetre() {
 
     // Telemetry of the executing phase: one sample per tick, phase rising to 1, on the sheet.
     let samples = drain(&tel);
-    let exec: Vec<_> = samples.iter().filter(|s| s.state == ExecState::Executing as u8).collect();
+    let exec: Vec<_> = samples
+        .iter()
+        .filter(|s| s.state == ExecState::Executing as u8)
+        .collect();
     assert_eq!(exec.len() as u64, r.ticks);
-    assert!(exec.windows(2).all(|w| w[1].phase > w[0].phase && w[1].tick == w[0].tick + 1));
+    assert!(exec
+        .windows(2)
+        .all(|w| w[1].phase > w[0].phase && w[1].tick == w[0].tick + 1));
     assert!((exec.last().map(|s| s.phase).unwrap_or(0.0) - 1.0).abs() < 1e-12);
     for s in &exec {
-        assert!((s.tcp_actual[2] - 0.0007).abs() < 3e-3, "z {}", s.tcp_actual[2]);
+        assert!(
+            (s.tcp_actual[2] - 0.0007).abs() < 3e-3,
+            "z {}",
+            s.tcp_actual[2]
+        );
         assert!(within_limits(&s.q));
     }
 }
@@ -57,7 +70,9 @@ fn linear_move_is_straight_and_gripper_reaches_its_width() {
         duration_s: 2.0,
     })))
     .expect("queue");
-    let RtEvent::Finished(r) = wait_for(&h, Duration::from_secs(60), |e| matches!(e, RtEvent::Finished(_))) else {
+    let RtEvent::Finished(r) = wait_for(&h, Duration::from_secs(60), |e| {
+        matches!(e, RtEvent::Finished(_))
+    }) else {
         unreachable!()
     };
     let t = h.stats.snapshot().ticks_executed;
@@ -65,15 +80,26 @@ fn linear_move_is_straight_and_gripper_reaches_its_width() {
         std::thread::sleep(Duration::from_millis(1));
     }
     h.shutdown().expect("shutdown");
-    eprintln!("linear: rms {:.3} mm max {:.3} mm", r.tracking_rms_m * 1e3, r.tracking_max_m * 1e3);
+    eprintln!(
+        "linear: rms {:.3} mm max {:.3} mm",
+        r.tracking_rms_m * 1e3,
+        r.tracking_max_m * 1e3
+    );
     assert!(r.linear && r.skill_name() == "linear" && r.ticks == 2000);
     assert!(r.tracking_max_m < 3e-3);
     let end = nalgebra::Vector3::new(r.final_tcp[0], r.final_tcp[1], r.final_tcp[2]);
     assert!((end - goal).norm() < 2e-3, "ended at {end}");
 
     let samples = drain(&tel);
-    let line: Vec<_> = samples.iter().filter(|s| s.state == ExecState::Linear as u8).collect();
-    let p0 = nalgebra::Vector3::new(line[0].tcp_target[0], line[0].tcp_target[1], line[0].tcp_target[2]);
+    let line: Vec<_> = samples
+        .iter()
+        .filter(|s| s.state == ExecState::Linear as u8)
+        .collect();
+    let p0 = nalgebra::Vector3::new(
+        line[0].tcp_target[0],
+        line[0].tcp_target[1],
+        line[0].tcp_target[2],
+    );
     let dir = (goal - p0).normalize();
     for s in &line {
         let p = nalgebra::Vector3::new(s.tcp_target[0], s.tcp_target[1], s.tcp_target[2]);
@@ -88,5 +114,9 @@ fn linear_move_is_straight_and_gripper_reaches_its_width() {
     };
     assert!(speed(5) < 0.1 * speed(1000) && speed(1990) < 0.1 * speed(1000));
     let last = samples.last().expect("samples");
-    assert!((last.gripper_width - 0.03).abs() < 1e-3, "gripper at {}", last.gripper_width);
+    assert!(
+        (last.gripper_width - 0.03).abs() < 1e-3,
+        "gripper at {}",
+        last.gripper_width
+    );
 }

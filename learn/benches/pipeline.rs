@@ -52,13 +52,22 @@ fn frames() -> Frames {
         landmarks.push(l);
         image.push(im);
     }
-    Frames { landmarks, image, depth: synth::render_table(&cam, &w2c), cam, table }
+    Frames {
+        landmarks,
+        image,
+        depth: synth::render_table(&cam, &w2c),
+        cam,
+        table,
+    }
 }
 
 fn per_frame_full(f: &Frames, i: usize, opts: &DepthOptions) -> DVec3 {
-    let off = hand_offset(&f.landmarks[i], &f.image[i], &f.depth, &f.cam, opts).unwrap_or(DVec3::ZERO);
+    let off =
+        hand_offset(&f.landmarks[i], &f.image[i], &f.depth, &f.cam, opts).unwrap_or(DVec3::ZERO);
     let j = f.landmarks[i].map(|p| p + off);
-    tcp_pose(&j, Handedness::Right).map(|p| f.table.point(p.position)).unwrap_or(DVec3::ZERO)
+    tcp_pose(&j, Handedness::Right)
+        .map(|p| f.table.point(p.position))
+        .unwrap_or(DVec3::ZERO)
 }
 
 fn baseline_touch(f: &Frames, i: usize) -> DVec3 {
@@ -84,12 +93,35 @@ struct Sets {
 
 fn sets() -> Sets {
     let root = tempfile::tempdir().expect("tempdir");
-    let cl = SynthOptions { seed: 1, camera_landmarks: true, ..SynthOptions::default() };
-    let camera_landmarks =
-        synth::write_set(SetKind::Digit(3), 10, &cl, &root.path().join("cl"), |_, _| {}).expect("synth");
-    let depth = synth::write_set(SetKind::Digit(3), 10, &SynthOptions { seed: 1, ..SynthOptions::default() }, &root.path().join("d"), |_, _| {})
-        .expect("synth");
-    Sets { _root: root, camera_landmarks, depth }
+    let cl = SynthOptions {
+        seed: 1,
+        camera_landmarks: true,
+        ..SynthOptions::default()
+    };
+    let camera_landmarks = synth::write_set(
+        SetKind::Digit(3),
+        10,
+        &cl,
+        &root.path().join("cl"),
+        |_, _| {},
+    )
+    .expect("synth");
+    let depth = synth::write_set(
+        SetKind::Digit(3),
+        10,
+        &SynthOptions {
+            seed: 1,
+            ..SynthOptions::default()
+        },
+        &root.path().join("d"),
+        |_, _| {},
+    )
+    .expect("synth");
+    Sets {
+        _root: root,
+        camera_landmarks,
+        depth,
+    }
 }
 
 fn learn_set(dirs: &[PathBuf], out: &std::path::Path) {
@@ -122,9 +154,15 @@ fn png_paths(dirs: &[PathBuf]) -> Vec<PathBuf> {
 
 fn decode_all(paths: &[PathBuf], parallel: bool) -> usize {
     if parallel {
-        paths.par_iter().map(|p| DepthImage::read_png(p).map(|i| i.data.len()).unwrap_or(0)).sum()
+        paths
+            .par_iter()
+            .map(|p| DepthImage::read_png(p).map(|i| i.data.len()).unwrap_or(0))
+            .sum()
     } else {
-        paths.iter().map(|p| DepthImage::read_png(p).map(|i| i.data.len()).unwrap_or(0)).sum()
+        paths
+            .iter()
+            .map(|p| DepthImage::read_png(p).map(|i| i.data.len()).unwrap_or(0))
+            .sum()
     }
 }
 
@@ -152,14 +190,28 @@ fn main() {
 
     let mut c = Criterion::default().configure_from_args().sample_size(10);
     c.bench_function("keypoints_to_pose/heuristic", |bch| {
-        bch.iter(|| (0..n).map(|i| tcp_pose(&f.landmarks[i], Handedness::Right).map(|p| p.position.x).unwrap_or(0.0)).sum::<f64>())
+        bch.iter(|| {
+            (0..n)
+                .map(|i| {
+                    tcp_pose(&f.landmarks[i], Handedness::Right)
+                        .map(|p| p.position.x)
+                        .unwrap_or(0.0)
+                })
+                .sum::<f64>()
+        })
     });
     c.bench_function("keypoints_to_pose/full_chain", |bch| {
         bch.iter(|| (0..n).map(|i| per_frame_full(&f, i, &opts)).sum::<DVec3>())
     });
-    c.bench_function("dtw/1000x6_band10", |bch| bch.iter(|| dtw_align(&a, &b, &DtwOptions::new(6))));
-    c.bench_function("recordings_to_skill/10_demos_no_depth_decoding", |bch| bch.iter(|| learn_set(&s.camera_landmarks, &out)));
-    c.bench_function("recordings_to_skill/10_demos_with_depth", |bch| bch.iter(|| learn_set(&s.depth, &out)));
+    c.bench_function("dtw/1000x6_band10", |bch| {
+        bch.iter(|| dtw_align(&a, &b, &DtwOptions::new(6)))
+    });
+    c.bench_function("recordings_to_skill/10_demos_no_depth_decoding", |bch| {
+        bch.iter(|| learn_set(&s.camera_landmarks, &out))
+    });
+    c.bench_function("recordings_to_skill/10_demos_with_depth", |bch| {
+        bch.iter(|| learn_set(&s.depth, &out))
+    });
     c.final_summary();
 
     // Ratios against baselines measured now, on this machine.
@@ -168,7 +220,11 @@ fn main() {
         black_box((0..n).map(|i| baseline_touch(&f, i)).sum::<DVec3>());
     });
     let heur = time(reps, || {
-        black_box((0..n).map(|i| tcp_pose(&f.landmarks[i], Handedness::Right).is_ok()).count());
+        black_box(
+            (0..n)
+                .filter(|&i| tcp_pose(&f.landmarks[i], Handedness::Right).is_ok())
+                .count(),
+        );
     });
     let full = time(reps, || {
         black_box((0..n).map(|i| per_frame_full(&f, i, &opts)).sum::<DVec3>());
@@ -177,7 +233,17 @@ fn main() {
         black_box(dtw_align(&a, &b, &DtwOptions::new(6)).ok());
     });
     let dtw_full = time(3, || {
-        black_box(dtw_align(&a, &b, &DtwOptions { band_fraction: 1.0, weights: vec![1.0; 6] }).ok());
+        black_box(
+            dtw_align(
+                &a,
+                &b,
+                &DtwOptions {
+                    band_fraction: 1.0,
+                    weights: vec![1.0; 6],
+                },
+            )
+            .ok(),
+        );
     });
     let skill = time(5, || learn_set(&s.camera_landmarks, &out));
     let skill_depth = time(3, || learn_set(&s.depth, &out));
@@ -188,11 +254,33 @@ fn main() {
         black_box(decode_all(&pngs, true));
     });
     let fps = |d: Duration| n as f64 / d.as_secs_f64();
-    println!("\n== mimic-learn summary ({} frames per pose run, {} threads) ==", n, rayon::current_num_threads());
-    println!("keypoints→pose heuristic : {:>12.0} frames/s  ({:.1}× the keypoint-touch baseline time)", fps(heur), heur.as_secs_f64() / base.as_secs_f64());
-    println!("keypoints→pose full chain: {:>12.0} frames/s  ({:.1}× the baseline time)", fps(full), full.as_secs_f64() / base.as_secs_f64());
-    println!("DTW 1000×6, band 10 %    : {:>9.2} ms  ({:.3}× the time of unbanded DTW, {:.1} ms)", dtw.as_secs_f64() * 1e3, dtw.as_secs_f64() / dtw_full.as_secs_f64(), dtw_full.as_secs_f64() * 1e3);
+    println!(
+        "\n== mimic-learn summary ({} frames per pose run, {} threads) ==",
+        n,
+        rayon::current_num_threads()
+    );
+    println!(
+        "keypoints→pose heuristic : {:>12.0} frames/s  ({:.1}× the keypoint-touch baseline time)",
+        fps(heur),
+        heur.as_secs_f64() / base.as_secs_f64()
+    );
+    println!(
+        "keypoints→pose full chain: {:>12.0} frames/s  ({:.1}× the baseline time)",
+        fps(full),
+        full.as_secs_f64() / base.as_secs_f64()
+    );
+    println!(
+        "DTW 1000×6, band 10 %    : {:>9.2} ms  ({:.3}× the time of unbanded DTW, {:.1} ms)",
+        dtw.as_secs_f64() * 1e3,
+        dtw.as_secs_f64() / dtw_full.as_secs_f64(),
+        dtw_full.as_secs_f64() * 1e3
+    );
     println!("10 demos → skill file    : {:>9.1} ms without depth decoding (target < 1000 ms: {:.3}× the target)", skill.as_secs_f64() * 1e3, skill.as_secs_f64());
-    println!("10 demos → skill file    : {:>9.1} ms with {} depth PNGs ({:.2}× the run without)", skill_depth.as_secs_f64() * 1e3, pngs.len(), skill_depth.as_secs_f64() / skill.as_secs_f64());
+    println!(
+        "10 demos → skill file    : {:>9.1} ms with {} depth PNGs ({:.2}× the run without)",
+        skill_depth.as_secs_f64() * 1e3,
+        pngs.len(),
+        skill_depth.as_secs_f64() / skill.as_secs_f64()
+    );
     println!("PNG decoding, parallel   : {:>9.1} ms for {} files ({:.2}× faster than sequential, {:.1} ms)", par.as_secs_f64() * 1e3, pngs.len(), seq.as_secs_f64() / par.as_secs_f64(), seq.as_secs_f64() * 1e3);
 }

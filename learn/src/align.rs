@@ -32,9 +32,18 @@ pub struct Filled {
 /// Cuts leading/trailing frames without a pose and interpolates interior gaps no longer than
 /// `max_gap_s` (linear in position, slerp in orientation, by time). `Ok(None)` when no frame has a
 /// pose; `Err` names the first gap that is too long.
-pub fn fill_gaps(t: &[f64], poses: &mut [Option<Pose>], max_gap_s: f64) -> Result<Option<Filled>, LongGap> {
-    let Some(first) = poses.iter().position(Option::is_some) else { return Ok(None) };
-    let end = poses.iter().rposition(Option::is_some).map_or(first + 1, |l| l + 1);
+pub fn fill_gaps(
+    t: &[f64],
+    poses: &mut [Option<Pose>],
+    max_gap_s: f64,
+) -> Result<Option<Filled>, LongGap> {
+    let Some(first) = poses.iter().position(Option::is_some) else {
+        return Ok(None);
+    };
+    let end = poses
+        .iter()
+        .rposition(Option::is_some)
+        .map_or(first + 1, |l| l + 1);
     let mut interpolated = 0;
     let mut i = first;
     while i < end {
@@ -49,14 +58,22 @@ pub fn fill_gaps(t: &[f64], poses: &mut [Option<Pose>], max_gap_s: f64) -> Resul
         }
         let span = t[b] - t[a];
         if span > max_gap_s {
-            return Err(LongGap { first: i, last: b - 1, duration_s: span });
+            return Err(LongGap {
+                first: i,
+                last: b - 1,
+                duration_s: span,
+            });
         }
         let (pa, pb) = match (poses[a], poses[b]) {
             (Some(pa), Some(pb)) => (pa, pb),
             _ => break,
         };
         for k in i..b {
-            let s = if span > 0.0 { (t[k] - t[a]) / span } else { 0.5 };
+            let s = if span > 0.0 {
+                (t[k] - t[a]) / span
+            } else {
+                0.5
+            };
             poses[k] = Some(Pose {
                 position: pa.position.lerp(pb.position, s),
                 rotation: pa.rotation.slerp(pb.rotation, s).normalize(),
@@ -65,17 +82,23 @@ pub fn fill_gaps(t: &[f64], poses: &mut [Option<Pose>], max_gap_s: f64) -> Resul
         }
         i = b;
     }
-    Ok(Some(Filled { first, end, interpolated }))
+    Ok(Some(Filled {
+        first,
+        end,
+        interpolated,
+    }))
 }
 
 /// Gaussian smoothing over frames (σ in frames, kernel cut at 3σ and renormalised at the ends);
 /// quaternions are sign-aligned with the centre frame before averaging. σ ≤ 0 leaves poses as they are.
 pub fn smooth(poses: &mut [Pose], sigma_frames: f64) {
-    if !(sigma_frames > 0.0) || poses.len() < 3 {
+    if sigma_frames.is_nan() || sigma_frames <= 0.0 || poses.len() < 3 {
         return;
     }
     let half = (3.0 * sigma_frames).ceil() as isize;
-    let w: Vec<f64> = (-half..=half).map(|k| (-0.5 * (k as f64 / sigma_frames).powi(2)).exp()).collect();
+    let w: Vec<f64> = (-half..=half)
+        .map(|k| (-0.5 * (k as f64 / sigma_frames).powi(2)).exp())
+        .collect();
     let src = poses.to_vec();
     let n = src.len() as isize;
     for (i, out) in poses.iter_mut().enumerate() {
@@ -89,11 +112,18 @@ pub fn smooth(poses: &mut [Pose], sigma_frames: f64) {
             let wk = w[(k + half) as usize];
             let s = src[j as usize];
             p += s.position * wk;
-            let qs = if s.rotation.dot(qc) < 0.0 { -s.rotation } else { s.rotation };
-            q = q + qs * wk;
+            let qs = if s.rotation.dot(qc) < 0.0 {
+                -s.rotation
+            } else {
+                s.rotation
+            };
+            q += qs * wk;
             ws += wk;
         }
-        *out = Pose { position: p / ws, rotation: q.normalize() };
+        *out = Pose {
+            position: p / ws,
+            rotation: q.normalize(),
+        };
     }
 }
 
@@ -102,7 +132,7 @@ pub fn smooth(poses: &mut [Pose], sigma_frames: f64) {
 /// A threshold ≤ 0, or a demo that never moves that fast, keeps every frame.
 pub fn active_range(t: &[f64], p: &[DVec3], speed_threshold: f64, window_s: f64) -> (usize, usize) {
     let n = p.len().min(t.len());
-    if !(speed_threshold > 0.0) || n < 3 {
+    if speed_threshold.is_nan() || speed_threshold <= 0.0 || n < 3 {
         return (0, n);
     }
     let speed = |i: usize| {
@@ -115,10 +145,19 @@ pub fn active_range(t: &[f64], p: &[DVec3], speed_threshold: f64, window_s: f64)
             b += 1;
         }
         let dt = t[b] - t[a];
-        if dt > 0.0 { (p[b] - p[a]).length() / dt } else { 0.0 }
+        if dt > 0.0 {
+            (p[b] - p[a]).length() / dt
+        } else {
+            0.0
+        }
     };
-    let Some(first) = (0..n).find(|&i| speed(i) >= speed_threshold) else { return (0, n) };
-    let last = (0..n).rev().find(|&i| speed(i) >= speed_threshold).unwrap_or(n - 1);
+    let Some(first) = (0..n).find(|&i| speed(i) >= speed_threshold) else {
+        return (0, n);
+    };
+    let last = (0..n)
+        .rev()
+        .find(|&i| speed(i) >= speed_threshold)
+        .unwrap_or(n - 1);
     (first, (last + 1).max(first + 2).min(n))
 }
 
@@ -134,13 +173,21 @@ pub fn normalise_time(t: &[f64], y: &DMatrix<f64>, n: usize) -> DMatrix<f64> {
     let (t0, t1) = (t[0], t[rows - 1]);
     let mut j = 0;
     for i in 0..n {
-        let ti = if n > 1 { t0 + (t1 - t0) * i as f64 / (n - 1) as f64 } else { t0 };
+        let ti = if n > 1 {
+            t0 + (t1 - t0) * i as f64 / (n - 1) as f64
+        } else {
+            t0
+        };
         while j + 2 < rows && t[j + 1] < ti {
             j += 1;
         }
         let (a, b) = if rows > 1 { (j, j + 1) } else { (0, 0) };
         let span = t[b] - t[a];
-        let s = if span > 0.0 { ((ti - t[a]) / span).clamp(0.0, 1.0) } else { 0.0 };
+        let s = if span > 0.0 {
+            ((ti - t[a]) / span).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
         for k in 0..d {
             out[(i, k)] = y[(a, k)] + s * (y[(b, k)] - y[(a, k)]);
         }
@@ -165,19 +212,35 @@ pub fn catmull_rom(y: &DMatrix<f64>, tau: f64, out: &mut [f64]) {
     let s = tau - i as f64;
     let row = |r: isize, k: usize| -> f64 {
         if r < 0 {
-            if n >= 3 { 3.0 * y[(0, k)] - 3.0 * y[(1, k)] + y[(2, k)] } else { 2.0 * y[(0, k)] - y[(1, k)] }
+            if n >= 3 {
+                3.0 * y[(0, k)] - 3.0 * y[(1, k)] + y[(2, k)]
+            } else {
+                2.0 * y[(0, k)] - y[(1, k)]
+            }
         } else if r as usize >= n {
             let m = n - 1;
-            if n >= 3 { 3.0 * y[(m, k)] - 3.0 * y[(m - 1, k)] + y[(m - 2, k)] } else { 2.0 * y[(m, k)] - y[(m - 1, k)] }
+            if n >= 3 {
+                3.0 * y[(m, k)] - 3.0 * y[(m - 1, k)] + y[(m - 2, k)]
+            } else {
+                2.0 * y[(m, k)] - y[(m - 1, k)]
+            }
         } else {
             y[(r as usize, k)]
         }
     };
     let (s2, s3) = (s * s, s * s * s);
     for (k, o) in out.iter_mut().enumerate().take(d) {
-        let (p0, p1, p2, p3) = (row(i as isize - 1, k), row(i as isize, k), row(i as isize + 1, k), row(i as isize + 2, k));
+        let (p0, p1, p2, p3) = (
+            row(i as isize - 1, k),
+            row(i as isize, k),
+            row(i as isize + 1, k),
+            row(i as isize + 2, k),
+        );
         *o = 0.5
-            * (2.0 * p1 + (-p0 + p2) * s + (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3) * s2 + (-p0 + 3.0 * p1 - 3.0 * p2 + p3) * s3);
+            * (2.0 * p1
+                + (-p0 + p2) * s
+                + (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3) * s2
+                + (-p0 + 3.0 * p1 - 3.0 * p2 + p3) * s3);
     }
 }
 
@@ -193,13 +256,20 @@ pub struct DtwOptions {
 impl DtwOptions {
     /// Band 10 %, unit weights for `dims` dimensions.
     pub fn new(dims: usize) -> Self {
-        DtwOptions { band_fraction: 0.1, weights: vec![1.0; dims] }
+        DtwOptions {
+            band_fraction: 0.1,
+            weights: vec![1.0; dims],
+        }
     }
 }
 
 /// The band-limited DTW warping path between two N-row sequences (pairs (i, j), from (0, 0) to
 /// (N−1, N−1)). `Err` when lengths differ or a sequence is empty.
-pub fn dtw_path(a: &DMatrix<f64>, b: &DMatrix<f64>, opts: &DtwOptions) -> Result<Vec<(usize, usize)>, String> {
+pub fn dtw_path(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    opts: &DtwOptions,
+) -> Result<Vec<(usize, usize)>, String> {
     let n = a.nrows();
     if n == 0 || b.nrows() != n || a.ncols() != b.ncols() {
         return Err(format!(
@@ -213,7 +283,11 @@ pub fn dtw_path(a: &DMatrix<f64>, b: &DMatrix<f64>, opts: &DtwOptions) -> Result
     let band = ((opts.band_fraction * n as f64).ceil() as usize).clamp(1, n);
     let width = 2 * band + 1;
     let w = |k: usize| opts.weights.get(k).copied().unwrap_or(1.0);
-    let cost = |i: usize, j: usize| (0..a.ncols()).map(|k| w(k) * (a[(i, k)] - b[(j, k)]).powi(2)).sum::<f64>();
+    let cost = |i: usize, j: usize| {
+        (0..a.ncols())
+            .map(|k| w(k) * (a[(i, k)] - b[(j, k)]).powi(2))
+            .sum::<f64>()
+    };
     let mut acc = vec![f64::INFINITY; n * width];
     let idx = |i: usize, j: usize| -> Option<usize> {
         let off = j as isize - i as isize + band as isize;
@@ -234,7 +308,9 @@ pub fn dtw_path(a: &DMatrix<f64>, b: &DMatrix<f64>, opts: &DtwOptions) -> Result
                 0.0
             } else {
                 let (ii, jj) = (i as isize, j as isize);
-                get(&acc, ii - 1, jj - 1).min(get(&acc, ii - 1, jj)).min(get(&acc, ii, jj - 1))
+                get(&acc, ii - 1, jj - 1)
+                    .min(get(&acc, ii - 1, jj))
+                    .min(get(&acc, ii, jj - 1))
             };
             if let Some(x) = idx(i, j) {
                 acc[x] = c + best;
@@ -266,7 +342,11 @@ pub fn dtw_path(a: &DMatrix<f64>, b: &DMatrix<f64>, opts: &DtwOptions) -> Result
 /// reference sample's match is refined to sub-sample precision (closest point on the demo's
 /// Catmull-Rom curve within ±2 samples, kept monotone) and the demo is resampled there.
 /// Row i of the result is the demo's state matching reference row i.
-pub fn dtw_align(reference: &DMatrix<f64>, demo: &DMatrix<f64>, opts: &DtwOptions) -> Result<DMatrix<f64>, String> {
+pub fn dtw_align(
+    reference: &DMatrix<f64>,
+    demo: &DMatrix<f64>,
+    opts: &DtwOptions,
+) -> Result<DMatrix<f64>, String> {
     let path = dtw_path(reference, demo, opts)?;
     let n = reference.nrows();
     let d = reference.ncols();
@@ -288,7 +368,9 @@ pub fn dtw_align(reference: &DMatrix<f64>, demo: &DMatrix<f64>, opts: &DtwOption
             let hi = (coarse + 2.0).min((n - 1) as f64).max(lo);
             let mut f = |tau: f64| {
                 catmull_rom(demo, tau, &mut buf);
-                (0..d).map(|k| w(k) * (reference[(i, k)] - buf[k]).powi(2)).sum::<f64>()
+                (0..d)
+                    .map(|k| w(k) * (reference[(i, k)] - buf[k]).powi(2))
+                    .sum::<f64>()
             };
             golden_min(&mut f, lo, hi)
         };
@@ -343,14 +425,23 @@ mod tests {
         let mut o = [0.0];
         for tau in [0.0, 0.3, 1.7, 4.5, 5.0] {
             catmull_rom(&y, tau, &mut o);
-            assert!((o[0] - (tau * tau - 3.0 * tau)).abs() < 1e-12, "tau {tau}: {}", o[0]);
+            assert!(
+                (o[0] - (tau * tau - 3.0 * tau)).abs() < 1e-12,
+                "tau {tau}: {}",
+                o[0]
+            );
         }
     }
 
     #[test]
     fn gaps_are_filled_or_reported() {
         let t: Vec<f64> = (0..10).map(|i| i as f64 * 0.1).collect();
-        let pose = |x: f64| Some(Pose { position: DVec3::new(x, 0.0, 0.0), rotation: DQuat::IDENTITY });
+        let pose = |x: f64| {
+            Some(Pose {
+                position: DVec3::new(x, 0.0, 0.0),
+                rotation: DQuat::IDENTITY,
+            })
+        };
         let mut p: Vec<Option<Pose>> = (0..10).map(|i| pose(i as f64)).collect();
         p[0] = None;
         p[4] = None;
@@ -372,7 +463,19 @@ mod tests {
         let t: Vec<f64> = (0..100).map(|i| i as f64 * 0.01).collect();
         let p: Vec<DVec3> = t
             .iter()
-            .map(|&s| DVec3::new(if s < 0.3 { 0.0 } else if s < 0.7 { (s - 0.3) * 0.5 } else { 0.2 }, 0.0, 0.0))
+            .map(|&s| {
+                DVec3::new(
+                    if s < 0.3 {
+                        0.0
+                    } else if s < 0.7 {
+                        (s - 0.3) * 0.5
+                    } else {
+                        0.2
+                    },
+                    0.0,
+                    0.0,
+                )
+            })
             .collect();
         let (a, b) = active_range(&t, &p, 0.1, 0.02);
         assert!((27..=31).contains(&a), "{a}");

@@ -34,7 +34,11 @@ pub struct Intrinsics {
 impl Intrinsics {
     /// Checks that every number is usable; the message names the field.
     pub fn validate(&self) -> Result<(), String> {
-        for (name, v) in [("fx", self.fx), ("fy", self.fy), ("depth_scale", self.depth_scale)] {
+        for (name, v) in [
+            ("fx", self.fx),
+            ("fy", self.fy),
+            ("depth_scale", self.depth_scale),
+        ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(format!("{name} = {v}: must be a positive finite number"));
             }
@@ -45,7 +49,10 @@ impl Intrinsics {
             }
         }
         if self.width == 0 || self.height == 0 {
-            return Err(format!("image size {}x{}: must be non-zero", self.width, self.height));
+            return Err(format!(
+                "image size {}x{}: must be non-zero",
+                self.width, self.height
+            ));
         }
         Ok(())
     }
@@ -61,7 +68,8 @@ impl Intrinsics {
 
     /// The pixel of a camera-frame point, or `None` behind the camera.
     pub fn project(&self, p: DVec3) -> Option<DVec2> {
-        (p.z > 1e-9).then(|| DVec2::new(self.fx * p.x / p.z + self.cx, self.fy * p.y / p.z + self.cy))
+        (p.z > 1e-9)
+            .then(|| DVec2::new(self.fx * p.x / p.z + self.cx, self.fy * p.y / p.z + self.cy))
     }
 
     /// Unit viewing ray through pixel (u, v).
@@ -87,7 +95,11 @@ pub const MAX_WINDOW_RADIUS: usize = 4;
 impl DepthImage {
     /// An image filled with zeros (no readings).
     pub fn zeros(width: u32, height: u32) -> Self {
-        DepthImage { width, height, data: vec![0; width as usize * height as usize] }
+        DepthImage {
+            width,
+            height,
+            data: vec![0; width as usize * height as usize],
+        }
     }
 
     /// The reading at integer pixel (u, v), 0 outside the image.
@@ -102,7 +114,8 @@ impl DepthImage {
     /// (a robust statistic: holes and a few flying pixels at the hand's edge do not move it).
     /// `None` when the window holds no reading.
     pub fn median_around(&self, pixel: DVec2, radius: usize) -> Option<f64> {
-        if !(pixel.x.is_finite() && pixel.y.is_finite()) {
+        // Far-off pixels (bad input) read nothing; the bound also keeps the window arithmetic in range.
+        if !(pixel.x.abs() < 1e7 && pixel.y.abs() < 1e7) {
             return None;
         }
         let r = radius.min(MAX_WINDOW_RADIUS) as i64;
@@ -123,7 +136,11 @@ impl DepthImage {
         }
         let s = &mut buf[..n];
         s.sort_unstable();
-        Some(if n % 2 == 1 { s[n / 2] as f64 } else { 0.5 * (s[n / 2 - 1] as f64 + s[n / 2] as f64) })
+        Some(if n % 2 == 1 {
+            s[n / 2] as f64
+        } else {
+            0.5 * (s[n / 2 - 1] as f64 + s[n / 2] as f64)
+        })
     }
 
     /// Decodes a 16-bit grayscale PNG (8-bit grayscale is accepted and widened).
@@ -142,17 +159,22 @@ impl DepthImage {
                 .chunks_exact(2)
                 .map(|c| u16::from_be_bytes([c[0], c[1]]))
                 .collect(),
-            (png::ColorType::Grayscale, png::BitDepth::Eight) => {
-                buf[..info.buffer_size()].iter().map(|&b| b as u16).collect()
-            }
-            (c, b) => {
-                return Err(LearnError::in_file(
-                    path,
-                    format!("depth PNG is {c:?} {b:?}; expected 16-bit grayscale (depth units per pixel)"),
-                ))
-            }
+            (png::ColorType::Grayscale, png::BitDepth::Eight) => buf[..info.buffer_size()]
+                .iter()
+                .map(|&b| b as u16)
+                .collect(),
+            (c, b) => return Err(LearnError::in_file(
+                path,
+                format!(
+                    "depth PNG is {c:?} {b:?}; expected 16-bit grayscale (depth units per pixel)"
+                ),
+            )),
         };
-        Ok(DepthImage { width: w, height: h, data })
+        Ok(DepthImage {
+            width: w,
+            height: h,
+            data,
+        })
     }
 
     /// Reads and decodes a depth PNG.
@@ -170,7 +192,7 @@ impl DepthImage {
             enc.set_depth(png::BitDepth::Sixteen);
             enc.set_compression(png::Compression::Fast);
             enc.set_filter(png::FilterType::Sub); // 2 KB per 320×240 table frame (Up: 56 KB)
-            // Writing into a Vec cannot fail for a consistent header and buffer.
+                                                  // Writing into a Vec cannot fail for a consistent header and buffer.
             let bytes: Vec<u8> = self.data.iter().flat_map(|d| d.to_be_bytes()).collect();
             if let Ok(mut w) = enc.write_header() {
                 let _ = w.write_image_data(&bytes);
@@ -197,7 +219,13 @@ pub struct DepthOptions {
 impl Default for DepthOptions {
     fn default() -> Self {
         DepthOptions {
-            reference_keypoints: vec![kp::WRIST, kp::INDEX_MCP, kp::MIDDLE_MCP, kp::RING_MCP, kp::LITTLE_MCP],
+            reference_keypoints: vec![
+                kp::WRIST,
+                kp::INDEX_MCP,
+                kp::MIDDLE_MCP,
+                kp::RING_MCP,
+                kp::LITTLE_MCP,
+            ],
             window_radius: 1,
             surface_to_joint_m: 0.010,
         }
@@ -214,10 +242,16 @@ impl DepthOptions {
             return Err(format!("reference_keypoints: {k} outside 0..{N_KEYPOINTS}"));
         }
         if self.window_radius > MAX_WINDOW_RADIUS {
-            return Err(format!("window_radius: {} above {MAX_WINDOW_RADIUS}", self.window_radius));
+            return Err(format!(
+                "window_radius: {} above {MAX_WINDOW_RADIUS}",
+                self.window_radius
+            ));
         }
         if !(self.surface_to_joint_m.is_finite() && self.surface_to_joint_m >= 0.0) {
-            return Err(format!("surface_to_joint_m: {} must be ≥ 0", self.surface_to_joint_m));
+            return Err(format!(
+                "surface_to_joint_m: {} must be ≥ 0",
+                self.surface_to_joint_m
+            ));
         }
         Ok(())
     }
@@ -262,7 +296,11 @@ fn median_vec(v: &mut [DVec3]) -> DVec3 {
         }
         let s = &mut a[..n];
         s.sort_unstable_by(f64::total_cmp);
-        out[axis] = if n % 2 == 1 { s[n / 2] } else { 0.5 * (s[n / 2 - 1] + s[n / 2]) };
+        out[axis] = if n % 2 == 1 {
+            s[n / 2]
+        } else {
+            0.5 * (s[n / 2 - 1] + s[n / 2])
+        };
     }
     out
 }
@@ -272,7 +310,15 @@ mod tests {
     use super::*;
 
     fn intr() -> Intrinsics {
-        Intrinsics { fx: 300.0, fy: 310.0, cx: 160.0, cy: 120.0, width: 320, height: 240, depth_scale: 0.001 }
+        Intrinsics {
+            fx: 300.0,
+            fy: 310.0,
+            cx: 160.0,
+            cy: 120.0,
+            width: 320,
+            height: 240,
+            depth_scale: 0.001,
+        }
     }
 
     #[test]
@@ -287,13 +333,23 @@ mod tests {
     #[test]
     fn median_ignores_zeros_and_outliers() {
         let mut img = DepthImage::zeros(10, 10);
-        for (i, v) in [(4, 500), (5, 502), (6, 501), (14, 60000), (15, 0), (16, 503)] {
+        for (i, v) in [
+            (4, 500),
+            (5, 502),
+            (6, 501),
+            (14, 60000),
+            (15, 0),
+            (16, 503),
+        ] {
             img.data[i + 40] = v;
         }
         // The 3×3 window around (5, 4) holds 500, 502, 501, 60000, 503 and zeros.
         let m = img.median_around(DVec2::new(5.2, 4.4), 1).unwrap();
         assert_eq!(m, 502.0);
-        assert_eq!(DepthImage::zeros(4, 4).median_around(DVec2::new(1.0, 1.0), 1), None);
+        assert_eq!(
+            DepthImage::zeros(4, 4).median_around(DVec2::new(1.0, 1.0), 1),
+            None
+        );
     }
 
     #[test]

@@ -65,18 +65,32 @@ pub enum LearnError {
 impl LearnError {
     /// An I/O error for `path`.
     pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
-        LearnError::Io { path: path.into(), source }
+        LearnError::Io {
+            path: path.into(),
+            source,
+        }
     }
     /// A bad line in `path`.
     pub fn at_line(path: impl Into<PathBuf>, line: usize, message: impl Into<String>) -> Self {
-        LearnError::AtLine { path: path.into(), line, message: message.into() }
+        LearnError::AtLine {
+            path: path.into(),
+            line,
+            message: message.into(),
+        }
     }
     /// A bad frame in the recording at `path`.
     pub fn at_frame(path: impl Into<PathBuf>, frame: usize, message: impl Into<String>) -> Self {
-        LearnError::AtFrame { path: path.into(), frame, message: message.into() }
+        LearnError::AtFrame {
+            path: path.into(),
+            frame,
+            message: message.into(),
+        }
     }
     /// A file that is wrong as a whole.
     pub fn in_file(path: impl Into<PathBuf>, message: impl Into<String>) -> Self {
-        LearnError::InFile { path: path.into(), message: message.into() }
+        LearnError::InFile {
+            path: path.into(),
+            message: message.into(),
+        }
     }
 }

@@ -45,7 +45,11 @@ impl TableFrame {
             return Err(FrameError::Coincident(a.length()));
         }
         let n = a.cross(b);
-        let sin = if b.length() > 0.0 { n.length() / (a.length() * b.length()) } else { 0.0 };
+        let sin = if b.length() > 0.0 {
+            n.length() / (a.length() * b.length())
+        } else {
+            0.0
+        };
         if sin < MIN_ANGLE.sin() {
             return Err(FrameError::Collinear(sin.asin().to_degrees()));
         }
@@ -54,7 +58,9 @@ impl TableFrame {
         let ey = ez.cross(ex);
         let d_r_r = DMat3::from_cols(ex, ey, ez);
         let r_r_d = d_r_r.transpose();
-        Ok(TableFrame { camera_to_table: DAffine3::from_mat3_translation(r_r_d, -(r_r_d * o)) })
+        Ok(TableFrame {
+            camera_to_table: DAffine3::from_mat3_translation(r_r_d, -(r_r_d * o)),
+        })
     }
 
     /// A camera-frame point in the table frame.

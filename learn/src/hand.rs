@@ -108,7 +108,10 @@ pub fn tcp_pose(k: &[DVec3; N_KEYPOINTS], hand: Handedness) -> Result<Pose, Dege
     let x = c.normalize();
     let y = z.cross(x);
     let rotation = DQuat::from_mat3(&DMat3::from_cols(x, y, z)).normalize();
-    Ok(Pose { position: p, rotation })
+    Ok(Pose {
+        position: p,
+        rotation,
+    })
 }
 
 /// Keypoints from a slice, checking the count (the readers use this for a clear error).

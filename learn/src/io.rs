@@ -155,7 +155,8 @@ fn read_text(path: &Path) -> Result<String, LearnError> {
 
 fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, LearnError> {
     let text = read_text(path)?;
-    serde_json::from_str(&text).map_err(|e| LearnError::at_line(path, e.line(), format!("invalid JSON: {e}")))
+    serde_json::from_str(&text)
+        .map_err(|e| LearnError::at_line(path, e.line(), format!("invalid JSON: {e}")))
 }
 
 /// Reads a `table.json`.
@@ -193,7 +194,11 @@ fn finite_points<const D: usize>(
     }
     for (k, p) in pts.iter().enumerate() {
         if let Some(v) = p.iter().find(|v| !v.is_finite()) {
-            return Err(LearnError::at_line(path, line, format!("\"{field}\"[{k}] has a non-finite value {v}")));
+            return Err(LearnError::at_line(
+                path,
+                line,
+                format!("\"{field}\"[{k}] has a non-finite value {v}"),
+            ));
         }
     }
     Ok(())
@@ -216,7 +221,11 @@ pub fn read_recording(dir: &Path) -> Result<Recording, LearnError> {
         let f: FrameLine = serde_json::from_str(raw)
             .map_err(|e| LearnError::at_line(&kp_path, line, format!("invalid frame JSON: {e}")))?;
         if !f.t.is_finite() {
-            return Err(LearnError::at_line(&kp_path, line, format!("\"t\" = {} is not finite", f.t)));
+            return Err(LearnError::at_line(
+                &kp_path,
+                line,
+                format!("\"t\" = {} is not finite", f.t),
+            ));
         }
         if f.t <= last_t {
             return Err(LearnError::at_line(
@@ -260,20 +269,34 @@ pub fn read_recording(dir: &Path) -> Result<Recording, LearnError> {
         frames.push(rec);
     }
     if frames.is_empty() {
-        return Err(LearnError::in_file(&kp_path, "no frames (the file is empty)"));
+        return Err(LearnError::in_file(
+            &kp_path,
+            "no frames (the file is empty)",
+        ));
     }
     let cam_path = dir.join("camera.json");
     let camera = if cam_path.exists() {
         let c: CameraFile = read_json(&cam_path)?;
         check_version(&cam_path, c.format_version)?;
-        c.intrinsics.validate().map_err(|m| LearnError::in_file(&cam_path, m))?;
+        c.intrinsics
+            .validate()
+            .map_err(|m| LearnError::in_file(&cam_path, m))?;
         Some(c.intrinsics)
     } else {
         None
     };
     let table_path = dir.join("table.json");
-    let table = if table_path.exists() { Some(read_table(&table_path)?) } else { None };
-    Ok(Recording { dir: dir.to_path_buf(), frames, camera, table })
+    let table = if table_path.exists() {
+        Some(read_table(&table_path)?)
+    } else {
+        None
+    };
+    Ok(Recording {
+        dir: dir.to_path_buf(),
+        frames,
+        camera,
+        table,
+    })
 }
 
 /// Path of frame `index`'s depth image.
@@ -284,14 +307,24 @@ pub fn depth_path(dir: &Path, index: usize) -> PathBuf {
 impl Recording {
     fn camera_or_err(&self) -> Result<&Intrinsics, LearnError> {
         self.camera.as_ref().ok_or_else(|| {
-            LearnError::in_file(self.dir.join("camera.json"), "missing; needed to back-project keypoints through the depth images")
+            LearnError::in_file(
+                self.dir.join("camera.json"),
+                "missing; needed to back-project keypoints through the depth images",
+            )
         })
     }
 
     /// The table frame from `table` (or the recording's own `table.json`).
-    pub fn table_frame(&self, table: Option<&TableSpec>, depth: &DepthOptions) -> Result<TableFrame, LearnError> {
+    pub fn table_frame(
+        &self,
+        table: Option<&TableSpec>,
+        depth: &DepthOptions,
+    ) -> Result<TableFrame, LearnError> {
         let spec = table.or(self.table.as_ref()).ok_or_else(|| {
-            LearnError::in_file(self.dir.join("table.json"), "missing; give the three table points o, c, p (or pass --table FILE)")
+            LearnError::in_file(
+                self.dir.join("table.json"),
+                "missing; give the three table points o, c, p (or pass --table FILE)",
+            )
         })?;
         let mut img: Option<DepthImage> = None;
         let mut resolve = |pt: &TablePoint, name: &str| -> Result<DVec3, LearnError> {
@@ -304,9 +337,17 @@ impl Recording {
                         img = Some(DepthImage::read_png(&path)?);
                     }
                     let px = DVec2::from_array(*pixel);
-                    let d = img.as_ref().and_then(|i| i.median_around(px, depth.window_radius)).ok_or_else(|| {
-                        LearnError::in_file(&path, format!("table point {name}: no depth reading around pixel {pixel:?}"))
-                    })?;
+                    let d = img
+                        .as_ref()
+                        .and_then(|i| i.median_around(px, depth.window_radius))
+                        .ok_or_else(|| {
+                            LearnError::in_file(
+                                &path,
+                                format!(
+                                    "table point {name}: no depth reading around pixel {pixel:?}"
+                                ),
+                            )
+                        })?;
                     Ok(cam.back_project(px, d * cam.depth_scale))
                 }
             }
@@ -319,33 +360,58 @@ impl Recording {
 
     /// Per-frame TCP poses in the camera frame (depth images decoded in parallel); `Err` for a
     /// broken recording (missing/corrupt depth file), `Ok` with gaps for frames without a pose.
-    pub fn camera_poses(&self, depth: &DepthOptions) -> Result<Vec<Result<Pose, GapReason>>, LearnError> {
-        depth.validate().map_err(|m| LearnError::Option { name: "depth", message: m })?;
-        let needs_depth = self.frames.iter().any(|f| f.hand.is_some() && f.landmarks_camera.is_none());
-        let cam = if needs_depth { Some(*self.camera_or_err()?) } else { None };
+    pub fn camera_poses(
+        &self,
+        depth: &DepthOptions,
+    ) -> Result<Vec<Result<Pose, GapReason>>, LearnError> {
+        depth.validate().map_err(|m| LearnError::Option {
+            name: "depth",
+            message: m,
+        })?;
+        let needs_depth = self
+            .frames
+            .iter()
+            .any(|f| f.hand.is_some() && f.landmarks_camera.is_none());
+        let cam = if needs_depth {
+            Some(*self.camera_or_err()?)
+        } else {
+            None
+        };
         self.frames
             .par_iter()
             .map(|f| -> Result<Result<Pose, GapReason>, LearnError> {
-                let Some(hand) = f.hand else { return Ok(Err(GapReason::NoHand)) };
+                let Some(hand) = f.hand else {
+                    return Ok(Err(GapReason::NoHand));
+                };
                 let joints = if let Some(lc) = f.landmarks_camera {
                     lc
                 } else {
-                    let (Some(l), Some(im), Some(cam)) = (f.landmarks, f.image, cam.as_ref()) else {
+                    let (Some(l), Some(im), Some(cam)) = (f.landmarks, f.image, cam.as_ref())
+                    else {
                         return Ok(Err(GapReason::NoHand));
                     };
                     let path = depth_path(&self.dir, f.index);
                     let bytes = std::fs::read(&path).map_err(|e| {
-                        LearnError::at_frame(&path, f.index, format!("depth image for this frame cannot be read: {e}"))
+                        LearnError::at_frame(
+                            &path,
+                            f.index,
+                            format!("depth image for this frame cannot be read: {e}"),
+                        )
                     })?;
                     let img = DepthImage::decode_png(&bytes, &path)?;
                     if img.width != cam.width || img.height != cam.height {
                         return Err(LearnError::at_frame(
                             &path,
                             f.index,
-                            format!("depth image is {}x{}, camera.json says {}x{}", img.width, img.height, cam.width, cam.height),
+                            format!(
+                                "depth image is {}x{}, camera.json says {}x{}",
+                                img.width, img.height, cam.width, cam.height
+                            ),
                         ));
                     }
-                    let Ok(off) = hand_offset(&l, &im, &img, cam, depth) else { return Ok(Err(GapReason::NoDepth)) };
+                    let Ok(off) = hand_offset(&l, &im, &img, cam, depth) else {
+                        return Ok(Err(GapReason::NoDepth));
+                    };
                     l.map(|p| p + off)
                 };
                 Ok(tcp_pose(&joints, hand).map_err(GapReason::Degenerate))
@@ -354,13 +420,20 @@ impl Recording {
     }
 
     /// The recording as a [`RawDemo`] in the table frame.
-    pub fn to_raw_demo(&self, table: Option<&TableSpec>, depth: &DepthOptions) -> Result<RawDemo, LearnError> {
+    pub fn to_raw_demo(
+        &self,
+        table: Option<&TableSpec>,
+        depth: &DepthOptions,
+    ) -> Result<RawDemo, LearnError> {
         let frame = self.table_frame(table, depth)?;
         let poses = self.camera_poses(depth)?;
         if !self.frames.iter().any(|f| f.hand.is_some()) {
             return Err(LearnError::in_file(
                 self.dir.join("keypoints.jsonl"),
-                format!("no frame shows a hand ({} frames, all \"hand\": null); nothing to learn from", self.frames.len()),
+                format!(
+                    "no frame shows a hand ({} frames, all \"hand\": null); nothing to learn from",
+                    self.frames.len()
+                ),
             ));
         }
         let mut gaps = Vec::new();
@@ -368,7 +441,10 @@ impl Recording {
             .into_iter()
             .enumerate()
             .map(|(i, r)| match r {
-                Ok(p) => Some(Pose { position: frame.point(p.position), rotation: frame.rotation(p.rotation) }),
+                Ok(p) => Some(Pose {
+                    position: frame.point(p.position),
+                    rotation: frame.rotation(p.rotation),
+                }),
                 Err(g) => {
                     gaps.push((i, g));
                     None
@@ -395,18 +471,30 @@ struct Csv {
 
 fn read_csv(path: &Path, required: &[&str]) -> Result<Csv, LearnError> {
     let text = read_text(path)?;
-    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
     let Some((hline, header)) = lines.next() else {
-        return Err(LearnError::in_file(path, format!("empty file; expected a header line {}", required.join(","))));
+        return Err(LearnError::in_file(
+            path,
+            format!("empty file; expected a header line {}", required.join(",")),
+        ));
     };
-    let cols: HashMap<String, usize> =
-        header.split(',').enumerate().map(|(i, c)| (c.trim().to_ascii_lowercase(), i)).collect();
+    let cols: HashMap<String, usize> = header
+        .split(',')
+        .enumerate()
+        .map(|(i, c)| (c.trim().to_ascii_lowercase(), i))
+        .collect();
     for r in required {
         if !cols.contains_key(*r) {
             return Err(LearnError::at_line(
                 path,
                 hline + 1,
-                format!("header lacks column \"{r}\"; expected columns {}", required.join(",")),
+                format!(
+                    "header lacks column \"{r}\"; expected columns {}",
+                    required.join(",")
+                ),
             ));
         }
     }
@@ -415,7 +503,11 @@ fn read_csv(path: &Path, required: &[&str]) -> Result<Csv, LearnError> {
     for (i, l) in lines {
         let fields: Vec<String> = l.split(',').map(|s| s.trim().to_string()).collect();
         if fields.len() != ncols {
-            return Err(LearnError::at_line(path, i + 1, format!("{} fields, the header has {ncols}", fields.len())));
+            return Err(LearnError::at_line(
+                path,
+                i + 1,
+                format!("{} fields, the header has {ncols}", fields.len()),
+            ));
         }
         rows.push((i + 1, fields));
     }
@@ -426,13 +518,27 @@ fn read_csv(path: &Path, required: &[&str]) -> Result<Csv, LearnError> {
 }
 
 impl Csv {
-    fn num(&self, path: &Path, line: usize, fields: &[String], col: &str) -> Result<f64, LearnError> {
+    fn num(
+        &self,
+        path: &Path,
+        line: usize,
+        fields: &[String],
+        col: &str,
+    ) -> Result<f64, LearnError> {
         let s = &fields[self.cols[col]];
-        let v: f64 = s
-            .parse()
-            .map_err(|_| LearnError::at_line(path, line, format!("column \"{col}\": \"{s}\" is not a number")))?;
+        let v: f64 = s.parse().map_err(|_| {
+            LearnError::at_line(
+                path,
+                line,
+                format!("column \"{col}\": \"{s}\" is not a number"),
+            )
+        })?;
         if !v.is_finite() {
-            return Err(LearnError::at_line(path, line, format!("column \"{col}\": {s} is not finite")));
+            return Err(LearnError::at_line(
+                path,
+                line,
+                format!("column \"{col}\": {s} is not finite"),
+            ));
         }
         Ok(v)
     }
@@ -462,17 +568,36 @@ fn demo_from_rows(
             return Err(LearnError::at_line(
                 path,
                 w[1].0,
-                format!("t = {} does not increase (previous row {}); sort by time and drop duplicates", w[1].1, w[0].1),
+                format!(
+                    "t = {} does not increase (previous row {}); sort by time and drop duplicates",
+                    w[1].1, w[0].1
+                ),
             ));
         }
     }
     if rows.len() < 2 {
-        return Err(LearnError::in_file(path, format!("demo {key:?}: only {} row(s); a demonstration needs ≥ 2", rows.len())));
+        return Err(LearnError::in_file(
+            path,
+            format!(
+                "demo {key:?}: only {} row(s); a demonstration needs ≥ 2",
+                rows.len()
+            ),
+        ));
     }
-    let source = if key.is_empty() { path.display().to_string() } else { format!("{}#{key}", path.display()) };
+    let source = if key.is_empty() {
+        path.display().to_string()
+    } else {
+        format!("{}#{key}", path.display())
+    };
     let t = rows.iter().map(|r| r.1).collect();
     let poses = rows.drain(..).map(|r| Some(r.2)).collect();
-    Ok(RawDemo { source, path: path.to_path_buf(), t, poses, gaps: Vec::new() })
+    Ok(RawDemo {
+        source,
+        path: path.to_path_buf(),
+        t,
+        poses,
+        gaps: Vec::new(),
+    })
 }
 
 /// Reads a pose CSV (`t,x,y,z,qw,qx,qy,qz`, metres and unit quaternions in the robot frame; an
@@ -498,7 +623,14 @@ pub fn read_pose_csv(path: &Path) -> Result<Vec<RawDemo>, LearnError> {
                     format!("quaternion (qw,qx,qy,qz) has norm {n:.3}; expected a unit quaternion"),
                 ));
             }
-            rows.push((*line, v[0], Pose { position: DVec3::new(v[1], v[2], v[3]), rotation: q / n }));
+            rows.push((
+                *line,
+                v[0],
+                Pose {
+                    position: DVec3::new(v[1], v[2], v[3]),
+                    rotation: q / n,
+                },
+            ));
         }
         demos.push(demo_from_rows(path, &key, rows)?);
     }
@@ -519,7 +651,14 @@ pub fn read_lasa_csv(path: &Path) -> Result<Vec<RawDemo>, LearnError> {
             let t = csv.num(path, *line, f, "t")?;
             let x = csv.num(path, *line, f, "x_mm")? * 1e-3;
             let y = csv.num(path, *line, f, "y_mm")? * 1e-3;
-            rows.push((*line, t, Pose { position: DVec3::new(x, y, 0.0), rotation: TOOL_DOWN }));
+            rows.push((
+                *line,
+                t,
+                Pose {
+                    position: DVec3::new(x, y, 0.0),
+                    rotation: TOOL_DOWN,
+                },
+            ));
         }
         demos.push(demo_from_rows(path, &key, rows)?);
     }

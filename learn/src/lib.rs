@@ -11,6 +11,8 @@
 //! The crate is a pure library: it reads the files it is asked to read, writes only what
 //! [`synth`] is asked to write, and never prints.
 
+#![warn(missing_docs)]
+
 pub mod align;
 pub mod camera;
 pub mod conv;
@@ -23,4 +25,4 @@ pub mod synth;
 pub mod workspace;
 
 pub use error::LearnError;
-pub use pipeline::{prepare, Input, Prepared, PrepareOptions};
+pub use pipeline::{prepare, Input, PrepareOptions, Prepared};

@@ -166,7 +166,12 @@ pub fn read_input(input: &Input, opts: &PrepareOptions) -> Result<Vec<RawDemo>, 
 }
 
 /// Fills gaps, smooths and trims one raw demonstration.
-pub fn clean(raw: RawDemo, smooth_frames: f64, trim_speed: f64, opts: &PrepareOptions) -> Result<CleanDemo, LearnError> {
+pub fn clean(
+    raw: RawDemo,
+    smooth_frames: f64,
+    trim_speed: f64,
+    opts: &PrepareOptions,
+) -> Result<CleanDemo, LearnError> {
     let frames = raw.t.len();
     let mut gaps = BTreeMap::new();
     for (_, g) in &raw.gaps {
@@ -175,7 +180,11 @@ pub fn clean(raw: RawDemo, smooth_frames: f64, trim_speed: f64, opts: &PrepareOp
     let reason_at = |frame: usize| -> String {
         match raw.gaps.iter().find(|(f, _)| *f == frame) {
             Some((f, GapReason::NoDepth)) => {
-                format!("{} in {}", GapReason::NoDepth.describe(), depth_path(&raw.path, *f).display())
+                format!(
+                    "{} in {}",
+                    GapReason::NoDepth.describe(),
+                    depth_path(&raw.path, *f).display()
+                )
             }
             Some((_, g)) => g.describe().to_string(),
             None => "no pose".into(),
@@ -210,14 +219,21 @@ pub fn clean(raw: RawDemo, smooth_frames: f64, trim_speed: f64, opts: &PrepareOp
         }
     };
     let t: Vec<f64> = raw.t[filled.first..filled.end].to_vec();
-    let mut p: Vec<Pose> = poses[filled.first..filled.end].iter().flatten().copied().collect();
+    let mut p: Vec<Pose> = poses[filled.first..filled.end]
+        .iter()
+        .flatten()
+        .copied()
+        .collect();
     align::smooth(&mut p, smooth_frames);
     let pos: Vec<DVec3> = p.iter().map(|x| x.position).collect();
     let (a, b) = align::active_range(&t, &pos, trim_speed, opts.trim_window_s);
     let t: Vec<f64> = t[a..b].to_vec();
     let p: Vec<Pose> = p[a..b].to_vec();
     if t.len() < 2 {
-        return Err(LearnError::in_file(&raw.path, "fewer than 2 frames left after cutting gaps and idle segments"));
+        return Err(LearnError::in_file(
+            &raw.path,
+            "fewer than 2 frames left after cutting gaps and idle segments",
+        ));
     }
     let report = DemoReport {
         source: raw.source.clone(),
@@ -228,7 +244,11 @@ pub fn clean(raw: RawDemo, smooth_frames: f64, trim_speed: f64, opts: &PrepareOp
         dropped: frames - t.len(),
         duration_s: t[t.len() - 1] - t[0],
     };
-    Ok(CleanDemo { t, poses: p, report })
+    Ok(CleanDemo {
+        t,
+        poses: p,
+        report,
+    })
 }
 
 /// The mean orientation (sign-aligned quaternion average, renormalised).
@@ -237,7 +257,7 @@ pub fn mean_orientation<'a>(qs: impl Iterator<Item = &'a DQuat>) -> DQuat {
     let mut first: Option<DQuat> = None;
     for q in qs {
         let f = *first.get_or_insert(*q);
-        acc = acc + if q.dot(f) < 0.0 { -*q } else { *q };
+        acc += if q.dot(f) < 0.0 { -*q } else { *q };
     }
     if acc.length() < 1e-12 {
         DQuat::IDENTITY
@@ -251,8 +271,12 @@ pub fn prepare(inputs: &[Input], opts: &PrepareOptions) -> Result<Prepared, Lear
     let mut cleaned = Vec::new();
     for input in inputs {
         let rec = input.is_recording();
-        let smooth = opts.smooth_frames.unwrap_or(if rec { DEFAULT_SMOOTH_FRAMES } else { 0.0 });
-        let trim = opts.trim_speed.unwrap_or(if rec { DEFAULT_TRIM_SPEED } else { 0.0 });
+        let smooth = opts
+            .smooth_frames
+            .unwrap_or(if rec { DEFAULT_SMOOTH_FRAMES } else { 0.0 });
+        let trim = opts
+            .trim_speed
+            .unwrap_or(if rec { DEFAULT_TRIM_SPEED } else { 0.0 });
         for raw in read_input(input, opts)? {
             cleaned.push(clean(raw, smooth, trim, opts)?);
         }
@@ -261,18 +285,31 @@ pub fn prepare(inputs: &[Input], opts: &PrepareOptions) -> Result<Prepared, Lear
 }
 
 /// The set-level stages on cleaned demos: placement, task space, time normalisation, DTW.
-pub fn prepare_clean(mut cleaned: Vec<CleanDemo>, opts: &PrepareOptions) -> Result<Prepared, LearnError> {
+pub fn prepare_clean(
+    mut cleaned: Vec<CleanDemo>,
+    opts: &PrepareOptions,
+) -> Result<Prepared, LearnError> {
     if cleaned.len() < 2 {
         return Err(LearnError::Demos(format!(
             "{} demonstration(s) given; a ProMP needs at least 2 (the paper uses 10): pass more files",
             cleaned.len()
         )));
     }
-    let mut positions: Vec<Vec<DVec3>> = cleaned.iter().map(|c| c.poses.iter().map(|p| p.position).collect()).collect();
-    let applied = workspace::fit(&mut positions, &opts.place).map_err(|m| LearnError::Option { name: "workspace", message: m })?;
-    let q_ref = opts
-        .reference_orientation
-        .unwrap_or_else(|| mean_orientation(cleaned.iter().flat_map(|c| c.poses.iter().map(|p| &p.rotation))));
+    let mut positions: Vec<Vec<DVec3>> = cleaned
+        .iter()
+        .map(|c| c.poses.iter().map(|p| p.position).collect())
+        .collect();
+    let applied = workspace::fit(&mut positions, &opts.place).map_err(|m| LearnError::Option {
+        name: "workspace",
+        message: m,
+    })?;
+    let q_ref = opts.reference_orientation.unwrap_or_else(|| {
+        mean_orientation(
+            cleaned
+                .iter()
+                .flat_map(|c| c.poses.iter().map(|p| &p.rotation)),
+        )
+    });
     let q_ref_na = conv::quat_to_na(q_ref);
     let lens: Vec<usize> = {
         let mut l: Vec<usize> = cleaned.iter().map(|c| c.t.len()).collect();
@@ -282,7 +319,10 @@ pub fn prepare_clean(mut cleaned: Vec<CleanDemo>, opts: &PrepareOptions) -> Resu
     let n = opts.samples.unwrap_or(lens[lens.len() / 2]).clamp(20, 2000);
     if let Some(s) = opts.samples {
         if !(2..=100_000).contains(&s) {
-            return Err(LearnError::Option { name: "samples", message: format!("{s} outside 2..=100000") });
+            return Err(LearnError::Option {
+                name: "samples",
+                message: format!("{s} outside 2..=100000"),
+            });
         }
     }
     let mut grids = Vec::with_capacity(cleaned.len());
@@ -299,7 +339,12 @@ pub fn prepare_clean(mut cleaned: Vec<CleanDemo>, opts: &PrepareOptions) -> Resu
     }
     if opts.align == Alignment::Dtw {
         let mut order: Vec<usize> = (0..cleaned.len()).collect();
-        order.sort_by(|&a, &b| cleaned[a].report.duration_s.total_cmp(&cleaned[b].report.duration_s));
+        order.sort_by(|&a, &b| {
+            cleaned[a]
+                .report
+                .duration_s
+                .total_cmp(&cleaned[b].report.duration_s)
+        });
         let r = order[order.len() / 2];
         let mut dtw = DtwOptions::new(6);
         dtw.band_fraction = opts.dtw_band;
@@ -312,8 +357,11 @@ pub fn prepare_clean(mut cleaned: Vec<CleanDemo>, opts: &PrepareOptions) -> Resu
             }
         }
     }
-    let duration_s = cleaned.iter().map(|c| c.report.duration_s).sum::<f64>() / cleaned.len() as f64;
-    let t: Vec<f64> = (0..n).map(|i| duration_s * i as f64 / (n - 1) as f64).collect();
+    let duration_s =
+        cleaned.iter().map(|c| c.report.duration_s).sum::<f64>() / cleaned.len() as f64;
+    let t: Vec<f64> = (0..n)
+        .map(|i| duration_s * i as f64 / (n - 1) as f64)
+        .collect();
     let demos = grids
         .into_iter()
         .map(|y| Demo::new(t.clone(), y))
@@ -369,7 +417,10 @@ pub fn learn(prepared: &Prepared, opts: &LearnOptions) -> Result<Learned, LearnE
     let metrics = mimic_promp::metrics::evaluate(&promp, &prepared.demos, &opts.fit)?;
     let duration_s = opts.duration_s.unwrap_or(prepared.duration_s);
     if !(duration_s.is_finite() && duration_s > 0.0) {
-        return Err(LearnError::Option { name: "duration", message: format!("{duration_s} s must be > 0") });
+        return Err(LearnError::Option {
+            name: "duration",
+            message: format!("{duration_s} s must be > 0"),
+        });
     }
     let provenance = Provenance {
         created_by: opts.created_by.clone(),
@@ -380,6 +431,17 @@ pub fn learn(prepared: &Prepared, opts: &LearnOptions) -> Result<Learned, LearnE
         reproduction_error_m: metrics.reproduction_error_m,
         log_likelihood: metrics.log_likelihood,
     };
-    let skill = SkillFile::from_promp(&opts.name, &promp, duration_s, &prepared.q_ref, prepared.placement.clone(), provenance);
-    Ok(Learned { promp, metrics, skill })
+    let skill = SkillFile::from_promp(
+        &opts.name,
+        &promp,
+        duration_s,
+        &prepared.q_ref,
+        prepared.placement.clone(),
+        provenance,
+    );
+    Ok(Learned {
+        promp,
+        metrics,
+        skill,
+    })
 }

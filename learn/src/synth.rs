@@ -70,11 +70,23 @@ pub struct Noise {
 impl Noise {
     /// The default: 1.5 mm keypoint noise (≈2.6 mm in 3-D), 0.3 px, 1 mm depth noise, 2 % holes,
     /// 3 dropped frames and a 5-frame occlusion.
-    pub const DEFAULT: Noise =
-        Noise { keypoint_m: 0.0015, pixel: 0.3, depth_m: 0.001, depth_holes: 0.02, dropped_frames: 3, occlusion_frames: 5 };
+    pub const DEFAULT: Noise = Noise {
+        keypoint_m: 0.0015,
+        pixel: 0.3,
+        depth_m: 0.001,
+        depth_holes: 0.02,
+        dropped_frames: 3,
+        occlusion_frames: 5,
+    };
     /// No noise, no dropped frames (depth is still quantised to millimetres).
-    pub const NONE: Noise =
-        Noise { keypoint_m: 0.0, pixel: 0.0, depth_m: 0.0, depth_holes: 0.0, dropped_frames: 0, occlusion_frames: 0 };
+    pub const NONE: Noise = Noise {
+        keypoint_m: 0.0,
+        pixel: 0.0,
+        depth_m: 0.0,
+        depth_holes: 0.0,
+        dropped_frames: 0,
+        occlusion_frames: 0,
+    };
 }
 
 /// Options of the generator.
@@ -92,7 +104,12 @@ pub struct SynthOptions {
 
 impl Default for SynthOptions {
     fn default() -> Self {
-        SynthOptions { seed: 0, noise: Noise::DEFAULT, fps: 30.0, camera_landmarks: false }
+        SynthOptions {
+            seed: 0,
+            noise: Noise::DEFAULT,
+            fps: 30.0,
+            camera_landmarks: false,
+        }
     }
 }
 
@@ -172,34 +189,131 @@ fn digit_points(d: u8) -> Vec<[f64; 2]> {
                 [0.3 + 0.3 * a.cos(), 0.5 + 0.5 * a.sin()]
             })
             .collect(),
-        1 => vec![[0.10, 0.78], [0.25, 0.90], [0.35, 1.0], [0.35, 0.66], [0.35, 0.33], [0.35, 0.0]],
-        2 => vec![[0.0, 0.75], [0.15, 0.95], [0.4, 0.98], [0.55, 0.8], [0.5, 0.55], [0.25, 0.3], [0.0, 0.0], [0.3, 0.0], [0.6, 0.0]],
-        3 => vec![[0.0, 0.9], [0.25, 1.0], [0.5, 0.88], [0.45, 0.62], [0.2, 0.52], [0.5, 0.4], [0.55, 0.15], [0.3, 0.0], [0.0, 0.08]],
-        4 => vec![[0.45, 0.0], [0.45, 0.5], [0.45, 1.0], [0.2, 0.6], [0.0, 0.35], [0.3, 0.35], [0.6, 0.35]],
-        5 => vec![[0.55, 1.0], [0.3, 1.0], [0.08, 1.0], [0.05, 0.75], [0.03, 0.55], [0.3, 0.6], [0.55, 0.45], [0.55, 0.15], [0.3, 0.0], [0.0, 0.1]],
-        6 => vec![[0.5, 0.95], [0.3, 1.0], [0.1, 0.8], [0.0, 0.4], [0.1, 0.08], [0.3, 0.0], [0.5, 0.1], [0.55, 0.3], [0.4, 0.48], [0.15, 0.45], [0.02, 0.3]],
-        7 => vec![[0.0, 1.0], [0.3, 1.0], [0.6, 1.0], [0.45, 0.65], [0.3, 0.3], [0.2, 0.0]],
-        8 => vec![
-            [0.3, 1.0], [0.05, 0.85], [0.1, 0.65], [0.3, 0.52], [0.5, 0.38], [0.55, 0.15], [0.3, 0.0], [0.05, 0.15],
-            [0.1, 0.38], [0.3, 0.52], [0.5, 0.65], [0.55, 0.85], [0.3, 1.0],
+        1 => vec![
+            [0.10, 0.78],
+            [0.25, 0.90],
+            [0.35, 1.0],
+            [0.35, 0.66],
+            [0.35, 0.33],
+            [0.35, 0.0],
         ],
-        _ => vec![[0.55, 0.8], [0.4, 1.0], [0.15, 0.95], [0.05, 0.78], [0.2, 0.6], [0.45, 0.62], [0.55, 0.8], [0.52, 0.4], [0.45, 0.0]],
+        2 => vec![
+            [0.0, 0.75],
+            [0.15, 0.95],
+            [0.4, 0.98],
+            [0.55, 0.8],
+            [0.5, 0.55],
+            [0.25, 0.3],
+            [0.0, 0.0],
+            [0.3, 0.0],
+            [0.6, 0.0],
+        ],
+        3 => vec![
+            [0.0, 0.9],
+            [0.25, 1.0],
+            [0.5, 0.88],
+            [0.45, 0.62],
+            [0.2, 0.52],
+            [0.5, 0.4],
+            [0.55, 0.15],
+            [0.3, 0.0],
+            [0.0, 0.08],
+        ],
+        4 => vec![
+            [0.45, 0.0],
+            [0.45, 0.5],
+            [0.45, 1.0],
+            [0.2, 0.6],
+            [0.0, 0.35],
+            [0.3, 0.35],
+            [0.6, 0.35],
+        ],
+        5 => vec![
+            [0.55, 1.0],
+            [0.3, 1.0],
+            [0.08, 1.0],
+            [0.05, 0.75],
+            [0.03, 0.55],
+            [0.3, 0.6],
+            [0.55, 0.45],
+            [0.55, 0.15],
+            [0.3, 0.0],
+            [0.0, 0.1],
+        ],
+        6 => vec![
+            [0.5, 0.95],
+            [0.3, 1.0],
+            [0.1, 0.8],
+            [0.0, 0.4],
+            [0.1, 0.08],
+            [0.3, 0.0],
+            [0.5, 0.1],
+            [0.55, 0.3],
+            [0.4, 0.48],
+            [0.15, 0.45],
+            [0.02, 0.3],
+        ],
+        7 => vec![
+            [0.0, 1.0],
+            [0.3, 1.0],
+            [0.6, 1.0],
+            [0.45, 0.65],
+            [0.3, 0.3],
+            [0.2, 0.0],
+        ],
+        8 => vec![
+            [0.3, 1.0],
+            [0.05, 0.85],
+            [0.1, 0.65],
+            [0.3, 0.52],
+            [0.5, 0.38],
+            [0.55, 0.15],
+            [0.3, 0.0],
+            [0.05, 0.15],
+            [0.1, 0.38],
+            [0.3, 0.52],
+            [0.5, 0.65],
+            [0.55, 0.85],
+            [0.3, 1.0],
+        ],
+        _ => vec![
+            [0.55, 0.8],
+            [0.4, 1.0],
+            [0.15, 0.95],
+            [0.05, 0.78],
+            [0.2, 0.6],
+            [0.45, 0.62],
+            [0.55, 0.8],
+            [0.52, 0.4],
+            [0.45, 0.0],
+        ],
     }
 }
 
 /// A smooth digit stroke: Catmull-Rom through the template, resampled by arc length at `n` points.
 pub fn digit_stroke(d: u8, n: usize) -> Vec<DVec2> {
-    let pts: Vec<DVec2> = digit_points(d.min(9)).into_iter().map(DVec2::from_array).collect();
+    let pts: Vec<DVec2> = digit_points(d.min(9))
+        .into_iter()
+        .map(DVec2::from_array)
+        .collect();
     let m = pts.len();
     let at = |i: isize| pts[i.clamp(0, m as isize - 1) as usize];
     let mut fine = Vec::with_capacity((m - 1) * 40 + 1);
     for i in 0..m - 1 {
-        let (p0, p1, p2, p3) = (at(i as isize - 1), at(i as isize), at(i as isize + 1), at(i as isize + 2));
+        let (p0, p1, p2, p3) = (
+            at(i as isize - 1),
+            at(i as isize),
+            at(i as isize + 1),
+            at(i as isize + 2),
+        );
         for k in 0..40 {
             let s = k as f64 / 40.0;
             let (s2, s3) = (s * s, s * s * s);
             fine.push(
-                0.5 * (2.0 * p1 + (p2 - p0) * s + (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3) * s2 + (3.0 * p1 - p0 - 3.0 * p2 + p3) * s3),
+                0.5 * (2.0 * p1
+                    + (p2 - p0) * s
+                    + (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3) * s2
+                    + (3.0 * p1 - p0 - 3.0 * p2 + p3) * s3),
             );
         }
     }
@@ -217,7 +331,11 @@ pub fn digit_stroke(d: u8, n: usize) -> Vec<DVec2> {
             j += 1;
         }
         let span = cum[j + 1] - cum[j];
-        let s = if span > 0.0 { ((target - cum[j]) / span).clamp(0.0, 1.0) } else { 0.0 };
+        let s = if span > 0.0 {
+            ((target - cum[j]) / span).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
         out.push(fine[j].lerp(fine[j + 1], s));
     }
     out
@@ -253,7 +371,15 @@ pub fn look_at(eye: DVec3, target: DVec3) -> DAffine3 {
 /// The virtual camera of a task: intrinsics and world → camera transform.
 pub fn camera_for(task: Task) -> (Intrinsics, DAffine3) {
     let f = 160.0 / (30.0f64).to_radians().tan(); // 60° horizontal field of view
-    let intr = Intrinsics { fx: f, fy: f, cx: 159.5, cy: 119.5, width: 320, height: 240, depth_scale: 0.001 };
+    let intr = Intrinsics {
+        fx: f,
+        fy: f,
+        cx: 159.5,
+        cy: 119.5,
+        width: 320,
+        height: 240,
+        depth_scale: 0.001,
+    };
     let pose = match task {
         Task::Digit(_) => look_at(DVec3::new(1.05, -0.35, 0.70), DVec3::new(0.48, 0.0, 0.03)),
         Task::Place => look_at(DVec3::new(0.20, -0.90, 0.75), DVec3::new(0.5, -0.15, 0.05)),
@@ -283,7 +409,8 @@ pub fn generate(task: Task, index: usize, opts: &SynthOptions) -> SynthDemo {
             move_s = rng.gen_range(1.8..2.6);
             let h = rng.gen_range(0.06..0.08);
             let slant = rng.gen_range(-0.2..0.2);
-            let centre = SHEET_CENTRE + DVec3::new(rng.gen_range(-0.02..0.02), rng.gen_range(-0.02..0.02), 0.0);
+            let centre = SHEET_CENTRE
+                + DVec3::new(rng.gen_range(-0.02..0.02), rng.gen_range(-0.02..0.02), 0.0);
             let tilt = rng.gen_range(25.0f64..40.0).to_radians();
             let yaw = rng.gen_range(-12.0f64..12.0).to_radians();
             let roll = rng.gen_range(-10.0f64..10.0).to_radians();
@@ -298,15 +425,25 @@ pub fn generate(task: Task, index: usize, opts: &SynthOptions) -> SynthDemo {
                 let tip = DVec3::new(centre.x + v * h, centre.y - u * h, SHEET_TOP_Z);
                 let a = yaw + sway * (2.0 * PI * s).sin();
                 let z = DVec3::new(tilt.sin() * a.cos(), tilt.sin() * a.sin(), -tilt.cos());
-                let q = DQuat::from_axis_angle(z, roll) * frame_from(z, DVec3::new(-a.sin(), a.cos(), 0.0));
+                let q = DQuat::from_axis_angle(z, roll)
+                    * frame_from(z, DVec3::new(-a.sin(), a.cos(), 0.0));
                 let tcp = tip - z * PEN_TIP_OFFSET;
                 (tcp, q, tip)
             });
         }
         Task::Place => {
             move_s = rng.gen_range(1.6..2.4);
-            let start = DVec3::new(0.5 + rng.gen_range(-0.03..0.03), rng.gen_range(-0.03..0.03), CUBE_HALF);
-            let goal = TARGET_CENTRE + DVec3::new(rng.gen_range(-0.06..0.06), rng.gen_range(-0.06..0.06), CUBE_HALF);
+            let start = DVec3::new(
+                0.5 + rng.gen_range(-0.03..0.03),
+                rng.gen_range(-0.03..0.03),
+                CUBE_HALF,
+            );
+            let goal = TARGET_CENTRE
+                + DVec3::new(
+                    rng.gen_range(-0.06..0.06),
+                    rng.gen_range(-0.06..0.06),
+                    CUBE_HALF,
+                );
             let lift = rng.gen_range(0.10..0.16);
             let pitch = rng.gen_range(20.0f64..35.0).to_radians(); // low grasp: approach nearly horizontal
             let yaw0 = rng.gen_range(-40.0f64..-20.0).to_radians();
@@ -348,12 +485,28 @@ pub fn generate(task: Task, index: usize, opts: &SynthOptions) -> SynthDemo {
                 *w = tcp_p + q * *h;
             }
             // The ground truth is the heuristic on the true keypoints (equal to (tcp_p, q) by design).
-            let tcp = tcp_pose(&world, Handedness::Right).unwrap_or(Pose { position: tcp_p, rotation: q });
-            SynthFrame { t, visible: visible[i], world, tcp, tip }
+            let tcp = tcp_pose(&world, Handedness::Right).unwrap_or(Pose {
+                position: tcp_p,
+                rotation: q,
+            });
+            SynthFrame {
+                t,
+                visible: visible[i],
+                world,
+                tcp,
+                tip,
+            }
         })
         .collect();
     let (camera, world_to_camera) = camera_for(task);
-    SynthDemo { task, index, frames, camera, world_to_camera, opts: *opts }
+    SynthDemo {
+        task,
+        index,
+        frames,
+        camera,
+        world_to_camera,
+        opts: *opts,
+    }
 }
 
 /// The table's depth image (no hand) seen by `camera` at `world_to_camera`; pixels whose ray misses
@@ -372,7 +525,8 @@ pub fn render_table(camera: &Intrinsics, world_to_camera: &DAffine3) -> DepthIma
             let s = -eye.z / r.z; // r_cam.z = 1, so s is the z-depth
             let hit = eye + r * s;
             if (hit.x - 0.5).abs() <= 0.6 && hit.y.abs() <= 0.75 {
-                img.data[(v * camera.width + u) as usize] = (s / camera.depth_scale).round().min(65535.0) as u16;
+                img.data[(v * camera.width + u) as usize] =
+                    (s / camera.depth_scale).round().min(65535.0) as u16;
             }
         }
     }
@@ -381,7 +535,12 @@ pub fn render_table(camera: &Intrinsics, world_to_camera: &DAffine3) -> DepthIma
 
 /// One frame's depth image: the table plus the hand as spheres around its keypoints, with noise
 /// and holes on the hand only (the rest compresses to almost nothing).
-fn render_frame(demo: &SynthDemo, table: &DepthImage, frame: usize, rng: &mut ChaCha8Rng) -> DepthImage {
+fn render_frame(
+    demo: &SynthDemo,
+    table: &DepthImage,
+    frame: usize,
+    rng: &mut ChaCha8Rng,
+) -> DepthImage {
     let cam = &demo.camera;
     let mut img = table.clone();
     let f = &demo.frames[frame];
@@ -462,16 +621,24 @@ pub fn write_recording(demo: &SynthDemo, dir: &Path) -> Result<(), LearnError> {
             let img = render_frame(demo, &table, i, &mut rng);
             write(&depth_path(dir, i), &img.encode_png())?;
             let out = if f.visible {
-                let cam_pts: Vec<DVec3> = f.world.iter().map(|p| w2c.transform_point3(*p)).collect();
-                let centre = [kp::WRIST, kp::INDEX_MCP, kp::MIDDLE_MCP, kp::RING_MCP, kp::LITTLE_MCP]
-                    .iter()
-                    .map(|&k| cam_pts[k])
-                    .sum::<DVec3>()
+                let cam_pts: Vec<DVec3> =
+                    f.world.iter().map(|p| w2c.transform_point3(*p)).collect();
+                let centre = [
+                    kp::WRIST,
+                    kp::INDEX_MCP,
+                    kp::MIDDLE_MCP,
+                    kp::RING_MCP,
+                    kp::LITTLE_MCP,
+                ]
+                .iter()
+                .map(|&k| cam_pts[k])
+                .sum::<DVec3>()
                     / 5.0;
                 let mut landmarks = Vec::with_capacity(N_KEYPOINTS);
                 let mut image = Vec::with_capacity(N_KEYPOINTS);
                 for p in &cam_pts {
-                    let jitter = DVec3::new(normal(&mut rng), normal(&mut rng), normal(&mut rng)) * noise.keypoint_m;
+                    let jitter = DVec3::new(normal(&mut rng), normal(&mut rng), normal(&mut rng))
+                        * noise.keypoint_m;
                     landmarks.push((*p - centre + jitter).to_array());
                     let px = cam.project(*p).unwrap_or(DVec2::ZERO)
                         + DVec2::new(normal(&mut rng), normal(&mut rng)) * noise.pixel;
@@ -482,17 +649,37 @@ pub fn write_recording(demo: &SynthDemo, dir: &Path) -> Result<(), LearnError> {
                     hand: Some(Handedness::Right),
                     landmarks: Some(landmarks),
                     image: Some(image),
-                    landmarks_camera: demo.opts.camera_landmarks.then(|| cam_pts.iter().map(|p| p.to_array()).collect()),
+                    landmarks_camera: demo
+                        .opts
+                        .camera_landmarks
+                        .then(|| cam_pts.iter().map(|p| p.to_array()).collect()),
                 }
             } else {
-                FrameOut { t: f.t, hand: None, landmarks: None, image: None, landmarks_camera: None }
+                FrameOut {
+                    t: f.t,
+                    hand: None,
+                    landmarks: None,
+                    image: None,
+                    landmarks_camera: None,
+                }
             };
-            serde_json::to_string(&out).map_err(|e| LearnError::in_file(dir, format!("serialising frame {i}: {e}")))
+            serde_json::to_string(&out)
+                .map_err(|e| LearnError::in_file(dir, format!("serialising frame {i}: {e}")))
         })
         .collect::<Result<_, _>>()?;
-    write(&dir.join("keypoints.jsonl"), (lines.join("\n") + "\n").as_bytes())?;
+    write(
+        &dir.join("keypoints.jsonl"),
+        (lines.join("\n") + "\n").as_bytes(),
+    )?;
     let json = |v: &dyn erased::Ser| v.to_pretty();
-    write(&dir.join("camera.json"), json(&CameraFile { format_version: 1, intrinsics: cam }).as_bytes())?;
+    write(
+        &dir.join("camera.json"),
+        json(&CameraFile {
+            format_version: 1,
+            intrinsics: cam,
+        })
+        .as_bytes(),
+    )?;
     let tp = |p: DVec3| TablePoint::Camera(w2c.transform_point3(p).to_array());
     let spec = TableSpec {
         format_version: 1,
@@ -519,7 +706,18 @@ pub fn write_recording(demo: &SynthDemo, dir: &Path) -> Result<(), LearnError> {
         let (p, q, tip) = (f.tcp.position, f.tcp.rotation, f.tip);
         gt.push_str(&format!(
             "{i},{},{},{},{},{},{},{},{},{},{},{},{}\n",
-            f.t, p.x, p.y, p.z, q.w, q.x, q.y, q.z, tip.x, tip.y, tip.z, u8::from(f.visible)
+            f.t,
+            p.x,
+            p.y,
+            p.z,
+            q.w,
+            q.x,
+            q.y,
+            q.z,
+            tip.x,
+            tip.y,
+            tip.z,
+            u8::from(f.visible)
         ));
     }
     write(&dir.join("ground_truth.csv"), gt.as_bytes())
@@ -563,12 +761,19 @@ pub fn read_ground_truth(path: &Path) -> Result<Vec<GroundTruth>, LearnError> {
             .collect::<Result<_, _>>()
             .map_err(|e| LearnError::at_line(path, i + 1, format!("not a number: {e}")))?;
         if v.len() != 13 {
-            return Err(LearnError::at_line(path, i + 1, format!("{} fields, expected 13", v.len())));
+            return Err(LearnError::at_line(
+                path,
+                i + 1,
+                format!("{} fields, expected 13", v.len()),
+            ));
         }
         out.push(GroundTruth {
             frame: v[0] as usize,
             t: v[1],
-            tcp: Pose { position: DVec3::new(v[2], v[3], v[4]), rotation: DQuat::from_xyzw(v[6], v[7], v[8], v[5]) },
+            tcp: Pose {
+                position: DVec3::new(v[2], v[3], v[4]),
+                rotation: DQuat::from_xyzw(v[6], v[7], v[8], v[5]),
+            },
             tip: DVec3::new(v[9], v[10], v[11]),
             visible: v[12] != 0.0,
         });
@@ -597,10 +802,21 @@ pub fn write_set(
     mut progress: impl FnMut(usize, usize),
 ) -> Result<Vec<PathBuf>, LearnError> {
     let jobs: Vec<(Task, PathBuf)> = match kind {
-        SetKind::Digit(d) => (0..demos).map(|i| (Task::Digit(d), out.join(format!("demo_{i:02}")))).collect(),
-        SetKind::Place => (0..demos).map(|i| (Task::Place, out.join(format!("demo_{i:02}")))).collect(),
+        SetKind::Digit(d) => (0..demos)
+            .map(|i| (Task::Digit(d), out.join(format!("demo_{i:02}"))))
+            .collect(),
+        SetKind::Place => (0..demos)
+            .map(|i| (Task::Place, out.join(format!("demo_{i:02}"))))
+            .collect(),
         SetKind::AllDigits => (0..10u8)
-            .flat_map(|d| (0..demos).map(move |i| (Task::Digit(d), out.join(format!("digit_{d}")).join(format!("demo_{i:02}")))))
+            .flat_map(|d| {
+                (0..demos).map(move |i| {
+                    (
+                        Task::Digit(d),
+                        out.join(format!("digit_{d}")).join(format!("demo_{i:02}")),
+                    )
+                })
+            })
             .collect(),
     };
     let total = jobs.len();

@@ -27,8 +27,16 @@ pub struct Workspace {
 impl Workspace {
     /// The default drawing workspace: reachable with the tool pointing straight down over the
     /// sheet centred at (0.5, 0, 0): x ∈ [0.40, 0.60], y ∈ [−0.12, 0.12], z ∈ [0, 0.10].
-    pub const DRAW: Workspace =
-        Workspace { min: DVec3::new(0.40, -0.12, 0.0), max: DVec3::new(0.60, 0.12, 0.10) };
+    pub const DRAW: Workspace = Workspace {
+        min: DVec3::new(0.40, -0.12, 0.0),
+        max: DVec3::new(0.60, 0.12, 0.10),
+    };
+
+    /// The default placing workspace: from the table centre to the target area on the right
+    /// (0.5, −0.3) with room to lift: x ∈ [0.25, 0.75], y ∈ [−0.5, 0.2], z ∈ [0, 0.35]. In place
+    /// mode the box only bounds the size of the start-relative motion (eq. 3).
+    pub const PLACE: Workspace =
+        Workspace { min: DVec3::new(0.25, -0.5, 0.0), max: DVec3::new(0.75, 0.2, 0.35) };
 
     /// From `[x0, x1, y0, y1, z0, z1]`; each lower bound must be below its upper bound.
     pub fn from_array(a: [f64; 6]) -> Result<Workspace, String> {
@@ -37,15 +45,24 @@ impl Workspace {
         }
         for (axis, i) in [("x", 0), ("y", 2), ("z", 4)] {
             if a[i] >= a[i + 1] {
-                return Err(format!("{axis}: lower bound {} not below upper bound {}", a[i], a[i + 1]));
+                return Err(format!(
+                    "{axis}: lower bound {} not below upper bound {}",
+                    a[i],
+                    a[i + 1]
+                ));
             }
         }
-        Ok(Workspace { min: DVec3::new(a[0], a[2], a[4]), max: DVec3::new(a[1], a[3], a[5]) })
+        Ok(Workspace {
+            min: DVec3::new(a[0], a[2], a[4]),
+            max: DVec3::new(a[1], a[3], a[5]),
+        })
     }
 
     /// As `[x0, x1, y0, y1, z0, z1]`.
     pub fn to_array(&self) -> [f64; 6] {
-        [self.min.x, self.max.x, self.min.y, self.max.y, self.min.z, self.max.z]
+        [
+            self.min.x, self.max.x, self.min.y, self.max.y, self.min.z, self.max.z,
+        ]
     }
 
     /// Whether `p` lies inside (with a tolerance `tol` in metres).
@@ -91,7 +108,11 @@ pub struct PlaceOptions {
 
 impl Default for PlaceOptions {
     fn default() -> Self {
-        PlaceOptions { mode: Mode::Draw, workspace: Workspace::DRAW, z_clearance: 0.0007 }
+        PlaceOptions {
+            mode: Mode::Draw,
+            workspace: Workspace::DRAW,
+            z_clearance: 0.0007,
+        }
     }
 }
 
@@ -145,7 +166,10 @@ impl Applied {
 /// Places `demos` (positions per demo, modified in place) and returns what was applied.
 /// Empty demos are ignored. Errors only for non-finite input or a clearance taller than the box.
 pub fn fit(demos: &mut [Vec<DVec3>], opts: &PlaceOptions) -> Result<Applied, String> {
-    let starts: Vec<DVec3> = demos.iter().map(|d| d.first().copied().unwrap_or(DVec3::ZERO)).collect();
+    let starts: Vec<DVec3> = demos
+        .iter()
+        .map(|d| d.first().copied().unwrap_or(DVec3::ZERO))
+        .collect();
     if demos.iter().flatten().any(|p| !p.is_finite()) {
         return Err("a position is not finite".into());
     }
@@ -177,8 +201,14 @@ pub fn fit(demos: &mut [Vec<DVec3>], opts: &PlaceOptions) -> Result<Applied, Str
             d.iter_mut().for_each(|p| *p -= *x0);
         }
     }
-    let Some((lo, hi)) = bounds(demos) else { return Ok(applied) };
-    let room = DVec3::new(ws.max.x - ws.min.x, ws.max.y - ws.min.y, ws.max.z - ws.min.z - opts.z_clearance);
+    let Some((lo, hi)) = bounds(demos) else {
+        return Ok(applied);
+    };
+    let room = DVec3::new(
+        ws.max.x - ws.min.x,
+        ws.max.y - ws.min.y,
+        ws.max.z - ws.min.z - opts.z_clearance,
+    );
     let s = scale_to_fit(hi - lo, room);
     applied.scale = s;
     if s < 1.0 {
@@ -194,13 +224,18 @@ pub fn fit(demos: &mut [Vec<DVec3>], opts: &PlaceOptions) -> Result<Applied, Str
         let s2 = scale_to_fit(hi - lo, room);
         if s2 < 1.0 {
             let c = DVec3::new(0.5 * (lo.x + hi.x), 0.5 * (lo.y + hi.y), lo.z);
-            demos.iter_mut().flatten().for_each(|p| *p = s2 * (*p - c) + c);
+            demos
+                .iter_mut()
+                .flatten()
+                .for_each(|p| *p = s2 * (*p - c) + c);
             applied.spread_scale = s2;
             applied.spread_centre = c;
         }
     }
     if opts.mode == Mode::Draw {
-        let Some((lo, hi)) = bounds(demos) else { return Ok(applied) };
+        let Some((lo, hi)) = bounds(demos) else {
+            return Ok(applied);
+        };
         let centre = (ws.min + ws.max) * 0.5;
         let t = DVec3::new(
             centre.x - 0.5 * (lo.x + hi.x),

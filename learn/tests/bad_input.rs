@@ -6,7 +6,11 @@ use mimic_learn::pipeline::{prepare, Input, PrepareOptions};
 use mimic_learn::synth::{self, Noise, SynthOptions, Task};
 
 fn recording(dir: &Path, index: usize) {
-    let opts = SynthOptions { seed: 5, noise: Noise::NONE, ..Default::default() };
+    let opts = SynthOptions {
+        seed: 5,
+        noise: Noise::NONE,
+        ..Default::default()
+    };
     synth::write_recording(&synth::generate(Task::Digit(1), index, &opts), dir).unwrap();
 }
 
@@ -23,7 +27,10 @@ fn set() -> (tempfile::TempDir, Vec<Input>) {
 }
 
 fn err_of(inputs: &[Input]) -> String {
-    format!("{}", prepare(inputs, &PrepareOptions::default()).expect_err("must fail"))
+    format!(
+        "{}",
+        prepare(inputs, &PrepareOptions::default()).expect_err("must fail")
+    )
 }
 
 fn edit_lines(path: &Path, f: impl Fn(usize, &mut serde_json::Value)) {
@@ -67,11 +74,18 @@ fn zero_depth_at_the_keypoints() {
     // One frame without depth is a gap, interpolated and counted.
     zero(30);
     let p = prepare(&inputs, &PrepareOptions::default()).unwrap();
-    assert!(p.reports[0].gaps.values().sum::<usize>() == 1, "{:?}", p.reports[0].gaps);
+    assert!(
+        p.reports[0].gaps.values().sum::<usize>() == 1,
+        "{:?}",
+        p.reports[0].gaps
+    );
     // A long run is an error naming the first frame and its depth file.
     (31..45).for_each(zero);
     let e = err_of(&inputs);
-    assert!(e.contains("frame 30") && e.contains("000030.png") && e.contains("depth"), "{e}");
+    assert!(
+        e.contains("frame 30") && e.contains("000030.png") && e.contains("depth"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -95,14 +109,18 @@ fn twenty_point_hand_names_line() {
         }
     });
     let e = err_of(&inputs);
-    assert!(e.contains("keypoints.jsonl:7") && e.contains("20 points"), "{e}");
+    assert!(
+        e.contains("keypoints.jsonl:7") && e.contains("20 points"),
+        "{e}"
+    );
 }
 
 #[test]
 fn collinear_table_points() {
     let (_root, inputs) = set();
     let tp = inputs[1].path().join("table.json");
-    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&tp).unwrap()).unwrap();
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&tp).unwrap()).unwrap();
     let o: Vec<f64> = serde_json::from_value(v["o"].clone()).unwrap();
     let c: Vec<f64> = serde_json::from_value(v["c"].clone()).unwrap();
     v["p"] = serde_json::json!([2.0 * c[0] - o[0], 2.0 * c[1] - o[1], 2.0 * c[2] - o[2]]);
@@ -118,7 +136,10 @@ fn recording_without_any_hand() {
         *v = serde_json::json!({ "t": v["t"], "hand": null });
     });
     let e = err_of(&inputs);
-    assert!(e.contains("keypoints.jsonl") && e.contains("no frame shows a hand"), "{e}");
+    assert!(
+        e.contains("keypoints.jsonl") && e.contains("no frame shows a hand"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -127,20 +148,41 @@ fn csv_errors_name_file_and_line() {
     let p = dir.path().join("poses.csv");
     let check = |text: &str, want: &[&str]| {
         std::fs::write(&p, text).unwrap();
-        let e = format!("{}", prepare(&[Input::Poses(p.clone())], &PrepareOptions::default()).unwrap_err());
+        let e = format!(
+            "{}",
+            prepare(&[Input::Poses(p.clone())], &PrepareOptions::default()).unwrap_err()
+        );
         for w in want {
             assert!(e.contains(w), "{e} lacks {w}");
         }
     };
     check("", &["poses.csv", "empty"]);
     check("t,x,y,z,qw,qx,qy,qz\n", &["no data rows"]);
-    check("t,x,y,z,qw,qx,qy,qz\n0,0,0,0,1,0,0,0\n0.1,NaN,0,0,1,0,0,0\n", &["poses.csv:3", "not finite"]);
-    check("t,x,y,z,qw,qx,qy,qz\n0,0,0,0,1,0,0,0\n0.1,0,0,1,0,0,0\n", &["poses.csv:3", "7 fields"]);
-    check("t,x,y,qw,qx,qy,qz\n0,0,0,1,0,0,0\n", &["poses.csv:1", "\"z\""]);
-    check("t,x,y,z,qw,qx,qy,qz\n0,0,0,0,1,0,0,0\n1,0,0,0,1,0,0,0\n", &["at least 2"]);
-    check("t,x,y,z,qw,qx,qy,qz\n0,0,0,0,1,0,0,0\n1,0,0,0,0,0,0,0\n", &["poses.csv:3", "quaternion"]);
+    check(
+        "t,x,y,z,qw,qx,qy,qz\n0,0,0,0,1,0,0,0\n0.1,NaN,0,0,1,0,0,0\n",
+        &["poses.csv:3", "not finite"],
+    );
+    check(
+        "t,x,y,z,qw,qx,qy,qz\n0,0,0,0,1,0,0,0\n0.1,0,0,1,0,0,0\n",
+        &["poses.csv:3", "7 fields"],
+    );
+    check(
+        "t,x,y,qw,qx,qy,qz\n0,0,0,1,0,0,0\n",
+        &["poses.csv:1", "\"z\""],
+    );
+    check(
+        "t,x,y,z,qw,qx,qy,qz\n0,0,0,0,1,0,0,0\n1,0,0,0,1,0,0,0\n",
+        &["at least 2"],
+    );
+    check(
+        "t,x,y,z,qw,qx,qy,qz\n0,0,0,0,1,0,0,0\n1,0,0,0,0,0,0,0\n",
+        &["poses.csv:3", "quaternion"],
+    );
     let l = dir.path().join("lasa.csv");
     std::fs::write(&l, "demo,t,x_mm,y_mm\n0,0,1,2\n0,0.1,abc,2\n").unwrap();
-    let e = format!("{}", prepare(&[Input::Lasa(l)], &PrepareOptions::default()).unwrap_err());
+    let e = format!(
+        "{}",
+        prepare(&[Input::Lasa(l)], &PrepareOptions::default()).unwrap_err()
+    );
     assert!(e.contains("lasa.csv:3") && e.contains("abc"), "{e}");
 }

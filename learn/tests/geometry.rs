@@ -14,7 +14,11 @@ fn known_camera_pose_is_recovered_from_three_table_points() {
         DVec3::new(1.2, -0.4, 0.8),
     );
     let table_to_cam = cam_in_table.inverse();
-    let (o, c, p) = (DVec3::ZERO, DVec3::new(0.5, 0.0, 0.0), DVec3::new(0.2, 0.35, 0.0));
+    let (o, c, p) = (
+        DVec3::ZERO,
+        DVec3::new(0.5, 0.0, 0.0),
+        DVec3::new(0.2, 0.35, 0.0),
+    );
     let f = TableFrame::from_points(
         table_to_cam.transform_point3(o),
         table_to_cam.transform_point3(c),
@@ -23,7 +27,11 @@ fn known_camera_pose_is_recovered_from_three_table_points() {
     .unwrap();
     let rec = f.camera_pose();
     assert!((rec.translation - cam_in_table.translation).length() < 1e-12);
-    assert!((rec.matrix3 - cam_in_table.matrix3).abs().to_cols_array().iter().all(|v| *v < 1e-12));
+    assert!((rec.matrix3 - cam_in_table.matrix3)
+        .abs()
+        .to_cols_array()
+        .iter()
+        .all(|v| *v < 1e-12));
     // Round trips: table → camera → table, and orientations.
     for q in [DVec3::new(0.3, -0.2, 0.05), DVec3::new(-1.0, 2.0, 3.0)] {
         let back = f.point(table_to_cam.transform_point3(q));
@@ -38,16 +46,30 @@ fn known_camera_pose_is_recovered_from_three_table_points() {
 fn collinear_or_coincident_table_points_are_errors() {
     let o = DVec3::new(0.1, 0.2, 1.0);
     let c = DVec3::new(0.4, 0.2, 1.1);
-    assert!(matches!(TableFrame::from_points(o, c, o + (c - o) * 2.0), Err(FrameError::Collinear(_))));
-    assert!(matches!(TableFrame::from_points(o, o, c), Err(FrameError::Coincident(_))));
-    assert!(matches!(TableFrame::from_points(o, c, DVec3::NAN), Err(FrameError::NotFinite("p"))));
+    assert!(matches!(
+        TableFrame::from_points(o, c, o + (c - o) * 2.0),
+        Err(FrameError::Collinear(_))
+    ));
+    assert!(matches!(
+        TableFrame::from_points(o, o, c),
+        Err(FrameError::Coincident(_))
+    ));
+    assert!(matches!(
+        TableFrame::from_points(o, c, DVec3::NAN),
+        Err(FrameError::NotFinite("p"))
+    ));
 }
 
 fn square(centre: DVec3, side: f64, n: usize) -> Vec<DVec3> {
     (0..n)
         .map(|i| {
             let a = i as f64 / n as f64 * std::f64::consts::TAU;
-            centre + DVec3::new(side * 0.5 * a.cos(), side * 0.5 * a.sin(), 0.01 * a.sin().abs())
+            centre
+                + DVec3::new(
+                    side * 0.5 * a.cos(),
+                    side * 0.5 * a.sin(),
+                    0.01 * a.sin().abs(),
+                )
         })
         .collect()
 }
@@ -56,19 +78,36 @@ fn square(centre: DVec3, side: f64, n: usize) -> Vec<DVec3> {
 fn scaling_keeps_starts_and_fits_the_box() {
     let ws = Workspace::DRAW;
     // Two large demos (0.5 m wide): must shrink.
-    let mut demos = vec![square(DVec3::new(0.3, 0.1, 0.2), 0.5, 50), square(DVec3::new(0.35, 0.05, 0.25), 0.45, 40)];
+    let mut demos = vec![
+        square(DVec3::new(0.3, 0.1, 0.2), 0.5, 50),
+        square(DVec3::new(0.35, 0.05, 0.25), 0.45, 40),
+    ];
     let orig = demos.clone();
-    let opts = PlaceOptions { mode: Mode::Draw, workspace: ws, z_clearance: 0.0007 };
+    let opts = PlaceOptions {
+        mode: Mode::Draw,
+        workspace: ws,
+        z_clearance: 0.0007,
+    };
     let a = fit(&mut demos, &opts).unwrap();
     assert!(a.scale < 1.0);
     let expected_s = (0.24f64 / 0.5).min(0.2 / 0.5);
-    assert!((a.scale - expected_s).abs() < 0.02, "eq. 3 scale {}", a.scale);
-    let lowest = demos.iter().flatten().map(|p| p.z).fold(f64::INFINITY, f64::min);
+    assert!(
+        (a.scale - expected_s).abs() < 0.02,
+        "eq. 3 scale {}",
+        a.scale
+    );
+    let lowest = demos
+        .iter()
+        .flatten()
+        .map(|p| p.z)
+        .fold(f64::INFINITY, f64::min);
     assert!((lowest - 0.0007).abs() < 1e-12, "lowest point {lowest}");
     for (d, o) in demos.iter().zip(&orig) {
         for (p, q) in d.iter().zip(o) {
             assert!(ws.contains(*p, 1e-12), "{p} outside");
-            assert!((a.map(if std::ptr::eq(d, &demos[0]) { 0 } else { 1 }, *q) - *p).length() < 1e-12);
+            assert!(
+                (a.map(if std::ptr::eq(d, &demos[0]) { 0 } else { 1 }, *q) - *p).length() < 1e-12
+            );
         }
     }
     // Eq. 4 keeps each start fixed before the common translation.
@@ -78,17 +117,30 @@ fn scaling_keeps_starts_and_fits_the_box() {
 
 #[test]
 fn scale_is_one_when_demos_fit() {
-    let mut demos = vec![square(DVec3::new(0.1, 0.2, 0.3), 0.05, 30), square(DVec3::new(0.12, 0.21, 0.3), 0.06, 30)];
+    let mut demos = vec![
+        square(DVec3::new(0.1, 0.2, 0.3), 0.05, 30),
+        square(DVec3::new(0.12, 0.21, 0.3), 0.06, 30),
+    ];
     let orig = demos.clone();
     let a = fit(&mut demos, &PlaceOptions::default()).unwrap();
     assert_eq!(a.scale, 1.0);
     assert_eq!(a.spread_scale, 1.0);
     let d = demos[0][0] - orig[0][0];
     assert!((d - a.translation).length() < 1e-15, "pure translation");
-    assert!(demos.iter().flatten().all(|p| Workspace::DRAW.contains(*p, 1e-12)));
+    assert!(demos
+        .iter()
+        .flatten()
+        .all(|p| Workspace::DRAW.contains(*p, 1e-12)));
     // Place mode subtracts each start.
     let mut demos = orig.clone();
-    let a = fit(&mut demos, &PlaceOptions { mode: Mode::Place, ..PlaceOptions::default() }).unwrap();
+    let a = fit(
+        &mut demos,
+        &PlaceOptions {
+            mode: Mode::Place,
+            ..PlaceOptions::default()
+        },
+    )
+    .unwrap();
     assert!(a.start_subtracted);
     assert!(demos.iter().all(|d| d[0].length() < 1e-15));
     assert!((a.mean_start() - (orig[0][0] + orig[1][0]) * 0.5).length() < 1e-15);
@@ -121,4 +173,41 @@ fn time_normalisation_resamples_linearly() {
         assert!((r[(i, 0)] - 0.5 * i as f64).abs() < 1e-12);
     }
     assert!(dtw_align(&y, &DMatrix::zeros(2, 1), &DtwOptions::new(1)).is_err());
+}
+
+#[test]
+fn table_points_given_as_pixels_are_back_projected_through_depth() {
+    use mimic_learn::camera::DepthOptions;
+    use mimic_learn::io::{read_recording, TablePoint, TableSpec};
+    use mimic_learn::synth::{self, Noise, SynthOptions, Task};
+    let dir = tempfile::tempdir().unwrap();
+    let opts = SynthOptions { noise: Noise::NONE, ..Default::default() };
+    synth::write_recording(&synth::generate(Task::Digit(0), 0, &opts), dir.path()).unwrap();
+    let rec = read_recording(dir.path()).unwrap();
+    let (cam, w2c) = synth::camera_for(Task::Digit(0));
+    // Three visible table points (away from the hand's path).
+    let world = [DVec3::new(0.25, 0.2, 0.0), DVec3::new(0.75, 0.2, 0.0), DVec3::new(0.75, 0.45, 0.0)];
+    let pix: Vec<TablePoint> = world
+        .iter()
+        .map(|p| {
+            let px = cam.project(w2c.transform_point3(*p)).unwrap();
+            assert!(px.x > 2.0 && px.y > 2.0 && px.x < 317.0 && px.y < 237.0, "{px} outside the image");
+            TablePoint::Pixel { pixel: px.to_array() }
+        })
+        .collect();
+    let spec = TableSpec { format_version: 1, o: pix[0], c: pix[1], p: pix[2], depth_frame: 0 };
+    let from_pixels = rec.table_frame(Some(&spec), &DepthOptions::default()).unwrap();
+    let exact = TableFrame::from_points(
+        w2c.transform_point3(world[0]),
+        w2c.transform_point3(world[1]),
+        w2c.transform_point3(world[2]),
+    )
+    .unwrap();
+    // Depth is whole millimetres: the frames agree to a few millimetres / a fraction of a degree.
+    let probe = w2c.transform_point3(DVec3::new(0.5, 0.0, 0.05));
+    let d = (from_pixels.point(probe) - exact.point(probe)).length();
+    assert!(d < 5e-3, "{d}");
+    let angle = DQuat::from_mat3(&from_pixels.camera_to_table.matrix3)
+        .angle_between(DQuat::from_mat3(&exact.camera_to_table.matrix3));
+    assert!(angle < 0.5f64.to_radians(), "{angle}");
 }

@@ -33,7 +33,13 @@ fn per_frame_errors(dir: &std::path::Path) -> Errors {
             n += 1;
         }
     }
-    Errors { pos_rms: (sp / n as f64).sqrt(), pos_max: mp, rot_rms_deg: (sr / n as f64).sqrt().to_degrees(), rot_max: mr, n }
+    Errors {
+        pos_rms: (sp / n as f64).sqrt(),
+        pos_max: mp,
+        rot_rms_deg: (sr / n as f64).sqrt().to_degrees(),
+        rot_max: mr,
+        n,
+    }
 }
 
 fn write(task: Task, index: usize, opts: SynthOptions) -> tempfile::TempDir {
@@ -45,10 +51,18 @@ fn write(task: Task, index: usize, opts: SynthOptions) -> tempfile::TempDir {
 #[test]
 fn noise_free_camera_landmarks_recover_ground_truth_exactly() {
     for task in [Task::Digit(3), Task::Place] {
-        let opts = SynthOptions { seed: 7, noise: Noise::NONE, camera_landmarks: true, ..Default::default() };
+        let opts = SynthOptions {
+            seed: 7,
+            noise: Noise::NONE,
+            camera_landmarks: true,
+            ..Default::default()
+        };
         let dir = write(task, 0, opts);
         let e = per_frame_errors(dir.path());
-        eprintln!("{task:?} exact: pos max {:.3e} m, rot max {:.3e} rad over {} frames", e.pos_max, e.rot_max, e.n);
+        eprintln!(
+            "{task:?} exact: pos max {:.3e} m, rot max {:.3e} rad over {} frames",
+            e.pos_max, e.rot_max, e.n
+        );
         assert!(e.n > 60);
         assert!(e.pos_max <= 1e-9, "position error {}", e.pos_max);
         assert!(e.rot_max <= 1e-9, "rotation error {}", e.rot_max);
@@ -58,10 +72,19 @@ fn noise_free_camera_landmarks_recover_ground_truth_exactly() {
 #[test]
 fn noise_free_depth_path_is_limited_by_quantisation() {
     for task in [Task::Digit(8), Task::Place] {
-        let opts = SynthOptions { seed: 11, noise: Noise::NONE, ..Default::default() };
+        let opts = SynthOptions {
+            seed: 11,
+            noise: Noise::NONE,
+            ..Default::default()
+        };
         let dir = write(task, 1, opts);
         let e = per_frame_errors(dir.path());
-        eprintln!("{task:?} noise-free depth: pos rms {:.2} mm max {:.2} mm; rot max {:.2e} rad", e.pos_rms * 1e3, e.pos_max * 1e3, e.rot_max);
+        eprintln!(
+            "{task:?} noise-free depth: pos rms {:.2} mm max {:.2} mm; rot max {:.2e} rad",
+            e.pos_rms * 1e3,
+            e.pos_max * 1e3,
+            e.rot_max
+        );
         // Depth is stored in whole millimetres, the 3×3 median sees the sphere's curvature and a
         // palm keypoint can be partly hidden; the offset is the median over five palm keypoints.
         assert!(e.pos_rms <= 1.5e-3, "position RMS {}", e.pos_rms);
@@ -75,13 +98,27 @@ fn noise_free_depth_path_is_limited_by_quantisation() {
 fn default_noise_stays_within_3mm_and_3deg() {
     let mut worst = (0.0f64, 0.0f64);
     for (task, i) in [(Task::Digit(2), 0), (Task::Digit(5), 1), (Task::Place, 2)] {
-        let dir = write(task, i, SynthOptions { seed: 3, ..Default::default() });
+        let dir = write(
+            task,
+            i,
+            SynthOptions {
+                seed: 3,
+                ..Default::default()
+            },
+        );
         // Through the pipeline's cleaning (gap filling and the default smoothing), per frame.
-        let raw = pipeline::read_input(&Input::Recording(dir.path().to_path_buf()), &PrepareOptions::default()).unwrap();
+        let raw = pipeline::read_input(
+            &Input::Recording(dir.path().to_path_buf()),
+            &PrepareOptions::default(),
+        )
+        .unwrap();
         let raw = raw.into_iter().next().unwrap();
         let gt = synth::read_ground_truth(&dir.path().join("ground_truth.csv")).unwrap();
         let c = pipeline::clean(raw, 1.5, 0.0, &PrepareOptions::default()).unwrap();
-        assert!(c.report.interpolated >= 3, "dropped frames and the occlusion are interpolated");
+        assert!(
+            c.report.interpolated >= 3,
+            "dropped frames and the occlusion are interpolated"
+        );
         let first = gt.iter().position(|g| g.visible).unwrap();
         let (mut sp, mut sr) = (0.0, 0.0);
         for (k, p) in c.poses.iter().enumerate() {

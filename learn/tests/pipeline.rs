@@ -9,7 +9,10 @@ use mimic_promp::FitOptions;
 fn learn_opts(n: usize) -> LearnOptions {
     LearnOptions {
         name: "test".into(),
-        fit: FitOptions { n_basis: n, ..FitOptions::default() },
+        fit: FitOptions {
+            n_basis: n,
+            ..FitOptions::default()
+        },
         duration_s: None,
         created_by: "mimic-learn tests".into(),
         options: serde_json::json!({ "n_basis": n }),
@@ -19,24 +22,57 @@ fn learn_opts(n: usize) -> LearnOptions {
 #[test]
 fn synthetic_digit_set_learns_a_skill_inside_the_workspace() {
     let root = tempfile::tempdir().unwrap();
-    let dirs = synth::write_set(SetKind::Digit(3), 4, &SynthOptions { seed: 9, ..Default::default() }, root.path(), |_, _| {}).unwrap();
+    let dirs = synth::write_set(
+        SetKind::Digit(3),
+        4,
+        &SynthOptions {
+            seed: 9,
+            ..Default::default()
+        },
+        root.path(),
+        |_, _| {},
+    )
+    .unwrap();
     let inputs: Vec<Input> = dirs.into_iter().map(Input::Recording).collect();
     for align in [Alignment::None, Alignment::Dtw] {
-        let opts = PrepareOptions { align, ..Default::default() };
+        let opts = PrepareOptions {
+            align,
+            ..Default::default()
+        };
         let p = prepare(&inputs, &opts).unwrap();
         assert_eq!(p.demos.len(), 4);
-        assert!(p.reports.iter().all(|r| r.interpolated >= 3 && r.dropped > 0), "{:?}", p.reports);
-        assert!((1.5..3.0).contains(&p.duration_s), "idle ends trimmed: {}", p.duration_s);
+        assert!(
+            p.reports
+                .iter()
+                .all(|r| r.interpolated >= 3 && r.dropped > 0),
+            "{:?}",
+            p.reports
+        );
+        assert!(
+            (1.5..3.0).contains(&p.duration_s),
+            "idle ends trimmed: {}",
+            p.duration_s
+        );
         assert_eq!(p.placement.mode, "draw");
         let l = learn(&p, &learn_opts(18)).unwrap();
         eprintln!("{align:?}: {:?}", l.metrics);
         // Demos differ in size (6–8 cm), slant and position (±2 cm): the mean is ~1–2 cm off each.
         assert!(l.metrics.reproduction_error_m < 0.03, "{:?}", l.metrics);
-        assert!(l.metrics.fit_error_m < 0.002, "18 basis functions follow each demo closely");
+        assert!(
+            l.metrics.fit_error_m < 0.002,
+            "18 basis functions follow each demo closely"
+        );
         // Every demo point is in the box; the lowest drawing point sits 0.7 mm above the sheet base.
-        let lowest = p.demos.iter().map(|d| d.y.column(2).min()).fold(f64::INFINITY, f64::min);
+        let lowest = p
+            .demos
+            .iter()
+            .map(|d| d.y.column(2).min())
+            .fold(f64::INFINITY, f64::min);
         // (Resampling onto the phase grid can only miss the lowest frame, never go below it.)
-        assert!(lowest >= 0.0007 - 1e-12 && lowest < 0.0007 + 5e-4, "lowest {lowest}");
+        assert!(
+            (0.0007 - 1e-12..0.0007 + 5e-4).contains(&lowest),
+            "lowest {lowest}"
+        );
         for d in &p.demos {
             for r in 0..d.y.nrows() {
                 let q = glam::DVec3::new(d.y[(r, 0)], d.y[(r, 1)], d.y[(r, 2)]);
@@ -55,7 +91,17 @@ fn synthetic_digit_set_learns_a_skill_inside_the_workspace() {
 #[test]
 fn place_set_subtracts_starts() {
     let root = tempfile::tempdir().unwrap();
-    let dirs = synth::write_set(SetKind::Place, 3, &SynthOptions { seed: 4, ..Default::default() }, root.path(), |_, _| {}).unwrap();
+    let dirs = synth::write_set(
+        SetKind::Place,
+        3,
+        &SynthOptions {
+            seed: 4,
+            ..Default::default()
+        },
+        root.path(),
+        |_, _| {},
+    )
+    .unwrap();
     let inputs: Vec<Input> = dirs.into_iter().map(Input::Recording).collect();
     let mut opts = PrepareOptions::default();
     opts.place.mode = mimic_learn::workspace::Mode::Place;
@@ -63,9 +109,15 @@ fn place_set_subtracts_starts() {
     let p = prepare(&inputs, &opts).unwrap();
     assert!(p.placement.start_subtracted);
     let start = p.placement.start_point.unwrap();
-    assert!((start[0] - 0.5).abs() < 0.05 && start[1].abs() < 0.05, "{start:?}");
+    assert!(
+        (start[0] - 0.5).abs() < 0.05 && start[1].abs() < 0.05,
+        "{start:?}"
+    );
     for d in &p.demos {
-        assert!(d.y.row(0).columns(0, 3).norm() < 0.01, "starts near zero after trimming");
+        assert!(
+            d.y.row(0).columns(0, 3).norm() < 0.01,
+            "starts near zero after trimming"
+        );
         // Placing ends on the right (−y), ~0.3 m from the start.
         let end = d.y.row(d.y.nrows() - 1);
         assert!(end[1] < -0.2, "end {end}");
@@ -76,7 +128,10 @@ fn place_set_subtracts_starts() {
 
 #[test]
 fn lasa_angle_learns() {
-    let path = std::path::PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data/lasa/Angle.csv"));
+    let path = std::path::PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../shared/data/lasa/Angle.csv"
+    ));
     let p = prepare(&[Input::Lasa(path)], &PrepareOptions::default()).unwrap();
     assert_eq!(p.demos.len(), 7);
     assert_eq!(p.demos[0].y.nrows(), 1000);

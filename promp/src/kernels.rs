@@ -5,57 +5,86 @@
 //! used, in the same order in both versions (no fused multiply-add), so results are bit-identical
 //! on every machine.
 
-/// `out[:, j] -= Σ_k ct_k[j] · ct_k` for every column j of the column-major d×d matrix `out`,
-/// where `ct` holds m columns `ct_k` of length d (so `out −= Cᵀ C` with `Cᵀ = [ct_0 … ct_{m−1}]`).
+/// `sig − Cᵀ C` for the column-major d×d matrix `sig`, where `ct` holds m columns `ct_k` of
+/// length d (`Cᵀ = [ct_0 … ct_{m−1}]`), written into a new vector in one pass per column (no
+/// separate copy of `sig`).
 ///
 /// Element (i, j) and element (j, i) are computed from the same products in the same order, so a
-/// symmetric `out` stays exactly symmetric.
-pub(crate) fn sub_gram(out: &mut [f64], ct: &[f64], d: usize, m: usize) {
+/// symmetric `sig` gives an exactly symmetric result.
+pub(crate) fn minus_gram(sig: &[f64], ct: &[f64], d: usize, m: usize) -> Vec<f64> {
     #[cfg(target_arch = "x86_64")]
     {
         if std::is_x86_feature_detected!("avx2") {
             // SAFETY: the running CPU supports AVX2, checked just above.
-            unsafe { sub_gram_avx2(out, ct, d, m) };
-            return;
+            return unsafe { minus_gram_avx2(sig, ct, d, m) };
         }
     }
-    sub_gram_body(out, ct, d, m);
+    minus_gram_body(sig, ct, d, m)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn sub_gram_avx2(out: &mut [f64], ct: &[f64], d: usize, m: usize) {
-    sub_gram_body(out, ct, d, m);
+unsafe fn minus_gram_avx2(sig: &[f64], ct: &[f64], d: usize, m: usize) -> Vec<f64> {
+    minus_gram_body(sig, ct, d, m)
 }
 
 #[inline(always)]
-fn sub_gram_body(out: &mut [f64], ct: &[f64], d: usize, m: usize) {
-    if d == 0 || out.len() < d * d || ct.len() < d * m {
-        return;
+fn minus_gram_body(sig: &[f64], ct: &[f64], d: usize, m: usize) -> Vec<f64> {
+    let mut out: Vec<f64> = Vec::with_capacity(d * d);
+    if sig.len() < d * d || ct.len() < d * m {
+        out.extend_from_slice(sig);
+        return out;
     }
+    let col = |k: usize| &ct[k * d..(k + 1) * d];
+    let zero = vec![0.0; d];
     for j in 0..d {
-        let col = &mut out[j * d..(j + 1) * d];
-        let mut k = 0;
+        let s = &sig[j * d..(j + 1) * d];
+        // First pass: copy the column and subtract up to four rank-one terms.
+        let k0 = m.min(4);
+        let c: [&[f64]; 4] = [
+            if k0 > 0 { col(0) } else { &zero },
+            if k0 > 1 { col(1) } else { &zero },
+            if k0 > 2 { col(2) } else { &zero },
+            if k0 > 3 { col(3) } else { &zero },
+        ];
+        let a = [c[0][j], c[1][j], c[2][j], c[3][j]];
+        out.extend(
+            s.iter()
+                .zip(c[0])
+                .zip(c[1])
+                .zip(c[2])
+                .zip(c[3])
+                .map(|((((x, p0), p1), p2), p3)| {
+                    x - ((a[0] * p0 + a[1] * p1) + (a[2] * p2 + a[3] * p3))
+                }),
+        );
+        let o = &mut out[j * d..(j + 1) * d];
+        let mut k = k0;
         while k + 4 <= m {
-            let c0 = &ct[k * d..(k + 1) * d];
-            let c1 = &ct[(k + 1) * d..(k + 2) * d];
-            let c2 = &ct[(k + 2) * d..(k + 3) * d];
-            let c3 = &ct[(k + 3) * d..(k + 4) * d];
+            let (c0, c1, c2, c3) = (col(k), col(k + 1), col(k + 2), col(k + 3));
             let (a0, a1, a2, a3) = (c0[j], c1[j], c2[j], c3[j]);
-            for ((((x, p0), p1), p2), p3) in col.iter_mut().zip(c0).zip(c1).zip(c2).zip(c3) {
+            for ((((x, p0), p1), p2), p3) in o.iter_mut().zip(c0).zip(c1).zip(c2).zip(c3) {
                 *x -= (a0 * p0 + a1 * p1) + (a2 * p2 + a3 * p3);
             }
             k += 4;
         }
-        while k < m {
-            let c0 = &ct[k * d..(k + 1) * d];
+        if k + 2 <= m {
+            let (c0, c1) = (col(k), col(k + 1));
+            let (a0, a1) = (c0[j], c1[j]);
+            for ((x, p0), p1) in o.iter_mut().zip(c0).zip(c1) {
+                *x -= a0 * p0 + a1 * p1;
+            }
+            k += 2;
+        }
+        if k < m {
+            let c0 = col(k);
             let a0 = c0[j];
-            for (x, p0) in col.iter_mut().zip(c0) {
+            for (x, p0) in o.iter_mut().zip(c0) {
                 *x -= a0 * p0;
             }
-            k += 1;
         }
     }
+    out
 }
 
 /// `out += Σ_i h[i] · cols[:, base + i]` for i in 0..h.len(), where `cols` is a column-major
@@ -121,19 +150,23 @@ mod tests {
                 a[j * d + i] = 1.0 / (1.0 + (i as f64 - j as f64).abs());
             }
         }
-        let mut naive = a.clone();
-        for j in 0..d {
-            for i in 0..d {
-                for k in 0..m {
-                    naive[j * d + i] -= ct[k * d + j] * ct[k * d + i];
+        let naive = minus_gram(&a, &ct, d, m);
+        // Every remainder path (m mod 4, m < 4, m = 0).
+        for mm in [0, 1, 2, 3, 4, 5, 6, 7] {
+            let mut naive_m = a.clone();
+            for j in 0..d {
+                for i in 0..d {
+                    for k in 0..mm {
+                        naive_m[j * d + i] -= ct[k * d + j] * ct[k * d + i];
+                    }
                 }
             }
-        }
-        sub_gram(&mut a, &ct, d, m);
-        for j in 0..d {
-            for i in 0..d {
-                assert!((a[j * d + i] - naive[j * d + i]).abs() < 1e-12);
-                assert_eq!(a[j * d + i].to_bits(), a[i * d + j].to_bits());
+            let got = minus_gram(&a, &ct, d, mm);
+            for j in 0..d {
+                for i in 0..d {
+                    assert!((got[j * d + i] - naive_m[j * d + i]).abs() < 1e-12, "m={mm}");
+                    assert_eq!(got[j * d + i].to_bits(), got[i * d + j].to_bits(), "m={mm}");
+                }
             }
         }
         let h = [0.5, -1.0, 2.0, 0.25, 3.0];

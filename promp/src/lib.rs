@@ -12,6 +12,7 @@
 
 // Numeric loops index several arrays in lockstep; explicit indices read like the equations.
 #![allow(clippy::needless_range_loop)]
+#![warn(missing_docs)]
 
 mod basis;
 mod error;

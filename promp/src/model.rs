@@ -881,8 +881,11 @@ impl ProMp {
         }
         // Σ* = Σ − Cᵀ C over the whole matrix: (i, j) and (j, i) use the same products in the
         // same order, so the exactly symmetric Σ_ω stays exactly symmetric.
-        let mut sigma_w = self.sigma_w.clone();
-        crate::kernels::sub_gram(sigma_w.as_mut_slice(), &ct, dn, m);
+        let sigma_w = DMatrix::from_vec(
+            dn,
+            dn,
+            crate::kernels::minus_gram(self.sigma_w.as_slice(), &ct, dn, m),
+        );
         // Σ_ω was finite, so a NaN/∞ anywhere in C shows up on the diagonal (Σ_jj − Σ_k C_kj²).
         let finite = mu_w.as_slice().iter().all(|x| x.is_finite())
             && (0..dn).all(|j| sigma_w[(j, j)].is_finite());

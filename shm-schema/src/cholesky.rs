@@ -58,7 +58,7 @@ pub fn check_psd_packed(
             let (li, lj) = (&scratch[ri..ri + j], &scratch[rj..rj + j]);
             s -= li.iter().zip(lj).map(|(x, y)| x * y).sum::<f64>();
             if i == j {
-                if !(s > 0.0) {
+                if s.is_nan() || s <= 0.0 {
                     return Err(PsdError {
                         index: i,
                         pivot: s - delta,

@@ -47,8 +47,10 @@ pub struct TelemetryMsg {
     /// Position (x, y, z, m) of the scene's manipulated object (`cube0` in `scene_place`); zeros
     /// when the scene has none.
     pub object_pos: [f64; 3],
+    /// CLOCK_MONOTONIC when the sample was sent (ns); for latency measurements on one host.
+    pub stamp_ns: u64,
     /// Reserved for more robots / fields; zero.
-    pub reserved: [u8; 40],
+    pub reserved: [u8; 32],
 }
 
 impl TelemetryMsg {

@@ -72,6 +72,7 @@ pub struct Data {
     na: usize,
     nbody: usize,
     nsite: usize,
+    ngeom: usize,
 }
 
 // SAFETY: mjData is plain memory owned by this value; MuJoCo has no thread affinity.
@@ -114,6 +115,7 @@ impl Data {
             na: m.na(),
             nbody: m.nbody(),
             nsite: m.nsite(),
+            ngeom: m.ngeom(),
         };
         if let Some(message) = pending {
             return Err(SimError::MakeData { message });
@@ -261,6 +263,12 @@ impl Data {
     /// World orientation of a site as a unit quaternion.
     pub fn site_quat(&self, s: SiteId) -> UnitQuaternion<f64> {
         UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(self.site_rot(s)))
+    }
+    /// World position of a geom's centre (`geom_xpos`), valid after kinematics/forward/step.
+    pub fn geom_pos(&self, g: GeomId) -> Vector3<f64> {
+        // SAFETY: geom_xpos has 3*ngeom entries.
+        let p = unsafe { slice(self.d().geom_xpos, 3 * self.ngeom) };
+        Vector3::new(p[3 * g.0], p[3 * g.0 + 1], p[3 * g.0 + 2])
     }
     /// World position of a body frame (`xpos`).
     pub fn body_pos(&self, b: BodyId) -> Vector3<f64> {

@@ -1,18 +1,35 @@
 //! Safe Rust layer over Debian's MuJoCo 2.2.2, plus the project's Panda model and scenes.
 //!
 //! The shape follows MuJoCo itself: a [`Model`] is compiled once and never changes; a [`Data`]
-//! holds all mutable state, allocated up front. [`step`], [`forward`], [`kinematics`] and
-//! [`Data::site_jacobian`] do not allocate and may run on the 1 kHz control thread.
+//! holds all mutable state, allocated up front. [`step`], [`forward`], [`kinematics`],
+//! [`Data::site_jacobian`] and the [`panda::Arm`] accessors do not allocate and may run on the
+//! 1 kHz control thread.
 //!
 //! ```no_run
-//! let m = mimic_sim::Model::from_xml(mimic_sim::scene_path("panda")?)?;
-//! let mut d = mimic_sim::Data::new(&m)?;
-//! d.reset_keyframe(&m, "home")?;
-//! let tcp = m.site(mimic_sim::panda::TCP_SITE)?;
-//! mimic_sim::step(&m, &mut d)?;
-//! println!("TCP at {}", d.site_pos(tcp));
+//! use mimic_sim::{panda, scene_path, step, Data, Model};
+//! let m = Model::from_xml(scene_path("digits")?)?;
+//! let mut d = Data::new(&m)?;
+//! d.reset_keyframe(&m, panda::HOME_KEY)?;
+//! let arm = panda::Arm::new(&m)?;
+//! for _ in 0..1000 {
+//!     arm.compensate_gravity(&mut d); // the model expects this from its controller
+//!     step(&m, &mut d)?;
+//! }
+//! println!("TCP at {}", arm.tcp_pose(&d).0);
 //! # Ok::<(), mimic_sim::SimError>(())
 //! ```
+//!
+//! Models live in [`models_dir`]: `panda_robot.xml` (the robot, no keyframe), `panda.xml` (robot
+//! + `home`), `scene_digits.xml` and `scene_place.xml` (table, sheet / cubes, their own `home`).
+//! MuJoCo 2.2 requires a keyframe to cover every coordinate of the model, so each scene repeats
+//! the arm's `home` pose; a test checks they all equal [`panda::HOME_Q`].
+//!
+//! Errors: MuJoCo's `mju_error` would `exit()` the process; this crate installs handlers that
+//! record the message instead, and the next wrapper call on that thread returns
+//! [`SimError::Mujoco`]. MuJoCo continues after the handler returns, so after such an error the
+//! `Data` must be reset. Loading is serialised because MuJoCo's compiler swaps the global handlers
+//! while it runs; an engine error raised on another thread during that window would not be
+//! captured (it would abort the process instead of exiting it).
 
 #![warn(missing_docs)]
 

@@ -310,6 +310,13 @@ impl Model {
     pub fn joint_name(&self, j: JointId) -> Option<&str> {
         self.name_of(ffi::mjtObj__mjOBJ_JOINT, j.0)
     }
+    /// A geom's size parameters (`geom_size`: half-sizes for boxes, radius/half-length for
+    /// capsules and cylinders, ...).
+    pub fn geom_size(&self, g: GeomId) -> [f64; 3] {
+        // SAFETY: geom_size has 3*ngeom entries.
+        let s = unsafe { slice(self.m().geom_size, 3 * self.ngeom()) };
+        [s[3 * g.0], s[3 * g.0 + 1], s[3 * g.0 + 2]]
+    }
     /// The body a geom is attached to.
     pub fn geom_body(&self, g: GeomId) -> BodyId {
         // SAFETY: geom_bodyid has ngeom entries.

@@ -80,17 +80,7 @@ fn joint_and_actuator_ranges_match_the_datasheet_constants() {
 fn geom_pose(m: &Model, d: &mut Data, name: &str) -> (nalgebra::Vector3<f64>, [f64; 3]) {
     let g = m.geom(name).expect("geom");
     mimic_sim::forward(m, d).expect("forward");
-    // SAFETY: geom id from the model; geom_xpos/geom_size have 3*ngeom entries.
-    unsafe {
-        let raw = d.raw();
-        let p = std::slice::from_raw_parts((*raw).geom_xpos, 3 * m.ngeom());
-        let s = std::slice::from_raw_parts((*m.raw()).geom_size, 3 * m.ngeom());
-        let i = g.index();
-        (
-            nalgebra::Vector3::new(p[3 * i], p[3 * i + 1], p[3 * i + 2]),
-            [s[3 * i], s[3 * i + 1], s[3 * i + 2]],
-        )
-    }
+    (d.geom_pos(g), m.geom_size(g))
 }
 
 #[test]

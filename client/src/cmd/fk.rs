@@ -10,13 +10,18 @@ use crate::Global;
 /// Arguments of `mimic fk`.
 #[derive(Debug, clap::Args)]
 #[command(
-    long_about = "Print the pose of the Panda's tool centre point (the `tcp` site, between the \
+    after_help = "Examples:\n  mimic fk --q 0,-0.785398,0,-2.356194,0,1.570796,0.785398\n  \
+mimic fk --json --q=0,0,0,-1.57,0,1.57,0.785",
+    after_long_help = concat!(
+        "Print the pose of the Panda's tool centre point (the `tcp` site, between the \
 fingertips) for seven joint angles, computed by MuJoCo on the project's model \
 (sim/models/panda.xml). Position in metres in the world frame (z = 0 is the table top, the \
 robot base at the origin facing +x); orientation as a unit quaternion w, x, y, z.\n\n\
 Joint angles outside Franka's limits are still evaluated, with a warning on stderr.",
-    after_help = "Examples:\n  mimic fk --q 0,-0.785398,0,-2.356194,0,1.570796,0.785398\n  \
+        "\n\nExit codes: 0 ok, 1 the model failed to load, 2 bad --q (count, not a number, NaN) or unknown model.\n\n",
+        "Examples:\n  mimic fk --q 0,-0.785398,0,-2.356194,0,1.570796,0.785398\n  \
 mimic fk --json --q=0,0,0,-1.57,0,1.57,0.785"
+    )
 )]
 pub struct Args {
     /// Seven joint angles in radians, joint1..joint7, separated by commas.

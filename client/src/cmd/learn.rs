@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
+use mimic_learn::camera::DepthOptions;
 use mimic_learn::pipeline::{self, Alignment, Input, LearnOptions, PrepareOptions};
 use mimic_learn::workspace::{Mode, PlaceOptions, Workspace};
 use mimic_promp::{FitOptions, ProMp, MAX_BASIS};
@@ -95,7 +96,8 @@ pub struct Args {
     /// table.json overriding every recording's own table points.
     #[arg(long, value_name = "FILE")]
     pub table: Option<PathBuf>,
-    /// Workspace box in the robot frame, metres (default: the drawing area over the sheet).
+    /// Workspace box in the robot frame, metres (default: the drawing area over the sheet,
+    /// x 0.40–0.60, y −0.12–0.12, z 0–0.10; with --mode place: x 0.25–0.75, y −0.5–0.2, z 0–0.35).
     #[arg(long, value_name = "x0,x1,y0,y1,z0,z1", allow_hyphen_values = true)]
     pub workspace: Option<String>,
     /// Placement mode.
@@ -113,6 +115,12 @@ pub struct Args {
     /// Gaussian smoothing of recordings, σ in frames; 0 = off (default: 1.5 for recordings, off for CSV).
     #[arg(long, value_name = "FRAMES")]
     pub smooth: Option<f64>,
+    /// Recordings: radius (pixels) of the depth median window at each reference keypoint (1 → 3×3).
+    #[arg(long, default_value_t = 1, value_name = "R")]
+    pub depth_window: usize,
+    /// Recordings: distance from the visible skin to the joint centre along the viewing ray (m).
+    #[arg(long, default_value_t = 0.010, value_name = "M")]
+    pub surface_offset: f64,
     /// Samples per demo on the common phase grid (default: the median demo length).
     #[arg(long, value_name = "N")]
     pub samples: Option<usize>,
@@ -137,17 +145,31 @@ fn parse_workspace(text: &str) -> anyhow::Result<Workspace> {
         .split(',')
         .map(|s| s.trim().parse::<f64>())
         .collect::<Result<_, _>>()
-        .map_err(|e| usage(format!("--workspace {text:?}: {e}; expected six numbers x0,x1,y0,y1,z0,z1 in metres")))?;
-    let a: [f64; 6] = v
-        .try_into()
-        .map_err(|v: Vec<f64>| usage(format!("--workspace needs 6 numbers x0,x1,y0,y1,z0,z1, got {}", v.len())))?;
+        .map_err(|e| {
+            usage(format!(
+                "--workspace {text:?}: {e}; expected six numbers x0,x1,y0,y1,z0,z1 in metres"
+            ))
+        })?;
+    let a: [f64; 6] = v.try_into().map_err(|v: Vec<f64>| {
+        usage(format!(
+            "--workspace needs 6 numbers x0,x1,y0,y1,z0,z1, got {}",
+            v.len()
+        ))
+    })?;
     Workspace::from_array(a).map_err(|m| usage(format!("--workspace: {m}")))
 }
 
 fn parse_sweep(text: &str) -> anyhow::Result<(usize, usize)> {
-    let bad = || usage(format!("--sweep {text:?}: expected A:B with 1 ≤ A ≤ B ≤ {MAX_BASIS}, e.g. 4:30"));
+    let bad = || {
+        usage(format!(
+            "--sweep {text:?}: expected A:B with 1 ≤ A ≤ B ≤ {MAX_BASIS}, e.g. 4:30"
+        ))
+    };
     let (a, b) = text.split_once(':').ok_or_else(bad)?;
-    let (a, b): (usize, usize) = (a.trim().parse().map_err(|_| bad())?, b.trim().parse().map_err(|_| bad())?);
+    let (a, b): (usize, usize) = (
+        a.trim().parse().map_err(|_| bad())?,
+        b.trim().parse().map_err(|_| bad())?,
+    );
     if a == 0 || a > b || b > MAX_BASIS {
         return Err(bad());
     }
@@ -160,11 +182,29 @@ fn skill_name(args: &Args) -> anyhow::Result<String> {
         None => args
             .output
             .file_stem()
-            .map(|s| s.to_string_lossy().chars().map(|c| if c.is_ascii_alphanumeric() || "_.-".contains(c) { c } else { '_' }).collect())
+            .map(|s| {
+                s.to_string_lossy()
+                    .chars()
+                    .map(|c| {
+                        if c.is_ascii_alphanumeric() || "_.-".contains(c) {
+                            c
+                        } else {
+                            '_'
+                        }
+                    })
+                    .collect()
+            })
             .unwrap_or_else(|| "skill".into()),
     };
-    if name.is_empty() || name.len() > 63 || !name.chars().all(|c| c.is_ascii_alphanumeric() || "_.-".contains(c)) {
-        return Err(usage(format!("--name {name:?}: use 1..=63 characters of A-Z a-z 0-9 _ . -")));
+    if name.is_empty()
+        || name.len() > 63
+        || !name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "_.-".contains(c))
+    {
+        return Err(usage(format!(
+            "--name {name:?}: use 1..=63 characters of A-Z a-z 0-9 _ . -"
+        )));
     }
     Ok(name)
 }
@@ -173,23 +213,49 @@ fn skill_name(args: &Args) -> anyhow::Result<String> {
 pub fn prepare_options(args: &Args) -> anyhow::Result<PrepareOptions> {
     let workspace = match &args.workspace {
         Some(w) => parse_workspace(w)?,
+        None if args.mode == ModeArg::Place => Workspace::PLACE,
         None => Workspace::DRAW,
     };
     // The pen tip must touch the sheet: sheet top plus half a millimetre above the table.
     let default_clearance = mimic_sim::scene::SHEET_TOP_Z - mimic_sim::scene::TABLE_TOP_Z + 0.0005;
     let z_clearance = args.z_clearance.unwrap_or(default_clearance);
-    if !(z_clearance.is_finite() && z_clearance >= 0.0 && z_clearance < workspace.max.z - workspace.min.z) {
-        return Err(usage(format!("--z-clearance {z_clearance}: must be ≥ 0 and below the workspace height")));
+    if !(z_clearance.is_finite()
+        && z_clearance >= 0.0
+        && z_clearance < workspace.max.z - workspace.min.z)
+    {
+        return Err(usage(format!(
+            "--z-clearance {z_clearance}: must be ≥ 0 and below the workspace height"
+        )));
     }
-    for (flag, v) in [("--max-gap", Some(args.max_gap)), ("--trim-speed", args.trim_speed), ("--smooth", args.smooth)] {
+    for (flag, v) in [
+        ("--max-gap", Some(args.max_gap)),
+        ("--trim-speed", args.trim_speed),
+        ("--smooth", args.smooth),
+    ] {
         if let Some(v) = v {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(usage(format!("{flag} {v}: must be a finite number ≥ 0")));
             }
         }
     }
+    if args.depth_window > mimic_learn::camera::MAX_WINDOW_RADIUS {
+        return Err(usage(format!(
+            "--depth-window {}: at most {}",
+            args.depth_window,
+            mimic_learn::camera::MAX_WINDOW_RADIUS
+        )));
+    }
+    if !(args.surface_offset.is_finite() && (0.0..0.05).contains(&args.surface_offset)) {
+        return Err(usage(format!(
+            "--surface-offset {}: must be in [0, 0.05) m",
+            args.surface_offset
+        )));
+    }
     if !(args.dtw_band > 0.0 && args.dtw_band <= 1.0) {
-        return Err(usage(format!("--dtw-band {}: must be in (0, 1]", args.dtw_band)));
+        return Err(usage(format!(
+            "--dtw-band {}: must be in (0, 1]",
+            args.dtw_band
+        )));
     }
     if let Some(s) = args.samples {
         if !(20..=2000).contains(&s) {
@@ -197,7 +263,10 @@ pub fn prepare_options(args: &Args) -> anyhow::Result<PrepareOptions> {
         }
     }
     let table = match &args.table {
-        Some(p) => Some(mimic_learn::io::read_table(p).with_context(|| format!("reading --table {}", p.display()))?),
+        Some(p) => Some(
+            mimic_learn::io::read_table(p)
+                .with_context(|| format!("reading --table {}", p.display()))?,
+        ),
         None => None,
     };
     Ok(PrepareOptions {
@@ -220,13 +289,20 @@ pub fn prepare_options(args: &Args) -> anyhow::Result<PrepareOptions> {
         trim_speed: args.trim_speed,
         smooth_frames: args.smooth,
         table,
+        depth: DepthOptions {
+            window_radius: args.depth_window,
+            surface_to_joint_m: args.surface_offset,
+            ..DepthOptions::default()
+        },
         ..PrepareOptions::default()
     })
 }
 
 fn check_basis(n: usize, flag: &str) -> anyhow::Result<()> {
     if !(1..=MAX_BASIS).contains(&n) {
-        return Err(usage(format!("{flag} {n}: outside 1..={MAX_BASIS} basis functions per dimension")));
+        return Err(usage(format!(
+            "{flag} {n}: outside 1..={MAX_BASIS} basis functions per dimension"
+        )));
     }
     Ok(())
 }
@@ -235,7 +311,10 @@ fn check_basis(n: usize, flag: &str) -> anyhow::Result<()> {
 pub fn run(args: &Args, global: &Global) -> anyhow::Result<()> {
     check_basis(args.basis, "--basis")?;
     if !(args.width.is_finite() && args.width > 0.0) {
-        return Err(usage(format!("--width {}: must be a positive number (the paper uses 0.01)", args.width)));
+        return Err(usage(format!(
+            "--width {}: must be a positive number (the paper uses 0.01)",
+            args.width
+        )));
     }
     if !(args.lambda.is_finite() && args.lambda >= 0.0) {
         return Err(usage(format!("--lambda {}: must be ≥ 0", args.lambda)));
@@ -258,7 +337,12 @@ pub fn run(args: &Args, global: &Global) -> anyhow::Result<()> {
         })
         .collect();
     let prepared = pipeline::prepare(&inputs, &opts).context("preparing the demonstrations")?;
-    let fit = FitOptions { n_basis: args.basis, width: args.width, ridge_lambda: args.lambda, ..FitOptions::default() };
+    let fit = FitOptions {
+        n_basis: args.basis,
+        width: args.width,
+        ridge_lambda: args.lambda,
+        ..FitOptions::default()
+    };
     let learn_opts = LearnOptions {
         name: name.clone(),
         fit,
@@ -267,14 +351,18 @@ pub fn run(args: &Args, global: &Global) -> anyhow::Result<()> {
         options: serde_json::to_value(args).unwrap_or(serde_json::Value::Null),
     };
     let learned = pipeline::learn(&prepared, &learn_opts).context("learning the ProMP")?;
-    learned.skill.save(&args.output).with_context(|| format!("writing {}", args.output.display()))?;
+    learned
+        .skill
+        .save(&args.output)
+        .with_context(|| format!("writing {}", args.output.display()))?;
 
     let mut rows = Vec::new();
     let mut plot_path = None;
     if let Some((a, b)) = sweep {
         for n in a..=b {
             let f = FitOptions { n_basis: n, ..fit };
-            let p = ProMp::fit(&prepared.demos, &f).with_context(|| format!("sweep: fitting {n} basis functions"))?;
+            let p = ProMp::fit(&prepared.demos, &f)
+                .with_context(|| format!("sweep: fitting {n} basis functions"))?;
             let m = mimic_promp::metrics::evaluate(&p, &prepared.demos, &f)
                 .with_context(|| format!("sweep: evaluating {n} basis functions"))?;
             rows.push(SweepRow {
@@ -284,8 +372,12 @@ pub fn run(args: &Args, global: &Global) -> anyhow::Result<()> {
                 log_likelihood: m.log_likelihood,
             });
         }
-        let path = args.plot.clone().unwrap_or_else(|| args.output.with_extension("sweep.png"));
-        figures::sweep_plot(&path, &rows).with_context(|| format!("writing the sweep plot {}", path.display()))?;
+        let path = args
+            .plot
+            .clone()
+            .unwrap_or_else(|| args.output.with_extension("sweep.png"));
+        figures::sweep_plot(&path, &rows)
+            .with_context(|| format!("writing the sweep plot {}", path.display()))?;
         plot_path = Some(path);
     }
 
@@ -327,13 +419,21 @@ pub fn run(args: &Args, global: &Global) -> anyhow::Result<()> {
         );
         println!(
             "  placement {}: scale {:.3}, translation ({:.4}, {:.4}, {:.4}) m; duration {:.2} s",
-            pl.mode, pl.scale, pl.translation[0], pl.translation[1], pl.translation[2], learned.skill.duration_s
+            pl.mode,
+            pl.scale,
+            pl.translation[0],
+            pl.translation[1],
+            pl.translation[2],
+            learned.skill.duration_s
         );
         if args.format == Format::Recording {
             println!("  frames: {interpolated} interpolated over gaps, {dropped} cut (no hand at the ends, idle)");
         }
         if !rows.is_empty() {
-            println!("  {:>5}  {:>14}  {:>20}  {:>16}", "n", "fit error (mm)", "reproduction (mm)", "log-likelihood");
+            println!(
+                "  {:>5}  {:>14}  {:>20}  {:>16}",
+                "n", "fit error (mm)", "reproduction (mm)", "log-likelihood"
+            );
             for r in &rows {
                 println!(
                     "  {:>5}  {:>14.3}  {:>20.3}  {:>16.1}",

@@ -12,13 +12,18 @@ use crate::Global;
 /// Arguments of `mimic sim`.
 #[derive(Debug, clap::Args)]
 #[command(
-    long_about = "Load a scene, reset it to the `home` keyframe and step MuJoCo (1 ms per step) \
+    after_help = "Examples:\n  mimic sim --scene digits --seconds 2\n  \
+mimic sim --scene place --seconds 10 --json\n  mimic sim --scene ./my_scene.xml --seconds 1 --no-gravity-compensation",
+    after_long_help = concat!(
+        "Load a scene, reset it to the `home` keyframe and step MuJoCo (1 ms per step) \
 for the given simulated time, as fast as possible, with the position servos commanding `home` \
 and gravity compensated through qfrc_applied (what the model expects from a controller). \
 Reports the simulation speed, the final TCP pose and the largest joint drift from `home`: a \
 quick check that MuJoCo, the model and the machine work.",
-    after_help = "Examples:\n  mimic sim --scene digits --seconds 2\n  \
+        "\n\nExit codes: 0 ok, 1 the scene failed to load or the simulation became unstable, 2 bad --seconds or unknown scene.\n\n",
+        "Examples:\n  mimic sim --scene digits --seconds 2\n  \
 mimic sim --scene place --seconds 10 --json\n  mimic sim --scene ./my_scene.xml --seconds 1 --no-gravity-compensation"
+    )
 )]
 pub struct Args {
     /// Scene: `digits`, `place`, `panda` (robot only), or a path to an MJCF file with the Panda.

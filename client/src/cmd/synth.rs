@@ -64,10 +64,18 @@ pub struct Args {
 /// Runs `mimic synth`.
 pub fn run(args: &Args, global: &Global) -> anyhow::Result<()> {
     if args.demos == 0 || args.demos > 1000 {
-        return Err(Exit::new(UNAVAILABLE, format!("--demos {}: must be in 1..=1000", args.demos)).into());
+        return Err(Exit::new(
+            UNAVAILABLE,
+            format!("--demos {}: must be in 1..=1000", args.demos),
+        )
+        .into());
     }
     if !(args.fps.is_finite() && (5.0..=240.0).contains(&args.fps)) {
-        return Err(Exit::new(UNAVAILABLE, format!("--fps {}: must be in 5..=240", args.fps)).into());
+        return Err(Exit::new(
+            UNAVAILABLE,
+            format!("--fps {}: must be in 5..=240", args.fps),
+        )
+        .into());
     }
     let kind = match (args.kind, args.digit) {
         (Kind::Digits, Some(d)) if d > 9 => {
@@ -76,25 +84,39 @@ pub fn run(args: &Args, global: &Global) -> anyhow::Result<()> {
         (Kind::Digits, Some(d)) => SetKind::Digit(d),
         (Kind::Digits, None) => SetKind::AllDigits,
         (Kind::Place, Some(_)) => {
-            return Err(Exit::new(UNAVAILABLE, "--digit only applies to `mimic synth digits`").into());
+            return Err(
+                Exit::new(UNAVAILABLE, "--digit only applies to `mimic synth digits`").into(),
+            );
         }
         (Kind::Place, None) => SetKind::Place,
     };
     let opts = SynthOptions {
         seed: args.seed,
-        noise: if args.noise_free { Noise::NONE } else { Noise::DEFAULT },
+        noise: if args.noise_free {
+            Noise::NONE
+        } else {
+            Noise::DEFAULT
+        },
         fps: args.fps,
         camera_landmarks: args.camera_landmarks,
     };
-    let total = if kind == SetKind::AllDigits { 10 * args.demos } else { args.demos };
+    let total = if kind == SetKind::AllDigits {
+        10 * args.demos
+    } else {
+        args.demos
+    };
     let bar = ProgressBar::new(total as u64);
     if global.json || !std::io::stdout().is_terminal() {
         bar.set_draw_target(ProgressDrawTarget::hidden());
-    } else if let Ok(style) = ProgressStyle::with_template("{elapsed_precise:.dim} [{bar:30.cyan/blue}] {pos}/{len} recordings") {
+    } else if let Ok(style) = ProgressStyle::with_template(
+        "{elapsed_precise:.dim} [{bar:30.cyan/blue}] {pos}/{len} recordings",
+    ) {
         bar.set_style(style.progress_chars("=> "));
     }
-    let dirs = synth::write_set(kind, args.demos, &opts, &args.output, |done, _| bar.set_position(done as u64))
-        .with_context(|| format!("writing recordings under {}", args.output.display()))?;
+    let dirs = synth::write_set(kind, args.demos, &opts, &args.output, |done, _| {
+        bar.set_position(done as u64)
+    })
+    .with_context(|| format!("writing recordings under {}", args.output.display()))?;
     bar.finish_and_clear();
     if global.json {
         let out = serde_json::json!({
@@ -112,7 +134,11 @@ pub fn run(args: &Args, global: &Global) -> anyhow::Result<()> {
             dirs.len(),
             args.output.display(),
             args.seed,
-            if args.noise_free { "noise-free" } else { "default noise" }
+            if args.noise_free {
+                "noise-free"
+            } else {
+                "default noise"
+            }
         );
     }
     Ok(())

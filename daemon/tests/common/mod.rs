@@ -15,7 +15,10 @@ use nalgebra::{DMatrix, UnitQuaternion, Vector3};
 
 /// Path of a LASA shape relative to the workspace (CI keeps `shared/` next to the repo).
 pub fn lasa_path(shape: &str) -> String {
-    format!("{}/../../shared/data/lasa/{shape}.csv", env!("CARGO_MANIFEST_DIR"))
+    format!(
+        "{}/../../shared/data/lasa/{shape}.csv",
+        env!("CARGO_MANIFEST_DIR")
+    )
 }
 
 /// Demo `demo` of a LASA shape as (x, y) in metres: scaled so its larger extent is `size_m`,
@@ -29,7 +32,10 @@ pub fn lasa_xyz(shape: &str, demo: u32, size_m: f64, centre: (f64, f64), z: f64)
         if f[0].parse::<u32>().expect("demo") != demo {
             continue;
         }
-        pts.push([f[2].parse::<f64>().expect("x") * 1e-3, f[3].parse::<f64>().expect("y") * 1e-3]);
+        pts.push([
+            f[2].parse::<f64>().expect("x") * 1e-3,
+            f[3].parse::<f64>().expect("y") * 1e-3,
+        ]);
     }
     assert!(pts.len() > 100);
     let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
@@ -42,7 +48,13 @@ pub fn lasa_xyz(shape: &str, demo: u32, size_m: f64, centre: (f64, f64), z: f64)
     let s = size_m / (hi[0] - lo[0]).max(hi[1] - lo[1]);
     let mid = [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0];
     pts.iter()
-        .map(|p| [centre.0 + s * (p[0] - mid[0]), centre.1 + s * (p[1] - mid[1]), z])
+        .map(|p| {
+            [
+                centre.0 + s * (p[0] - mid[0]),
+                centre.1 + s * (p[1] - mid[1]),
+                z,
+            ]
+        })
         .collect()
 }
 
@@ -52,7 +64,13 @@ pub fn tool_down() -> UnitQuaternion<f64> {
 }
 
 /// A 3-D (position) plan fitted with 18 basis functions to a LASA demo.
-pub fn lasa_plan(run_id: u64, shape: &str, size_m: f64, centre: (f64, f64), duration_s: f64) -> Plan {
+pub fn lasa_plan(
+    run_id: u64,
+    shape: &str,
+    size_m: f64,
+    centre: (f64, f64),
+    duration_s: f64,
+) -> Plan {
     let pts = lasa_xyz(shape, 0, size_m, centre, 0.0007);
     let y = DMatrix::from_fn(pts.len(), 3, |r, c| pts[r][c]);
     let demo = Demo::uniform(y).expect("demo");
@@ -73,7 +91,8 @@ pub fn digits_model() -> (Model, Data) {
 /// Feasibility-checks `plan` (fills `q_start`).
 pub fn checked(mut plan: Plan) -> (Box<Plan>, FeasibilityReport) {
     let (m, mut d) = digits_model();
-    let rep = check(&m, &mut d, &mut plan, &FeasibilityOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+    let rep = check(&m, &mut d, &mut plan, &FeasibilityOptions::default())
+        .unwrap_or_else(|e| panic!("{e}"));
     (Box::new(plan), rep)
 }
 
@@ -92,13 +111,21 @@ pub fn start(clock: Clock, capacity: usize) -> (RtHandle, Arc<ArrayQueue<Telemet
     cfg.clock = clock;
     let q = Arc::new(ArrayQueue::new(capacity.max(1)));
     let q2 = q.clone();
-    let h = spawn(cfg, Box::new(move || Box::new(QueueSink(q2)) as Box<dyn TelemetrySink>)).expect("spawn");
+    let h = spawn(
+        cfg,
+        Box::new(move || Box::new(QueueSink(q2)) as Box<dyn TelemetrySink>),
+    )
+    .expect("spawn");
     (h, q)
 }
 
 /// Polls events until `pred` matches one (returned) or `timeout` passes (panics). Reclaims
 /// retired plans meanwhile, as a supervisor would.
-pub fn wait_for(h: &RtHandle, timeout: Duration, mut pred: impl FnMut(&RtEvent) -> bool) -> RtEvent {
+pub fn wait_for(
+    h: &RtHandle,
+    timeout: Duration,
+    mut pred: impl FnMut(&RtEvent) -> bool,
+) -> RtEvent {
     let t0 = Instant::now();
     loop {
         while let Some(e) = h.poll_event() {

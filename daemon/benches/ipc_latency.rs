@@ -1,0 +1,220 @@
+//! IPC benchmark: request→response and telemetry publish→receive latency of a real `mimicd`,
+//! each printed next to an in-process iceoryx2 baseline of the same message types measured in
+//! the same run (ratio = mimicd / baseline), plus the daemon's resident memory.
+//!
+//! Run: `cargo bench -p mimic-daemon --bench ipc_latency` (builds and spawns
+//! `target/release/mimicd --clock realtime`).
+
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
+use iceoryx2::prelude::*;
+use mimic_daemon::services::monotonic_ns;
+use mimic_shm_schema::{
+    qos, service_name, CommandKind, CommandRequest, CommandResponse, Header, Service as Svc, SkillAck, SkillMessage,
+    TelemetryMsg,
+};
+
+type Ipc = ipc::Service;
+
+fn pct(v: &mut [f64], q: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+struct Row {
+    name: &'static str,
+    p50: f64,
+    p99: f64,
+}
+
+fn summarize(name: &'static str, mut us: Vec<f64>) -> Row {
+    Row { name, p50: pct(&mut us, 0.5), p99: pct(&mut us, 0.99) }
+}
+
+fn request<Req: Copy + core::fmt::Debug + ZeroCopySend, Resp: core::fmt::Debug + ZeroCopySend>(
+    client: &iceoryx2::port::client::Client<Ipc, Req, (), Resp, ()>,
+    req: Req,
+) -> f64 {
+    let t0 = Instant::now();
+    let pending = client.send_copy(req).expect("send");
+    loop {
+        if pending.receive().expect("receive").is_some() {
+            return t0.elapsed().as_secs_f64() * 1e6;
+        }
+        std::hint::spin_loop();
+    }
+}
+
+fn skill_message(m: &mut SkillMessage, dims: usize, n: usize, seq: u64) {
+    let names = ["x", "y", "z", "rx", "ry", "rz"];
+    let k = dims * n;
+    let mu: Vec<f64> = (0..k).map(|i| if i / n == 0 { 0.5 } else if i / n == 2 { 0.05 } else { 0.0 }).collect();
+    m.fill(seq, "bench", &names[..dims], n, 0.01, 3.0, [0.0, 1.0, 0.0, 0.0], &mu, |i, j| if i == j { 1e-6 } else { 0.0 }, |i, j| {
+        if i == j {
+            1e-8
+        } else {
+            0.0
+        }
+    })
+    .expect("bench skill");
+}
+
+fn push(client: &iceoryx2::port::client::Client<Ipc, SkillMessage, (), SkillAck, ()>, dims: usize, n: usize) -> f64 {
+    let t0 = Instant::now();
+    let mut req = client.loan_uninit().expect("loan");
+    // SAFETY: plain data, zero is valid.
+    let m = unsafe { mimic_shm_schema::zero_in_place(req.payload_mut()) };
+    skill_message(m, dims, n, 1);
+    // SAFETY: initialised above.
+    let pending = unsafe { req.assume_init() }.send().expect("send");
+    loop {
+        if let Some(ack) = pending.receive().expect("receive") {
+            assert_eq!(ack.accepted, 1, "{}", ack.detail.to_string_lossy());
+            return t0.elapsed().as_secs_f64() * 1e6;
+        }
+        std::hint::spin_loop();
+    }
+}
+
+fn main() {
+    set_log_level_from_env_or(LogLevel::Error);
+    let exe = std::env::current_exe().unwrap();
+    let dir = exe.parent().and_then(|p| p.parent()).unwrap().to_path_buf();
+    let mimicd = dir.join("mimicd");
+    if !mimicd.exists() {
+        let st = Command::new(env!("CARGO")).args(["build", "--release", "-p", "mimic-daemon", "--bin", "mimicd"]).status();
+        assert!(st.is_ok_and(|s| s.success()), "could not build mimicd");
+    }
+    let instance = format!("bench-{}", std::process::id());
+    let mut child = Command::new(&mimicd)
+        .args(["--clock", "realtime", "--instance", &instance])
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn mimicd");
+
+    let node = NodeBuilder::new().create::<Ipc>().unwrap();
+    let open = |s: Svc| ServiceName::new(&service_name(&instance, s)).unwrap();
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let commands = loop {
+        if let Ok(s) = node.service_builder(&open(Svc::Commands)).request_response::<CommandRequest, CommandResponse>().open() {
+            break s;
+        }
+        assert!(Instant::now() < deadline, "mimicd did not start");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let skills = node.service_builder(&open(Svc::Skills)).request_response::<SkillMessage, SkillAck>().open().unwrap();
+    let telemetry = node.service_builder(&open(Svc::Telemetry)).publish_subscribe::<TelemetryMsg>().open().unwrap();
+    let cmd_client = commands.client_builder().create().unwrap();
+    let skill_client = skills.client_builder().create().unwrap();
+    let sub = telemetry.subscriber_builder().buffer_size(qos::TELEMETRY_BUFFER).create().unwrap();
+    std::thread::sleep(Duration::from_millis(300));
+
+    // --- mimicd ---
+    let ping = CommandRequest::new(0, CommandKind::Ping);
+    let status = CommandRequest::new(0, CommandKind::Status);
+    let d_ping: Vec<f64> = (0..2000).map(|_| request(&cmd_client, ping)).collect();
+    let d_status: Vec<f64> = (0..500).map(|_| request(&cmd_client, status)).collect();
+    let d_push_small: Vec<f64> = (0..200).map(|_| push(&skill_client, 3, 18)).collect();
+    let d_push_full: Vec<f64> = (0..10).map(|_| push(&skill_client, 6, 64)).collect();
+    let mut d_tel = Vec::new();
+    while sub.receive().unwrap().is_some() {}
+    while d_tel.len() < 3000 {
+        if let Some(s) = sub.receive().unwrap() {
+            d_tel.push((monotonic_ns().saturating_sub(s.stamp_ns)) as f64 / 1e3);
+        } else {
+            std::hint::spin_loop();
+        }
+    }
+    let rss = std::fs::read_to_string(format!("/proc/{}/status", child.id()))
+        .ok()
+        .and_then(|s| s.lines().find(|l| l.starts_with("VmRSS")).map(|l| l.to_string()))
+        .unwrap_or_default();
+
+    // --- in-process baseline: same types, an echo server thread polling without sleeping ---
+    let base = format!("mimic-bench-base-{}", std::process::id());
+    let (b1, b2) = (base.clone(), base.clone());
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let stop2 = stop.clone();
+    let server = std::thread::spawn(move || {
+        let node = NodeBuilder::new().create::<Ipc>().unwrap();
+        let svc = node
+            .service_builder(&ServiceName::new(&format!("{b1}/cmd")).unwrap())
+            .request_response::<CommandRequest, CommandResponse>()
+            .open_or_create()
+            .unwrap();
+        let server = svc.server_builder().backpressure_strategy(BackpressureStrategy::DiscardData).create().unwrap();
+        let tel = node
+            .service_builder(&ServiceName::new(&format!("{b1}/tel")).unwrap())
+            .publish_subscribe::<TelemetryMsg>()
+            .subscriber_max_buffer_size(qos::TELEMETRY_BUFFER)
+            .open_or_create()
+            .unwrap();
+        let publisher = tel.publisher_builder().create().unwrap();
+        let mut next = Instant::now();
+        let mut sample: TelemetryMsg = unsafe { core::mem::zeroed() };
+        sample.header = Header::new(0);
+        while !stop2.load(std::sync::atomic::Ordering::Relaxed) {
+            while let Ok(Some(r)) = server.receive() {
+                let _ = r.send_copy(CommandResponse::for_request(0, r.payload().kind));
+            }
+            if Instant::now() >= next {
+                next += Duration::from_millis(1);
+                sample.stamp_ns = monotonic_ns();
+                let _ = publisher.send_copy(sample);
+            }
+            std::hint::spin_loop();
+        }
+    });
+    std::thread::sleep(Duration::from_millis(200));
+    let bsvc = node
+        .service_builder(&ServiceName::new(&format!("{b2}/cmd")).unwrap())
+        .request_response::<CommandRequest, CommandResponse>()
+        .open_or_create()
+        .unwrap();
+    let bclient = bsvc.client_builder().create().unwrap();
+    let btel = node
+        .service_builder(&ServiceName::new(&format!("{b2}/tel")).unwrap())
+        .publish_subscribe::<TelemetryMsg>()
+        .subscriber_max_buffer_size(qos::TELEMETRY_BUFFER)
+        .open_or_create()
+        .unwrap();
+    let bsub = btel.subscriber_builder().buffer_size(qos::TELEMETRY_BUFFER).create().unwrap();
+    std::thread::sleep(Duration::from_millis(100));
+    let b_ping: Vec<f64> = (0..2000).map(|_| request(&bclient, ping)).collect();
+    let mut b_tel = Vec::new();
+    while b_tel.len() < 3000 {
+        if let Some(s) = bsub.receive().unwrap() {
+            b_tel.push((monotonic_ns().saturating_sub(s.stamp_ns)) as f64 / 1e3);
+        } else {
+            std::hint::spin_loop();
+        }
+    }
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let _ = server.join();
+
+    // SAFETY: signalling our own child.
+    unsafe {
+        libc::kill(child.id() as i32, libc::SIGTERM);
+    }
+    let _ = child.wait();
+
+    let bp = summarize("baseline request/response (in-process echo, busy server)", b_ping);
+    let bt = summarize("baseline publish→receive (in-process, 1 kHz)", b_tel);
+    let rows = [
+        (summarize("mimicd ping (commands service)", d_ping), &bp),
+        (summarize("mimicd status", d_status), &bp),
+        (summarize("mimicd push→ack, 3 dims × 18 basis (800 KB message)", d_push_small), &bp),
+        (summarize("mimicd push→ack, 6 dims × 64 basis (full Σ_ω check)", d_push_full), &bp),
+        (summarize("mimicd telemetry publish→receive", d_tel), &bt),
+    ];
+    println!("{:<58} {:>10} {:>10} {:>10} {:>10}", "latency (µs)", "p50", "p99", "p50 ratio", "p99 ratio");
+    for b in [&bp, &bt] {
+        println!("{:<58} {:>10.1} {:>10.1} {:>10} {:>10}", b.name, b.p50, b.p99, "1.0", "1.0");
+    }
+    for (r, b) in &rows {
+        println!("{:<58} {:>10.1} {:>10.1} {:>10.1} {:>10.1}", r.name, r.p50, r.p99, r.p50 / b.p50, r.p99 / b.p99);
+    }
+    println!("mimicd resident memory: {rss}");
+}

@@ -1,0 +1,153 @@
+//! Tick compute time (ProMP eval + IK + mj_step + FK + telemetry) against MuJoCo's own
+//! `mujoco-testspeed` time per step on the same scene, and against a bare in-process `mj_step`.
+//! All figures are measured in this run; the printout is ratios against those baselines.
+//!
+//! Run: `cargo bench -p mimic-daemon --bench tick`
+
+#[path = "../tests/common/mod.rs"]
+#[allow(dead_code)]
+mod common;
+
+use std::process::Command;
+
+use crossbeam::queue::ArrayQueue;
+use mimic_daemon::clock::now_ns;
+use mimic_daemon::executor::{Executor, ExecutorConfig, Outbox, TickInfo};
+use mimic_daemon::ik::{Ik, IkConfig};
+use mimic_daemon::rt::{RtCommand, RtEvent};
+use mimic_daemon::telemetry::{ExecState, TelemetrySample};
+use mimic_daemon::Vector7;
+use mimic_sim::{forward, panda, scene_path, step, Data, Model};
+
+struct Summary {
+    mean_us: f64,
+    p50_us: f64,
+    p99_us: f64,
+}
+
+fn summarise(ns: &mut [u64]) -> Summary {
+    ns.sort_unstable();
+    let n = ns.len().max(1);
+    let mean = ns.iter().sum::<u64>() as f64 / n as f64;
+    Summary {
+        mean_us: mean / 1e3,
+        p50_us: ns[n / 2] as f64 / 1e3,
+        p99_us: ns[(n * 99 / 100).min(n - 1)] as f64 / 1e3,
+    }
+}
+
+/// `mujoco-testspeed SCENE NSTEP 1 0 0` → its "Time per step" in µs.
+fn testspeed_us(scene: &str, nstep: u32) -> Option<f64> {
+    let out = Command::new("mujoco-testspeed").args([scene, &nstep.to_string(), "1", "0", "0"]).output().ok()?;
+    let text = String::from_utf8_lossy(&out.stdout);
+    let line = text.lines().find(|l| l.contains("Time per step"))?;
+    let ms: f64 = line.split(':').nth(1)?.trim().trim_end_matches("ms").trim().parse().ok()?;
+    Some(ms * 1e3)
+}
+
+fn main() {
+    let scene = scene_path("digits").expect("scene");
+    let scene_s = scene.to_string_lossy().to_string();
+    let m = Model::from_xml(&scene).expect("model");
+    let mut d = Data::new(&m).expect("data");
+    let mut scratch = Data::new(&m).expect("data");
+    d.reset_keyframe(&m, panda::HOME_KEY).expect("home");
+    forward(&m, &mut d).expect("forward");
+
+    // Baseline A: bare mj_step in this process, arm holding home under gravity compensation.
+    let bare = |d: &mut Data, n: usize| -> Vec<u64> {
+        let mut v = Vec::with_capacity(n);
+        for _ in 0..n {
+            let t = now_ns();
+            step(&m, d).expect("step");
+            v.push(now_ns() - t);
+        }
+        v
+    };
+    let mut bare_ns = bare(&mut d, 20_000);
+
+    // The full tick, executing a LASA drawing (only executing ticks are timed).
+    let (plan, _) = common::checked(common::lasa_plan(1, "Angle", 0.08, common::SHEET, 4.0));
+    let mut exec = Executor::new(&m, &d, ExecutorConfig::default(), IkConfig::default()).expect("executor");
+    let events = ArrayQueue::<RtEvent>::new(64);
+    let retired = ArrayQueue::new(64);
+    let mut pending = [None, None, None, None];
+    let mut dropped = 0u64;
+    let mut sample = TelemetrySample::default();
+    let mut tick_ns = Vec::with_capacity(20_000);
+    let mut tick = 0u64;
+    for rep in 0..4 {
+        let mut p = plan.clone();
+        p.run_id = rep + 1;
+        let info = TickInfo { tick, ..Default::default() };
+        let mut out = Outbox { events: &events, retired: &retired, pending: &mut pending, events_dropped: &mut dropped };
+        exec.command(RtCommand::Run(p), &info, &mut out);
+        loop {
+            let info = TickInfo { tick, ..Default::default() };
+            let mut out =
+                Outbox { events: &events, retired: &retired, pending: &mut pending, events_dropped: &mut dropped };
+            let timed = exec.state() == ExecState::Executing;
+            let t = now_ns();
+            exec.tick(&m, &mut d, &mut scratch, &info, &mut out, &mut sample);
+            std::hint::black_box(&sample);
+            let dt = now_ns() - t;
+            if timed {
+                tick_ns.push(dt);
+            }
+            tick += 1;
+            while events.pop().is_some() {}
+            while retired.pop().is_some() {}
+            if exec.state() == ExecState::Holding {
+                break;
+            }
+        }
+    }
+
+    // Components, on the same plan and state.
+    let mut p = plan.clone();
+    let mut eval_ns = Vec::with_capacity(4000);
+    let mut ik_ns = Vec::with_capacity(4000);
+    let mut fk_ns = Vec::with_capacity(4000);
+    let mut ik = Ik::new(&m, IkConfig::default()).expect("ik");
+    let mut q = p.q_start;
+    for k in 1..=4000 {
+        let t = now_ns();
+        let target = p.target_at(k as f64 / 4000.0);
+        eval_ns.push(now_ns() - t);
+        let t = now_ns();
+        let out = ik.update(&m, &mut scratch, &target.pos, &target.quat, &q);
+        ik_ns.push(now_ns() - t);
+        q = out.q;
+        let t = now_ns();
+        std::hint::black_box(ik.fk(&m, &mut scratch, &q));
+        fk_ns.push(now_ns() - t);
+    }
+    let _: Vector7<f64> = q;
+
+    // Baseline B: MuJoCo's own benchmark on the same scene (run after ours, same machine state).
+    let ts = testspeed_us(&scene_s, 20_000);
+    bare_ns.extend(bare(&mut d, 20_000));
+
+    let tick_s = summarise(&mut tick_ns);
+    let bare_s = summarise(&mut bare_ns);
+    println!("scene {scene_s}");
+    println!("{:<34} {:>9} {:>9} {:>9}", "per tick", "mean µs", "p50 µs", "p99 µs");
+    let row = |name: &str, s: &Summary| println!("{name:<34} {:>9.2} {:>9.2} {:>9.2}", s.mean_us, s.p50_us, s.p99_us);
+    row("full tick (executing)", &tick_s);
+    row("  ProMP evaluate", &summarise(&mut eval_ns));
+    row("  IK update (3 DLS iterations)", &summarise(&mut ik_ns));
+    row("  FK of the measured state", &summarise(&mut fk_ns));
+    row("bare mj_step (in process)", &bare_s);
+    match ts {
+        Some(ts) => {
+            println!("{:<34} {:>9.2}", "mujoco-testspeed time per step", ts);
+            println!(
+                "ratio full tick / mujoco-testspeed step: {:.2}x (target <= 1.3x)",
+                tick_s.mean_us / ts
+            );
+        }
+        None => println!("mujoco-testspeed not found (Debian package libmujoco-samples); ratio vs it skipped"),
+    }
+    println!("ratio full tick / bare mj_step:          {:.2}x", tick_s.mean_us / bare_s.mean_us);
+    println!("ticks timed: {}", tick_ns.len());
+}
