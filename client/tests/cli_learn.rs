@@ -282,3 +282,42 @@ fn bad_input_exit_codes() {
     assert_eq!(v["exit_code"], 1);
     assert!(v["error"].as_str().unwrap().contains("at least 2"));
 }
+
+#[test]
+fn sweep_reports_every_basis_count_and_plots() {
+    let dir = Scratch::new("sweep");
+    let skill = dir.path().join("angle.json");
+    let plot = dir.path().join("fig5.png");
+    let out = mimic(&[
+        "learn",
+        "--json",
+        "--format",
+        "lasa",
+        LASA,
+        "-o",
+        skill.to_str().unwrap(),
+        "--sweep",
+        "4:7",
+        "--plot",
+        plot.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    let v = json(&out);
+    let rows = v["sweep"].as_array().unwrap();
+    assert_eq!(rows.len(), 4);
+    let fit: Vec<f64> = rows
+        .iter()
+        .map(|r| r["fit_error_m"].as_f64().unwrap())
+        .collect();
+    assert!(
+        fit[3] < fit[0],
+        "more basis functions fit the demos better: {fit:?}"
+    );
+    assert_eq!(rows[0]["n_basis"], 4);
+    let png = std::fs::read(&plot).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+}

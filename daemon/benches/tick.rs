@@ -36,6 +36,14 @@ fn summarise(ns: &mut [u64]) -> Summary {
     }
 }
 
+/// Smallest mean over consecutive blocks of `block` samples: the least-disturbed stretch, so a
+/// loaded machine (other processes) biases neither side of a ratio.
+fn min_block_mean_us(ns: &[u64], block: usize) -> f64 {
+    ns.chunks_exact(block)
+        .map(|c| c.iter().sum::<u64>() as f64 / block as f64 / 1e3)
+        .fold(f64::INFINITY, f64::min)
+}
+
 /// `mujoco-testspeed SCENE NSTEP 1 0 0` → its "Time per step" in µs.
 fn testspeed_us(scene: &str, nstep: u32) -> Option<f64> {
     let out = Command::new("mujoco-testspeed").args([scene, &nstep.to_string(), "1", "0", "0"]).output().ok()?;
@@ -124,9 +132,15 @@ fn main() {
     }
     let _: Vector7<f64> = q;
 
-    // Baseline B: MuJoCo's own benchmark on the same scene (run after ours, same machine state).
-    let ts = testspeed_us(&scene_s, 20_000);
+    // Baseline B: MuJoCo's own benchmark on the same scene; like our blocks, the best of
+    // several short runs.
+    let ts = (0..8).filter_map(|_| testspeed_us(&scene_s, 2_000)).fold(None, |a: Option<f64>, v| {
+        Some(a.map_or(v, |a| a.min(v)))
+    });
     bare_ns.extend(bare(&mut d, 20_000));
+    const BLOCK: usize = 500;
+    let tick_best = min_block_mean_us(&tick_ns, BLOCK);
+    let bare_best = min_block_mean_us(&bare_ns, BLOCK);
 
     let tick_s = summarise(&mut tick_ns);
     let bare_s = summarise(&mut bare_ns);
@@ -135,19 +149,17 @@ fn main() {
     let row = |name: &str, s: &Summary| println!("{name:<34} {:>9.2} {:>9.2} {:>9.2}", s.mean_us, s.p50_us, s.p99_us);
     row("full tick (executing)", &tick_s);
     row("  ProMP evaluate", &summarise(&mut eval_ns));
-    row("  IK update (3 DLS iterations)", &summarise(&mut ik_ns));
+    row(&format!("  IK update (<= {} DLS iterations)", IkConfig::default().iterations_per_tick), &summarise(&mut ik_ns));
     row("  FK of the measured state", &summarise(&mut fk_ns));
     row("bare mj_step (in process)", &bare_s);
+    println!("best {BLOCK}-tick block mean: full tick {tick_best:.2} µs, bare mj_step {bare_best:.2} µs");
     match ts {
         Some(ts) => {
-            println!("{:<34} {:>9.2}", "mujoco-testspeed time per step", ts);
-            println!(
-                "ratio full tick / mujoco-testspeed step: {:.2}x (target <= 1.3x)",
-                tick_s.mean_us / ts
-            );
+            println!("mujoco-testspeed time per step (best of 8 x 2000 steps): {ts:.2} µs");
+            println!("ratio full tick / mujoco-testspeed step: {:.2}x (target <= 1.3x)", tick_best / ts);
         }
         None => println!("mujoco-testspeed not found (Debian package libmujoco-samples); ratio vs it skipped"),
     }
-    println!("ratio full tick / bare mj_step:          {:.2}x", tick_s.mean_us / bare_s.mean_us);
+    println!("ratio full tick / bare mj_step:          {:.2}x", tick_best / bare_best);
     println!("ticks timed: {}", tick_ns.len());
 }

@@ -378,7 +378,8 @@ impl Executor {
                         reason: RejectReason::Busy,
                     });
                     out.retire(Retired::Plan(plan));
-                } else if plan.validate().is_err() {
+                } else if plan.validate().is_err() || self.limits.first_position_violation(&plan.q_start, 0.0).is_some() {
+                    // Also catches a plan whose q_start was never filled by the feasibility check.
                     out.emit(RtEvent::Rejected {
                         run_id: plan.run_id,
                         reason: RejectReason::InvalidPlan,

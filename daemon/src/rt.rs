@@ -178,7 +178,8 @@ impl std::fmt::Display for FaultReason {
 pub enum RejectReason {
     /// A motion is in progress; stop it first or wait.
     Busy,
-    /// The plan failed its structural checks (`Plan::validate`).
+    /// The plan failed its structural checks (`Plan::validate`) or its `q_start` lies outside
+    /// the joint limits (was the feasibility check run?).
     InvalidPlan,
     /// The model has no gripper actuator.
     NoGripper,

@@ -36,35 +36,52 @@ fn spacing(n: usize) -> f64 {
 /// Evaluates the normalised basis and its derivative d/dz at `z` into `phi[..n]`, `dphi[..n]`.
 ///
 /// The single implementation shared by [`Basis`], [`crate::ProMp`] and [`crate::Evaluator`], so
-/// that all of them produce bit-identical numbers. Exponents are shifted by the nearest centre's
-/// so that the sum never underflows to zero, whatever the width. No allocation, no panic
-/// (callers guarantee `1 <= n <= phi.len()`, `n <= dphi.len()`).
+/// that all of them produce bit-identical numbers. No allocation, no panic (callers guarantee
+/// `1 <= n <= phi.len()`, `n <= dphi.len()`).
+///
+/// Why it needs only three exponentials: with evenly spaced centres, the ratio of neighbouring
+/// Gaussians is itself a Gaussian-ratio that changes by the constant factor `q = exp(−Δ²/h)` per
+/// step. Starting at the nearest centre (value 1, since the normalisation makes the common
+/// factor irrelevant) every other value is a product of factors ≤ 1, so nothing overflows and
+/// the sum never underflows, whatever the width. The relative error against direct
+/// exponentials is a few ulp per step (≤ 1e-14 for 64 functions).
 #[inline]
 pub(crate) fn eval_into(n: usize, width: f64, z: f64, phi: &mut [f64], dphi: &mut [f64]) {
-    let inv_2h = 0.5 / width;
     let inv_h = 1.0 / width;
-    let mut d2_min = f64::INFINITY;
-    for i in 0..n {
-        let d = z - centre(i, n);
-        // Differences are kept in `dphi` for the second pass.
-        dphi[i] = d;
-        let d2 = d * d;
-        if d2 < d2_min {
-            d2_min = d2;
-        }
+    if n == 1 {
+        phi[0] = 1.0;
+        dphi[0] = 0.0;
+        return;
+    }
+    let step = spacing(n);
+    // Nearest centre; `as usize` saturates (negative and NaN → 0).
+    let k = ((z * (n - 1) as f64).round().max(0.0) as usize).min(n - 1);
+    let dk = z - centre(k, n);
+    let half_inv_h = 0.5 * inv_h;
+    let q = libm::exp(-step * step * inv_h);
+    phi[k] = 1.0;
+    // Upwards: g_{i+1} = g_i · r_i, r_i = exp(−(Δ² − 2Δ d_i)/(2h)), r_{i+1} = r_i · q.
+    let mut r = libm::exp(-(step * step - 2.0 * step * dk) * half_inv_h);
+    for i in (k + 1)..n {
+        phi[i] = phi[i - 1] * r;
+        r *= q;
+    }
+    // Downwards: g_{i−1} = g_i · s_i, s_i = exp(−(Δ² + 2Δ d_i)/(2h)), s_{i−1} = s_i · q.
+    let mut s_down = libm::exp(-(step * step + 2.0 * step * dk) * half_inv_h);
+    for i in (0..k).rev() {
+        phi[i] = phi[i + 1] * s_down;
+        s_down *= q;
     }
     let mut s = 0.0;
     let mut ds = 0.0;
     for i in 0..n {
-        let d = dphi[i];
-        let g = libm::exp(-(d * d - d2_min) * inv_2h);
-        let dg = -d * inv_h * g;
-        phi[i] = g;
+        let d = z - centre(i, n);
+        let dg = -d * inv_h * phi[i];
         dphi[i] = dg;
-        s += g;
+        s += phi[i];
         ds += dg;
     }
-    // s >= 1 because the nearest centre contributes exp(0).
+    // s >= 1 because the nearest centre contributes 1.
     let inv_s = 1.0 / s;
     let ds_over_s = ds * inv_s;
     for i in 0..n {
@@ -186,6 +203,25 @@ mod tests {
                     (fd - dphi[i]).abs() < 1e-5 * (1.0 + fd.abs()),
                     "i={i} z={z}"
                 );
+            }
+        }
+    }
+
+    #[test]
+    fn matches_direct_exponentials() {
+        for (n, h) in [(2, 0.01), (18, 0.01), (12, 0.01), (64, 0.001), (5, 0.3)] {
+            let b = Basis::new(n, h).unwrap();
+            for k in -20..=120 {
+                let z = k as f64 / 100.0;
+                let g: Vec<f64> = (0..n)
+                    .map(|i| (-(z - b.centres()[i]).powi(2) / (2.0 * h)).exp())
+                    .collect();
+                let s: f64 = g.iter().sum();
+                let (phi, _) = b.eval(z);
+                for i in 0..n {
+                    let want = g[i] / s;
+                    assert!((phi[i] - want).abs() <= 1e-13 * want.max(1e-300) + 1e-300, "n={n} z={z} i={i} {} {want}", phi[i]);
+                }
             }
         }
     }

@@ -19,8 +19,9 @@
 //! # Ok::<(), mimic_sim::SimError>(())
 //! ```
 //!
-//! Models live in [`models_dir`]: `panda_robot.xml` (the robot, no keyframe), `panda.xml` (robot
-//! + `home`), `scene_digits.xml` and `scene_place.xml` (table, sheet / cubes, their own `home`).
+//! Models live in [`models_dir`]: `panda_robot.xml` (the robot, no keyframe), `panda.xml` (the
+//! robot and `home`), `scene_digits.xml` and `scene_place.xml` (table, sheet or cubes, and their
+//! own `home`).
 //! MuJoCo 2.2 requires a keyframe to cover every coordinate of the model, so each scene repeats
 //! the arm's `home` pose; a test checks they all equal [`panda::HOME_Q`].
 //!

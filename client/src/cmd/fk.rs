@@ -97,14 +97,15 @@ pub fn run(args: &Args, global: &Global) -> anyhow::Result<()> {
         mimic_sim::scene_path(&args.model).map_err(|e| Exit::new(UNAVAILABLE, e.to_string()))?;
     let model = Model::from_xml(&path).with_context(|| format!("loading {}", path.display()))?;
     let pose = tcp_pose(&model, &q)?;
-    for i in 0..panda::NJ {
-        if q[i] < panda::Q_MIN[i] || q[i] > panda::Q_MAX[i] {
+    for (i, (&qi, (&lo, &hi))) in q
+        .iter()
+        .zip(panda::Q_MIN.iter().zip(&panda::Q_MAX))
+        .enumerate()
+    {
+        if qi < lo || qi > hi {
             eprintln!(
-                "mimic: warning: joint{} = {} is outside Franka's limits [{}, {}]",
-                i + 1,
-                q[i],
-                panda::Q_MIN[i],
-                panda::Q_MAX[i]
+                "mimic: warning: joint{} = {qi} is outside Franka's limits [{lo}, {hi}]",
+                i + 1
             );
         }
     }

@@ -65,7 +65,7 @@ impl DaemonGuard {
         let log = log_dir.join("mimicd.log");
         let log_file = std::fs::File::create(&log).with_context(|| format!("creating {}", log.display()))?;
         let child = Command::new(&exe)
-            .args(["--clock", "fast", "--scene", scene, "--instance", &private])
+            .args(["--headless", "--clock", "fast", "--scene", scene, "--instance", &private])
             .stdin(Stdio::null())
             .stdout(log_file.try_clone().context("duplicating the log file handle")?)
             .stderr(log_file)

@@ -352,16 +352,11 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
         ok,
     };
     report::write_json(&a.out.join("report.json"), &rep)?;
-    if global.json {
-        println!("{}", serde_json::to_string(&rep).context("serialising the report")?);
-    } else {
-        print_human(&rep, &a.out);
-    }
-    if !ok {
+    let failure = (!ok).then(|| {
         let bad: Vec<String> = rep.digits.iter().filter(|r| !r.ok).map(|r| r.skill.clone()).collect();
-        return Err(Exit::new(FAILURE, format!("{} failed its acceptance check: {}", bad.len(), bad.join(", "))).into());
-    }
-    Ok(())
+        (FAILURE, format!("{} failed its acceptance check: {}", bad.len(), bad.join(", ")))
+    });
+    report::emit(global, &rep, || print_human(&rep, &a.out), failure)
 }
 
 /// z offset that puts the mean's tip on the sheet surface: the workspace fit leaves the lowest

@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use mimic_promp::task_space::pose_from_task;
 use mimic_promp::ProMp;
-use mimic_shm_schema::exec_state;
+use mimic_shm_schema::{exec_state, RejectCode};
 use nalgebra::UnitQuaternion;
 
 use crate::ipc::{daemon_alive, ClientError, DaemonClient, RunRequest, RunResult, TelemetryStream};
@@ -106,16 +106,30 @@ pub fn wait_collect(
     }
 }
 
+/// Sends a motion request, retrying for up to 1 s while the daemon still reports the previous
+/// motion as running (its state snapshot can lag the finished event by a few ticks).
+pub fn send_when_ready<T>(mut send: impl FnMut() -> Result<T, ClientError>) -> Result<T, ClientError> {
+    let deadline = Instant::now() + Duration::from_secs(1);
+    loop {
+        match send() {
+            Err(ClientError::Rejected { code: RejectCode::Busy, .. }) if Instant::now() < deadline => {
+                std::thread::sleep(Duration::from_millis(2));
+            }
+            r => return r,
+        }
+    }
+}
+
 /// A straight-line move to `pose` (x, y, z[, qw, qx, qy, qz]), waited for.
 pub fn move_to(client: &mut DaemonClient, pose: &[f64]) -> anyhow::Result<RunResult> {
-    let ack = client.move_to(pose, 0.0).with_context(|| format!("linear move to {pose:.3?}"))?;
+    let ack = send_when_ready(|| client.move_to(pose, 0.0)).with_context(|| format!("linear move to {pose:.3?}"))?;
     let (r, _) = wait_collect(client, None, ack.run_id, MOTION_TIMEOUT).with_context(|| format!("linear move to {pose:.3?}"))?;
     Ok(r)
 }
 
 /// Runs a skill (after the daemon's feasibility check) and collects its executing telemetry.
 pub fn run_skill(client: &mut DaemonClient, stream: &TelemetryStream, req: &RunRequest) -> anyhow::Result<Executed> {
-    let ack = client.run(req).with_context(|| format!("running skill {}", req.skill))?;
+    let ack = send_when_ready(|| client.run(req)).with_context(|| format!("running skill {}", req.skill))?;
     let (result, samples) =
         wait_collect(client, Some(stream), ack.run_id, MOTION_TIMEOUT).with_context(|| format!("running skill {}", req.skill))?;
     let expected = result.ticks;

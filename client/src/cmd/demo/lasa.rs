@@ -1,12 +1,203 @@
-//! `mimic demo lasa`.
+//! `mimic demo lasa`: learn a LASA handwriting shape (real human demonstrations recorded on a
+//! tablet) and draw it on the sheet, with the same report and figures as `demo digits`.
 
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Context;
+use mimic_learn::pipeline::{self, Input, LearnOptions, PrepareOptions};
+use mimic_promp::FitOptions;
+use serde::Serialize;
+
+use super::daemon_guard::{DaemonGuard, DaemonKind};
+use super::digits::{draw_one, pen_down_offset, LearnedSkill};
+use super::progress::Progress;
+use super::report::{self, DrawRow, SweepPoint};
+use crate::exit::{Exit, FAILURE, UNAVAILABLE};
 use crate::Global;
+
+/// The LASA subset shipped next to the repository.
+pub const DEFAULT_DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data/lasa");
 
 /// Arguments of `mimic demo lasa`.
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Shape to learn: the name of a CSV in the data folder, e.g. Angle, CShape, Sine.
+    #[arg(long)]
+    pub shape: String,
+    /// Folder of LASA CSVs (`demo,t,x_mm,y_mm`); default: ../shared/data/lasa next to the repository.
+    #[arg(long)]
+    pub data: Option<PathBuf>,
+    /// Basis functions per dimension.
+    #[arg(long, default_value_t = 18)]
+    pub basis: usize,
+    /// Output folder (default: out/lasa/SHAPE).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Basis counts of the Figure 5 sweep, FROM:TO[:STEP].
+    #[arg(long, default_value = "4:30:2")]
+    pub sweep: String,
+    /// Learn, evaluate and plot only; do not execute on mimicd.
+    #[arg(long)]
+    pub no_run: bool,
+}
+
+/// Everything `demo lasa` reports.
+#[derive(Debug, Serialize)]
+pub struct LasaReport {
+    /// The shape (one row; LASA has no ground truth beyond the demonstrations).
+    pub shapes: Vec<DrawRow>,
+    /// `"private"` or `"existing"` (absent with `--no-run`).
+    pub daemon: Option<DaemonKind>,
+    /// Instance used.
+    pub instance: Option<String>,
+    /// Exit code of the private daemon after SIGTERM.
+    pub daemon_exit_code: Option<i32>,
+    /// Figure files.
+    pub figures: Vec<String>,
+    /// Skill file.
+    pub skill: String,
+    /// The Figure 5 sweep.
+    pub sweep: Vec<SweepPoint>,
+    /// Demonstrations read.
+    pub demos: usize,
+    /// Workspace scale applied to fit the sheet.
+    pub scale: f64,
+    /// Total wall time (s).
+    pub wall_time_s: f64,
+    /// The shape passed.
+    pub ok: bool,
+}
 
 /// Runs `mimic demo lasa`.
-pub fn run(_a: &Args, _g: &Global) -> anyhow::Result<()> {
-    anyhow::bail!("not built yet")
+pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
+    let t0 = Instant::now();
+    let usage = |m: String| anyhow::Error::new(Exit::new(UNAVAILABLE, m));
+    let counts = report::parse_sweep(&a.sweep).map_err(usage)?;
+    if a.basis == 0 || a.basis > mimic_promp::MAX_BASIS {
+        return Err(usage(format!("--basis {}: choose 1..={}", a.basis, mimic_promp::MAX_BASIS)));
+    }
+    if a.shape.is_empty() || !a.shape.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
+        return Err(usage(format!("--shape {:?}: give a shape name such as Angle or CShape", a.shape)));
+    }
+    let data = a.data.clone().unwrap_or_else(|| PathBuf::from(DEFAULT_DATA));
+    let csv = data.join(format!("{}.csv", a.shape));
+    if !csv.is_file() {
+        let mut known: Vec<String> = std::fs::read_dir(&data)
+            .map(|d| {
+                d.filter_map(|e| e.ok())
+                    .filter_map(|e| e.file_name().to_str().and_then(|n| n.strip_suffix(".csv")).map(str::to_string))
+                    .collect()
+            })
+            .unwrap_or_default();
+        known.sort();
+        return Err(usage(format!(
+            "{} not found; shapes in {}: {} (or pass --data DIR)",
+            csv.display(),
+            data.display(),
+            if known.is_empty() { "none".into() } else { known.join(", ") }
+        )));
+    }
+    let out = a.out.clone().unwrap_or_else(|| PathBuf::from("out/lasa").join(&a.shape));
+    std::fs::create_dir_all(&out).with_context(|| format!("creating the output folder {}", out.display()))?;
+    let progress = Progress::new(4, global.json);
+
+    progress.stage(format!("learning {}", a.shape));
+    let fit = FitOptions { n_basis: a.basis, ..FitOptions::default() };
+    let prepared = pipeline::prepare(&[Input::Lasa(csv.clone())], &PrepareOptions::default())
+        .with_context(|| format!("reading {}", csv.display()))?;
+    let name = format!("lasa_{}", a.shape);
+    let learned = pipeline::learn(
+        &prepared,
+        &LearnOptions {
+            name: name.clone(),
+            fit,
+            duration_s: None,
+            created_by: "mimic demo lasa".into(),
+            options: serde_json::json!({ "n_basis": a.basis, "shape": a.shape }),
+        },
+    )?;
+    let path = out.join(format!("{name}.json"));
+    learned.skill.save(&path).with_context(|| format!("saving {}", path.display()))?;
+    let s = LearnedSkill { name: name.clone(), prepared, learned, truth: None, path };
+    progress.inc(1);
+    let sweep = report::sweep(&[s.prepared.demos.as_slice()], &counts, &fit)?;
+    progress.inc(1);
+
+    let mut row = DrawRow {
+        digit: None,
+        skill: name,
+        ok: false,
+        failures: Vec::new(),
+        tracking_rms_m: None,
+        tracking_max_m: None,
+        drawn_to_mean_rms_m: None,
+        mean_to_truth_rms_m: None,
+        duration_s: None,
+        overruns: None,
+        drawn_samples: 0,
+        telemetry_missed: 0,
+        offset_m: [0.0, 0.0, pen_down_offset(&s)],
+        reproduction_error_m: s.learned.metrics.reproduction_error_m,
+        log_likelihood_per_sample: s.learned.metrics.log_likelihood_per_sample,
+        telemetry_hash: None,
+    };
+    let (mut daemon, mut instance, mut daemon_exit_code, mut executed) = (None, None, None, Vec::new());
+    if !a.no_run {
+        progress.stage("drawing on the sheet");
+        let mut guard = DaemonGuard::acquire(&global.instance, "digits", &out)?;
+        daemon = Some(guard.kind);
+        instance = Some(guard.instance.clone());
+        let res = (|| -> anyhow::Result<_> {
+            guard.client.push(&s.learned.skill).with_context(|| format!("pushing {}", s.path.display()))?;
+            let stream = guard.client.subscribe_telemetry(mimic_shm_schema::qos::TELEMETRY_BUFFER)?;
+            let off = row.offset_m;
+            draw_one(&mut guard.client, &stream, &s, off, &mut row)
+        })();
+        let stop = guard.shutdown();
+        executed = res?;
+        daemon_exit_code = stop?;
+    }
+    progress.inc(1);
+    row.judge(!a.no_run);
+    let rows = vec![row];
+    progress.stage("figures");
+    let figures = super::figures::digits(&out, std::slice::from_ref(&s), &rows, &[executed], &sweep)?;
+    progress.inc(1);
+    progress.finish();
+
+    let ok = rows.iter().all(|r| r.ok);
+    let rep = LasaReport {
+        shapes: rows,
+        daemon,
+        instance,
+        daemon_exit_code,
+        figures: figures.iter().map(|p| p.display().to_string()).collect(),
+        skill: s.path.display().to_string(),
+        sweep,
+        demos: s.prepared.demos.len(),
+        scale: s.prepared.placement.scale,
+        wall_time_s: t0.elapsed().as_secs_f64(),
+        ok,
+    };
+    report::write_json(&out.join("report.json"), &rep)?;
+    let failure = (!ok).then(|| (FAILURE, format!("{} failed its acceptance check", a.shape)));
+    report::emit(
+        global,
+        &rep,
+        || {
+        println!(
+            "mimic demo lasa: {} ({} demonstrations, scale {:.3}, {} basis functions)",
+            a.shape, rep.demos, rep.scale, a.basis
+        );
+        if let (Some(k), Some(i)) = (rep.daemon, &rep.instance) {
+            println!("daemon: {} mimicd {i:?}", if k == DaemonKind::Private { "private headless" } else { "existing" });
+        }
+        print!("{}", report::draw_table(&rep.shapes));
+        println!("figures: {}", rep.figures.join(", "));
+        println!("report: {}", out.join("report.json").display());
+        println!("{} in {:.1} s", if ok { "OK" } else { "FAILED" }, rep.wall_time_s);
+            },
+        failure,
+    )
 }

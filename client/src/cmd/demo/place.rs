@@ -330,7 +330,7 @@ fn wait_sim(stream: &TelemetryStream, seconds: f64) -> anyhow::Result<TelemetryM
 }
 
 fn gripper(client: &mut DaemonClient, stream: &TelemetryStream, width: f64) -> anyhow::Result<f64> {
-    client.gripper(width).with_context(|| format!("gripper to {width} m"))?;
+    draw::send_when_ready(|| client.gripper(width)).with_context(|| format!("gripper to {width} m"))?;
     wait_gripper(stream)
 }
 
@@ -497,8 +497,12 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
     progress.inc(1);
     progress.finish();
 
-    let shift_ok = probe.as_ref().is_none_or(|p| p.rejected);
-    let ok = shift_ok && !rows.is_empty() && rows.iter().all(|r| r.ok);
+    // With --start-shift the run is a feasibility probe: either answer is a valid outcome
+    // (a refusal exits with code 3, like any rejected request).
+    let ok = match &probe {
+        Some(_) => true,
+        None => !rows.is_empty() && rows.iter().all(|r| r.ok),
+    };
     let rep = PlaceReport {
         targets: rows,
         start_shift: probe,
@@ -515,21 +519,18 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
         ok,
     };
     super::report::write_json(&a.out.join("report.json"), &rep)?;
-    if global.json {
-        println!("{}", serde_json::to_string(&rep).context("serialising the report")?);
-    } else {
-        print_human(&rep, &a.out);
-    }
-    if let Some(p) = &rep.start_shift {
-        if p.rejected {
-            return Err(Exit::new(REJECTED, format!("start shifted by {:?} m: refused before motion: {}", p.shift, p.reason)).into());
+    let failure = match &rep.start_shift {
+        Some(p) if p.rejected => {
+            Some((REJECTED, format!("start shifted by {:?} m: refused before motion: {}", p.shift, p.reason)))
         }
-    }
-    if !ok {
-        let bad = rep.targets.iter().filter(|r| !r.ok).count();
-        return Err(Exit::new(FAILURE, format!("{bad} of {} placements failed", rep.targets.len())).into());
-    }
-    Ok(())
+        Some(_) => None,
+        None if !ok => {
+            let bad = rep.targets.iter().filter(|r| !r.ok).count();
+            Some((FAILURE, format!("{bad} of {} placements failed", rep.targets.len())))
+        }
+        None => None,
+    };
+    super::report::emit(global, &rep, || print_human(&rep, &a.out), failure)
 }
 
 /// Pushes the skill; with a start shift, only probes feasibility; otherwise places on every target.
@@ -554,7 +555,7 @@ fn execute(
         progress.stage(format!("feasibility probe with the start shifted by {sh:?} m"));
         let at = [home[0], home[1], home[2] - GRASP_BELOW_CENTRE_M];
         let req = place_request(s, at, targets[0], sh, speed);
-        return match client.run(&req) {
+        return match draw::send_when_ready(|| client.run(&req)) {
             Err(ClientError::Rejected { code, detail }) => {
                 Ok(Some(ShiftProbe { shift: sh, rejected: true, reason: format!("{}: {detail}", code.as_str()) }))
             }
@@ -637,7 +638,13 @@ fn print_human(rep: &PlaceReport, out: &Path) {
     }
     println!("figures: {}", rep.figures.join(", "));
     println!("report: {}", out.join("report.json").display());
-    println!("{} in {:.1} s", if rep.ok { "OK" } else { "FAILED" }, rep.wall_time_s);
+    let verdict = match (&rep.start_shift, rep.ok) {
+        (Some(p), _) if p.rejected => "REFUSED before motion, as the paper reports for far shifts",
+        (Some(_), _) => "the shifted start was feasible (executed without the cube)",
+        (None, true) => "OK",
+        (None, false) => "FAILED",
+    };
+    println!("{verdict} in {:.1} s", rep.wall_time_s);
 }
 
 #[cfg(test)]

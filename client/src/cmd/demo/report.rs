@@ -187,6 +187,30 @@ pub fn parse_sweep(s: &str) -> Result<Vec<usize>, String> {
     Ok((a..=b).step_by(c).collect())
 }
 
+/// Prints the outcome: with `--json` exactly one JSON object on stdout (the report; on failure
+/// the process then exits with the failure's code, so no second error object follows), else the
+/// human summary; a failure becomes an error carrying its exit code.
+pub fn emit(
+    global: &crate::Global,
+    report: &impl Serialize,
+    human: impl FnOnce(),
+    failure: Option<(i32, String)>,
+) -> anyhow::Result<()> {
+    if global.json {
+        println!("{}", serde_json::to_string(report).context("serialising the report")?);
+        if let Some((code, msg)) = failure {
+            eprintln!("mimic: error: {msg}");
+            std::process::exit(code);
+        }
+        return Ok(());
+    }
+    human();
+    match failure {
+        Some((code, msg)) => Err(crate::exit::Exit::new(code, msg).into()),
+        None => Ok(()),
+    }
+}
+
 /// Writes `value` as pretty JSON to `path`.
 pub fn write_json(path: &Path, value: &impl Serialize) -> anyhow::Result<()> {
     let text = serde_json::to_string_pretty(value).context("serialising the report")?;
