@@ -24,7 +24,7 @@ fn cyclictest() -> Option<(f64, f64, f64)> {
     let mut max = 0.0;
     for line in text.lines() {
         if let Some(rest) = line.strip_prefix("# Max Latencies:") {
-            max = rest.trim().split_whitespace().next()?.parse().ok()?;
+            max = rest.split_whitespace().next()?.parse().ok()?;
         }
         if line.starts_with('#') {
             continue;
@@ -61,7 +61,11 @@ fn ours(spin_ns: u64) -> (f64, f64, f64, bool) {
     cfg.rt_priority = Some(80);
     cfg.lock_memory = true;
     cfg.spin_ns = spin_ns;
-    let h = spawn(cfg, Box::new(|| Box::new(NullSink) as Box<dyn TelemetrySink>)).expect("spawn");
+    let h = spawn(
+        cfg,
+        Box::new(|| Box::new(NullSink) as Box<dyn TelemetrySink>),
+    )
+    .expect("spawn");
     let fifo = h.setup.fifo_priority.is_some();
     for w in &h.setup.warnings {
         eprintln!("warning: {w}");
@@ -77,7 +81,12 @@ fn ours(spin_ns: u64) -> (f64, f64, f64, bool) {
     let s = h.stats.snapshot();
     h.shutdown().expect("shutdown");
     let w = s.window.wakeup_lateness;
-    (w.p50_ns as f64 / 1e3, w.p99_ns as f64 / 1e3, w.max_ns as f64 / 1e3, fifo)
+    (
+        w.p50_ns as f64 / 1e3,
+        w.p99_ns as f64 / 1e3,
+        w.max_ns as f64 / 1e3,
+        fifo,
+    )
 }
 
 fn main() {
@@ -87,12 +96,24 @@ fn main() {
     println!("wake-up lateness over {LOOPS} periods of 1 ms (µs)");
     println!("{:<38} {:>8} {:>8} {:>8}", "", "p50", "p99", "max");
     match ct {
-        Some((a, b, c)) => println!("{:<38} {a:>8.1} {b:>8.1} {c:>8.1}", "cyclictest -p80 -i1000 -l5000 -q"),
+        Some((a, b, c)) => println!(
+            "{:<38} {a:>8.1} {b:>8.1} {c:>8.1}",
+            "cyclictest -p80 -i1000 -l5000 -q"
+        ),
         None => println!("cyclictest unavailable (Debian package rt-tests); baseline skipped"),
     }
     let fifo = if sleep.3 { "FIFO 80" } else { "normal sched." };
-    println!("{:<38} {:>8.1} {:>8.1} {:>8.1}", format!("mimicd loop, clock_nanosleep ({fifo})"), sleep.0, sleep.1, sleep.2);
-    println!("{:<38} {:>8.1} {:>8.1} {:>8.1}", "mimicd loop, sleep + 50 µs spin", hybrid.0, hybrid.1, hybrid.2);
+    println!(
+        "{:<38} {:>8.1} {:>8.1} {:>8.1}",
+        format!("mimicd loop, clock_nanosleep ({fifo})"),
+        sleep.0,
+        sleep.1,
+        sleep.2
+    );
+    println!(
+        "{:<38} {:>8.1} {:>8.1} {:>8.1}",
+        "mimicd loop, sleep + 50 µs spin", hybrid.0, hybrid.1, hybrid.2
+    );
     if let Some((a, b, _)) = ct {
         println!(
             "ratio vs cyclictest: sleep p50 {:.2}x p99 {:.2}x; hybrid p50 {:.2}x p99 {:.2}x",

@@ -5,7 +5,6 @@
 //! Run: `cargo bench -p mimic-daemon --bench tick`
 
 #[path = "../tests/common/mod.rs"]
-#[allow(dead_code)]
 mod common;
 
 use std::process::Command;
@@ -46,10 +45,20 @@ fn min_block_mean_us(ns: &[u64], block: usize) -> f64 {
 
 /// `mujoco-testspeed SCENE NSTEP 1 0 0` → its "Time per step" in µs.
 fn testspeed_us(scene: &str, nstep: u32) -> Option<f64> {
-    let out = Command::new("mujoco-testspeed").args([scene, &nstep.to_string(), "1", "0", "0"]).output().ok()?;
+    let out = Command::new("mujoco-testspeed")
+        .args([scene, &nstep.to_string(), "1", "0", "0"])
+        .output()
+        .ok()?;
     let text = String::from_utf8_lossy(&out.stdout);
     let line = text.lines().find(|l| l.contains("Time per step"))?;
-    let ms: f64 = line.split(':').nth(1)?.trim().trim_end_matches("ms").trim().parse().ok()?;
+    let ms: f64 = line
+        .split(':')
+        .nth(1)?
+        .trim()
+        .trim_end_matches("ms")
+        .trim()
+        .parse()
+        .ok()?;
     Some(ms * 1e3)
 }
 
@@ -76,7 +85,8 @@ fn main() {
 
     // The full tick, executing a LASA drawing (only executing ticks are timed).
     let (plan, _) = common::checked(common::lasa_plan(1, "Angle", 0.08, common::SHEET, 4.0));
-    let mut exec = Executor::new(&m, &d, ExecutorConfig::default(), IkConfig::default()).expect("executor");
+    let mut exec =
+        Executor::new(&m, &d, ExecutorConfig::default(), IkConfig::default()).expect("executor");
     let events = ArrayQueue::<RtEvent>::new(64);
     let retired = ArrayQueue::new(64);
     let mut pending = [None, None, None, None];
@@ -87,13 +97,28 @@ fn main() {
     for rep in 0..4 {
         let mut p = plan.clone();
         p.run_id = rep + 1;
-        let info = TickInfo { tick, ..Default::default() };
-        let mut out = Outbox { events: &events, retired: &retired, pending: &mut pending, events_dropped: &mut dropped };
+        let info = TickInfo {
+            tick,
+            ..Default::default()
+        };
+        let mut out = Outbox {
+            events: &events,
+            retired: &retired,
+            pending: &mut pending,
+            events_dropped: &mut dropped,
+        };
         exec.command(RtCommand::Run(p), &info, &mut out);
         loop {
-            let info = TickInfo { tick, ..Default::default() };
-            let mut out =
-                Outbox { events: &events, retired: &retired, pending: &mut pending, events_dropped: &mut dropped };
+            let info = TickInfo {
+                tick,
+                ..Default::default()
+            };
+            let mut out = Outbox {
+                events: &events,
+                retired: &retired,
+                pending: &mut pending,
+                events_dropped: &mut dropped,
+            };
             let timed = exec.state() == ExecState::Executing;
             let t = now_ns();
             exec.tick(&m, &mut d, &mut scratch, &info, &mut out, &mut sample);
@@ -134,9 +159,9 @@ fn main() {
 
     // Baseline B: MuJoCo's own benchmark on the same scene; like our blocks, the best of
     // several short runs.
-    let ts = (0..8).filter_map(|_| testspeed_us(&scene_s, 2_000)).fold(None, |a: Option<f64>, v| {
-        Some(a.map_or(v, |a| a.min(v)))
-    });
+    let ts = (0..8)
+        .filter_map(|_| testspeed_us(&scene_s, 2_000))
+        .fold(None, |a: Option<f64>, v| Some(a.map_or(v, |a| a.min(v))));
     bare_ns.extend(bare(&mut d, 20_000));
     const BLOCK: usize = 500;
     let tick_best = min_block_mean_us(&tick_ns, BLOCK);
@@ -145,21 +170,45 @@ fn main() {
     let tick_s = summarise(&mut tick_ns);
     let bare_s = summarise(&mut bare_ns);
     println!("scene {scene_s}");
-    println!("{:<34} {:>9} {:>9} {:>9}", "per tick", "mean µs", "p50 µs", "p99 µs");
-    let row = |name: &str, s: &Summary| println!("{name:<34} {:>9.2} {:>9.2} {:>9.2}", s.mean_us, s.p50_us, s.p99_us);
+    println!(
+        "{:<34} {:>9} {:>9} {:>9}",
+        "per tick", "mean µs", "p50 µs", "p99 µs"
+    );
+    let row = |name: &str, s: &Summary| {
+        println!(
+            "{name:<34} {:>9.2} {:>9.2} {:>9.2}",
+            s.mean_us, s.p50_us, s.p99_us
+        )
+    };
     row("full tick (executing)", &tick_s);
     row("  ProMP evaluate", &summarise(&mut eval_ns));
-    row(&format!("  IK update (<= {} DLS iterations)", IkConfig::default().iterations_per_tick), &summarise(&mut ik_ns));
+    row(
+        &format!(
+            "  IK update (<= {} DLS iterations)",
+            IkConfig::default().iterations_per_tick
+        ),
+        &summarise(&mut ik_ns),
+    );
     row("  FK of the measured state", &summarise(&mut fk_ns));
     row("bare mj_step (in process)", &bare_s);
-    println!("best {BLOCK}-tick block mean: full tick {tick_best:.2} µs, bare mj_step {bare_best:.2} µs");
+    println!(
+        "best {BLOCK}-tick block mean: full tick {tick_best:.2} µs, bare mj_step {bare_best:.2} µs"
+    );
     match ts {
         Some(ts) => {
             println!("mujoco-testspeed time per step (best of 8 x 2000 steps): {ts:.2} µs");
-            println!("ratio full tick / mujoco-testspeed step: {:.2}x (target <= 1.3x)", tick_best / ts);
+            println!(
+                "ratio full tick / mujoco-testspeed step: {:.2}x (target <= 1.3x)",
+                tick_best / ts
+            );
         }
-        None => println!("mujoco-testspeed not found (Debian package libmujoco-samples); ratio vs it skipped"),
+        None => println!(
+            "mujoco-testspeed not found (Debian package libmujoco-samples); ratio vs it skipped"
+        ),
     }
-    println!("ratio full tick / bare mj_step:          {:.2}x", tick_best / bare_best);
+    println!(
+        "ratio full tick / bare mj_step:          {:.2}x",
+        tick_best / bare_best
+    );
     println!("ticks timed: {}", tick_ns.len());
 }

@@ -378,7 +378,12 @@ impl Executor {
                         reason: RejectReason::Busy,
                     });
                     out.retire(Retired::Plan(plan));
-                } else if plan.validate().is_err() || self.limits.first_position_violation(&plan.q_start, 0.0).is_some() {
+                } else if plan.validate().is_err()
+                    || self
+                        .limits
+                        .first_position_violation(&plan.q_start, 0.0)
+                        .is_some()
+                {
                     // Also catches a plan whose q_start was never filled by the feasibility check.
                     out.emit(RtEvent::Rejected {
                         run_id: plan.run_id,
@@ -424,7 +429,8 @@ impl Executor {
                     self.retire_current(out);
                     self.run_id = lin.run_id;
                     self.run_skill = skill_name_bytes("linear");
-                    self.linear_from = self.commanded_pose_scratch();
+                    // Outside tracked motions `target` is the FK of the command: the line starts there.
+                    self.linear_from = self.target;
                     self.linear = Some(lin);
                     self.begin_tracked_motion(info);
                     self.state = ExecState::Linear;
@@ -475,12 +481,6 @@ impl Executor {
                 self.state = next;
             }
         }
-    }
-
-    /// FK of the current command (the pose a linear move starts from). Uses the IK's cached
-    /// target when executing, else the last computed target.
-    fn commanded_pose_scratch(&self) -> (Vector3<f64>, UnitQuaternion<f64>) {
-        self.target
     }
 
     fn begin_tracked_motion(&mut self, info: &TickInfo) {
@@ -535,13 +535,13 @@ impl Executor {
         self.q_cmd = *q_start;
         self.qd_cmd = Vector7::zeros();
         self.qdd_cmd = Vector7::zeros();
-        self.write_ctrl(m, d);
+        self.write_ctrl(d);
         // Recompute every derived quantity (qfrc_bias, contacts) from the canonical state.
         let _ = forward(m, d);
         corr
     }
 
-    fn write_ctrl(&self, m: &Model, d: &mut Data) {
+    fn write_ctrl(&self, d: &mut Data) {
         {
             let ctrl = d.ctrl_mut();
             for i in 0..7 {
@@ -558,7 +558,6 @@ impl Executor {
                 ctrl[g] = c;
             }
         }
-        let _ = m;
     }
 
     fn write_gravity_compensation(&self, d: &mut Data) {
@@ -739,7 +738,7 @@ impl Executor {
             self.residual = (0.0, 0.0);
         }
 
-        self.write_ctrl(m, d);
+        self.write_ctrl(d);
         self.write_gravity_compensation(d);
         let step_res = step(m, d);
 

@@ -257,7 +257,17 @@ impl Ik {
         }
         // The posture pull can drift along the self-motion into a badly conditioned region;
         // retry from the warm start without it and keep the better answer.
-        let b = self.iterate(m, d, target_pos, target_quat, q_warm, max_iters, 0, true, tol);
+        let b = self.iterate(
+            m,
+            d,
+            target_pos,
+            target_quat,
+            q_warm,
+            max_iters,
+            0,
+            true,
+            tol,
+        );
         better(a, b)
     }
 
@@ -287,7 +297,17 @@ impl Ik {
         if a.status == IkStatus::Converged {
             return a;
         }
-        let b = self.iterate(m, d, target_pos, target_quat, q_warm, max_iters, 0, false, tol);
+        let b = self.iterate(
+            m,
+            d,
+            target_pos,
+            target_quat,
+            q_warm,
+            max_iters,
+            0,
+            false,
+            tol,
+        );
         better(a, b)
     }
 

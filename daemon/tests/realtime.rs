@@ -237,15 +237,31 @@ fn unreachable_linear_target_faults_and_the_loop_keeps_running() {
     use mimic_daemon::plan::LinearPlan;
     use mimic_daemon::rt::FaultReason;
     let (h, tel) = start(Clock::Fast, 100_000);
-    let far = LinearPlan { run_id: 9, target_pos: v3(1.6, 0.0, 0.3), target_quat: tool_down(), duration_s: 2.0 };
+    let far = LinearPlan {
+        run_id: 9,
+        target_pos: v3(1.6, 0.0, 0.3),
+        target_quat: tool_down(),
+        duration_s: 2.0,
+    };
     h.send(RtCommand::Linear(Box::new(far))).expect("queue");
-    let ev = wait_for(&h, Duration::from_secs(60), |e| matches!(e, RtEvent::Faulted { .. }));
-    let RtEvent::Faulted { run_id, reason } = ev else { unreachable!() };
+    let ev = wait_for(&h, Duration::from_secs(60), |e| {
+        matches!(e, RtEvent::Faulted { .. })
+    });
+    let RtEvent::Faulted { run_id, reason } = ev else {
+        unreachable!()
+    };
     assert_eq!(run_id, 9);
-    assert!(matches!(reason, FaultReason::IkDiverged { residual_pos_m, .. } if residual_pos_m > 0.01), "{reason:?}");
+    assert!(
+        matches!(reason, FaultReason::IkDiverged { residual_pos_m, .. } if residual_pos_m > 0.01),
+        "{reason:?}"
+    );
     eprintln!("fault: {reason}");
     // The loop brakes to a stop and accepts the next command.
-    let back = LinearPlan { run_id: 10, target_pos: v3(0.4, 0.0, 0.3), ..far };
+    let back = LinearPlan {
+        run_id: 10,
+        target_pos: v3(0.4, 0.0, 0.3),
+        ..far
+    };
     let t0 = Instant::now();
     loop {
         if h.stats.snapshot().state == ExecState::Holding {
@@ -255,12 +271,18 @@ fn unreachable_linear_target_faults_and_the_loop_keeps_running() {
         std::thread::sleep(Duration::from_millis(1));
     }
     h.send(RtCommand::Linear(Box::new(back))).expect("queue");
-    let RtEvent::Finished(r) = wait_for(&h, Duration::from_secs(60), |e| matches!(e, RtEvent::Finished(_))) else {
+    let RtEvent::Finished(r) = wait_for(&h, Duration::from_secs(60), |e| {
+        matches!(e, RtEvent::Finished(_))
+    }) else {
         unreachable!()
     };
     assert_eq!(r.run_id, 10);
     h.shutdown().expect("shutdown");
     let samples = drain(&tel);
-    assert!(samples.iter().any(|s| s.state == ExecState::EStopping as u8));
-    assert!(samples.iter().all(|s| within_limits(&s.q) && s.q.iter().all(|v| v.is_finite())));
+    assert!(samples
+        .iter()
+        .any(|s| s.state == ExecState::EStopping as u8));
+    assert!(samples
+        .iter()
+        .all(|s| within_limits(&s.q) && s.q.iter().all(|v| v.is_finite())));
 }

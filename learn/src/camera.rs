@@ -163,12 +163,14 @@ impl DepthImage {
                 .iter()
                 .map(|&b| b as u16)
                 .collect(),
-            (c, b) => return Err(LearnError::in_file(
-                path,
-                format!(
+            (c, b) => {
+                return Err(LearnError::in_file(
+                    path,
+                    format!(
                     "depth PNG is {c:?} {b:?}; expected 16-bit grayscale (depth units per pixel)"
                 ),
-            )),
+                ))
+            }
         };
         Ok(DepthImage {
             width: w,

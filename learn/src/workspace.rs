@@ -35,8 +35,10 @@ impl Workspace {
     /// The default placing workspace: from the table centre to the target area on the right
     /// (0.5, −0.3) with room to lift: x ∈ [0.25, 0.75], y ∈ [−0.5, 0.2], z ∈ [0, 0.35]. In place
     /// mode the box only bounds the size of the start-relative motion (eq. 3).
-    pub const PLACE: Workspace =
-        Workspace { min: DVec3::new(0.25, -0.5, 0.0), max: DVec3::new(0.75, 0.2, 0.35) };
+    pub const PLACE: Workspace = Workspace {
+        min: DVec3::new(0.25, -0.5, 0.0),
+        max: DVec3::new(0.75, 0.2, 0.35),
+    };
 
     /// From `[x0, x1, y0, y1, z0, z1]`; each lower bound must be below its upper bound.
     pub fn from_array(a: [f64; 6]) -> Result<Workspace, String> {

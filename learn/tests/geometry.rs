@@ -181,22 +181,42 @@ fn table_points_given_as_pixels_are_back_projected_through_depth() {
     use mimic_learn::io::{read_recording, TablePoint, TableSpec};
     use mimic_learn::synth::{self, Noise, SynthOptions, Task};
     let dir = tempfile::tempdir().unwrap();
-    let opts = SynthOptions { noise: Noise::NONE, ..Default::default() };
+    let opts = SynthOptions {
+        noise: Noise::NONE,
+        ..Default::default()
+    };
     synth::write_recording(&synth::generate(Task::Digit(0), 0, &opts), dir.path()).unwrap();
     let rec = read_recording(dir.path()).unwrap();
     let (cam, w2c) = synth::camera_for(Task::Digit(0));
     // Three visible table points (away from the hand's path).
-    let world = [DVec3::new(0.25, 0.2, 0.0), DVec3::new(0.75, 0.2, 0.0), DVec3::new(0.75, 0.45, 0.0)];
+    let world = [
+        DVec3::new(0.25, 0.2, 0.0),
+        DVec3::new(0.75, 0.2, 0.0),
+        DVec3::new(0.75, 0.45, 0.0),
+    ];
     let pix: Vec<TablePoint> = world
         .iter()
         .map(|p| {
             let px = cam.project(w2c.transform_point3(*p)).unwrap();
-            assert!(px.x > 2.0 && px.y > 2.0 && px.x < 317.0 && px.y < 237.0, "{px} outside the image");
-            TablePoint::Pixel { pixel: px.to_array() }
+            assert!(
+                px.x > 2.0 && px.y > 2.0 && px.x < 317.0 && px.y < 237.0,
+                "{px} outside the image"
+            );
+            TablePoint::Pixel {
+                pixel: px.to_array(),
+            }
         })
         .collect();
-    let spec = TableSpec { format_version: 1, o: pix[0], c: pix[1], p: pix[2], depth_frame: 0 };
-    let from_pixels = rec.table_frame(Some(&spec), &DepthOptions::default()).unwrap();
+    let spec = TableSpec {
+        format_version: 1,
+        o: pix[0],
+        c: pix[1],
+        p: pix[2],
+        depth_frame: 0,
+    };
+    let from_pixels = rec
+        .table_frame(Some(&spec), &DepthOptions::default())
+        .unwrap();
     let exact = TableFrame::from_points(
         w2c.transform_point3(world[0]),
         w2c.transform_point3(world[1]),

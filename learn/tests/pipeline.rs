@@ -142,3 +142,44 @@ fn lasa_angle_learns() {
     let l = learn(&p, &learn_opts(18)).unwrap();
     assert!(l.metrics.reproduction_error_m < 0.01, "{:?}", l.metrics);
 }
+
+#[test]
+fn placement_maps_ground_truth_like_the_demos() {
+    use mimic_learn::conv::{quat_from_na, vec_from_na};
+    use mimic_learn::synth::{Noise, Task};
+    let root = tempfile::tempdir().unwrap();
+    let so = SynthOptions {
+        seed: 21,
+        noise: Noise::NONE,
+        camera_landmarks: true,
+        ..Default::default()
+    };
+    let mut inputs = Vec::new();
+    let mut truth = Vec::new();
+    for i in 0..3 {
+        let d = root.path().join(format!("demo_{i}"));
+        synth::write_recording(&synth::generate(Task::Digit(6), i, &so), &d).unwrap();
+        truth.push(synth::read_ground_truth(&d.join("ground_truth.csv")).unwrap());
+        inputs.push(Input::Recording(d));
+    }
+    // No smoothing or trimming: the first and last grid samples are the first and last frames.
+    let opts = PrepareOptions {
+        smooth_frames: Some(0.0),
+        trim_speed: Some(0.0),
+        ..Default::default()
+    };
+    let p = prepare(&inputs, &opts).unwrap();
+    for (i, (d, gt)) in p.demos.iter().zip(&truth).enumerate() {
+        for (row, g) in [(0, &gt[0]), (d.y.nrows() - 1, &gt[gt.len() - 1])] {
+            let y: Vec<f64> = d.y.row(row).iter().copied().collect();
+            let (pos, rot) = mimic_promp::task_space::pose_from_task(&y, &p.q_ref);
+            let want = p.applied.map(i, g.tcp.position);
+            assert!(
+                (vec_from_na(&pos) - want).length() < 1e-9,
+                "demo {i} row {row}"
+            );
+            let a = mimic_learn::conv::angle_between(quat_from_na(&rot), g.tcp.rotation);
+            assert!(a < 1e-9, "demo {i} row {row}: {a}");
+        }
+    }
+}

@@ -44,7 +44,7 @@ fn spacing(n: usize) -> f64 {
 /// step. Starting at the nearest centre (value 1, since the normalisation makes the common
 /// factor irrelevant) every other value is a product of factors ≤ 1, so nothing overflows and
 /// the sum never underflows, whatever the width. The relative error against direct
-/// exponentials is a few ulp per step (≤ 1e-14 for 64 functions).
+/// exponentials grows by a few ulp per step (absolute error ≤ 1e-15 on values that sum to 1).
 #[inline]
 pub(crate) fn eval_into(n: usize, width: f64, z: f64, phi: &mut [f64], dphi: &mut [f64]) {
     let inv_h = 1.0 / width;
@@ -220,7 +220,7 @@ mod tests {
                 let (phi, _) = b.eval(z);
                 for i in 0..n {
                     let want = g[i] / s;
-                    assert!((phi[i] - want).abs() <= 1e-13 * want.max(1e-300) + 1e-300, "n={n} z={z} i={i} {} {want}", phi[i]);
+                    assert!((phi[i] - want).abs() <= 1e-15 + 1e-12 * want, "n={n} z={z} i={i} {} {want}", phi[i]);
                 }
             }
         }

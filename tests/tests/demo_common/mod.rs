@@ -8,8 +8,16 @@ use std::time::{Duration, Instant};
 /// `target/<profile>/NAME`, built by `cargo build` (the `./x test` setup builds every binary).
 pub fn bin(name: &str) -> PathBuf {
     let exe = std::env::current_exe().expect("test executable path");
-    let p = exe.parent().and_then(Path::parent).expect("target dir").join(name);
-    assert!(p.exists(), "{} not found; build the binaries first (`cargo build --release --bins`)", p.display());
+    let p = exe
+        .parent()
+        .and_then(Path::parent)
+        .expect("target dir")
+        .join(name);
+    assert!(
+        p.exists(),
+        "{} not found; build the binaries first (`cargo build --release --bins`)",
+        p.display()
+    );
     p
 }
 
@@ -32,15 +40,30 @@ impl Daemon {
         let log = std::env::temp_dir().join(format!("mimicd-{instance}.log"));
         let file = std::fs::File::create(&log).expect("log file");
         let child = Command::new(bin("mimicd"))
-            .args(["--headless", "--clock", "fast", "--scene", scene, "--instance", &instance])
+            .args([
+                "--headless",
+                "--clock",
+                "fast",
+                "--scene",
+                scene,
+                "--instance",
+                &instance,
+            ])
             .stdin(Stdio::null())
             .stdout(file.try_clone().expect("log handle"))
             .stderr(file)
             .spawn()
             .expect("starting mimicd");
-        let d = Daemon { instance: instance.clone(), child };
-        if let Err(e) = mimic_client::ipc::DaemonClient::connect(&instance, Duration::from_secs(30)) {
-            panic!("mimicd {instance} did not come up: {e}\n{}", std::fs::read_to_string(&log).unwrap_or_default());
+        let d = Daemon {
+            instance: instance.clone(),
+            child,
+        };
+        if let Err(e) = mimic_client::ipc::DaemonClient::connect(&instance, Duration::from_secs(30))
+        {
+            panic!(
+                "mimicd {instance} did not come up: {e}\n{}",
+                std::fs::read_to_string(&log).unwrap_or_default()
+            );
         }
         d
     }
@@ -76,31 +99,64 @@ impl Drop for Daemon {
 
 /// Runs `mimic ARGS` and returns its output.
 pub fn mimic(args: &[&str]) -> Output {
-    Command::new(bin("mimic")).args(args).stdin(Stdio::null()).output().expect("running mimic")
+    Command::new(bin("mimic"))
+        .args(args)
+        .stdin(Stdio::null())
+        .output()
+        .expect("running mimic")
 }
 
 /// Parses the single JSON object `mimic --json` prints.
 pub fn json(out: &Output) -> serde_json::Value {
     let text = String::from_utf8_lossy(&out.stdout);
-    let line = text.lines().find(|l| l.starts_with('{')).unwrap_or_else(|| {
-        panic!("no JSON on stdout\nstdout: {text}\nstderr: {}", String::from_utf8_lossy(&out.stderr))
-    });
-    assert_eq!(text.lines().filter(|l| l.starts_with('{')).count(), 1, "exactly one JSON object: {text}");
+    let line = text
+        .lines()
+        .find(|l| l.starts_with('{'))
+        .unwrap_or_else(|| {
+            panic!(
+                "no JSON on stdout\nstdout: {text}\nstderr: {}",
+                String::from_utf8_lossy(&out.stderr)
+            )
+        });
+    assert_eq!(
+        text.lines().filter(|l| l.starts_with('{')).count(),
+        1,
+        "exactly one JSON object: {text}"
+    );
     serde_json::from_str(line).unwrap_or_else(|e| panic!("bad JSON ({e}): {line}"))
 }
 
 /// Checks the PNG signature and decodes the whole image with the `png` crate; it must not be blank.
 pub fn assert_png(path: &Path) {
     let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{} is not a PNG", path.display());
-    let mut reader = png::Decoder::new(std::io::Cursor::new(bytes)).read_info().expect("PNG header");
+    assert_eq!(
+        &bytes[..8],
+        b"\x89PNG\r\n\x1a\n",
+        "{} is not a PNG",
+        path.display()
+    );
+    let mut reader = png::Decoder::new(std::io::Cursor::new(bytes))
+        .read_info()
+        .expect("PNG header");
     let mut buf = vec![0; reader.output_buffer_size()];
     let frame = reader.next_frame(&mut buf).expect("PNG data");
-    assert!(frame.width > 100 && frame.height > 100, "{}: {}x{}", path.display(), frame.width, frame.height);
-    assert!(buf[..frame.buffer_size()].iter().any(|&b| b < 128), "{} is blank", path.display());
+    assert!(
+        frame.width > 100 && frame.height > 100,
+        "{}: {}x{}",
+        path.display(),
+        frame.width,
+        frame.height
+    );
+    assert!(
+        buf[..frame.buffer_size()].iter().any(|&b| b < 128),
+        "{} is blank",
+        path.display()
+    );
 }
 
 /// Number field `key` of `v`.
 pub fn num(v: &serde_json::Value, key: &str) -> f64 {
-    v[key].as_f64().unwrap_or_else(|| panic!("{key} missing or not a number in {v}"))
+    v[key]
+        .as_f64()
+        .unwrap_or_else(|| panic!("{key} missing or not a number in {v}"))
 }

@@ -55,15 +55,25 @@ impl DaemonGuard {
     /// `mimicd --clock fast --scene SCENE` under a unique instance name, logging to `log_dir`.
     pub fn acquire(instance: &str, scene: &str, log_dir: &Path) -> anyhow::Result<DaemonGuard> {
         if daemon_alive(instance) {
-            let client = DaemonClient::connect(instance, Duration::from_secs(2))
-                .with_context(|| format!("connecting to the mimicd serving instance {instance:?}"))?;
-            return Ok(DaemonGuard { client, kind: DaemonKind::Existing, instance: instance.into(), log: None, child: None });
+            let client =
+                DaemonClient::connect(instance, Duration::from_secs(2)).with_context(|| {
+                    format!("connecting to the mimicd serving instance {instance:?}")
+                })?;
+            return Ok(DaemonGuard {
+                client,
+                kind: DaemonKind::Existing,
+                instance: instance.into(),
+                log: None,
+                child: None,
+            });
         }
         let private = format!("demo-{scene}-{}", std::process::id());
         let exe = mimicd_path();
-        std::fs::create_dir_all(log_dir).with_context(|| format!("creating {}", log_dir.display()))?;
+        std::fs::create_dir_all(log_dir)
+            .with_context(|| format!("creating {}", log_dir.display()))?;
         let log = log_dir.join("mimicd.log");
-        let log_file = std::fs::File::create(&log).with_context(|| format!("creating {}", log.display()))?;
+        let log_file =
+            std::fs::File::create(&log).with_context(|| format!("creating {}", log.display()))?;
         let child = Command::new(&exe)
             .args(["--headless", "--clock", "fast", "--scene", scene, "--instance", &private])
             .stdin(Stdio::null())
@@ -100,12 +110,24 @@ impl DaemonGuard {
             }
             match DaemonClient::connect(&private, Duration::from_millis(200)) {
                 Ok(client) => {
-                    return Ok(DaemonGuard { client, kind: DaemonKind::Private, instance: private, log: Some(log), child });
+                    return Ok(DaemonGuard {
+                        client,
+                        kind: DaemonKind::Private,
+                        instance: private,
+                        log: Some(log),
+                        child,
+                    });
                 }
-                Err(crate::ipc::ClientError::NoDaemon { .. }) if Instant::now() < deadline => continue,
+                Err(crate::ipc::ClientError::NoDaemon { .. }) if Instant::now() < deadline => {
+                    continue
+                }
                 Err(e) => {
                     kill(&mut child);
-                    return Err(Exit::new(UNAVAILABLE, format!("the private mimicd did not come up: {e}")).into());
+                    return Err(Exit::new(
+                        UNAVAILABLE,
+                        format!("the private mimicd did not come up: {e}"),
+                    )
+                    .into());
                 }
             }
         }
@@ -114,7 +136,9 @@ impl DaemonGuard {
     /// Stops a private daemon with SIGTERM and checks that it exits with status 0 (an existing
     /// daemon is left running). Returns the exit code of the private daemon, if any.
     pub fn shutdown(mut self) -> anyhow::Result<Option<i32>> {
-        let Some(mut child) = self.child.take() else { return Ok(None) };
+        let Some(mut child) = self.child.take() else {
+            return Ok(None);
+        };
         let pid = child.id() as libc::pid_t;
         // SAFETY: plain syscall on the pid of our own child process.
         unsafe { libc::kill(pid, libc::SIGTERM) };

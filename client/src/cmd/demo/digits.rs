@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Context;
-use mimic_learn::pipeline::{self, Input, LearnOptions, Learned, Prepared, PrepareOptions};
+use mimic_learn::pipeline::{self, Input, LearnOptions, Learned, PrepareOptions, Prepared};
 use mimic_learn::synth::{self, SynthOptions, Task};
 use mimic_promp::FitOptions;
 use nalgebra::DMatrix;
@@ -87,7 +87,11 @@ impl LearnedSkill {
             return None;
         }
         let s: f64 = (0..n)
-            .map(|r| (0..3).map(|k| (mean[(r, k)] - truth[(r, k)]).powi(2)).sum::<f64>())
+            .map(|r| {
+                (0..3)
+                    .map(|k| (mean[(r, k)] - truth[(r, k)]).powi(2))
+                    .sum::<f64>()
+            })
             .sum();
         Some((s / n as f64).sqrt())
     }
@@ -108,7 +112,12 @@ pub fn learn_recordings(
     for dir in dirs {
         for raw in pipeline::read_input(&Input::Recording(dir.clone()), opts)? {
             // The pipeline's defaults for video recordings: smoothing 1.5 frames, idle cut at 1 cm/s.
-            cleaned.push(pipeline::clean(raw, opts.smooth_frames.unwrap_or(1.5), opts.trim_speed.unwrap_or(0.01), opts)?);
+            cleaned.push(pipeline::clean(
+                raw,
+                opts.smooth_frames.unwrap_or(1.5),
+                opts.trim_speed.unwrap_or(0.01),
+                opts,
+            )?);
         }
     }
     let windows: Vec<Vec<f64>> = cleaned.iter().map(|c| c.t.clone()).collect();
@@ -121,13 +130,21 @@ pub fn learn_recordings(
         options: serde_json::json!({ "n_basis": fit.n_basis, "width": fit.width, "demos": dirs.len() }),
     };
     let learned = pipeline::learn(&prepared, &lopts)?;
-    let truth = if truth { Some(truth_mean(dirs, &windows, &prepared)?) } else { None };
+    let truth = if truth {
+        Some(truth_mean(dirs, &windows, &prepared)?)
+    } else {
+        None
+    };
     Ok((prepared, learned, truth))
 }
 
 /// The ground-truth TCP path of each recording, cut to the frames the pipeline kept, mapped by
 /// the same placement, time-normalised onto the demonstrations' grid and averaged.
-fn truth_mean(dirs: &[PathBuf], windows: &[Vec<f64>], prepared: &Prepared) -> anyhow::Result<DMatrix<f64>> {
+fn truth_mean(
+    dirs: &[PathBuf],
+    windows: &[Vec<f64>],
+    prepared: &Prepared,
+) -> anyhow::Result<DMatrix<f64>> {
     let n = prepared.demos.first().map_or(0, |d| d.len());
     let mut acc = DMatrix::zeros(n, 3);
     for (i, (dir, t)) in dirs.iter().zip(windows).enumerate() {
@@ -152,7 +169,10 @@ fn truth_mean(dirs: &[PathBuf], windows: &[Vec<f64>], prepared: &Prepared) -> an
 /// Pipeline options for the synthetic recordings: the defaults, except that gaps up to 0.4 s are
 /// bridged (the generator's 5-frame occlusion can merge with a dropped frame next to it).
 pub fn recording_options() -> PrepareOptions {
-    PrepareOptions { max_gap_s: 0.4, ..PrepareOptions::default() }
+    PrepareOptions {
+        max_gap_s: 0.4,
+        ..PrepareOptions::default()
+    }
 }
 
 /// Everything `demo digits` reports (`report.json`, and `--json` on stdout).
@@ -189,13 +209,22 @@ pub struct DigitsReport {
 fn check_args(a: &Args) -> anyhow::Result<Vec<usize>> {
     let usage = |m: String| anyhow::Error::new(Exit::new(UNAVAILABLE, m));
     if a.demos < 2 {
-        return Err(usage(format!("--demos {}: a ProMP needs at least 2 demonstrations (the paper uses 10)", a.demos)));
+        return Err(usage(format!(
+            "--demos {}: a ProMP needs at least 2 demonstrations (the paper uses 10)",
+            a.demos
+        )));
     }
     if a.basis == 0 || a.basis > mimic_promp::MAX_BASIS {
-        return Err(usage(format!("--basis {}: choose 1..={} basis functions", a.basis, mimic_promp::MAX_BASIS)));
+        return Err(usage(format!(
+            "--basis {}: choose 1..={} basis functions",
+            a.basis,
+            mimic_promp::MAX_BASIS
+        )));
     }
     if a.digits.is_empty() {
-        return Err(usage("--digits: give at least one digit, e.g. --digits 0,3,7".into()));
+        return Err(usage(
+            "--digits: give at least one digit, e.g. --digits 0,3,7".into(),
+        ));
     }
     if let Some(d) = a.digits.iter().find(|&&d| d > 9) {
         return Err(usage(format!("--digits: {d} is not a digit (0–9)")));
@@ -211,15 +240,25 @@ fn check_args(a: &Args) -> anyhow::Result<Vec<usize>> {
 
 /// Generates the recordings of every requested digit (in parallel).
 fn synthesize(a: &Args, rec_dir: &Path, progress: &Progress) -> anyhow::Result<Vec<Vec<PathBuf>>> {
-    let jobs: Vec<(u8, usize)> = a.digits.iter().flat_map(|&d| (0..a.demos).map(move |i| (d, i))).collect();
+    let jobs: Vec<(u8, usize)> = a
+        .digits
+        .iter()
+        .flat_map(|&d| (0..a.demos).map(move |i| (d, i)))
+        .collect();
     let dirs: Vec<PathBuf> = jobs
         .par_iter()
         .map(|&(d, i)| -> anyhow::Result<PathBuf> {
             // Each digit gets its own variations, like `mimic synth`.
-            let opts = SynthOptions { seed: a.seed.wrapping_add(1000 * u64::from(d)), ..SynthOptions::default() };
-            let dir = rec_dir.join(format!("digit_{d}")).join(format!("demo_{i:02}"));
+            let opts = SynthOptions {
+                seed: a.seed.wrapping_add(1000 * u64::from(d)),
+                ..SynthOptions::default()
+            };
+            let dir = rec_dir
+                .join(format!("digit_{d}"))
+                .join(format!("demo_{i:02}"));
             if dir.exists() {
-                std::fs::remove_dir_all(&dir).with_context(|| format!("clearing {}", dir.display()))?;
+                std::fs::remove_dir_all(&dir)
+                    .with_context(|| format!("clearing {}", dir.display()))?;
             }
             synth::write_recording(&synth::generate(Task::Digit(d), i, &opts), &dir)
                 .with_context(|| format!("writing the synthetic recording {}", dir.display()))?;
@@ -234,12 +273,17 @@ fn synthesize(a: &Args, rec_dir: &Path, progress: &Progress) -> anyhow::Result<V
 pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
     let t0 = Instant::now();
     let counts = check_args(a)?;
-    std::fs::create_dir_all(&a.out).with_context(|| format!("creating the output folder {}", a.out.display()))?;
+    std::fs::create_dir_all(&a.out)
+        .with_context(|| format!("creating the output folder {}", a.out.display()))?;
     let (rec_dir, skill_dir) = (a.out.join("recordings"), a.out.join("skills"));
-    std::fs::create_dir_all(&skill_dir).with_context(|| format!("creating {}", skill_dir.display()))?;
+    std::fs::create_dir_all(&skill_dir)
+        .with_context(|| format!("creating {}", skill_dir.display()))?;
     let nd = a.digits.len() as u64;
     let runs = if a.no_run { 0 } else { nd };
-    let progress = Progress::new(nd * a.demos as u64 + nd + counts.len() as u64 + runs + 1, global.json);
+    let progress = Progress::new(
+        nd * a.demos as u64 + nd + counts.len() as u64 + runs + 1,
+        global.json,
+    );
     let mut timings = serde_json::Map::new();
     let mut lap = Instant::now();
     let mut mark = |name: &str, lap: &mut Instant| {
@@ -252,29 +296,49 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
     mark("synthesise", &mut lap);
 
     progress.stage("learning: keypoints + depth → poses → robot frame → ProMP");
-    let fit = FitOptions { n_basis: a.basis, ..FitOptions::default() };
+    let fit = FitOptions {
+        n_basis: a.basis,
+        ..FitOptions::default()
+    };
     let skills: Vec<LearnedSkill> = a
         .digits
         .par_iter()
         .zip(&sets)
         .map(|(&d, dirs)| -> anyhow::Result<LearnedSkill> {
             let name = format!("digit_{d}");
-            let (prepared, learned, truth) =
-                learn_recordings(&name, dirs, &recording_options(), fit, "mimic demo digits", true)
-                    .with_context(|| format!("learning digit {d}"))?;
+            let (prepared, learned, truth) = learn_recordings(
+                &name,
+                dirs,
+                &recording_options(),
+                fit,
+                "mimic demo digits",
+                true,
+            )
+            .with_context(|| format!("learning digit {d}"))?;
             let path = skill_dir.join(format!("{name}.json"));
-            learned.skill.save(&path).with_context(|| format!("saving {}", path.display()))?;
+            learned
+                .skill
+                .save(&path)
+                .with_context(|| format!("saving {}", path.display()))?;
             progress.inc(1);
-            Ok(LearnedSkill { name, prepared, learned, truth, path })
+            Ok(LearnedSkill {
+                name,
+                prepared,
+                learned,
+                truth,
+                path,
+            })
         })
         .collect::<anyhow::Result<_>>()?;
     if !a.keep_recordings {
-        std::fs::remove_dir_all(&rec_dir).with_context(|| format!("removing {}", rec_dir.display()))?;
+        std::fs::remove_dir_all(&rec_dir)
+            .with_context(|| format!("removing {}", rec_dir.display()))?;
     }
     mark("learn", &mut lap);
 
     progress.stage("Figure 5 sweep over the number of basis functions");
-    let demo_sets: Vec<&[mimic_promp::Demo]> = skills.iter().map(|s| s.prepared.demos.as_slice()).collect();
+    let demo_sets: Vec<&[mimic_promp::Demo]> =
+        skills.iter().map(|s| s.prepared.demos.as_slice()).collect();
     let sweep = report::sweep(&demo_sets, &counts, &fit)?;
     progress.inc(counts.len() as u64);
     mark("sweep", &mut lap);
@@ -316,8 +380,13 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
         daemon = Some(guard.kind);
         instance = Some(guard.instance.clone());
         progress.println(match guard.kind {
-            DaemonKind::Existing => format!("using the mimicd serving instance {:?}", guard.instance),
-            DaemonKind::Private => format!("no mimicd served {:?}: started a private headless one ({:?}, fast clock)", global.instance, guard.instance),
+            DaemonKind::Existing => {
+                format!("using the mimicd serving instance {:?}", guard.instance)
+            }
+            DaemonKind::Private => format!(
+                "no mimicd served {:?}: started a private headless one ({:?}, fast clock)",
+                global.instance, guard.instance
+            ),
         });
         let res = draw_all(&mut guard, &skills, &mut rows, &mut executed, &progress);
         let stop = guard.shutdown();
@@ -342,7 +411,10 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
         instance,
         daemon_exit_code,
         figures: figures.iter().map(|p| p.display().to_string()).collect(),
-        skills: skills.iter().map(|s| s.path.display().to_string()).collect(),
+        skills: skills
+            .iter()
+            .map(|s| s.path.display().to_string())
+            .collect(),
         sweep,
         demos: a.demos,
         basis: a.basis,
@@ -353,8 +425,20 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
     };
     report::write_json(&a.out.join("report.json"), &rep)?;
     let failure = (!ok).then(|| {
-        let bad: Vec<String> = rep.digits.iter().filter(|r| !r.ok).map(|r| r.skill.clone()).collect();
-        (FAILURE, format!("{} failed its acceptance check: {}", bad.len(), bad.join(", ")))
+        let bad: Vec<String> = rep
+            .digits
+            .iter()
+            .filter(|r| !r.ok)
+            .map(|r| r.skill.clone())
+            .collect();
+        (
+            FAILURE,
+            format!(
+                "{} failed its acceptance check: {}",
+                bad.len(),
+                bad.join(", ")
+            ),
+        )
     });
     report::emit(global, &rep, || print_human(&rep, &a.out), failure)
 }
@@ -380,7 +464,9 @@ fn draw_all(
 ) -> anyhow::Result<()> {
     let client = &mut guard.client;
     for s in skills {
-        client.push(&s.learned.skill).with_context(|| format!("pushing {}", s.path.display()))?;
+        client
+            .push(&s.learned.skill)
+            .with_context(|| format!("pushing {}", s.path.display()))?;
     }
     let stream = client.subscribe_telemetry(mimic_shm_schema::qos::TELEMETRY_BUFFER)?;
     for (i, s) in skills.iter().enumerate() {
@@ -405,7 +491,10 @@ pub fn draw_one(
     let mut above = start;
     above[2] += LIFT_M;
     draw::move_to(client, &above)?;
-    let req = crate::ipc::RunRequest { offset: Some(off), ..crate::ipc::RunRequest::new(&s.name) };
+    let req = crate::ipc::RunRequest {
+        offset: Some(off),
+        ..crate::ipc::RunRequest::new(&s.name)
+    };
     let ex = draw::run_skill(client, stream, &req)?;
     row.set_executed(&ex);
     let z0 = mimic_sim::scene::SHEET_TOP_Z;
@@ -413,7 +502,9 @@ pub fn draw_one(
     row.drawn_samples = drawn.len();
     let mean: Vec<[f64; 2]> = {
         let m = s.learned.promp.mean_trajectory(&draw::phases(2000));
-        (0..m.nrows()).map(|r| [m[(r, 0)] + off[0], m[(r, 1)] + off[1]]).collect()
+        (0..m.nrows())
+            .map(|r| [m[(r, 0)] + off[0], m[(r, 1)] + off[1]])
+            .collect()
     };
     row.drawn_to_mean_rms_m = draw::rms_to_polyline(&drawn, &mean);
     let f = ex.result.final_tcp;
@@ -422,14 +513,23 @@ pub fn draw_one(
 }
 
 fn print_human(rep: &DigitsReport, out: &Path) {
-    println!("mimic demo digits: {} digits × {} demonstrations, {} basis functions", rep.digits.len(), rep.demos, rep.basis);
+    println!(
+        "mimic demo digits: {} digits × {} demonstrations, {} basis functions",
+        rep.digits.len(),
+        rep.demos,
+        rep.basis
+    );
     match rep.daemon {
         Some(DaemonKind::Private) => println!(
             "daemon: private headless mimicd {:?} (fast clock), stopped with exit code {}",
             rep.instance.as_deref().unwrap_or("?"),
-            rep.daemon_exit_code.map_or_else(|| "?".into(), |c| c.to_string())
+            rep.daemon_exit_code
+                .map_or_else(|| "?".into(), |c| c.to_string())
         ),
-        Some(DaemonKind::Existing) => println!("daemon: existing mimicd {:?}", rep.instance.as_deref().unwrap_or("?")),
+        Some(DaemonKind::Existing) => println!(
+            "daemon: existing mimicd {:?}",
+            rep.instance.as_deref().unwrap_or("?")
+        ),
         None => println!("daemon: not used (--no-run)"),
     }
     print!("{}", report::draw_table(&rep.digits));
@@ -463,11 +563,22 @@ mod tests {
         let cells: Vec<[f64; 2]> = (0..10).map(grid_offset).collect();
         for (i, a) in cells.iter().enumerate() {
             // A digit (≤ 8 cm tall along x, ≤ 5 cm wide along y) centred at the sheet centre + offset.
-            for corner in [[-0.04, -0.025], [0.04, 0.025], [-0.04, 0.025], [0.04, -0.025]] {
-                assert!(on_sheet(0.5 + a[0] + corner[0], a[1] + corner[1]), "digit {i} leaves the sheet");
+            for corner in [
+                [-0.04, -0.025],
+                [0.04, 0.025],
+                [-0.04, 0.025],
+                [0.04, -0.025],
+            ] {
+                assert!(
+                    on_sheet(0.5 + a[0] + corner[0], a[1] + corner[1]),
+                    "digit {i} leaves the sheet"
+                );
             }
             for b in &cells[i + 1..] {
-                assert!((a[0] - b[0]).abs() >= 0.08 || (a[1] - b[1]).abs() >= 0.05, "cells overlap");
+                assert!(
+                    (a[0] - b[0]).abs() >= 0.08 || (a[1] - b[1]).abs() >= 0.05,
+                    "cells overlap"
+                );
             }
         }
     }
@@ -486,11 +597,26 @@ mod tests {
         };
         assert!(check_args(&base).is_ok());
         for bad in [
-            Args { demos: 1, ..clone_args(&base) },
-            Args { digits: vec![12], ..clone_args(&base) },
-            Args { digits: vec![3, 3], ..clone_args(&base) },
-            Args { basis: 0, ..clone_args(&base) },
-            Args { sweep: "a".into(), ..clone_args(&base) },
+            Args {
+                demos: 1,
+                ..clone_args(&base)
+            },
+            Args {
+                digits: vec![12],
+                ..clone_args(&base)
+            },
+            Args {
+                digits: vec![3, 3],
+                ..clone_args(&base)
+            },
+            Args {
+                basis: 0,
+                ..clone_args(&base)
+            },
+            Args {
+                sweep: "a".into(),
+                ..clone_args(&base)
+            },
         ] {
             let e = check_args(&bad).unwrap_err();
             assert_eq!(crate::exit::code_of(&e), UNAVAILABLE, "{e}");
@@ -498,6 +624,11 @@ mod tests {
     }
 
     fn clone_args(a: &Args) -> Args {
-        Args { digits: a.digits.clone(), out: a.out.clone(), sweep: a.sweep.clone(), ..*a }
+        Args {
+            digits: a.digits.clone(),
+            out: a.out.clone(),
+            sweep: a.sweep.clone(),
+            ..*a
+        }
     }
 }

@@ -47,7 +47,15 @@ pub fn start_pose(p: &ProMp, q_ref: &UnitQuaternion<f64>, offset: [f64; 3]) -> [
 pub fn pose_at(p: &ProMp, q_ref: &UnitQuaternion<f64>, offset: [f64; 3], z: f64) -> [f64; 7] {
     let y = p.mean_at(z);
     let (pos, q) = pose_from_task(y.as_slice(), q_ref);
-    [pos.x + offset[0], pos.y + offset[1], pos.z + offset[2], q.w, q.i, q.j, q.k]
+    [
+        pos.x + offset[0],
+        pos.y + offset[1],
+        pos.z + offset[2],
+        q.w,
+        q.i,
+        q.j,
+        q.k,
+    ]
 }
 
 /// Drains the telemetry buffer into `out` (samples of `run_id` while executing).
@@ -97,22 +105,33 @@ pub fn wait_collect(
         if last_alive.elapsed() > Duration::from_millis(500) {
             last_alive = Instant::now();
             if !daemon_alive(client.instance()) {
-                return Err(ClientError::NoDaemon { instance: client.instance().to_string() });
+                return Err(ClientError::NoDaemon {
+                    instance: client.instance().to_string(),
+                });
             }
         }
         if Instant::now() >= deadline {
-            return Err(ClientError::Timeout { instance: client.instance().to_string(), what: "run completion", timeout });
+            return Err(ClientError::Timeout {
+                instance: client.instance().to_string(),
+                what: "run completion",
+                timeout,
+            });
         }
     }
 }
 
 /// Sends a motion request, retrying for up to 1 s while the daemon still reports the previous
 /// motion as running (its state snapshot can lag the finished event by a few ticks).
-pub fn send_when_ready<T>(mut send: impl FnMut() -> Result<T, ClientError>) -> Result<T, ClientError> {
+pub fn send_when_ready<T>(
+    mut send: impl FnMut() -> Result<T, ClientError>,
+) -> Result<T, ClientError> {
     let deadline = Instant::now() + Duration::from_secs(1);
     loop {
         match send() {
-            Err(ClientError::Rejected { code: RejectCode::Busy, .. }) if Instant::now() < deadline => {
+            Err(ClientError::Rejected {
+                code: RejectCode::Busy,
+                ..
+            }) if Instant::now() < deadline => {
                 std::thread::sleep(Duration::from_millis(2));
             }
             r => return r,
@@ -122,24 +141,39 @@ pub fn send_when_ready<T>(mut send: impl FnMut() -> Result<T, ClientError>) -> R
 
 /// A straight-line move to `pose` (x, y, z[, qw, qx, qy, qz]), waited for.
 pub fn move_to(client: &mut DaemonClient, pose: &[f64]) -> anyhow::Result<RunResult> {
-    let ack = send_when_ready(|| client.move_to(pose, 0.0)).with_context(|| format!("linear move to {pose:.3?}"))?;
-    let (r, _) = wait_collect(client, None, ack.run_id, MOTION_TIMEOUT).with_context(|| format!("linear move to {pose:.3?}"))?;
+    let ack = send_when_ready(|| client.move_to(pose, 0.0))
+        .with_context(|| format!("linear move to {pose:.3?}"))?;
+    let (r, _) = wait_collect(client, None, ack.run_id, MOTION_TIMEOUT)
+        .with_context(|| format!("linear move to {pose:.3?}"))?;
     Ok(r)
 }
 
 /// Runs a skill (after the daemon's feasibility check) and collects its executing telemetry.
-pub fn run_skill(client: &mut DaemonClient, stream: &TelemetryStream, req: &RunRequest) -> anyhow::Result<Executed> {
-    let ack = send_when_ready(|| client.run(req)).with_context(|| format!("running skill {}", req.skill))?;
-    let (result, samples) =
-        wait_collect(client, Some(stream), ack.run_id, MOTION_TIMEOUT).with_context(|| format!("running skill {}", req.skill))?;
+pub fn run_skill(
+    client: &mut DaemonClient,
+    stream: &TelemetryStream,
+    req: &RunRequest,
+) -> anyhow::Result<Executed> {
+    let ack = send_when_ready(|| client.run(req))
+        .with_context(|| format!("running skill {}", req.skill))?;
+    let (result, samples) = wait_collect(client, Some(stream), ack.run_id, MOTION_TIMEOUT)
+        .with_context(|| format!("running skill {}", req.skill))?;
     let expected = result.ticks;
     let missed = expected.saturating_sub(samples.len() as u64);
-    Ok(Executed { result, samples, missed })
+    Ok(Executed {
+        result,
+        samples,
+        missed,
+    })
 }
 
 /// The drawn path: actual TCP positions (x, y) while the tip is within `tol` of the surface `z0`.
 pub fn drawn_path(samples: &[Sample], z0: f64, tol: f64) -> Vec<[f64; 2]> {
-    samples.iter().filter(|s| (s.tcp[2] - z0).abs() <= tol).map(|s| [s.tcp[0], s.tcp[1]]).collect()
+    samples
+        .iter()
+        .filter(|s| (s.tcp[2] - z0).abs() <= tol)
+        .map(|s| [s.tcp[0], s.tcp[1]])
+        .collect()
 }
 
 /// Distance from `p` to the polyline `line` (segments between consecutive points).
@@ -152,7 +186,11 @@ pub fn point_to_polyline(p: [f64; 2], line: &[[f64; 2]]) -> f64 {
         let (a, b) = (w[0], w[1]);
         let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
         let len2 = dx * dx + dy * dy;
-        let s = if len2 > 0.0 { (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / len2).clamp(0.0, 1.0) } else { 0.0 };
+        let s = if len2 > 0.0 {
+            (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / len2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
         let (cx, cy) = (a[0] + s * dx - p[0], a[1] + s * dy - p[1]);
         best = best.min(cx * cx + cy * cy);
     }
@@ -164,7 +202,10 @@ pub fn rms_to_polyline(path: &[[f64; 2]], line: &[[f64; 2]]) -> Option<f64> {
     if path.is_empty() || line.is_empty() {
         return None;
     }
-    let s: f64 = path.iter().map(|p| point_to_polyline(*p, line).powi(2)).sum();
+    let s: f64 = path
+        .iter()
+        .map(|p| point_to_polyline(*p, line).powi(2))
+        .sum();
     Some((s / path.len() as f64).sqrt())
 }
 
@@ -190,8 +231,17 @@ mod tests {
 
     #[test]
     fn drawn_path_keeps_only_touching_samples() {
-        let s = |z: f64| Sample { tick: 0, phase: 0.0, tcp: [0.5, 0.0, z], target: [0.5, 0.0, z] };
-        let path = drawn_path(&[s(0.0002), s(0.0011), s(0.0013), s(-0.0007)], 0.0002, 0.001);
+        let s = |z: f64| Sample {
+            tick: 0,
+            phase: 0.0,
+            tcp: [0.5, 0.0, z],
+            target: [0.5, 0.0, z],
+        };
+        let path = drawn_path(
+            &[s(0.0002), s(0.0011), s(0.0013), s(-0.0007)],
+            0.0002,
+            0.001,
+        );
         assert_eq!(path.len(), 3);
     }
 }

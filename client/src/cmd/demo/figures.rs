@@ -21,7 +21,11 @@ pub fn panel(title: &str, s: &LearnedSkill) -> Panel {
         .prepared
         .demos
         .iter()
-        .map(|d| (0..d.len()).map(|r| [mm(d.y[(r, 0)]), mm(d.y[(r, 1)])]).collect())
+        .map(|d| {
+            (0..d.len())
+                .map(|r| [mm(d.y[(r, 0)]), mm(d.y[(r, 1)])])
+                .collect()
+        })
         .collect();
     let ph = draw::phases(PLOT_SAMPLES);
     let mean = s.learned.promp.mean_trajectory(&ph);
@@ -29,10 +33,17 @@ pub fn panel(title: &str, s: &LearnedSkill) -> Panel {
     Panel {
         title: title.to_string(),
         demos,
-        mean: (0..mean.nrows()).map(|r| [mm(mean[(r, 0)]), mm(mean[(r, 1)])]).collect(),
+        mean: (0..mean.nrows())
+            .map(|r| [mm(mean[(r, 0)]), mm(mean[(r, 1)])])
+            .collect(),
         band: (0..mean.nrows())
             .map(|r| {
-                let (x, y, sx, sy) = (mean[(r, 0)], mean[(r, 1)], 2.0 * std[(r, 0)], 2.0 * std[(r, 1)]);
+                let (x, y, sx, sy) = (
+                    mean[(r, 0)],
+                    mean[(r, 1)],
+                    2.0 * std[(r, 0)],
+                    2.0 * std[(r, 1)],
+                );
                 ([mm(x - sx), mm(y - sy)], [mm(x + sx), mm(y + sy)])
             })
             .collect(),
@@ -58,7 +69,8 @@ pub fn pose_axes(path: &Path, s: &LearnedSkill) -> anyhow::Result<()> {
     let q_ref = s.learned.skill.reference_orientation();
     let ph = draw::phases(PLOT_SAMPLES);
     let mean = s.learned.promp.mean_trajectory(&ph);
-    let (mut pos, mut rot): (Vec<Vector3<f64>>, Vec<UnitQuaternion<f64>>) = (Vec::new(), Vec::new());
+    let (mut pos, mut rot): (Vec<Vector3<f64>>, Vec<UnitQuaternion<f64>>) =
+        (Vec::new(), Vec::new());
     for r in 0..mean.nrows() {
         let y: Vec<f64> = (0..mean.ncols()).map(|c| mean[(r, c)]).collect();
         let (p, q) = pose_from_task(&y, &q_ref);
@@ -69,13 +81,26 @@ pub fn pose_axes(path: &Path, s: &LearnedSkill) -> anyhow::Result<()> {
 }
 
 /// The executed TCP path over the (shifted) ProMP mean.
-pub fn overlay(path: &Path, s: &LearnedSkill, samples: &[Sample], offset: [f64; 3]) -> anyhow::Result<()> {
+pub fn overlay(
+    path: &Path,
+    s: &LearnedSkill,
+    samples: &[Sample],
+    offset: [f64; 3],
+) -> anyhow::Result<()> {
     let ph = draw::phases(PLOT_SAMPLES);
     let mean = s.learned.promp.mean_trajectory(&ph);
-    let mean: Vec<[f64; 3]> =
-        (0..mean.nrows()).map(|r| [mean[(r, 0)] + offset[0], mean[(r, 1)] + offset[1], mean[(r, 2)] + offset[2]]).collect();
+    let mean: Vec<[f64; 3]> = (0..mean.nrows())
+        .map(|r| {
+            [
+                mean[(r, 0)] + offset[0],
+                mean[(r, 1)] + offset[1],
+                mean[(r, 2)] + offset[2],
+            ]
+        })
+        .collect();
     let executed: Vec<[f64; 3]> = samples.iter().map(|s| s.tcp).collect();
-    fig::paths_overlay(path, &executed, &mean).with_context(|| format!("drawing {}", path.display()))
+    fig::paths_overlay(path, &executed, &mean)
+        .with_context(|| format!("drawing {}", path.display()))
 }
 
 /// Writes the digits figures into `out`; returns the files written.
@@ -87,10 +112,15 @@ pub fn digits(
     sweep_points: &[SweepPoint],
 ) -> anyhow::Result<Vec<PathBuf>> {
     let mut files = Vec::new();
-    let panels: Vec<Panel> = skills.iter().zip(rows).map(|(s, r)| panel(&r.skill.replace('_', " "), s)).collect();
+    let panels: Vec<Panel> = skills
+        .iter()
+        .zip(rows)
+        .map(|(s, r)| panel(&r.skill.replace('_', " "), s))
+        .collect();
     for ext in ["png", "svg"] {
         let p = out.join(format!("fig4_demos_and_mean.{ext}"));
-        fig::demos_and_mean_panels(&p, &panels).with_context(|| format!("drawing {}", p.display()))?;
+        fig::demos_and_mean_panels(&p, &panels)
+            .with_context(|| format!("drawing {}", p.display()))?;
         files.push(p);
         let p = out.join(format!("fig5_basis_sweep.{ext}"));
         sweep(&p, sweep_points)?;

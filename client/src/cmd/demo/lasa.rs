@@ -75,18 +75,38 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
     let usage = |m: String| anyhow::Error::new(Exit::new(UNAVAILABLE, m));
     let counts = report::parse_sweep(&a.sweep).map_err(usage)?;
     if a.basis == 0 || a.basis > mimic_promp::MAX_BASIS {
-        return Err(usage(format!("--basis {}: choose 1..={}", a.basis, mimic_promp::MAX_BASIS)));
+        return Err(usage(format!(
+            "--basis {}: choose 1..={}",
+            a.basis,
+            mimic_promp::MAX_BASIS
+        )));
     }
-    if a.shape.is_empty() || !a.shape.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
-        return Err(usage(format!("--shape {:?}: give a shape name such as Angle or CShape", a.shape)));
+    if a.shape.is_empty()
+        || !a
+            .shape
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+    {
+        return Err(usage(format!(
+            "--shape {:?}: give a shape name such as Angle or CShape",
+            a.shape
+        )));
     }
-    let data = a.data.clone().unwrap_or_else(|| PathBuf::from(DEFAULT_DATA));
+    let data = a
+        .data
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(DEFAULT_DATA));
     let csv = data.join(format!("{}.csv", a.shape));
     if !csv.is_file() {
         let mut known: Vec<String> = std::fs::read_dir(&data)
             .map(|d| {
                 d.filter_map(|e| e.ok())
-                    .filter_map(|e| e.file_name().to_str().and_then(|n| n.strip_suffix(".csv")).map(str::to_string))
+                    .filter_map(|e| {
+                        e.file_name()
+                            .to_str()
+                            .and_then(|n| n.strip_suffix(".csv"))
+                            .map(str::to_string)
+                    })
                     .collect()
             })
             .unwrap_or_default();
@@ -95,15 +115,26 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
             "{} not found; shapes in {}: {} (or pass --data DIR)",
             csv.display(),
             data.display(),
-            if known.is_empty() { "none".into() } else { known.join(", ") }
+            if known.is_empty() {
+                "none".into()
+            } else {
+                known.join(", ")
+            }
         )));
     }
-    let out = a.out.clone().unwrap_or_else(|| PathBuf::from("out/lasa").join(&a.shape));
-    std::fs::create_dir_all(&out).with_context(|| format!("creating the output folder {}", out.display()))?;
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("out/lasa").join(&a.shape));
+    std::fs::create_dir_all(&out)
+        .with_context(|| format!("creating the output folder {}", out.display()))?;
     let progress = Progress::new(4, global.json);
 
     progress.stage(format!("learning {}", a.shape));
-    let fit = FitOptions { n_basis: a.basis, ..FitOptions::default() };
+    let fit = FitOptions {
+        n_basis: a.basis,
+        ..FitOptions::default()
+    };
     let prepared = pipeline::prepare(&[Input::Lasa(csv.clone())], &PrepareOptions::default())
         .with_context(|| format!("reading {}", csv.display()))?;
     let name = format!("lasa_{}", a.shape);
@@ -118,8 +149,17 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
         },
     )?;
     let path = out.join(format!("{name}.json"));
-    learned.skill.save(&path).with_context(|| format!("saving {}", path.display()))?;
-    let s = LearnedSkill { name: name.clone(), prepared, learned, truth: None, path };
+    learned
+        .skill
+        .save(&path)
+        .with_context(|| format!("saving {}", path.display()))?;
+    let s = LearnedSkill {
+        name: name.clone(),
+        prepared,
+        learned,
+        truth: None,
+        path,
+    };
     progress.inc(1);
     let sweep = report::sweep(&[s.prepared.demos.as_slice()], &counts, &fit)?;
     progress.inc(1);
@@ -142,15 +182,21 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
         log_likelihood_per_sample: s.learned.metrics.log_likelihood_per_sample,
         telemetry_hash: None,
     };
-    let (mut daemon, mut instance, mut daemon_exit_code, mut executed) = (None, None, None, Vec::new());
+    let (mut daemon, mut instance, mut daemon_exit_code, mut executed) =
+        (None, None, None, Vec::new());
     if !a.no_run {
         progress.stage("drawing on the sheet");
         let mut guard = DaemonGuard::acquire(&global.instance, "digits", &out)?;
         daemon = Some(guard.kind);
         instance = Some(guard.instance.clone());
         let res = (|| -> anyhow::Result<_> {
-            guard.client.push(&s.learned.skill).with_context(|| format!("pushing {}", s.path.display()))?;
-            let stream = guard.client.subscribe_telemetry(mimic_shm_schema::qos::TELEMETRY_BUFFER)?;
+            guard
+                .client
+                .push(&s.learned.skill)
+                .with_context(|| format!("pushing {}", s.path.display()))?;
+            let stream = guard
+                .client
+                .subscribe_telemetry(mimic_shm_schema::qos::TELEMETRY_BUFFER)?;
             let off = row.offset_m;
             draw_one(&mut guard.client, &stream, &s, off, &mut row)
         })();
@@ -162,7 +208,8 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
     row.judge(!a.no_run);
     let rows = vec![row];
     progress.stage("figures");
-    let figures = super::figures::digits(&out, std::slice::from_ref(&s), &rows, &[executed], &sweep)?;
+    let figures =
+        super::figures::digits(&out, std::slice::from_ref(&s), &rows, &[executed], &sweep)?;
     progress.inc(1);
     progress.finish();
 
@@ -186,18 +233,29 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
         global,
         &rep,
         || {
-        println!(
-            "mimic demo lasa: {} ({} demonstrations, scale {:.3}, {} basis functions)",
-            a.shape, rep.demos, rep.scale, a.basis
-        );
-        if let (Some(k), Some(i)) = (rep.daemon, &rep.instance) {
-            println!("daemon: {} mimicd {i:?}", if k == DaemonKind::Private { "private headless" } else { "existing" });
-        }
-        print!("{}", report::draw_table(&rep.shapes));
-        println!("figures: {}", rep.figures.join(", "));
-        println!("report: {}", out.join("report.json").display());
-        println!("{} in {:.1} s", if ok { "OK" } else { "FAILED" }, rep.wall_time_s);
-            },
+            println!(
+                "mimic demo lasa: {} ({} demonstrations, scale {:.3}, {} basis functions)",
+                a.shape, rep.demos, rep.scale, a.basis
+            );
+            if let (Some(k), Some(i)) = (rep.daemon, &rep.instance) {
+                println!(
+                    "daemon: {} mimicd {i:?}",
+                    if k == DaemonKind::Private {
+                        "private headless"
+                    } else {
+                        "existing"
+                    }
+                );
+            }
+            print!("{}", report::draw_table(&rep.shapes));
+            println!("figures: {}", rep.figures.join(", "));
+            println!("report: {}", out.join("report.json").display());
+            println!(
+                "{} in {:.1} s",
+                if ok { "OK" } else { "FAILED" },
+                rep.wall_time_s
+            );
+        },
         failure,
     )
 }

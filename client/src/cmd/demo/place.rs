@@ -24,7 +24,9 @@ use super::digits::{learn_recordings, recording_options, LearnedSkill};
 use super::draw::{self, Sample};
 use super::progress::Progress;
 use crate::exit::{Exit, FAILURE, REJECTED, UNAVAILABLE};
-use crate::ipc::{ClientError, DaemonClient, RunRequest, TelemetryStream, Via, DEFAULT_VIA_SIGMA_M};
+use crate::ipc::{
+    ClientError, DaemonClient, RunRequest, TelemetryStream, Via, DEFAULT_VIA_SIGMA_M,
+};
 use crate::Global;
 
 /// Arguments of `mimic demo place`.
@@ -77,23 +79,40 @@ pub fn tool_down() -> UnitQuaternion<f64> {
 }
 
 /// The workspace box of the placing demonstrations (the whole reachable table front).
-pub const PLACE_WORKSPACE: Workspace =
-    Workspace { min: glam::DVec3::new(0.25, -0.55, 0.0), max: glam::DVec3::new(0.75, 0.35, 0.40) };
+pub const PLACE_WORKSPACE: Workspace = Workspace {
+    min: glam::DVec3::new(0.25, -0.55, 0.0),
+    max: glam::DVec3::new(0.75, 0.35, 0.40),
+};
 
 /// Default targets: the centre and four points 6 cm inside the corners of the target area.
 pub fn default_targets() -> Vec<[f64; 2]> {
     let [cx, cy] = mimic_sim::scene::TARGET_CENTER;
-    vec![[cx, cy], [cx + 0.05, cy + 0.05], [cx - 0.05, cy - 0.05], [cx + 0.05, cy - 0.05], [cx - 0.05, cy + 0.05]]
+    vec![
+        [cx, cy],
+        [cx + 0.05, cy + 0.05],
+        [cx - 0.05, cy - 0.05],
+        [cx + 0.05, cy - 0.05],
+        [cx - 0.05, cy + 0.05],
+    ]
 }
 
 /// Parses `x,y;x,y;…`.
 pub fn parse_targets(s: &str) -> Result<Vec<[f64; 2]>, String> {
     let mut out = Vec::new();
-    for (i, part) in s.split(';').map(str::trim).filter(|p| !p.is_empty()).enumerate() {
-        out.push(parse_xy(part).map_err(|e| format!("--targets: target {} ({part:?}): {e}", i + 1))?);
+    for (i, part) in s
+        .split(';')
+        .map(str::trim)
+        .filter(|p| !p.is_empty())
+        .enumerate()
+    {
+        out.push(
+            parse_xy(part).map_err(|e| format!("--targets: target {} ({part:?}): {e}", i + 1))?,
+        );
     }
     if out.is_empty() {
-        return Err("--targets: no target given; write e.g. --targets '0.5,-0.3;0.45,-0.25'".into());
+        return Err(
+            "--targets: no target given; write e.g. --targets '0.5,-0.3;0.45,-0.25'".into(),
+        );
     }
     Ok(out)
 }
@@ -104,7 +123,12 @@ pub fn parse_xy(s: &str) -> Result<[f64; 2], String> {
     if v.len() != 2 {
         return Err(format!("expected two numbers x,y, got {s:?}"));
     }
-    let num = |t: &str| t.parse::<f64>().ok().filter(|x| x.is_finite()).ok_or_else(|| format!("{t:?} is not a number"));
+    let num = |t: &str| {
+        t.parse::<f64>()
+            .ok()
+            .filter(|x| x.is_finite())
+            .ok_or_else(|| format!("{t:?} is not a number"))
+    };
     Ok([num(v[0])?, num(v[1])?])
 }
 
@@ -188,9 +212,13 @@ pub fn learn_place(a: &Args, out: &Path, progress: &Progress) -> anyhow::Result<
         .map(|i| -> anyhow::Result<PathBuf> {
             let dir = rec_dir.join(format!("demo_{i:02}"));
             if dir.exists() {
-                std::fs::remove_dir_all(&dir).with_context(|| format!("clearing {}", dir.display()))?;
+                std::fs::remove_dir_all(&dir)
+                    .with_context(|| format!("clearing {}", dir.display()))?;
             }
-            let opts = SynthOptions { seed: a.seed, ..SynthOptions::default() };
+            let opts = SynthOptions {
+                seed: a.seed,
+                ..SynthOptions::default()
+            };
             synth::write_recording(&synth::generate(Task::Place, i, &opts), &dir)
                 .with_context(|| format!("writing the synthetic recording {}", dir.display()))?;
             progress.inc(1);
@@ -198,11 +226,20 @@ pub fn learn_place(a: &Args, out: &Path, progress: &Progress) -> anyhow::Result<
         })
         .collect::<anyhow::Result<_>>()?;
     let mut opts = recording_options();
-    opts.place = PlaceOptions { mode: Mode::Place, workspace: PLACE_WORKSPACE, ..PlaceOptions::default() };
-    let fit = FitOptions { n_basis: a.basis, ..FitOptions::default() };
-    let (prepared, mut learned, truth) = learn_recordings("place", &dirs, &opts, fit, "mimic demo place", false)?;
+    opts.place = PlaceOptions {
+        mode: Mode::Place,
+        workspace: PLACE_WORKSPACE,
+        ..PlaceOptions::default()
+    };
+    let fit = FitOptions {
+        n_basis: a.basis,
+        ..FitOptions::default()
+    };
+    let (prepared, mut learned, truth) =
+        learn_recordings("place", &dirs, &opts, fit, "mimic demo place", false)?;
     if !a.keep_recordings {
-        std::fs::remove_dir_all(&rec_dir).with_context(|| format!("removing {}", rec_dir.display()))?;
+        std::fs::remove_dir_all(&rec_dir)
+            .with_context(|| format!("removing {}", rec_dir.display()))?;
     }
     // The human grasps from a low angle with the thumb on top; a parallel gripper cannot take a
     // cube off the table that way. Grasping is given (as in the paper): the start orientation
@@ -210,9 +247,18 @@ pub fn learn_place(a: &Args, out: &Path, progress: &Progress) -> anyhow::Result<
     // is kept: R'(z) = R(z)·D with D = R(0)⁻¹·R_down.
     retarget_grasp(&mut learned, tool_down())?;
     let path = out.join("place.json");
-    learned.skill.save(&path).with_context(|| format!("saving {}", path.display()))?;
+    learned
+        .skill
+        .save(&path)
+        .with_context(|| format!("saving {}", path.display()))?;
     progress.inc(1);
-    Ok(LearnedSkill { name: "place".into(), prepared, learned, truth, path })
+    Ok(LearnedSkill {
+        name: "place".into(),
+        prepared,
+        learned,
+        truth,
+        path,
+    })
 }
 
 /// Right-multiplies every orientation of a 6-D skill by the constant D = R(0)⁻¹·R_down, so its
@@ -220,7 +266,10 @@ pub fn learn_place(a: &Args, out: &Path, progress: &Progress) -> anyhow::Result<
 /// frame). With `R = R_ref·Exp(r)`: `R·D = (R_ref·D)·Exp(D⁻¹ r)`, so the reference becomes R_ref·D
 /// and the rotation-vector dimensions are rotated by D⁻¹ — a linear map of the weights, applied
 /// to μ_ω, Σ_ω and Σ_y exactly.
-pub fn retarget_grasp(learned: &mut mimic_learn::pipeline::Learned, down: UnitQuaternion<f64>) -> anyhow::Result<()> {
+pub fn retarget_grasp(
+    learned: &mut mimic_learn::pipeline::Learned,
+    down: UnitQuaternion<f64>,
+) -> anyhow::Result<()> {
     let q_ref = learned.skill.reference_orientation();
     let q_new = retarget_promp(&mut learned.promp, &q_ref, down)?;
     let p = &learned.promp;
@@ -238,13 +287,21 @@ pub fn retarget_grasp(learned: &mut mimic_learn::pipeline::Learned, down: UnitQu
 }
 
 /// [`retarget_grasp`] on a ProMP with reference `q_ref`; returns the new reference orientation.
-pub fn retarget_promp(p: &mut mimic_promp::ProMp, q_ref: &UnitQuaternion<f64>, down: UnitQuaternion<f64>) -> anyhow::Result<UnitQuaternion<f64>> {
+pub fn retarget_promp(
+    p: &mut mimic_promp::ProMp,
+    q_ref: &UnitQuaternion<f64>,
+    down: UnitQuaternion<f64>,
+) -> anyhow::Result<UnitQuaternion<f64>> {
     if p.dims != 6 {
-        anyhow::bail!("the placing skill has {} dims; expected 6 (x, y, z, rx, ry, rz)", p.dims);
+        anyhow::bail!(
+            "the placing skill has {} dims; expected 6 (x, y, z, rx, ry, rz)",
+            p.dims
+        );
     }
     let q_ref = *q_ref;
     let start = draw::start_pose(p, &q_ref, [0.0; 3]);
-    let r0 = UnitQuaternion::from_quaternion(Quaternion::new(start[3], start[4], start[5], start[6]));
+    let r0 =
+        UnitQuaternion::from_quaternion(Quaternion::new(start[3], start[4], start[5], start[6]));
     let d = r0.inverse() * down;
     let m = d.inverse().to_rotation_matrix().into_inner();
     let n = p.basis.n;
@@ -294,7 +351,9 @@ pub fn latest(stream: &TelemetryStream) -> anyhow::Result<TelemetryMsg> {
     }
     match last {
         Some(t) => Ok(t),
-        None => stream.recv_timeout(Duration::from_secs(1))?.context("mimicd publishes no telemetry"),
+        None => stream
+            .recv_timeout(Duration::from_secs(1))?
+            .context("mimicd publishes no telemetry"),
     }
 }
 
@@ -330,7 +389,8 @@ fn wait_sim(stream: &TelemetryStream, seconds: f64) -> anyhow::Result<TelemetryM
 }
 
 fn gripper(client: &mut DaemonClient, stream: &TelemetryStream, width: f64) -> anyhow::Result<f64> {
-    draw::send_when_ready(|| client.gripper(width)).with_context(|| format!("gripper to {width} m"))?;
+    draw::send_when_ready(|| client.gripper(width))
+        .with_context(|| format!("gripper to {width} m"))?;
     wait_gripper(stream)
 }
 
@@ -339,7 +399,12 @@ fn pose(p: [f64; 3], q: &UnitQuaternion<f64>) -> [f64; 7] {
 }
 
 /// Straight line above `at` (TCP position), down to it, close: returns the held opening.
-fn grasp(client: &mut DaemonClient, stream: &TelemetryStream, at: [f64; 3], q: &UnitQuaternion<f64>) -> anyhow::Result<f64> {
+fn grasp(
+    client: &mut DaemonClient,
+    stream: &TelemetryStream,
+    at: [f64; 3],
+    q: &UnitQuaternion<f64>,
+) -> anyhow::Result<f64> {
     gripper(client, stream, OPEN_M)?;
     draw::move_to(client, &pose([at[0], at[1], at[2] + HOVER_M], q))?;
     draw::move_to(client, &pose(at, q))?;
@@ -347,7 +412,11 @@ fn grasp(client: &mut DaemonClient, stream: &TelemetryStream, at: [f64; 3], q: &
 }
 
 /// Open, then straight up.
-fn release(client: &mut DaemonClient, stream: &TelemetryStream, q: &UnitQuaternion<f64>) -> anyhow::Result<()> {
+fn release(
+    client: &mut DaemonClient,
+    stream: &TelemetryStream,
+    q: &UnitQuaternion<f64>,
+) -> anyhow::Result<()> {
     gripper(client, stream, OPEN_M)?;
     let p = latest(stream)?.tcp_actual;
     draw::move_to(client, &pose([p[0], p[1], p[2] + HOVER_M], q))?;
@@ -355,13 +424,27 @@ fn release(client: &mut DaemonClient, stream: &TelemetryStream, q: &UnitQuaterni
 }
 
 /// The run request that places the cube held at `grasp_at` on `target`.
-pub fn place_request(s: &LearnedSkill, grasp_at: [f64; 3], target: [f64; 2], shift: [f64; 2], speed: f64) -> RunRequest {
+pub fn place_request(
+    s: &LearnedSkill,
+    grasp_at: [f64; 3],
+    target: [f64; 2],
+    shift: [f64; 2],
+    speed: f64,
+) -> RunRequest {
     let m0 = s.learned.promp.mean_at(0.0);
-    let offset = [grasp_at[0] - m0[0] + shift[0], grasp_at[1] - m0[1] + shift[1], grasp_at[2] - m0[2]];
+    let offset = [
+        grasp_at[0] - m0[0] + shift[0],
+        grasp_at[1] - m0[1] + shift[1],
+        grasp_at[2] - m0[2],
+    ];
     let goal_z = mimic_sim::scene::CUBE_SIZE / 2.0 + RELEASE_HEIGHT_M - GRASP_BELOW_CENTRE_M;
     RunRequest {
         offset: Some(offset),
-        goal: Some(Via { phase: 1.0, xyz: [target[0] + shift[0], target[1] + shift[1], goal_z], sigma_m: DEFAULT_VIA_SIGMA_M }),
+        goal: Some(Via {
+            phase: 1.0,
+            xyz: [target[0] + shift[0], target[1] + shift[1], goal_z],
+            sigma_m: DEFAULT_VIA_SIGMA_M,
+        }),
         speed: Some(speed),
         ..RunRequest::new(&s.name)
     }
@@ -372,10 +455,17 @@ pub fn conditioned_mean(s: &LearnedSkill, req: &RunRequest) -> anyhow::Result<Ve
     let off = req.offset.unwrap_or([0.0; 3]);
     let mut p = s.learned.promp.shifted(&off)?;
     if let Some(g) = req.goal {
-        p = p.condition(&[Observation::position(1.0, &[0, 1, 2], &g.xyz, g.sigma_m * g.sigma_m)])?;
+        p = p.condition(&[Observation::position(
+            1.0,
+            &[0, 1, 2],
+            &g.xyz,
+            g.sigma_m * g.sigma_m,
+        )])?;
     }
     let m = p.mean_trajectory(&draw::phases(300));
-    Ok((0..m.nrows()).map(|r| [m[(r, 0)], m[(r, 1)], m[(r, 2)]]).collect())
+    Ok((0..m.nrows())
+        .map(|r| [m[(r, 0)], m[(r, 1)], m[(r, 2)]])
+        .collect())
 }
 
 fn place_one(
@@ -392,7 +482,10 @@ fn place_one(
     let at = [obj[0], obj[1], obj[2] - GRASP_BELOW_CENTRE_M];
     row.grip_width_m = Some(grasp(client, stream, at, &q)?);
     if row.grip_width_m.is_some_and(|w| w < 0.03) {
-        anyhow::bail!("the gripper closed to {:.1} mm: it missed the cube", row.grip_width_m.unwrap_or(0.0) * 1e3);
+        anyhow::bail!(
+            "the gripper closed to {:.1} mm: it missed the cube",
+            row.grip_width_m.unwrap_or(0.0) * 1e3
+        );
     }
     let req = place_request(s, at, target, [0.0; 2], speed);
     let ex = draw::run_skill(client, stream, &req)?;
@@ -410,10 +503,19 @@ fn place_one(
 }
 
 /// Carries the cube from wherever it is back to `home` (cube centre) with straight-line moves.
-fn return_cube(client: &mut DaemonClient, stream: &TelemetryStream, home: [f64; 3]) -> anyhow::Result<()> {
+fn return_cube(
+    client: &mut DaemonClient,
+    stream: &TelemetryStream,
+    home: [f64; 3],
+) -> anyhow::Result<()> {
     let q = tool_down();
     let obj = latest(stream)?.object_pos;
-    grasp(client, stream, [obj[0], obj[1], obj[2] - GRASP_BELOW_CENTRE_M], &q)?;
+    grasp(
+        client,
+        stream,
+        [obj[0], obj[1], obj[2] - GRASP_BELOW_CENTRE_M],
+        &q,
+    )?;
     let at = [home[0], home[1], home[2] - GRASP_BELOW_CENTRE_M];
     let p = latest(stream)?.tcp_actual;
     draw::move_to(client, &pose([p[0], p[1], p[2] + HOVER_M], &q))?;
@@ -429,20 +531,35 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
     let t0 = Instant::now();
     let usage = |m: String| anyhow::Error::new(Exit::new(UNAVAILABLE, m));
     if a.demos < 2 {
-        return Err(usage(format!("--demos {}: a ProMP needs at least 2 demonstrations", a.demos)));
+        return Err(usage(format!(
+            "--demos {}: a ProMP needs at least 2 demonstrations",
+            a.demos
+        )));
     }
     if a.basis == 0 || a.basis > mimic_promp::MAX_BASIS {
-        return Err(usage(format!("--basis {}: choose 1..={}", a.basis, mimic_promp::MAX_BASIS)));
+        return Err(usage(format!(
+            "--basis {}: choose 1..={}",
+            a.basis,
+            mimic_promp::MAX_BASIS
+        )));
     }
     if !(a.speed.is_finite() && a.speed > 0.0 && a.speed <= 4.0) {
-        return Err(usage(format!("--speed {}: give a factor in (0, 4]", a.speed)));
+        return Err(usage(format!(
+            "--speed {}: give a factor in (0, 4]",
+            a.speed
+        )));
     }
     let targets = match &a.targets {
         Some(s) => parse_targets(s).map_err(usage)?,
         None => default_targets(),
     };
-    let shift = a.start_shift.as_deref().map(|s| parse_xy(s).map_err(|e| usage(format!("--start-shift: {e}")))).transpose()?;
-    std::fs::create_dir_all(&a.out).with_context(|| format!("creating the output folder {}", a.out.display()))?;
+    let shift = a
+        .start_shift
+        .as_deref()
+        .map(|s| parse_xy(s).map_err(|e| usage(format!("--start-shift: {e}"))))
+        .transpose()?;
+    std::fs::create_dir_all(&a.out)
+        .with_context(|| format!("creating the output folder {}", a.out.display()))?;
     let progress = Progress::new(a.demos as u64 + 2 + targets.len() as u64 + 1, global.json);
     progress.stage("synthesising and learning the placing skill");
     let s = learn_place(a, &a.out, &progress)?;
@@ -451,13 +568,27 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
     let mut guard = DaemonGuard::acquire(&global.instance, "place", &a.out)?;
     progress.println(match guard.kind {
         DaemonKind::Existing => format!("using the mimicd serving instance {:?}", guard.instance),
-        DaemonKind::Private => format!("no mimicd served {:?}: started a private headless one ({:?}, fast clock)", global.instance, guard.instance),
+        DaemonKind::Private => format!(
+            "no mimicd served {:?}: started a private headless one ({:?}, fast clock)",
+            global.instance, guard.instance
+        ),
     });
     let kind = guard.kind;
     let instance = guard.instance.clone();
     let mut rows = Vec::new();
     let mut paths = Vec::new();
-    let res = execute(&mut guard, &s, &targets, shift, a.speed, &progress, &mut rows, &mut paths);
+    let res = execute(
+        &mut guard,
+        &s,
+        &Job {
+            targets: &targets,
+            shift,
+            speed: a.speed,
+        },
+        &progress,
+        &mut rows,
+        &mut paths,
+    );
     let stop = guard.shutdown();
     let probe = res?;
     let daemon_exit_code = stop?;
@@ -468,19 +599,44 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
     let means: Vec<Vec<[f64; 3]>> = rows
         .iter()
         .map(|r| {
-            let at = [r.object_start[0], r.object_start[1], r.object_start[2] - GRASP_BELOW_CENTRE_M];
+            let at = [
+                r.object_start[0],
+                r.object_start[1],
+                r.object_start[2] - GRASP_BELOW_CENTRE_M,
+            ];
             conditioned_mean(&s, &place_request(&s, at, r.target, [0.0; 2], a.speed))
         })
         .collect::<anyhow::Result<_>>()?;
     if !means.is_empty() {
-        let tg: Vec<[f64; 3]> = rows.iter().map(|r| [r.target[0], r.target[1], 0.0]).collect();
-        let at = rows.first().map_or([0.5, 0.0, 0.012], |r| [r.object_start[0], r.object_start[1], r.object_start[2] - GRASP_BELOW_CENTRE_M]);
+        let tg: Vec<[f64; 3]> = rows
+            .iter()
+            .map(|r| [r.target[0], r.target[1], 0.0])
+            .collect();
+        let at = rows.first().map_or([0.5, 0.0, 0.012], |r| {
+            [
+                r.object_start[0],
+                r.object_start[1],
+                r.object_start[2] - GRASP_BELOW_CENTRE_M,
+            ]
+        });
         let m0 = s.learned.promp.mean_at(0.0);
-        let original = conditioned_mean(&s, &RunRequest { offset: Some([at[0] - m0[0], at[1] - m0[1], at[2] - m0[2]]), ..RunRequest::new("place") })?;
-        let table = [mimic_sim::scene::TABLE_X_MIN, mimic_sim::scene::TABLE_X_MIN + mimic_sim::scene::TABLE_SIZE_X, -0.5, 0.3];
+        let original = conditioned_mean(
+            &s,
+            &RunRequest {
+                offset: Some([at[0] - m0[0], at[1] - m0[1], at[2] - m0[2]]),
+                ..RunRequest::new("place")
+            },
+        )?;
+        let table = [
+            mimic_sim::scene::TABLE_X_MIN,
+            mimic_sim::scene::TABLE_X_MIN + mimic_sim::scene::TABLE_SIZE_X,
+            -0.5,
+            0.3,
+        ];
         for ext in ["png", "svg"] {
             let p = a.out.join(format!("fig6_targets.{ext}"));
-            crate::figures::targets_plot(&p, table, &means, &tg, Some(&original)).with_context(|| format!("drawing {}", p.display()))?;
+            crate::figures::targets_plot(&p, table, &means, &tg, Some(&original))
+                .with_context(|| format!("drawing {}", p.display()))?;
             figures.push(p.display().to_string());
         }
         for (i, (r, ex)) in rows.iter().zip(&paths).enumerate() {
@@ -489,7 +645,8 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
             }
             let exec: Vec<[f64; 3]> = ex.iter().map(|x| x.tcp).collect();
             let p = a.out.join(format!("executed_target_{i}.png"));
-            crate::figures::paths_overlay(&p, &exec, &means[i]).with_context(|| format!("drawing {}", p.display()))?;
+            crate::figures::paths_overlay(&p, &exec, &means[i])
+                .with_context(|| format!("drawing {}", p.display()))?;
             figures.push(p.display().to_string());
             let _ = r;
         }
@@ -520,56 +677,90 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
     };
     super::report::write_json(&a.out.join("report.json"), &rep)?;
     let failure = match &rep.start_shift {
-        Some(p) if p.rejected => {
-            Some((REJECTED, format!("start shifted by {:?} m: refused before motion: {}", p.shift, p.reason)))
-        }
+        Some(p) if p.rejected => Some((
+            REJECTED,
+            format!(
+                "start shifted by {:?} m: refused before motion: {}",
+                p.shift, p.reason
+            ),
+        )),
         Some(_) => None,
         None if !ok => {
             let bad = rep.targets.iter().filter(|r| !r.ok).count();
-            Some((FAILURE, format!("{bad} of {} placements failed", rep.targets.len())))
+            Some((
+                FAILURE,
+                format!("{bad} of {} placements failed", rep.targets.len()),
+            ))
         }
         None => None,
     };
     super::report::emit(global, &rep, || print_human(&rep, &a.out), failure)
 }
 
+/// What to do on the daemon.
+#[derive(Clone, Copy)]
+struct Job<'a> {
+    targets: &'a [[f64; 2]],
+    shift: Option<[f64; 2]>,
+    speed: f64,
+}
+
 /// Pushes the skill; with a start shift, only probes feasibility; otherwise places on every target.
 fn execute(
     guard: &mut DaemonGuard,
     s: &LearnedSkill,
-    targets: &[[f64; 2]],
-    shift: Option<[f64; 2]>,
-    speed: f64,
+    job: &Job<'_>,
     progress: &Progress,
     rows: &mut Vec<TargetRow>,
     paths: &mut Vec<Vec<Sample>>,
 ) -> anyhow::Result<Option<ShiftProbe>> {
+    let Job {
+        targets,
+        shift,
+        speed,
+    } = *job;
     let client = &mut guard.client;
-    client.push(&s.learned.skill).with_context(|| format!("pushing {}", s.path.display()))?;
+    client
+        .push(&s.learned.skill)
+        .with_context(|| format!("pushing {}", s.path.display()))?;
     let stream = client.subscribe_telemetry(mimic_shm_schema::qos::TELEMETRY_BUFFER)?;
     let home = latest(&stream)?.object_pos;
     if home == [0.0; 3] {
         anyhow::bail!("mimicd reports no object position: is it running scene_place (`mimicd --scene place`)?");
     }
     if let Some(sh) = shift {
-        progress.stage(format!("feasibility probe with the start shifted by {sh:?} m"));
+        progress.stage(format!(
+            "feasibility probe with the start shifted by {sh:?} m"
+        ));
         let at = [home[0], home[1], home[2] - GRASP_BELOW_CENTRE_M];
         let req = place_request(s, at, targets[0], sh, speed);
         return match draw::send_when_ready(|| client.run(&req)) {
-            Err(ClientError::Rejected { code, detail }) => {
-                Ok(Some(ShiftProbe { shift: sh, rejected: true, reason: format!("{}: {detail}", code.as_str()) }))
-            }
+            Err(ClientError::Rejected { code, detail }) => Ok(Some(ShiftProbe {
+                shift: sh,
+                rejected: true,
+                reason: format!("{}: {detail}", code.as_str()),
+            })),
             Err(e) => Err(e).context("probing the shifted start"),
             Ok(ack) => {
                 // Feasible: let it run (without the cube) so the arm ends at rest.
                 let r = draw::wait_collect(client, None, ack.run_id, draw::MOTION_TIMEOUT)?;
                 let _ = r;
-                Ok(Some(ShiftProbe { shift: sh, rejected: false, reason: format!("accepted: {}", ack.detail) }))
+                Ok(Some(ShiftProbe {
+                    shift: sh,
+                    rejected: false,
+                    reason: format!("accepted: {}", ack.detail),
+                }))
             }
         };
     }
     for (i, &t) in targets.iter().enumerate() {
-        progress.stage(format!("placing on target {} of {} at ({:.3}, {:.3})", i + 1, targets.len(), t[0], t[1]));
+        progress.stage(format!(
+            "placing on target {} of {} at ({:.3}, {:.3})",
+            i + 1,
+            targets.len(),
+            t[0],
+            t[1]
+        ));
         let mut row = TargetRow {
             target: t,
             object_start: [0.0; 3],
@@ -593,19 +784,24 @@ fn execute(
         rows.push(row);
         progress.inc(1);
         if i + 1 < targets.len() {
-            return_cube(client, &stream, home).context("carrying the cube back to the table centre")?;
+            return_cube(client, &stream, home)
+                .context("carrying the cube back to the table centre")?;
         }
     }
     Ok(None)
 }
 
 fn print_human(rep: &PlaceReport, out: &Path) {
-    println!("mimic demo place: {} demonstrations, {} basis functions, grasp: {}", rep.demos, rep.basis, rep.grasp);
+    println!(
+        "mimic demo place: {} demonstrations, {} basis functions, grasp: {}",
+        rep.demos, rep.basis, rep.grasp
+    );
     match rep.daemon {
         DaemonKind::Private => println!(
             "daemon: private headless mimicd {:?} (fast clock), stopped with exit code {}",
             rep.instance,
-            rep.daemon_exit_code.map_or_else(|| "?".into(), |c| c.to_string())
+            rep.daemon_exit_code
+                .map_or_else(|| "?".into(), |c| c.to_string())
         ),
         DaemonKind::Existing => println!("daemon: existing mimicd {:?}", rep.instance),
     }
@@ -614,22 +810,32 @@ fn print_human(rep: &PlaceReport, out: &Path) {
             "start shifted by ({:.3}, {:.3}) m: {} — {}",
             p.shift[0],
             p.shift[1],
-            if p.rejected { "refused by the feasibility check before any motion" } else { "feasible" },
+            if p.rejected {
+                "refused by the feasibility check before any motion"
+            } else {
+                "feasible"
+            },
             p.reason
         );
     }
     if !rep.targets.is_empty() {
-        println!("{:>16} {:>4} {:>12} {:>10} {:>10} {:>8} {:>9}", "target x,y m", "ok", "place err", "track rms", "track max", "time s", "grip mm");
+        println!(
+            "{:>16} {:>4} {:>12} {:>10} {:>10} {:>8} {:>9}",
+            "target x,y m", "ok", "place err", "track rms", "track max", "time s", "grip mm"
+        );
         for r in &rep.targets {
             println!(
                 "{:>16} {:>4} {:>12} {:>10} {:>10} {:>8} {:>9}",
                 format!("{:.3},{:.3}", r.target[0], r.target[1]),
                 if r.ok { "yes" } else { "NO" },
-                r.placement_error_m.map_or_else(|| "-".into(), |e| format!("{:.1} mm", e * 1e3)),
+                r.placement_error_m
+                    .map_or_else(|| "-".into(), |e| format!("{:.1} mm", e * 1e3)),
                 super::report::mm(r.tracking_rms_m),
                 super::report::mm(r.tracking_max_m),
-                r.duration_s.map_or_else(|| "-".into(), |d| format!("{d:.2}")),
-                r.grip_width_m.map_or_else(|| "-".into(), |w| format!("{:.1}", w * 1e3)),
+                r.duration_s
+                    .map_or_else(|| "-".into(), |d| format!("{d:.2}")),
+                r.grip_width_m
+                    .map_or_else(|| "-".into(), |w| format!("{:.1}", w * 1e3)),
             );
             if let Some(e) = &r.error {
                 println!("    error: {e}");
@@ -653,10 +859,15 @@ mod tests {
 
     #[test]
     fn targets_parse_and_reject() {
-        assert_eq!(parse_targets("0.5,-0.3; 0.45,-0.25").unwrap(), vec![[0.5, -0.3], [0.45, -0.25]]);
+        assert_eq!(
+            parse_targets("0.5,-0.3; 0.45,-0.25").unwrap(),
+            vec![[0.5, -0.3], [0.45, -0.25]]
+        );
         assert!(parse_targets("").is_err());
         assert!(parse_targets("0.5").unwrap_err().contains("target 1"));
-        assert!(parse_targets("0.5,-0.3;x,1").unwrap_err().contains("target 2"));
+        assert!(parse_targets("0.5,-0.3;x,1")
+            .unwrap_err()
+            .contains("target 2"));
         assert!(parse_xy("1,nan").is_err());
     }
 
@@ -676,14 +887,27 @@ mod tests {
             .map(|k| {
                 let y = nalgebra::DMatrix::from_fn(50, 6, |r, c| {
                     let s = r as f64 / 49.0;
-                    let rot = UnitQuaternion::from_euler_angles(0.0, 0.0, 0.3 * s + 0.01 * k as f64) * q_ref;
-                    let v = mimic_promp::task_space::task_from_pose(&nalgebra::Vector3::new(s, 0.0, 0.0), &rot, &q_ref);
+                    let rot =
+                        UnitQuaternion::from_euler_angles(0.0, 0.0, 0.3 * s + 0.01 * k as f64)
+                            * q_ref;
+                    let v = mimic_promp::task_space::task_from_pose(
+                        &nalgebra::Vector3::new(s, 0.0, 0.0),
+                        &rot,
+                        &q_ref,
+                    );
                     v[c]
                 });
                 Demo::uniform(y).unwrap()
             })
             .collect();
-        let mut p = ProMp::fit(&demos, &FitOptions { n_basis: 8, ..FitOptions::default() }).unwrap();
+        let mut p = ProMp::fit(
+            &demos,
+            &FitOptions {
+                n_basis: 8,
+                ..FitOptions::default()
+            },
+        )
+        .unwrap();
         let before = p.clone();
         let q_new = retarget_promp(&mut p, &q_ref, tool_down()).unwrap();
         let pose = |p: &mimic_promp::ProMp, q: &UnitQuaternion<f64>, z: f64| {

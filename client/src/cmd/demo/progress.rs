@@ -15,9 +15,9 @@ impl Progress {
         let bar = ProgressBar::new(total);
         if json || !std::io::stderr().is_terminal() {
             bar.set_draw_target(ProgressDrawTarget::hidden());
-        } else if let Ok(style) =
-            ProgressStyle::with_template("{elapsed_precise:.dim} [{bar:30.cyan/blue}] {pos}/{len} {msg}")
-        {
+        } else if let Ok(style) = ProgressStyle::with_template(
+            "{elapsed_precise:.dim} [{bar:30.cyan/blue}] {pos}/{len} {msg}",
+        ) {
             bar.set_style(style.progress_chars("=> "));
         }
         Progress { bar }

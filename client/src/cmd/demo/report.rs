@@ -73,16 +73,25 @@ impl DrawRow {
         if executed {
             match self.tracking_rms_m {
                 Some(t) if t <= TRACKING_OK_M => {}
-                Some(t) => self.failures.push(format!("tracking RMS {:.3} mm > {:.1} mm", t * 1e3, TRACKING_OK_M * 1e3)),
+                Some(t) => self.failures.push(format!(
+                    "tracking RMS {:.3} mm > {:.1} mm",
+                    t * 1e3,
+                    TRACKING_OK_M * 1e3
+                )),
                 None => self.failures.push("did not run".into()),
             }
             if self.drawn_samples == 0 {
-                self.failures.push("nothing was drawn (the tip never touched the sheet)".into());
+                self.failures
+                    .push("nothing was drawn (the tip never touched the sheet)".into());
             }
         }
         if let Some(m) = self.mean_to_truth_rms_m {
             if m > TRUTH_OK_M {
-                self.failures.push(format!("mean to truth {:.2} mm > {:.1} mm", m * 1e3, TRUTH_OK_M * 1e3));
+                self.failures.push(format!(
+                    "mean to truth {:.2} mm > {:.1} mm",
+                    m * 1e3,
+                    TRUTH_OK_M * 1e3
+                ));
             }
         }
         self.ok = self.failures.is_empty();
@@ -98,7 +107,15 @@ pub fn mm(v: Option<f64>) -> String {
 pub fn draw_table(rows: &[DrawRow]) -> String {
     let mut s = format!(
         "{:<12} {:>4} {:>10} {:>10} {:>12} {:>12} {:>8} {:>8} {:>7}\n",
-        "skill", "ok", "track rms", "track max", "drawn-mean", "mean-truth", "time s", "overrun", "drawn"
+        "skill",
+        "ok",
+        "track rms",
+        "track max",
+        "drawn-mean",
+        "mean-truth",
+        "time s",
+        "overrun",
+        "drawn"
     );
     s.push_str(&format!(
         "{:<12} {:>4} {:>10} {:>10} {:>12} {:>12} {:>8} {:>8} {:>7}\n",
@@ -113,7 +130,8 @@ pub fn draw_table(rows: &[DrawRow]) -> String {
             mm(r.tracking_max_m),
             mm(r.drawn_to_mean_rms_m),
             mm(r.mean_to_truth_rms_m),
-            r.duration_s.map_or_else(|| "-".into(), |d| format!("{d:.2}")),
+            r.duration_s
+                .map_or_else(|| "-".into(), |d| format!("{d:.2}")),
             r.overruns.map_or_else(|| "-".into(), |o| o.to_string()),
             r.drawn_samples,
         ));
@@ -141,15 +159,35 @@ pub struct SweepPoint {
 
 /// Fits every skill's demonstrations with each basis count and averages the quality figures
 /// (in parallel over counts × skills).
-pub fn sweep(sets: &[&[Demo]], counts: &[usize], base: &FitOptions) -> anyhow::Result<Vec<SweepPoint>> {
-    let jobs: Vec<(usize, usize)> = counts.iter().flat_map(|&n| (0..sets.len()).map(move |s| (n, s))).collect();
+pub fn sweep(
+    sets: &[&[Demo]],
+    counts: &[usize],
+    base: &FitOptions,
+) -> anyhow::Result<Vec<SweepPoint>> {
+    let jobs: Vec<(usize, usize)> = counts
+        .iter()
+        .flat_map(|&n| (0..sets.len()).map(move |s| (n, s)))
+        .collect();
     let figures: Vec<(usize, [f64; 4])> = jobs
         .par_iter()
         .map(|&(n, s)| -> anyhow::Result<(usize, [f64; 4])> {
-            let opts = FitOptions { n_basis: n, ..*base };
-            let p = ProMp::fit(sets[s], &opts).with_context(|| format!("fitting with {n} basis functions"))?;
-            let m = metrics::evaluate(&p, sets[s], &opts).with_context(|| format!("evaluating with {n} basis functions"))?;
-            Ok((n, [m.fit_error_m, m.reproduction_error_m, m.log_likelihood, m.log_likelihood_per_sample]))
+            let opts = FitOptions {
+                n_basis: n,
+                ..*base
+            };
+            let p = ProMp::fit(sets[s], &opts)
+                .with_context(|| format!("fitting with {n} basis functions"))?;
+            let m = metrics::evaluate(&p, sets[s], &opts)
+                .with_context(|| format!("evaluating with {n} basis functions"))?;
+            Ok((
+                n,
+                [
+                    m.fit_error_m,
+                    m.reproduction_error_m,
+                    m.log_likelihood,
+                    m.log_likelihood_per_sample,
+                ],
+            ))
         })
         .collect::<anyhow::Result<_>>()?;
     Ok(counts
@@ -172,11 +210,19 @@ pub fn sweep(sets: &[&[Demo]], counts: &[usize], base: &FitOptions) -> anyhow::R
 /// Parses a sweep range `FROM:TO:STEP` (inclusive), e.g. `4:30:2`.
 pub fn parse_sweep(s: &str) -> Result<Vec<usize>, String> {
     let parts: Vec<&str> = s.split(':').collect();
-    let num = |p: &str| p.trim().parse::<usize>().map_err(|e| format!("--sweep {s:?}: {p:?} is not a whole number ({e})"));
+    let num = |p: &str| {
+        p.trim()
+            .parse::<usize>()
+            .map_err(|e| format!("--sweep {s:?}: {p:?} is not a whole number ({e})"))
+    };
     let (a, b, c) = match parts.as_slice() {
         [a, b] => (num(a)?, num(b)?, 1),
         [a, b, c] => (num(a)?, num(b)?, num(c)?),
-        _ => return Err(format!("--sweep {s:?}: expected FROM:TO or FROM:TO:STEP, e.g. 4:30:2")),
+        _ => {
+            return Err(format!(
+                "--sweep {s:?}: expected FROM:TO or FROM:TO:STEP, e.g. 4:30:2"
+            ))
+        }
     };
     if a == 0 || b < a || c == 0 || b > mimic_promp::MAX_BASIS {
         return Err(format!(
@@ -197,7 +243,10 @@ pub fn emit(
     failure: Option<(i32, String)>,
 ) -> anyhow::Result<()> {
     if global.json {
-        println!("{}", serde_json::to_string(report).context("serialising the report")?);
+        println!(
+            "{}",
+            serde_json::to_string(report).context("serialising the report")?
+        );
         if let Some((code, msg)) = failure {
             eprintln!("mimic: error: {msg}");
             std::process::exit(code);
