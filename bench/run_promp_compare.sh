@@ -10,4 +10,6 @@ if ! "$PY" -c 'import movement_primitives, numpy, scipy' 2>/dev/null; then
     echo "installing movement_primitives numpy scipy with pip" >&2
     "$PY" -m pip install --quiet movement_primitives numpy scipy
 fi
+# Single-threaded BLAS by default, like the Rust side (override by exporting these).
+export OPENBLAS_NUM_THREADS=${OPENBLAS_NUM_THREADS:-1} OMP_NUM_THREADS=${OMP_NUM_THREADS:-1} MKL_NUM_THREADS=${MKL_NUM_THREADS:-1}
 exec "$PY" bench/promp_vs_movement_primitives.py "$@"

@@ -58,7 +58,8 @@ pub struct RtConfig {
     pub rt_priority: Option<i32>,
     /// CPU to pin the thread to.
     pub cpu: Option<usize>,
-    /// Lock all memory (`mlockall`) before the first tick.
+    /// Lock all memory (`mlockall(MCL_CURRENT | MCL_FUTURE)`) before the first tick. This is
+    /// process-wide: it also locks the supervisor's and the IPC buffers.
     pub lock_memory: bool,
     /// Ticks run back to back when late before periods are skipped (see the module docs).
     pub max_catchup_ticks: u32,

@@ -286,3 +286,56 @@ fn unreachable_linear_target_faults_and_the_loop_keeps_running() {
         .iter()
         .all(|s| within_limits(&s.q) && s.q.iter().all(|v| v.is_finite())));
 }
+
+#[test]
+fn stop_during_a_fast_approach_brakes_within_the_limits() {
+    let (plan, rep) = checked(lasa_plan(31, "Angle", 0.08, (0.45, 0.1), 2.0));
+    let (h, tel) = start(Clock::Fast, 100_000);
+    h.send(RtCommand::Run(plan)).expect("queue");
+    wait_for(&h, Duration::from_secs(10), |e| {
+        matches!(e, RtEvent::Started { .. })
+    });
+    let t = h.stats.snapshot().ticks_executed;
+    while h.stats.snapshot().ticks_executed < t + 400 {
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    h.send(RtCommand::Stop).expect("queue");
+    wait_for(&h, Duration::from_secs(10), |e| {
+        matches!(e, RtEvent::Stopped { .. })
+    });
+    let t = h.stats.snapshot().ticks_executed;
+    while h.stats.snapshot().ticks_executed < t + 300 {
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    h.shutdown().expect("shutdown");
+    let s = drain(&tel);
+    let stopping: Vec<_> = s
+        .iter()
+        .filter(|x| x.state == ExecState::Stopping as u8)
+        .collect();
+    assert!(!stopping.is_empty());
+    // The arm was moving when the stop began (so this really tests braking) …
+    let v0 = (0..7).map(|i| stopping[0].qd[i].abs()).fold(0.0, f64::max);
+    assert!(
+        v0 > 0.05,
+        "arm was not moving ({v0} rad/s); q_start {:?}",
+        rep.q_start
+    );
+    // … and braking respects half of Franka's acceleration limits (the Stop profile).
+    for w in s.windows(3) {
+        if w[1].state != ExecState::Stopping as u8 {
+            continue;
+        }
+        for i in 0..7 {
+            let a = (w[2].q_cmd[i] - 2.0 * w[1].q_cmd[i] + w[0].q_cmd[i]) / 1e-6;
+            assert!(
+                a.abs() <= 0.5 * panda::QDD_MAX[i] * 1.05 + 0.5,
+                "joint {i}: {a} rad/s²"
+            );
+        }
+    }
+    let last = s.last().expect("samples");
+    assert_eq!(last.state, ExecState::Holding as u8);
+    assert!(last.qd.iter().all(|v| v.abs() < 1e-3));
+    assert!(within_limits(&last.q));
+}

@@ -34,7 +34,7 @@ use crate::Global;
 pub struct Args {
     /// Target cube positions x,y (m, robot frame) separated by ';' (default: five spread over the
     /// 0.2 × 0.2 m target area centred at (0.5, −0.3)).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub targets: Option<String>,
     /// Synthetic placing demonstrations (the paper uses 10; at least 2).
     #[arg(long, default_value_t = 10)]
@@ -48,8 +48,9 @@ pub struct Args {
     /// Output folder: skill file, figure and report.json.
     #[arg(long, default_value = "out/place")]
     pub out: PathBuf,
-    /// Shift the skill's start by dx,dy (m) away from the cube (the paper's failure case: far
-    /// shifts become infeasible); the daemon's feasibility check must refuse it before any motion.
+    /// Probe only: shift the skill's start by dx,dy (m) away from the cube (the paper's failure
+    /// case: far shifts become infeasible) and report whether mimicd's feasibility check refuses
+    /// it before any motion (exit code 3, naming the phase and the limit).
     #[arg(long, value_name = "DX,DY", allow_hyphen_values = true)]
     pub start_shift: Option<String>,
     /// Execution speed as a fraction of the demonstrated speed (the human's 2 s motion would

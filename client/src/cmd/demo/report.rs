@@ -34,7 +34,9 @@ pub struct DrawRow {
     pub tracking_max_m: Option<f64>,
     /// RMS distance of the drawn path to the (shifted) ProMP mean on the sheet (m).
     pub drawn_to_mean_rms_m: Option<f64>,
-    /// RMS distance of the ProMP mean to the ground-truth path (m); absent without ground truth.
+    /// RMS 3-D distance of the ProMP mean to the generator's ground-truth TCP path (the pinch
+    /// point the pipeline estimates), cut, placed and time-normalised like the demonstrations and
+    /// averaged over them (m); absent without ground truth.
     pub mean_to_truth_rms_m: Option<f64>,
     /// Executed duration (s, simulated).
     pub duration_s: Option<f64>,
