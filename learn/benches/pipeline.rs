@@ -216,18 +216,34 @@ fn main() {
 
     // Ratios against baselines measured now, on this machine.
     let reps = 20;
+    // Each pose sample runs the frame set INNER times, far above the timer's resolution.
+    const INNER: usize = 2000;
     let base = time(reps, || {
-        black_box((0..n).map(|i| baseline_touch(&f, i)).sum::<DVec3>());
+        for _ in 0..INNER {
+            black_box(
+                (0..n)
+                    .map(|i| baseline_touch(black_box(&f), i))
+                    .sum::<DVec3>(),
+            );
+        }
     });
     let heur = time(reps, || {
-        black_box(
-            (0..n)
-                .filter(|&i| tcp_pose(&f.landmarks[i], Handedness::Right).is_ok())
-                .count(),
-        );
+        for _ in 0..INNER {
+            black_box(
+                (0..n)
+                    .filter(|&i| tcp_pose(&black_box(&f).landmarks[i], Handedness::Right).is_ok())
+                    .count(),
+            );
+        }
     });
     let full = time(reps, || {
-        black_box((0..n).map(|i| per_frame_full(&f, i, &opts)).sum::<DVec3>());
+        for _ in 0..INNER {
+            black_box(
+                (0..n)
+                    .map(|i| per_frame_full(black_box(&f), i, &opts))
+                    .sum::<DVec3>(),
+            );
+        }
     });
     let dtw = time(5, || {
         black_box(dtw_align(&a, &b, &DtwOptions::new(6)).ok());
@@ -253,7 +269,7 @@ fn main() {
     let par = time(3, || {
         black_box(decode_all(&pngs, true));
     });
-    let fps = |d: Duration| n as f64 / d.as_secs_f64();
+    let fps = |d: Duration| (n * INNER) as f64 / d.as_secs_f64();
     println!(
         "\n== mimic-learn summary ({} frames per pose run, {} threads) ==",
         n,

@@ -187,7 +187,10 @@ fn main() {
     let fit_base = median_ns(7, 1, || {
         black_box(dense_fit(&demos, &opts));
     });
-    println!("\n{:<52} {:>12} {:>12} {:>8}", "operation (baseline)", "baseline", "mimic", "ratio");
+    println!(
+        "\n{:<52} {:>12} {:>12} {:>8}",
+        "operation (baseline)", "baseline", "mimic", "ratio"
+    );
     for (what, base, ours) in [
         ("Evaluator::update (18 direct exps + sums)", upd_base, upd),
         ("condition, 1 via (dense eqs. 10-12)", c1_base, c1),

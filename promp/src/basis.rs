@@ -48,6 +48,9 @@ fn spacing(n: usize) -> f64 {
 #[inline]
 pub(crate) fn eval_into(n: usize, width: f64, z: f64, phi: &mut [f64], dphi: &mut [f64]) {
     let inv_h = 1.0 / width;
+    if n == 0 {
+        return;
+    }
     if n == 1 {
         phi[0] = 1.0;
         dphi[0] = 0.0;
@@ -149,7 +152,7 @@ impl Basis {
         (phi, dphi)
     }
 
-    /// The T×n design matrix Φ with row t = φ(phases[t])ᵀ.
+    /// The T×n design matrix Φ with row t = φ(`phases[t]`)ᵀ.
     pub fn matrix(&self, phases: &[f64]) -> DMatrix<f64> {
         let n = self.n.min(MAX_BASIS);
         let mut m = DMatrix::zeros(phases.len(), n);
@@ -220,7 +223,11 @@ mod tests {
                 let (phi, _) = b.eval(z);
                 for i in 0..n {
                     let want = g[i] / s;
-                    assert!((phi[i] - want).abs() <= 1e-15 + 1e-12 * want, "n={n} z={z} i={i} {} {want}", phi[i]);
+                    assert!(
+                        (phi[i] - want).abs() <= 1e-15 + 1e-12 * want,
+                        "n={n} z={z} i={i} {} {want}",
+                        phi[i]
+                    );
                 }
             }
         }

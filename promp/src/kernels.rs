@@ -9,8 +9,8 @@
 /// length d (`Cᵀ = [ct_0 … ct_{m−1}]`), written into a new vector in one pass per column (no
 /// separate copy of `sig`).
 ///
-/// Element (i, j) and element (j, i) are computed from the same products in the same order, so a
-/// symmetric `sig` gives an exactly symmetric result.
+/// Only the lower triangle (i ≥ j) is computed; the upper triangle is copied from it, so the
+/// result is exactly symmetric (the upper triangle of `sig` is not read).
 pub(crate) fn minus_gram(sig: &[f64], ct: &[f64], d: usize, m: usize) -> Vec<f64> {
     #[cfg(target_arch = "x86_64")]
     {
@@ -38,16 +38,21 @@ fn minus_gram_body(sig: &[f64], ct: &[f64], d: usize, m: usize) -> Vec<f64> {
     let col = |k: usize| &ct[k * d..(k + 1) * d];
     let zero = vec![0.0; d];
     for j in 0..d {
-        let s = &sig[j * d..(j + 1) * d];
-        // First pass: copy the column and subtract up to four rank-one terms.
+        // Upper part (rows < j): already computed as row j of the earlier columns.
+        for i in 0..j {
+            let v = out[i * d + j];
+            out.push(v);
+        }
+        // Lower part (rows ≥ j): copy the column and subtract up to four rank-one terms.
+        let s = &sig[j * d + j..(j + 1) * d];
         let k0 = m.min(4);
         let c: [&[f64]; 4] = [
-            if k0 > 0 { col(0) } else { &zero },
-            if k0 > 1 { col(1) } else { &zero },
-            if k0 > 2 { col(2) } else { &zero },
-            if k0 > 3 { col(3) } else { &zero },
+            if k0 > 0 { &col(0)[j..] } else { &zero[j..] },
+            if k0 > 1 { &col(1)[j..] } else { &zero[j..] },
+            if k0 > 2 { &col(2)[j..] } else { &zero[j..] },
+            if k0 > 3 { &col(3)[j..] } else { &zero[j..] },
         ];
-        let a = [c[0][j], c[1][j], c[2][j], c[3][j]];
+        let a = [c[0][0], c[1][0], c[2][0], c[3][0]];
         out.extend(
             s.iter()
                 .zip(c[0])
@@ -58,27 +63,27 @@ fn minus_gram_body(sig: &[f64], ct: &[f64], d: usize, m: usize) -> Vec<f64> {
                     x - ((a[0] * p0 + a[1] * p1) + (a[2] * p2 + a[3] * p3))
                 }),
         );
-        let o = &mut out[j * d..(j + 1) * d];
+        let o = &mut out[j * d + j..(j + 1) * d];
         let mut k = k0;
         while k + 4 <= m {
-            let (c0, c1, c2, c3) = (col(k), col(k + 1), col(k + 2), col(k + 3));
-            let (a0, a1, a2, a3) = (c0[j], c1[j], c2[j], c3[j]);
+            let (c0, c1, c2, c3) = (&col(k)[j..], &col(k + 1)[j..], &col(k + 2)[j..], &col(k + 3)[j..]);
+            let (a0, a1, a2, a3) = (c0[0], c1[0], c2[0], c3[0]);
             for ((((x, p0), p1), p2), p3) in o.iter_mut().zip(c0).zip(c1).zip(c2).zip(c3) {
                 *x -= (a0 * p0 + a1 * p1) + (a2 * p2 + a3 * p3);
             }
             k += 4;
         }
         if k + 2 <= m {
-            let (c0, c1) = (col(k), col(k + 1));
-            let (a0, a1) = (c0[j], c1[j]);
+            let (c0, c1) = (&col(k)[j..], &col(k + 1)[j..]);
+            let (a0, a1) = (c0[0], c1[0]);
             for ((x, p0), p1) in o.iter_mut().zip(c0).zip(c1) {
                 *x -= a0 * p0 + a1 * p1;
             }
             k += 2;
         }
         if k < m {
-            let c0 = col(k);
-            let a0 = c0[j];
+            let c0 = &col(k)[j..];
+            let a0 = c0[0];
             for (x, p0) in o.iter_mut().zip(c0) {
                 *x -= a0 * p0;
             }
@@ -164,7 +169,10 @@ mod tests {
             let got = minus_gram(&a, &ct, d, mm);
             for j in 0..d {
                 for i in 0..d {
-                    assert!((got[j * d + i] - naive_m[j * d + i]).abs() < 1e-12, "m={mm}");
+                    assert!(
+                        (got[j * d + i] - naive_m[j * d + i]).abs() < 1e-12,
+                        "m={mm}"
+                    );
                     assert_eq!(got[j * d + i].to_bits(), got[i * d + j].to_bits(), "m={mm}");
                 }
             }

@@ -166,6 +166,17 @@ fn truth_mean(
     Ok(acc / dirs.len().max(1) as f64)
 }
 
+/// How fast the daemon executed: simulated time against wall time, measured in the same run.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Execution {
+    /// Simulated seconds of the execution stage (moves, approaches and drawing).
+    pub sim_s: f64,
+    /// Wall-clock seconds of the execution stage.
+    pub wall_s: f64,
+    /// `sim_s / wall_s`: 1 = real time; the fast clock runs faster.
+    pub sim_per_wall: f64,
+}
+
 /// Pipeline options for the synthetic recordings: the defaults, except that gaps up to 0.4 s are
 /// bridged (the generator's 5-frame occlusion can merge with a dropped frame next to it).
 pub fn recording_options() -> PrepareOptions {
@@ -200,6 +211,8 @@ pub struct DigitsReport {
     pub seed: u64,
     /// Wall time per stage (s).
     pub timings_s: serde_json::Value,
+    /// Simulated against wall time of the execution stage.
+    pub execution: Option<Execution>,
     /// Total wall time (s).
     pub wall_time_s: f64,
     /// Every digit passed.
@@ -373,6 +386,7 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
     let mut daemon = None;
     let mut instance = None;
     let mut daemon_exit_code = None;
+    let mut execution = None;
     let mut executed: Vec<Vec<draw::Sample>> = vec![Vec::new(); skills.len()];
     if !a.no_run {
         progress.stage("connecting to mimicd");
@@ -388,10 +402,22 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
                 global.instance, guard.instance
             ),
         });
+        let wall = Instant::now();
+        let sim0 = guard.client.status().map(|s| s.sim_time);
         let res = draw_all(&mut guard, &skills, &mut rows, &mut executed, &progress);
+        let sim1 = guard.client.status().map(|s| s.sim_time);
         let stop = guard.shutdown();
         res?;
         daemon_exit_code = stop?;
+        if let (Ok(a0), Ok(a1)) = (sim0, sim1) {
+            // Simulated seconds per wall-clock second of the execution stage (1.0 = real time).
+            let wall_s = wall.elapsed().as_secs_f64();
+            execution = Some(Execution {
+                sim_s: a1 - a0,
+                wall_s,
+                sim_per_wall: (a1 - a0) / wall_s.max(1e-9),
+            });
+        }
         mark("execute", &mut lap);
     }
     for r in &mut rows {
@@ -420,6 +446,7 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
         basis: a.basis,
         seed: a.seed,
         timings_s: serde_json::Value::Object(timings),
+        execution,
         wall_time_s: t0.elapsed().as_secs_f64(),
         ok,
     };
@@ -469,11 +496,26 @@ fn draw_all(
             .with_context(|| format!("pushing {}", s.path.display()))?;
     }
     let stream = client.subscribe_telemetry(mimic_shm_schema::qos::TELEMETRY_BUFFER)?;
+    require_drawing_scene(&stream)?;
     for (i, s) in skills.iter().enumerate() {
         progress.stage(format!("drawing {}", s.name));
         let off = rows[i].offset_m;
         executed[i] = draw_one(client, &stream, s, off, &mut rows[i])?;
         progress.inc(1);
+    }
+    Ok(())
+}
+
+/// Refuses a daemon whose scene has objects on the table (`scene_place`): the hand would sweep
+/// them across the drawing area.
+pub fn require_drawing_scene(stream: &crate::ipc::TelemetryStream) -> anyhow::Result<()> {
+    let t = super::place::latest(stream)?;
+    if t.object_pos != [0.0; 3] {
+        return Err(Exit::new(
+            UNAVAILABLE,
+            "the mimicd serving this instance runs a scene with objects (scene_place); drawing needs              `mimicd --scene digits` (or pick another --instance and let the demo start its own)",
+        )
+        .into());
     }
     Ok(())
 }
@@ -540,6 +582,12 @@ fn print_human(rep: &DigitsReport, out: &Path) {
             p.n_basis,
             p.reproduction_error_m * 1e3,
             p.log_likelihood_per_sample
+        );
+    }
+    if let Some(e) = rep.execution {
+        println!(
+            "execution: {:.1} s simulated in {:.1} s wall time ({:.1}× real time)",
+            e.sim_s, e.wall_s, e.sim_per_wall
         );
     }
     println!("figures: {}", rep.figures.join(", "));

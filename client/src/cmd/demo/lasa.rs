@@ -197,6 +197,7 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
             let stream = guard
                 .client
                 .subscribe_telemetry(mimic_shm_schema::qos::TELEMETRY_BUFFER)?;
+            super::digits::require_drawing_scene(&stream)?;
             let off = row.offset_m;
             draw_one(&mut guard.client, &stream, &s, off, &mut row)
         })();

@@ -631,8 +631,8 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
         let table = [
             mimic_sim::scene::TABLE_X_MIN,
             mimic_sim::scene::TABLE_X_MIN + mimic_sim::scene::TABLE_SIZE_X,
-            -0.5,
-            0.3,
+            -mimic_sim::scene::TABLE_SIZE_Y / 2.0,
+            mimic_sim::scene::TABLE_SIZE_Y / 2.0,
         ];
         for ext in ["png", "svg"] {
             let p = a.out.join(format!("fig6_targets.{ext}"));
