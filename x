@@ -33,7 +33,7 @@ setup() {
 demo() {
     setup
     log "main job: the digits demo, headless (figures and report in out/digits/)"
-    ./target/release/mimic sim --scene digits --seconds 5
+    ./target/release/mimic demo digits --out out/digits
 }
 
 tests() {

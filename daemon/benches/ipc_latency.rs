@@ -12,8 +12,8 @@ use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
 use iceoryx2::prelude::*;
 use mimic_daemon::services::monotonic_ns;
 use mimic_shm_schema::{
-    qos, service_name, CommandKind, CommandRequest, CommandResponse, Header, Service as Svc, SkillAck, SkillMessage,
-    TelemetryMsg,
+    qos, service_name, CommandKind, CommandRequest, CommandResponse, Header, Service as Svc,
+    SkillAck, SkillMessage, TelemetryMsg,
 };
 
 type Ipc = ipc::Service;
@@ -30,7 +30,11 @@ struct Row {
 }
 
 fn summarize(name: &'static str, mut us: Vec<f64>) -> Row {
-    Row { name, p50: pct(&mut us, 0.5), p99: pct(&mut us, 0.99) }
+    Row {
+        name,
+        p50: pct(&mut us, 0.5),
+        p99: pct(&mut us, 0.99),
+    }
 }
 
 fn request<Req: Copy + core::fmt::Debug + ZeroCopySend, Resp: core::fmt::Debug + ZeroCopySend>(
@@ -50,18 +54,43 @@ fn request<Req: Copy + core::fmt::Debug + ZeroCopySend, Resp: core::fmt::Debug +
 fn skill_message(m: &mut SkillMessage, dims: usize, n: usize, seq: u64) {
     let names = ["x", "y", "z", "rx", "ry", "rz"];
     let k = dims * n;
-    let mu: Vec<f64> = (0..k).map(|i| if i / n == 0 { 0.5 } else if i / n == 2 { 0.05 } else { 0.0 }).collect();
-    m.fill(seq, "bench", &names[..dims], n, 0.01, 3.0, [0.0, 1.0, 0.0, 0.0], &mu, |i, j| if i == j { 1e-6 } else { 0.0 }, |i, j| {
-        if i == j {
-            1e-8
-        } else {
-            0.0
-        }
-    })
+    let mu: Vec<f64> = (0..k)
+        .map(|i| {
+            if i / n == 0 {
+                0.5
+            } else if i / n == 2 {
+                0.05
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    m.fill(
+        seq,
+        "bench",
+        &names[..dims],
+        n,
+        0.01,
+        3.0,
+        [0.0, 1.0, 0.0, 0.0],
+        &mu,
+        |i, j| if i == j { 1e-6 } else { 0.0 },
+        |i, j| {
+            if i == j {
+                1e-8
+            } else {
+                0.0
+            }
+        },
+    )
     .expect("bench skill");
 }
 
-fn push(client: &iceoryx2::port::client::Client<Ipc, SkillMessage, (), SkillAck, ()>, dims: usize, n: usize) -> f64 {
+fn push(
+    client: &iceoryx2::port::client::Client<Ipc, SkillMessage, (), SkillAck, ()>,
+    dims: usize,
+    n: usize,
+) -> f64 {
     let t0 = Instant::now();
     let mut req = client.loan_uninit().expect("loan");
     // SAFETY: plain data, zero is valid.
@@ -84,31 +113,68 @@ fn main() {
     let dir = exe.parent().and_then(|p| p.parent()).unwrap().to_path_buf();
     let mimicd = dir.join("mimicd");
     if !mimicd.exists() {
-        let st = Command::new(env!("CARGO")).args(["build", "--release", "-p", "mimic-daemon", "--bin", "mimicd"]).status();
+        let st = Command::new(env!("CARGO"))
+            .args([
+                "build",
+                "--release",
+                "-p",
+                "mimic-daemon",
+                "--bin",
+                "mimicd",
+            ])
+            .status();
         assert!(st.is_ok_and(|s| s.success()), "could not build mimicd");
     }
     let instance = format!("bench-{}", std::process::id());
-    let mut child = Command::new(&mimicd)
+    let child = Command::new(&mimicd)
         .args(["--clock", "realtime", "--instance", &instance])
+        .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
         .expect("spawn mimicd");
+    // Terminates the daemon even when a measurement panics.
+    struct Guard(std::process::Child);
+    impl Drop for Guard {
+        fn drop(&mut self) {
+            // SAFETY: signalling our own child.
+            unsafe {
+                libc::kill(self.0.id() as i32, libc::SIGTERM);
+            }
+            let _ = self.0.wait();
+        }
+    }
+    let child = Guard(child);
 
     let node = NodeBuilder::new().create::<Ipc>().unwrap();
     let open = |s: Svc| ServiceName::new(&service_name(&instance, s)).unwrap();
     let deadline = Instant::now() + Duration::from_secs(30);
-    let commands = loop {
-        if let Ok(s) = node.service_builder(&open(Svc::Commands)).request_response::<CommandRequest, CommandResponse>().open() {
-            break s;
+    // The daemon creates its services one after the other: retry until all four exist.
+    let (commands, skills, telemetry) = loop {
+        let c = node
+            .service_builder(&open(Svc::Commands))
+            .request_response::<CommandRequest, CommandResponse>()
+            .open();
+        let s = node
+            .service_builder(&open(Svc::Skills))
+            .request_response::<SkillMessage, SkillAck>()
+            .open();
+        let t = node
+            .service_builder(&open(Svc::Telemetry))
+            .publish_subscribe::<TelemetryMsg>()
+            .open();
+        if let (Ok(c), Ok(s), Ok(t)) = (c, s, t) {
+            break (c, s, t);
         }
         assert!(Instant::now() < deadline, "mimicd did not start");
         std::thread::sleep(Duration::from_millis(20));
     };
-    let skills = node.service_builder(&open(Svc::Skills)).request_response::<SkillMessage, SkillAck>().open().unwrap();
-    let telemetry = node.service_builder(&open(Svc::Telemetry)).publish_subscribe::<TelemetryMsg>().open().unwrap();
     let cmd_client = commands.client_builder().create().unwrap();
     let skill_client = skills.client_builder().create().unwrap();
-    let sub = telemetry.subscriber_builder().buffer_size(qos::TELEMETRY_BUFFER).create().unwrap();
+    let sub = telemetry
+        .subscriber_builder()
+        .buffer_size(qos::TELEMETRY_BUFFER)
+        .create()
+        .unwrap();
     std::thread::sleep(Duration::from_millis(300));
 
     // --- mimicd ---
@@ -127,9 +193,13 @@ fn main() {
             std::hint::spin_loop();
         }
     }
-    let rss = std::fs::read_to_string(format!("/proc/{}/status", child.id()))
+    let rss = std::fs::read_to_string(format!("/proc/{}/status", child.0.id()))
         .ok()
-        .and_then(|s| s.lines().find(|l| l.starts_with("VmRSS")).map(|l| l.to_string()))
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmRSS"))
+                .map(|l| l.to_string())
+        })
         .unwrap_or_default();
 
     // --- in-process baseline: same types, an echo server thread polling without sleeping ---
@@ -144,7 +214,11 @@ fn main() {
             .request_response::<CommandRequest, CommandResponse>()
             .open_or_create()
             .unwrap();
-        let server = svc.server_builder().backpressure_strategy(BackpressureStrategy::DiscardData).create().unwrap();
+        let server = svc
+            .server_builder()
+            .backpressure_strategy(BackpressureStrategy::DiscardData)
+            .create()
+            .unwrap();
         let tel = node
             .service_builder(&ServiceName::new(&format!("{b1}/tel")).unwrap())
             .publish_subscribe::<TelemetryMsg>()
@@ -180,7 +254,11 @@ fn main() {
         .subscriber_max_buffer_size(qos::TELEMETRY_BUFFER)
         .open_or_create()
         .unwrap();
-    let bsub = btel.subscriber_builder().buffer_size(qos::TELEMETRY_BUFFER).create().unwrap();
+    let bsub = btel
+        .subscriber_builder()
+        .buffer_size(qos::TELEMETRY_BUFFER)
+        .create()
+        .unwrap();
     std::thread::sleep(Duration::from_millis(100));
     let b_ping: Vec<f64> = (0..2000).map(|_| request(&bclient, ping)).collect();
     let mut b_tel = Vec::new();
@@ -194,27 +272,51 @@ fn main() {
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     let _ = server.join();
 
-    // SAFETY: signalling our own child.
-    unsafe {
-        libc::kill(child.id() as i32, libc::SIGTERM);
-    }
-    let _ = child.wait();
+    drop(child);
 
-    let bp = summarize("baseline request/response (in-process echo, busy server)", b_ping);
+    let bp = summarize(
+        "baseline request/response (in-process echo, busy server)",
+        b_ping,
+    );
     let bt = summarize("baseline publish→receive (in-process, 1 kHz)", b_tel);
     let rows = [
         (summarize("mimicd ping (commands service)", d_ping), &bp),
         (summarize("mimicd status", d_status), &bp),
-        (summarize("mimicd push→ack, 3 dims × 18 basis (800 KB message)", d_push_small), &bp),
-        (summarize("mimicd push→ack, 6 dims × 64 basis (full Σ_ω check)", d_push_full), &bp),
+        (
+            summarize(
+                "mimicd push→ack, 3 dims × 18 basis (800 KB message)",
+                d_push_small,
+            ),
+            &bp,
+        ),
+        (
+            summarize(
+                "mimicd push→ack, 6 dims × 64 basis (full Σ_ω check)",
+                d_push_full,
+            ),
+            &bp,
+        ),
         (summarize("mimicd telemetry publish→receive", d_tel), &bt),
     ];
-    println!("{:<58} {:>10} {:>10} {:>10} {:>10}", "latency (µs)", "p50", "p99", "p50 ratio", "p99 ratio");
+    println!(
+        "{:<58} {:>10} {:>10} {:>10} {:>10}",
+        "latency (µs)", "p50", "p99", "p50 ratio", "p99 ratio"
+    );
     for b in [&bp, &bt] {
-        println!("{:<58} {:>10.1} {:>10.1} {:>10} {:>10}", b.name, b.p50, b.p99, "1.0", "1.0");
+        println!(
+            "{:<58} {:>10.1} {:>10.1} {:>10} {:>10}",
+            b.name, b.p50, b.p99, "1.0", "1.0"
+        );
     }
     for (r, b) in &rows {
-        println!("{:<58} {:>10.1} {:>10.1} {:>10.1} {:>10.1}", r.name, r.p50, r.p99, r.p50 / b.p50, r.p99 / b.p99);
+        println!(
+            "{:<58} {:>10.1} {:>10.1} {:>10.1} {:>10.1}",
+            r.name,
+            r.p50,
+            r.p99,
+            r.p50 / b.p50,
+            r.p99 / b.p99
+        );
     }
     println!("mimicd resident memory: {rss}");
 }

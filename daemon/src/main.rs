@@ -126,6 +126,12 @@ fn main() -> ExitCode {
 }
 
 fn run(cfg: &DaemonConfig) -> anyhow::Result<()> {
+    // The supervisor polls with 100 µs naps; the default 50 µs timer slack would add half of that
+    // again to every request's latency. Threads spawned later (the RT loop) inherit it.
+    // SAFETY: prctl with integer arguments only.
+    unsafe {
+        libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong);
+    }
     mimic_sim::check_version().context("MuJoCo library")?;
     let scene = mimic_sim::scene_path(&cfg.scene).with_context(|| {
         format!(

@@ -345,7 +345,10 @@ pub fn to_wire(s: &TelemetrySample, dropped: u64, out: &mut TelemetryMsg) {
 
 /// CLOCK_MONOTONIC in nanoseconds (vDSO call: no syscall, no allocation).
 pub fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
     // SAFETY: valid pointer to a timespec.
     unsafe {
         libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts);

@@ -19,7 +19,7 @@ use crate::Vector7;
 use iceoryx2::port::subscriber::Subscriber;
 use mimic_promp::Evaluator;
 use mimic_shm_schema::{
-    exec_state, CommandKind, CommandRequest, CommandResponse, EventKind, EventMsg, LoopStatsMsg,
+    CommandKind, CommandRequest, CommandResponse, EventKind, EventMsg, LoopStatsMsg,
     Name, Percentiles, RejectCode, RunResultMsg, SkillAck, SkillMessage, StatusMsg, TelemetryMsg,
     Text, MAX_LISTED_SKILLS,
 };
@@ -76,6 +76,9 @@ pub struct Supervisor {
     telemetry_dropped: Arc<AtomicU64>,
     window: Window,
     last_cleanup: Instant,
+    /// The motion handed to the RT thread and not yet reported finished/faulted/stopped. The
+    /// shared stats lag by up to a stats period, so this is what decides "busy".
+    active_run: Option<u64>,
 }
 
 fn percentiles_us(p: &crate::stats::Percentiles) -> Percentiles {
@@ -183,6 +186,7 @@ impl Supervisor {
                 base,
             },
             last_cleanup: Instant::now(),
+            active_run: None,
         })
     }
 
@@ -482,14 +486,23 @@ impl Supervisor {
     }
 
     fn busy(&self) -> Option<String> {
+        if let Some(run_id) = self.active_run {
+            let s = self.rt.stats.snapshot();
+            return Some(format!(
+                "the arm is busy with run {run_id} ({}); wait for it to finish or `mimic stop`",
+                s.state.name()
+            ));
+        }
         let s = self.rt.stats.snapshot();
-        exec_state::is_busy(wire_state(s.state as u8)).then(|| {
-            format!(
-                "the arm is {} (run {}); wait for it to finish or `mimic stop`",
-                s.state.name(),
-                s.run_id
-            )
-        })
+        matches!(s.state, ExecState::Stopping | ExecState::EStopping)
+            .then(|| format!("the arm is {}; wait until it is at rest", s.state.name()))
+    }
+
+    fn end_run(&mut self, run_id: u64) {
+        if self.active_run == Some(run_id) {
+            self.active_run = None;
+        }
+        self.run_skills.remove(&run_id);
     }
 
     fn start_run(
@@ -551,6 +564,7 @@ impl Supervisor {
             )
         })?;
         self.next_run_id += 1;
+        self.active_run = Some(run_id);
         self.run_skills.insert(run_id, skill_name);
         let detail = format!(
             "run {run_id}: {name} for {duration_s:.2} s ({}), peak joint speed {:.0}% of limit",
@@ -634,6 +648,7 @@ impl Supervisor {
             )
         })?;
         self.next_run_id += 1;
+        self.active_run = Some(run_id);
         let name = Name::truncated("linear");
         self.run_skills.insert(run_id, name);
         self.svc.publish_event(EventMsg::new(
@@ -729,7 +744,7 @@ impl Supervisor {
                     );
                     e.result = result_to_wire(&r);
                     tracing::info!(run_id = r.run_id, rms_mm = r.tracking_rms_m * 1e3, max_mm = r.tracking_max_m * 1e3, hash = %r.hash_hex(), "run finished");
-                    self.run_skills.remove(&r.run_id);
+                    self.end_run(r.run_id);
                     self.svc.publish_event(e);
                 }
                 RtEvent::Faulted { run_id, reason } => {
@@ -741,7 +756,9 @@ impl Supervisor {
                         self.skill_of(run_id),
                         &reason.to_string(),
                     );
-                    self.run_skills.remove(&run_id);
+                    // A fault ends whatever motion was running.
+                    self.active_run = None;
+                    self.end_run(run_id);
                     self.svc.publish_event(e);
                 }
                 RtEvent::Stopped { run_id, estop } => {
@@ -753,7 +770,9 @@ impl Supervisor {
                     tracing::info!(run_id, estop, "stopped");
                     let e =
                         EventMsg::new(0, EventKind::Stopped, run_id, self.skill_of(run_id), what);
-                    self.run_skills.remove(&run_id);
+                    // A stop ends whatever motion was running.
+                    self.active_run = None;
+                    self.end_run(run_id);
                     self.svc.publish_event(e);
                 }
                 RtEvent::Rejected { run_id, reason } => {
@@ -762,6 +781,7 @@ impl Supervisor {
                     let mut e =
                         EventMsg::new(0, EventKind::Rejected, run_id, self.skill_of(run_id), &why);
                     e.code = RejectCode::Busy as u32;
+                    self.end_run(run_id);
                     self.svc.publish_event(e);
                 }
                 RtEvent::GripperCommanded { width_m } => {

@@ -53,20 +53,18 @@ fn minus_gram_body(sig: &[f64], ct: &[f64], d: usize, m: usize) -> Vec<f64> {
             if k0 > 3 { &col(3)[j..] } else { &zero[j..] },
         ];
         let a = [c[0][0], c[1][0], c[2][0], c[3][0]];
-        out.extend(
-            s.iter()
-                .zip(c[0])
-                .zip(c[1])
-                .zip(c[2])
-                .zip(c[3])
-                .map(|((((x, p0), p1), p2), p3)| {
-                    x - ((a[0] * p0 + a[1] * p1) + (a[2] * p2 + a[3] * p3))
-                }),
-        );
+        out.extend(s.iter().zip(c[0]).zip(c[1]).zip(c[2]).zip(c[3]).map(
+            |((((x, p0), p1), p2), p3)| x - ((a[0] * p0 + a[1] * p1) + (a[2] * p2 + a[3] * p3)),
+        ));
         let o = &mut out[j * d + j..(j + 1) * d];
         let mut k = k0;
         while k + 4 <= m {
-            let (c0, c1, c2, c3) = (&col(k)[j..], &col(k + 1)[j..], &col(k + 2)[j..], &col(k + 3)[j..]);
+            let (c0, c1, c2, c3) = (
+                &col(k)[j..],
+                &col(k + 1)[j..],
+                &col(k + 2)[j..],
+                &col(k + 3)[j..],
+            );
             let (a0, a1, a2, a3) = (c0[0], c1[0], c2[0], c3[0]);
             for ((((x, p0), p1), p2), p3) in o.iter_mut().zip(c0).zip(c1).zip(c2).zip(c3) {
                 *x -= (a0 * p0 + a1 * p1) + (a2 * p2 + a3 * p3);

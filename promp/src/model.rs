@@ -772,8 +772,11 @@ impl ProMp {
     /// All observations are stacked into one update, `H` (m×D) holding φ(z)ᵀ or φ̇(z)ᵀ in the
     /// observed dimension's block: `S = Σ* + H Σ_ω Hᵀ`, `K = Σ_ω Hᵀ S⁻¹`,
     /// `μ* = μ + K (y* − H μ)`, `Σ*_ω = Σ_ω − K S Kᵀ`. With independent Σ* per observation this is
-    /// exactly the sequential application. `S` is factorised by Cholesky and `K S Kᵀ` is formed as
-    /// `CᵀC` with `C = L⁻¹ H Σ_ω`, so the result is symmetric to the last bit.
+    /// exactly the sequential application (up to rounding). `S = L Lᵀ` (Cholesky) and `K S Kᵀ`
+    /// is formed as `CᵀC` with `C = L⁻¹ H Σ_ω`; only its lower triangle is computed and the upper
+    /// one copied, so the result is exactly symmetric. The kernels use plain IEEE arithmetic (no
+    /// FMA; AVX2, when present, only widens the vectors), so results are bit-identical across
+    /// machines. Cost O((dims·n)² · m) for m stacked scalar observations.
     pub fn condition(&self, obs: &[Observation]) -> Result<ProMp, PrompError> {
         if obs.is_empty() {
             return Ok(self.clone());
@@ -879,8 +882,7 @@ impl ProMp {
                 *x += vk * c;
             }
         }
-        // Σ* = Σ − Cᵀ C over the whole matrix: (i, j) and (j, i) use the same products in the
-        // same order, so the exactly symmetric Σ_ω stays exactly symmetric.
+        // Σ* = Σ − Cᵀ C: lower triangle computed, upper triangle copied (exactly symmetric).
         let sigma_w = DMatrix::from_vec(
             dn,
             dn,
