@@ -2,6 +2,7 @@
 //! counting global allocator.
 
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use mimic_promp::{Demo, Evaluator, FitOptions, ProMp};
@@ -11,9 +12,16 @@ struct Counting;
 
 static ALLOCS: AtomicUsize = AtomicUsize::new(0);
 
+thread_local! {
+    // Only the test's own thread is counted (the test harness allocates on other threads).
+    static TRACK: Cell<bool> = const { Cell::new(false) };
+}
+
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        if TRACK.with(|t| t.get()) {
+            ALLOCS.fetch_add(1, Ordering::SeqCst);
+        }
         // SAFETY: forwards the caller's layout to the system allocator unchanged.
         unsafe { System.alloc(layout) }
     }
@@ -42,6 +50,7 @@ fn update_does_not_allocate() {
     let mut e = Evaluator::empty();
     e.configure_mean(&p).unwrap();
     let mut phi = [0.0; 18];
+    TRACK.with(|t| t.set(true));
     let before = ALLOCS.load(Ordering::SeqCst);
     let mut acc = 0.0;
     for k in 0..10_000 {
