@@ -44,7 +44,11 @@ tests() {
 
 bench() {
     setup
+    # Each benchmark prints its figures next to a baseline measured in the same run:
+    # mj_step vs mujoco-testspeed, loop tick vs mujoco-testspeed, wake-up lateness vs cyclictest,
+    # IPC latency vs an in-process iceoryx2 echo, ProMP vs the Python movement_primitives package.
     cargo bench --workspace --locked
+    bash bench/run_promp_compare.sh
 }
 
 case "${1:-help}" in

@@ -13,8 +13,10 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use nalgebra::{UnitQuaternion, Vector3};
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use plotters::style::FontStyle;
 
 /// Default font file (Debian package `fonts-dejavu-core`).
@@ -104,6 +106,8 @@ pub struct Panel {
     pub mean: Vec<[f64; 2]>,
     /// Per mean sample, the corners `(mean − 2σ, mean + 2σ)` of the ±2σ box, mm.
     pub band: Vec<([f64; 2], [f64; 2])>,
+    /// Descriptions of the horizontal and vertical axes (which frame axis, unit).
+    pub axis_labels: [String; 2],
 }
 
 type DrawResult<T> = Result<T, String>;
@@ -184,6 +188,33 @@ fn check_finite(
     Ok(())
 }
 
+/// One panel of Figure 5: a captioned chart over the basis counts `x` and values `y`, with its
+/// mesh and axis descriptions drawn.
+fn sweep_chart<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    caption: &str,
+    y_label_area: u32,
+    x: (f64, f64),
+    y: (f64, f64),
+    y_desc: &str,
+) -> DrawResult<ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>> {
+    let mut c = ChartBuilder::on(area)
+        .caption(caption, (FAMILY, 22))
+        .margin(12)
+        .x_label_area_size(44)
+        .y_label_area_size(y_label_area)
+        .build_cartesian_2d(x.0..x.1, y.0..y.1)
+        .map_err(e2s)?;
+    c.configure_mesh()
+        .x_desc("number of basis functions per dimension")
+        .y_desc(y_desc)
+        .label_style((FAMILY, 14))
+        .axis_desc_style((FAMILY, 16))
+        .draw()
+        .map_err(e2s)?;
+    Ok(c)
+}
+
 /// Figure 5: fit and reproduction error (mm, left panel) and log-likelihood (right panel)
 /// against the number of basis functions. `rows` must be non-empty and finite.
 pub fn sweep_plot(path: &Path, rows: &[SweepRow]) -> Result<(), FigureError> {
@@ -218,20 +249,7 @@ pub fn sweep_plot(path: &Path, rows: &[SweepRow]) -> Result<(), FigureError> {
         ($root:expr) => {{
             let root = $root;
             let (left, right) = root.split_horizontally(root.dim_in_pixel().0 / 2);
-            let mut c = ChartBuilder::on(&left)
-                .caption("Mean errors", (FAMILY, 22))
-                .margin(12)
-                .x_label_area_size(44)
-                .y_label_area_size(64)
-                .build_cartesian_2d(nx.0..nx.1, ey.0..ey.1)
-                .map_err(e2s)?;
-            c.configure_mesh()
-                .x_desc("number of basis functions per dimension")
-                .y_desc("error [mm]")
-                .label_style((FAMILY, 14))
-                .axis_desc_style((FAMILY, 16))
-                .draw()
-                .map_err(e2s)?;
+            let mut c = sweep_chart(&left, "Mean errors", 64, nx, ey, "error [mm]")?;
             let fit: Vec<(f64, f64)> = rows
                 .iter()
                 .map(|r| (r.n_basis as f64, r.fit_error_m * 1e3))
@@ -258,20 +276,14 @@ pub fn sweep_plot(path: &Path, rows: &[SweepRow]) -> Result<(), FigureError> {
                 .border_style(BLACK)
                 .draw()
                 .map_err(e2s)?;
-            let mut c = ChartBuilder::on(&right)
-                .caption("Log-likelihood of the demonstrations", (FAMILY, 22))
-                .margin(12)
-                .x_label_area_size(44)
-                .y_label_area_size(84)
-                .build_cartesian_2d(nx.0..nx.1, ly.0..ly.1)
-                .map_err(e2s)?;
-            c.configure_mesh()
-                .x_desc("number of basis functions per dimension")
-                .y_desc("log-likelihood [nats]")
-                .label_style((FAMILY, 14))
-                .axis_desc_style((FAMILY, 16))
-                .draw()
-                .map_err(e2s)?;
+            let mut c = sweep_chart(
+                &right,
+                "Log-likelihood of the demonstrations",
+                84,
+                nx,
+                ly,
+                "log-likelihood [nats]",
+            )?;
             let ll: Vec<(f64, f64)> = rows
                 .iter()
                 .map(|r| (r.n_basis as f64, r.log_likelihood))
@@ -286,10 +298,114 @@ pub fn sweep_plot(path: &Path, rows: &[SweepRow]) -> Result<(), FigureError> {
     render(path, (1400, 560), |r| body!(r), |r| body!(r))
 }
 
-/// Figure 4: one panel per skill (digit) with its demonstrations (grey), the ProMP mean (blue)
-/// and the ±2σ band (light blue boxes), x–y in mm with equal axis scales.
+/// Fill of the ±2σ band: light blue, opaque so that overlapping pieces blend into one even tube
+/// (the grid is drawn over it, so it reads as translucent).
+const BAND_FILL: RGBColor = RGBColor(196, 218, 255);
+/// Demonstrations: thin grey.
+const DEMO_STROKE: RGBColor = RGBColor(120, 120, 120);
+/// Vertices of one σ ellipse of the band.
+const ELLIPSE_VERTICES: usize = 24;
+/// Most band samples drawn per panel (longer bands are subsampled evenly, keeping both ends).
+const MAX_BAND_SAMPLES: usize = 200;
+
+/// The ±2σ band of a [`Panel`] as filled polygons (data units): at every sample the axis-aligned
+/// ellipse with semi-axes 2σx, 2σy around the mean, and between consecutive samples the quad
+/// joining the ellipses' outermost points perpendicular to the path (where the moving ellipse
+/// touches the envelope). Their union is the tube swept by the ellipses.
+fn band_polygons(band: &[([f64; 2], [f64; 2])]) -> Vec<Vec<(f64, f64)>> {
+    if band.is_empty() {
+        return Vec::new();
+    }
+    let n = band.len();
+    let m = n.min(MAX_BAND_SAMPLES);
+    let idx: Vec<usize> = if m < 2 {
+        vec![0]
+    } else {
+        (0..m).map(|k| k * (n - 1) / (m - 1)).collect()
+    };
+    // Centre and semi-axes (2σ) per kept sample.
+    let s: Vec<([f64; 2], [f64; 2])> = idx
+        .iter()
+        .map(|&i| {
+            let (lo, hi) = band[i];
+            (
+                [0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1])],
+                [0.5 * (hi[0] - lo[0]).abs(), 0.5 * (hi[1] - lo[1]).abs()],
+            )
+        })
+        .collect();
+    // Point of the ellipse (centre c, semi-axes r) whose outward normal is the unit vector u.
+    let support = |c: [f64; 2], r: [f64; 2], u: [f64; 2]| {
+        let (ax, ay) = (r[0] * r[0] * u[0], r[1] * r[1] * u[1]);
+        let h = (ax * u[0] + ay * u[1]).sqrt();
+        if h > 0.0 {
+            (c[0] + ax / h, c[1] + ay / h)
+        } else {
+            (c[0], c[1])
+        }
+    };
+    let mut polys = Vec::with_capacity(2 * s.len());
+    for &(c, r) in &s {
+        polys.push(
+            (0..ELLIPSE_VERTICES)
+                .map(|k| {
+                    let a = k as f64 / ELLIPSE_VERTICES as f64 * std::f64::consts::TAU;
+                    (c[0] + r[0] * a.cos(), c[1] + r[1] * a.sin())
+                })
+                .collect(),
+        );
+    }
+    // Unit normal of the path at each kept sample (central differences; the last good one
+    // where the path stands still).
+    let mut normals = Vec::with_capacity(s.len());
+    let mut last = [0.0, 1.0];
+    for k in 0..s.len() {
+        let (a, b) = (s[k.saturating_sub(1)].0, s[(k + 1).min(s.len() - 1)].0);
+        let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+        let len = dx.hypot(dy);
+        if len > 1e-12 {
+            last = [-dy / len, dx / len];
+        }
+        normals.push(last);
+    }
+    for k in 1..s.len() {
+        let (c0, r0, n0) = (s[k - 1].0, s[k - 1].1, normals[k - 1]);
+        let (c1, r1, n1) = (s[k].0, s[k].1, normals[k]);
+        polys.push(vec![
+            support(c0, r0, n0),
+            support(c1, r1, n1),
+            support(c1, r1, [-n1[0], -n1[1]]),
+            support(c0, r0, [-n0[0], -n0[1]]),
+        ]);
+    }
+    polys
+}
+
+/// Widens the shorter of two data ranges so that one data unit spans the same number of pixels
+/// on both axes of a `px`-sized plotting area.
+fn match_pixel_aspect(x: (f64, f64), y: (f64, f64), px: (u32, u32)) -> ((f64, f64), (f64, f64)) {
+    let (w, h) = (f64::from(px.0.max(1)), f64::from(px.1.max(1)));
+    let (sx, sy) = (x.1 - x.0, y.1 - y.0);
+    if sx / w > sy / h {
+        let half = 0.5 * sx * h / w;
+        let c = 0.5 * (y.0 + y.1);
+        (x, (c - half, c + half))
+    } else {
+        let half = 0.5 * sy * w / h;
+        let c = 0.5 * (x.0 + x.1);
+        ((c - half, c + half), y)
+    }
+}
+
+/// Figure 4: one panel per skill (digit) with its demonstrations (thin grey), the ProMP mean
+/// (bold blue) and the ±2σ band as a light-blue tube underneath, x–y in mm with equal axis
+/// scales; a legend runs along the top.
 pub fn demos_and_mean_panels(path: &Path, panels: &[Panel]) -> Result<(), FigureError> {
     const FIG: &str = "demos_and_mean_panels";
+    const LEGEND_H: u32 = 30;
+    const MARGIN: u32 = 8;
+    const X_LABELS: u32 = 36;
+    const Y_LABELS: u32 = 48;
     if panels.is_empty() {
         return Err(FigureError::Data {
             figure: FIG,
@@ -312,6 +428,7 @@ pub fn demos_and_mean_panels(path: &Path, panels: &[Panel]) -> Result<(), Figure
             .flat_map(|q| [q[0], q[1]]);
         check_finite(FIG, &format!("panel {i}"), pts)?;
     }
+    let tubes: Vec<Vec<Vec<(f64, f64)>>> = panels.iter().map(|p| band_polygons(&p.band)).collect();
     // Up to five panels per row, like the paper's digit grid.
     let cols = panels.len().clamp(1, 5);
     let rows_n = panels.len().div_ceil(cols);
@@ -319,8 +436,10 @@ pub fn demos_and_mean_panels(path: &Path, panels: &[Panel]) -> Result<(), Figure
     macro_rules! body {
         ($root:expr) => {{
             let root = $root;
-            let areas = root.split_evenly((rows_n, cols));
-            for (area, p) in areas.iter().zip(panels) {
+            let (legend, grid) = root.split_vertically(LEGEND_H);
+            draw_fig4_legend(&legend)?;
+            let areas = grid.split_evenly((rows_n, cols));
+            for ((area, p), tube) in areas.iter().zip(panels).zip(&tubes) {
                 let all = || {
                     p.demos
                         .iter()
@@ -331,34 +450,38 @@ pub fn demos_and_mean_panels(path: &Path, panels: &[Panel]) -> Result<(), Figure
                 let xr = range_of(all().map(|q| q[0]), 0.06).unwrap_or((0.0, 1.0));
                 let yr = range_of(all().map(|q| q[1]), 0.06).unwrap_or((0.0, 1.0));
                 let (xr, yr) = equal_aspect(xr, yr);
-                let mut c = ChartBuilder::on(area)
-                    .caption(&p.title, (FAMILY, 18))
-                    .margin(8)
-                    .x_label_area_size(36)
-                    .y_label_area_size(48)
+                let area = area.titled(&p.title, (FAMILY, 18)).map_err(e2s)?;
+                let (w, h) = area.dim_in_pixel();
+                let plot_px = (
+                    w.saturating_sub(2 * MARGIN + Y_LABELS),
+                    h.saturating_sub(2 * MARGIN + X_LABELS),
+                );
+                let (xr, yr) = match_pixel_aspect(xr, yr, plot_px);
+                let mut c = ChartBuilder::on(&area)
+                    .margin(MARGIN)
+                    .x_label_area_size(X_LABELS)
+                    .y_label_area_size(Y_LABELS)
                     .build_cartesian_2d(xr.0..xr.1, yr.0..yr.1)
                     .map_err(e2s)?;
+                c.draw_series(
+                    tube.iter()
+                        .map(|poly| Polygon::new(poly.clone(), BAND_FILL.filled())),
+                )
+                .map_err(e2s)?;
                 c.configure_mesh()
-                    .x_desc("x [mm]")
-                    .y_desc("y [mm]")
+                    .x_desc(p.axis_labels[0].as_str())
+                    .y_desc(p.axis_labels[1].as_str())
                     .x_labels(5)
                     .y_labels(5)
+                    .light_line_style(RGBColor(232, 232, 232).mix(0.6))
                     .label_style((FAMILY, 12))
                     .axis_desc_style((FAMILY, 13))
                     .draw()
                     .map_err(e2s)?;
-                let step = (p.band.len() / 200).max(1);
-                c.draw_series(p.band.iter().step_by(step).map(|(a, b)| {
-                    Rectangle::new(
-                        [(a[0], a[1]), (b[0], b[1])],
-                        RGBColor(120, 170, 255).mix(0.25).filled(),
-                    )
-                }))
-                .map_err(e2s)?;
                 for d in &p.demos {
                     c.draw_series(LineSeries::new(
                         d.iter().map(|q| (q[0], q[1])),
-                        RGBColor(110, 110, 110).stroke_width(1),
+                        DEMO_STROKE.stroke_width(1),
                     ))
                     .map_err(e2s)?;
                 }
@@ -372,6 +495,46 @@ pub fn demos_and_mean_panels(path: &Path, panels: &[Panel]) -> Result<(), Figure
         }};
     }
     render(path, size, |r| body!(r), |r| body!(r))
+}
+
+/// The legend strip of Figure 4: demonstrations, ProMP mean, ±2σ band, centred.
+fn draw_fig4_legend<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>) -> DrawResult<()> {
+    let font = TextStyle::from((FAMILY, 15).into_font()).pos(Pos::new(HPos::Left, VPos::Center));
+    let labels = ["demonstrations", "ProMP mean", "±2σ band of the ProMP"];
+    let (swatch, gap, after) = (28i32, 8i32, 36i32);
+    let widths: Vec<i32> = labels
+        .iter()
+        .map(|l| {
+            area.estimate_text_size(l, &font)
+                .map(|(w, _)| w as i32)
+                .map_err(e2s)
+        })
+        .collect::<DrawResult<_>>()?;
+    let total: i32 = widths.iter().map(|w| swatch + gap + w).sum::<i32>() + after * 2;
+    let (w, h) = area.dim_in_pixel();
+    let y = h as i32 / 2;
+    let mut x = (w as i32 - total).max(0) / 2;
+    for (k, (label, tw)) in labels.iter().zip(&widths).enumerate() {
+        match k {
+            0 => area.draw(&PathElement::new(
+                vec![(x, y), (x + swatch, y)],
+                DEMO_STROKE.stroke_width(1),
+            )),
+            1 => area.draw(&PathElement::new(
+                vec![(x, y), (x + swatch, y)],
+                BLUE.stroke_width(3),
+            )),
+            _ => area.draw(&Rectangle::new(
+                [(x, y - 7), (x + swatch, y + 7)],
+                BAND_FILL.filled(),
+            )),
+        }
+        .map_err(e2s)?;
+        area.draw(&Text::new(*label, (x + swatch + gap, y), font.clone()))
+            .map_err(e2s)?;
+        x += swatch + gap + tw + after;
+    }
+    Ok(())
 }
 
 /// Figure 7: the mean TCP path in 3-D (metres, robot frame) with the tool's x (red), y (green)
@@ -794,6 +957,7 @@ mod tests {
                         .map(|p| ([p[0] - 2.0, p[1] - 2.0], [p[0] + 2.0, p[1] + 2.0]))
                         .collect(),
                     mean,
+                    axis_labels: ["x [mm]".into(), "y [mm]".into()],
                 }
             })
             .collect();

@@ -18,14 +18,15 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::node::NodeView;
 use iceoryx2::port::client::Client;
+use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use mimic_promp::skill::SkillFile;
 use mimic_shm_schema::{
-    daemon_node_name, exec_state, placement, qos, service_name, CommandKind, CommandRequest,
-    CommandResponse, EventKind, EventMsg, LoopStatsMsg, Name, RejectCode, RunResultMsg,
-    SchemaError, Service as Svc, SkillAck, SkillMessage, StatusMsg, TelemetryMsg, ViaPointMsg,
-    MAX_DIMS, MAX_VIA_POINTS,
+    daemon_node_name, exec_state, placement, qos, service_name, wake_service_name, CommandKind,
+    CommandRequest, CommandResponse, EventKind, EventMsg, LoopStatsMsg, Name, RejectCode,
+    RunResultMsg, SchemaError, Service as Svc, SkillAck, SkillMessage, StatusMsg, TelemetryMsg,
+    ViaPointMsg, MAX_DIMS, MAX_VIA_POINTS,
 };
 use serde::Serialize;
 
@@ -397,6 +398,8 @@ pub struct DaemonClient {
     skills: Client<Ipc, SkillMessage, (), SkillAck, ()>,
     commands: Client<Ipc, CommandRequest, (), CommandResponse, ()>,
     events: Subscriber<Ipc, EventMsg, ()>,
+    // Wakes the daemon right after each request is sent.
+    wake: Notifier<Ipc>,
     telemetry_svc:
         iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, TelemetryMsg, ()>,
     node: Node<Ipc>,
@@ -519,6 +522,13 @@ impl DaemonClient {
             .publish_subscribe::<TelemetryMsg>()
             .open()
             .map_err(|_| no_daemon())?;
+        let wake_svc = node
+            .service_builder(
+                &ServiceName::new(&wake_service_name(instance)).map_err(ipc("service name"))?,
+            )
+            .event()
+            .open()
+            .map_err(|_| no_daemon())?;
         let skills = skills_svc
             .client_builder()
             .create()
@@ -532,11 +542,16 @@ impl DaemonClient {
             .buffer_size(qos::EVENTS_BUFFER)
             .create()
             .map_err(ipc("events subscriber"))?;
+        let wake = wake_svc
+            .notifier_builder()
+            .create()
+            .map_err(ipc("wake notifier"))?;
         Ok(DaemonClient {
             instance: instance.to_string(),
             skills,
             commands,
             events,
+            wake,
             telemetry_svc,
             node,
             seq: 0,
@@ -552,6 +567,12 @@ impl DaemonClient {
     fn next_seq(&mut self) -> u64 {
         self.seq += 1;
         self.seq
+    }
+
+    /// Tells the daemon a request is waiting. A lost notification only delays the answer until
+    /// the daemon's next periodic pass (about 1 ms), so a failure is not an error.
+    fn wake_daemon(&self) {
+        let _ = self.wake.notify();
     }
 
     fn timeout(&self, what: &'static str) -> ClientError {
@@ -586,7 +607,9 @@ impl DaemonClient {
         // SAFETY: initialised above.
         let req = unsafe { req.assume_init() };
         let pending = req.send().map_err(ipc("sending the skill"))?;
-        let deadline = Instant::now() + self.request_timeout;
+        self.wake_daemon();
+        let sent = Instant::now();
+        let deadline = sent + self.request_timeout;
         loop {
             if let Some(resp) = pending.receive().map_err(ipc("receiving the skill ack"))? {
                 let ack = *resp;
@@ -596,7 +619,7 @@ impl DaemonClient {
             if Instant::now() >= deadline {
                 return Err(self.timeout("push"));
             }
-            poll_pause();
+            poll_pause(sent);
         }
     }
 
@@ -632,7 +655,9 @@ impl DaemonClient {
             .commands
             .send_copy(req)
             .map_err(ipc("sending the command"))?;
-        let deadline = Instant::now() + self.request_timeout;
+        self.wake_daemon();
+        let sent = Instant::now();
+        let deadline = sent + self.request_timeout;
         loop {
             if let Some(resp) = pending.receive().map_err(ipc("receiving the response"))? {
                 let r = *resp;
@@ -642,7 +667,7 @@ impl DaemonClient {
             if Instant::now() >= deadline {
                 return Err(self.timeout("command"));
             }
-            poll_pause();
+            poll_pause(sent);
         }
     }
 
@@ -887,7 +912,12 @@ fn quiet_iceoryx2() {
     });
 }
 
-/// Short pause between response polls: spin briefly (low latency), then yield.
-fn poll_pause() {
-    std::thread::sleep(Duration::from_micros(20));
+/// Pause between response polls: the daemon answers most requests within tens of µs of the
+/// wake-up, so yield for the first 200 µs (a sleep would add the timer slack), then nap.
+fn poll_pause(sent: Instant) {
+    if sent.elapsed() < Duration::from_micros(200) {
+        std::thread::yield_now();
+    } else {
+        std::thread::sleep(Duration::from_micros(20));
+    }
 }

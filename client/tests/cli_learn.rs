@@ -132,6 +132,48 @@ fn synth_then_learn_recordings() {
     assert!(a == b, "synth is deterministic");
 }
 
+/// Every digit of a default synthetic set (all ten, 10 demos each) learns from recordings with
+/// the default options: the generator's gaps stay within the default `--max-gap`.
+#[test]
+fn default_synth_digits_learn_with_default_options() {
+    let dir = Scratch::new("digits");
+    let set = dir.path().join("digits");
+    let out = mimic(&[
+        "synth",
+        "digits",
+        "--demos",
+        "10",
+        "-o",
+        set.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for d in 0..10 {
+        let skill = dir.path().join(format!("digit_{d}.json"));
+        let demos: Vec<String> = (0..10)
+            .map(|i| {
+                set.join(format!("digit_{d}/demo_{i:02}"))
+                    .display()
+                    .to_string()
+            })
+            .collect();
+        let mut args = vec!["learn", "--format", "recording"];
+        args.extend(demos.iter().map(String::as_str));
+        args.extend(["-o", skill.to_str().unwrap(), "--json"]);
+        let out = mimic(&args);
+        assert!(
+            out.status.success(),
+            "digit {d}: {}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert_eq!(json(&out)["n_demos"], 10, "digit {d}");
+    }
+}
+
 #[test]
 fn learn_lasa_human_and_json() {
     let dir = Scratch::new("lasa");

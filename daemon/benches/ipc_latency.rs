@@ -12,8 +12,8 @@ use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
 use iceoryx2::prelude::*;
 use mimic_daemon::services::monotonic_ns;
 use mimic_shm_schema::{
-    qos, service_name, CommandKind, CommandRequest, CommandResponse, Header, Service as Svc,
-    SkillAck, SkillMessage, TelemetryMsg,
+    qos, service_name, wake_service_name, CommandKind, CommandRequest, CommandResponse, Header,
+    Service as Svc, SkillAck, SkillMessage, TelemetryMsg,
 };
 
 type Ipc = ipc::Service;
@@ -37,12 +37,20 @@ fn summarize(name: &'static str, mut us: Vec<f64>) -> Row {
     }
 }
 
+type Wake = iceoryx2::port::notifier::Notifier<Ipc>;
+
+/// `wake`: the daemon's wake-up event, notified right after the send like `mimic` does (`None`
+/// for the baseline, whose server never sleeps).
 fn request<Req: Copy + core::fmt::Debug + ZeroCopySend, Resp: core::fmt::Debug + ZeroCopySend>(
     client: &iceoryx2::port::client::Client<Ipc, Req, (), Resp, ()>,
+    wake: Option<&Wake>,
     req: Req,
 ) -> f64 {
     let t0 = Instant::now();
     let pending = client.send_copy(req).expect("send");
+    if let Some(w) = wake {
+        let _ = w.notify();
+    }
     loop {
         if pending.receive().expect("receive").is_some() {
             return t0.elapsed().as_secs_f64() * 1e6;
@@ -88,6 +96,7 @@ fn skill_message(m: &mut SkillMessage, dims: usize, n: usize, seq: u64) {
 
 fn push(
     client: &iceoryx2::port::client::Client<Ipc, SkillMessage, (), SkillAck, ()>,
+    wake: &Wake,
     dims: usize,
     n: usize,
 ) -> f64 {
@@ -98,6 +107,7 @@ fn push(
     skill_message(m, dims, n, 1);
     // SAFETY: initialised above.
     let pending = unsafe { req.assume_init() }.send().expect("send");
+    let _ = wake.notify();
     loop {
         if let Some(ack) = pending.receive().expect("receive") {
             assert_eq!(ack.accepted, 1, "{}", ack.detail.to_string_lossy());
@@ -148,8 +158,8 @@ fn main() {
     let node = NodeBuilder::new().create::<Ipc>().unwrap();
     let open = |s: Svc| ServiceName::new(&service_name(&instance, s)).unwrap();
     let deadline = Instant::now() + Duration::from_secs(30);
-    // The daemon creates its services one after the other: retry until all four exist.
-    let (commands, skills, telemetry) = loop {
+    // The daemon creates its services one after the other: retry until all of them exist.
+    let (commands, skills, telemetry, wake) = loop {
         let c = node
             .service_builder(&open(Svc::Commands))
             .request_response::<CommandRequest, CommandResponse>()
@@ -162,14 +172,19 @@ fn main() {
             .service_builder(&open(Svc::Telemetry))
             .publish_subscribe::<TelemetryMsg>()
             .open();
-        if let (Ok(c), Ok(s), Ok(t)) = (c, s, t) {
-            break (c, s, t);
+        let w = node
+            .service_builder(&ServiceName::new(&wake_service_name(&instance)).unwrap())
+            .event()
+            .open();
+        if let (Ok(c), Ok(s), Ok(t), Ok(w)) = (c, s, t, w) {
+            break (c, s, t, w);
         }
         assert!(Instant::now() < deadline, "mimicd did not start");
         std::thread::sleep(Duration::from_millis(20));
     };
     let cmd_client = commands.client_builder().create().unwrap();
     let skill_client = skills.client_builder().create().unwrap();
+    let notifier = wake.notifier_builder().create().unwrap();
     let sub = telemetry
         .subscriber_builder()
         .buffer_size(qos::TELEMETRY_BUFFER)
@@ -180,10 +195,18 @@ fn main() {
     // --- mimicd ---
     let ping = CommandRequest::new(0, CommandKind::Ping);
     let status = CommandRequest::new(0, CommandKind::Status);
-    let d_ping: Vec<f64> = (0..2000).map(|_| request(&cmd_client, ping)).collect();
-    let d_status: Vec<f64> = (0..500).map(|_| request(&cmd_client, status)).collect();
-    let d_push_small: Vec<f64> = (0..200).map(|_| push(&skill_client, 3, 18)).collect();
-    let d_push_full: Vec<f64> = (0..10).map(|_| push(&skill_client, 6, 64)).collect();
+    let d_ping: Vec<f64> = (0..2000)
+        .map(|_| request(&cmd_client, Some(&notifier), ping))
+        .collect();
+    let d_status: Vec<f64> = (0..500)
+        .map(|_| request(&cmd_client, Some(&notifier), status))
+        .collect();
+    let d_push_small: Vec<f64> = (0..200)
+        .map(|_| push(&skill_client, &notifier, 3, 18))
+        .collect();
+    let d_push_full: Vec<f64> = (0..10)
+        .map(|_| push(&skill_client, &notifier, 6, 64))
+        .collect();
     let mut d_tel = Vec::new();
     while sub.receive().unwrap().is_some() {}
     while d_tel.len() < 3000 {
@@ -260,7 +283,7 @@ fn main() {
         .create()
         .unwrap();
     std::thread::sleep(Duration::from_millis(100));
-    let b_ping: Vec<f64> = (0..2000).map(|_| request(&bclient, ping)).collect();
+    let b_ping: Vec<f64> = (0..2000).map(|_| request(&bclient, None, ping)).collect();
     let mut b_tel = Vec::new();
     while b_tel.len() < 3000 {
         if let Some(s) = bsub.receive().unwrap() {

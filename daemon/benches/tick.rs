@@ -94,31 +94,23 @@ fn main() {
     let mut sample = TelemetrySample::default();
     let mut tick_ns = Vec::with_capacity(20_000);
     let mut tick = 0u64;
+    // Only references: one outbox serves every command and tick.
+    let mut out = Outbox {
+        events: &events,
+        retired: &retired,
+        pending: &mut pending,
+        events_dropped: &mut dropped,
+    };
+    let info_at = |tick| TickInfo {
+        tick,
+        ..Default::default()
+    };
     for rep in 0..4 {
         let mut p = plan.clone();
         p.run_id = rep + 1;
-        let info = TickInfo {
-            tick,
-            ..Default::default()
-        };
-        let mut out = Outbox {
-            events: &events,
-            retired: &retired,
-            pending: &mut pending,
-            events_dropped: &mut dropped,
-        };
-        exec.command(RtCommand::Run(p), &info, &mut out);
+        exec.command(RtCommand::Run(p), &info_at(tick), &mut out);
         loop {
-            let info = TickInfo {
-                tick,
-                ..Default::default()
-            };
-            let mut out = Outbox {
-                events: &events,
-                retired: &retired,
-                pending: &mut pending,
-                events_dropped: &mut dropped,
-            };
+            let info = info_at(tick);
             let timed = exec.state() == ExecState::Executing;
             let t = now_ns();
             exec.tick(&m, &mut d, &mut scratch, &info, &mut out, &mut sample);

@@ -240,35 +240,7 @@ impl Ik {
         q_warm: &Vector7<f64>,
         max_iters: u32,
     ) -> IkOutput {
-        let tol = (self.cfg.tol_pos_m, self.cfg.tol_rot_rad);
-        let a = self.iterate(
-            m,
-            d,
-            target_pos,
-            target_quat,
-            q_warm,
-            max_iters,
-            max_iters / 2,
-            true,
-            tol,
-        );
-        if a.status == IkStatus::Converged {
-            return a;
-        }
-        // The posture pull can drift along the self-motion into a badly conditioned region;
-        // retry from the warm start without it and keep the better answer.
-        let b = self.iterate(
-            m,
-            d,
-            target_pos,
-            target_quat,
-            q_warm,
-            max_iters,
-            0,
-            true,
-            tol,
-        );
-        better(a, b)
+        self.solve_with(m, d, target_pos, target_quat, q_warm, max_iters, true)
     }
 
     /// Like [`Ik::solve`] but without position limits: tells whether a pose is out of reach
@@ -282,32 +254,42 @@ impl Ik {
         q_warm: &Vector7<f64>,
         max_iters: u32,
     ) -> IkOutput {
+        self.solve_with(m, d, target_pos, target_quat, q_warm, max_iters, false)
+    }
+
+    /// [`Ik::solve`] with or without the position limits.
+    #[allow(clippy::too_many_arguments)]
+    fn solve_with(
+        &mut self,
+        m: &Model,
+        d: &mut Data,
+        target_pos: &Vector3<f64>,
+        target_quat: &UnitQuaternion<f64>,
+        q_warm: &Vector7<f64>,
+        max_iters: u32,
+        enforce_limits: bool,
+    ) -> IkOutput {
         let tol = (self.cfg.tol_pos_m, self.cfg.tol_rot_rad);
-        let a = self.iterate(
-            m,
-            d,
-            target_pos,
-            target_quat,
-            q_warm,
-            max_iters,
-            max_iters / 2,
-            false,
-            tol,
-        );
+        let mut run = |ik: &mut Self, posture_iters: u32| {
+            ik.iterate(
+                m,
+                d,
+                target_pos,
+                target_quat,
+                q_warm,
+                max_iters,
+                posture_iters,
+                enforce_limits,
+                tol,
+            )
+        };
+        let a = run(self, max_iters / 2);
         if a.status == IkStatus::Converged {
             return a;
         }
-        let b = self.iterate(
-            m,
-            d,
-            target_pos,
-            target_quat,
-            q_warm,
-            max_iters,
-            0,
-            false,
-            tol,
-        );
+        // The posture pull can drift along the self-motion into a badly conditioned region;
+        // retry from the warm start without it and keep the better answer.
+        let b = run(self, 0);
         better(a, b)
     }
 

@@ -126,8 +126,8 @@ fn main() -> ExitCode {
 }
 
 fn run(cfg: &DaemonConfig) -> anyhow::Result<()> {
-    // The supervisor polls with 100 µs naps; the default 50 µs timer slack would add half of that
-    // again to every request's latency. Threads spawned later (the RT loop) inherit it.
+    // The default 50 µs timer slack would delay every timed wake-up (the supervisor's periodic
+    // pass, the RT loop's sleeps). Threads spawned later (the RT loop) inherit it.
     // SAFETY: prctl with integer arguments only.
     unsafe {
         libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong);

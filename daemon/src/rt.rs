@@ -538,6 +538,8 @@ impl LoopState {
         let t0 = now_ns();
         let mut deadline = t0;
         let mut shutdown = false;
+        // The counters last published; the loop always publishes on its final (shutdown) tick.
+        let mut last = Counters::default();
 
         while !shutdown {
             let wake = if realtime {
@@ -634,7 +636,7 @@ impl LoopState {
                 self.stats.refresh_one();
             }
             if executed.is_multiple_of(cfg.stats_every_ticks as u64) || shutdown {
-                let c = Counters {
+                last = Counters {
                     state: self.exec.state(),
                     run_id: self.exec.run_id(),
                     ticks_executed: executed,
@@ -649,7 +651,7 @@ impl LoopState {
                     events_dropped,
                     sim_time: self.d.time(),
                 };
-                self.stats.publish(&c, shared);
+                self.stats.publish(&last, shared);
             }
         }
 
@@ -663,20 +665,12 @@ impl LoopState {
         self.exec.terminate(&mut out);
         out.flush();
         self.stats.refresh_all();
+        // The shutdown tick published `last`; terminating changes the state, may drop events.
         let c = Counters {
             state: ExecState::Terminated,
             run_id: self.exec.run_id(),
-            ticks_executed: executed,
-            ticks_skipped: skipped,
-            periods_elapsed: if realtime {
-                (deadline - t0) / period
-            } else {
-                executed
-            },
-            overruns,
-            commands: n_commands,
             events_dropped,
-            sim_time: self.d.time(),
+            ..last
         };
         self.stats.publish(&c, shared);
     }

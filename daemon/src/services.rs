@@ -7,12 +7,13 @@ use std::time::Duration;
 
 use iceoryx2::node::NodeView;
 use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
+use iceoryx2::port::listener::Listener;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::server::Server;
 use iceoryx2::prelude::*;
 use mimic_shm_schema::{
-    daemon_node_name, qos, service_name, CommandRequest, CommandResponse, EventMsg, Header,
-    Service as Svc, SkillAck, SkillMessage, TelemetryMsg,
+    daemon_node_name, qos, service_name, wake_service_name, CommandRequest, CommandResponse,
+    EventMsg, Header, Service as Svc, SkillAck, SkillMessage, TelemetryMsg,
 };
 
 use crate::telemetry::{TelemetrySample, TelemetrySink};
@@ -27,6 +28,11 @@ pub type CommandsServer = Server<Ipc, CommandRequest, (), CommandResponse, ()>;
 pub type EventsPublisher = Publisher<Ipc, EventMsg, ()>;
 /// Publisher of telemetry.
 pub type TelemetryPublisher = Publisher<Ipc, TelemetryMsg, ()>;
+/// Listener of the wake-up event service.
+pub type WakeListener = Listener<Ipc>;
+
+/// Notifiers of the wake-up service: one per connected client, so as many as command clients.
+const WAKE_MAX_NOTIFIERS: usize = qos::COMMANDS_MAX_CLIENTS;
 
 /// Why the services could not be set up.
 #[derive(Debug, thiserror::Error)]
@@ -95,26 +101,6 @@ pub fn scan_nodes(instance: &str) -> Result<Scan, ServiceError> {
     Ok(scan)
 }
 
-/// Whether a live daemon serves `instance` (used by clients too).
-pub fn daemon_alive(instance: &str) -> bool {
-    let wanted = daemon_node_name(instance);
-    let mut alive = false;
-    let _ = Node::<Ipc>::list(Config::global_config(), |state| {
-        if let NodeState::Alive(view) = state {
-            if view
-                .details()
-                .as_ref()
-                .is_some_and(|d| d.name().as_str() == wanted)
-            {
-                alive = true;
-                return CallbackProgression::Stop;
-            }
-        }
-        CallbackProgression::Continue
-    });
-    alive
-}
-
 /// The supervisor's ports. Dropping it removes the services (the daemon owns them).
 pub struct Services {
     /// The daemon's node, named `mimicd/<instance>`.
@@ -128,6 +114,10 @@ pub struct Services {
     /// Keeps the telemetry service alive while the RT thread's publisher comes and goes.
     pub telemetry_factory:
         iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, TelemetryMsg, ()>,
+    /// Woken by clients right after they send a request (the supervisor waits on it; `None`
+    /// only while the supervisor's loop holds it).
+    pub wake: Option<WakeListener>,
+    _wake_factory: iceoryx2::service::port_factory::event::PortFactory<Ipc>,
     event_seq: u64,
     /// Events that could not be published.
     pub events_dropped: u64,
@@ -136,6 +126,41 @@ pub struct Services {
 fn sname(instance: &str, s: Svc) -> Result<ServiceName, ServiceError> {
     let n = service_name(instance, s);
     ServiceName::new(&n).map_err(|e| ipc_err(format!("service name {n:?}"))(format!("{e:?}")))
+}
+
+fn wake_sname(instance: &str) -> Result<ServiceName, ServiceError> {
+    let n = wake_service_name(instance);
+    ServiceName::new(&n).map_err(|e| ipc_err(format!("service name {n:?}"))(format!("{e:?}")))
+}
+
+/// Creates a request/response service with the shared settings and its (single) server.
+/// `busy` turns "too many servers" into [`ServiceError::AlreadyRunning`].
+fn request_response_server<Req, Resp>(
+    node: &Node<Ipc>,
+    name: &ServiceName,
+    max_clients: usize,
+    what: &str,
+    busy: impl Fn(&str, String) -> ServiceError,
+) -> Result<Server<Ipc, Req, (), Resp, ()>, ServiceError>
+where
+    Req: core::fmt::Debug + ZeroCopySend,
+    Resp: core::fmt::Debug + ZeroCopySend,
+{
+    node.service_builder(name)
+        .request_response::<Req, Resp>()
+        .max_servers(qos::MAX_SERVERS)
+        .max_clients(max_clients)
+        .max_active_requests_per_client(qos::MAX_ACTIVE_REQUESTS_PER_CLIENT)
+        .max_response_buffer_size(qos::MAX_RESPONSE_BUFFER)
+        .max_loaned_requests(1)
+        .max_nodes(qos::MAX_NODES)
+        .enable_fire_and_forget_requests(false)
+        .open_or_create()
+        .map_err(|e| ipc_err(format!("{what} service"))(format!("{e:?}")))?
+        .server_builder()
+        .backpressure_strategy(BackpressureStrategy::DiscardData)
+        .create()
+        .map_err(|e| busy(&format!("{what} server"), format!("{e:?}")))
 }
 
 /// Opens or creates the telemetry service with the shared settings.
@@ -181,40 +206,20 @@ impl Services {
                 }
             }
         };
-        let skills_svc = node
-            .service_builder(&sname(instance, Svc::Skills)?)
-            .request_response::<SkillMessage, SkillAck>()
-            .max_servers(qos::MAX_SERVERS)
-            .max_clients(qos::SKILLS_MAX_CLIENTS)
-            .max_active_requests_per_client(qos::MAX_ACTIVE_REQUESTS_PER_CLIENT)
-            .max_response_buffer_size(qos::MAX_RESPONSE_BUFFER)
-            .max_loaned_requests(1)
-            .max_nodes(qos::MAX_NODES)
-            .enable_fire_and_forget_requests(false)
-            .open_or_create()
-            .map_err(|e| ipc_err("skills service")(format!("{e:?}")))?;
-        let skills = skills_svc
-            .server_builder()
-            .backpressure_strategy(BackpressureStrategy::DiscardData)
-            .create()
-            .map_err(|e| busy("skills server", format!("{e:?}")))?;
-        let commands_svc = node
-            .service_builder(&sname(instance, Svc::Commands)?)
-            .request_response::<CommandRequest, CommandResponse>()
-            .max_servers(qos::MAX_SERVERS)
-            .max_clients(qos::COMMANDS_MAX_CLIENTS)
-            .max_active_requests_per_client(qos::MAX_ACTIVE_REQUESTS_PER_CLIENT)
-            .max_response_buffer_size(qos::MAX_RESPONSE_BUFFER)
-            .max_loaned_requests(1)
-            .max_nodes(qos::MAX_NODES)
-            .enable_fire_and_forget_requests(false)
-            .open_or_create()
-            .map_err(|e| ipc_err("commands service")(format!("{e:?}")))?;
-        let commands = commands_svc
-            .server_builder()
-            .backpressure_strategy(BackpressureStrategy::DiscardData)
-            .create()
-            .map_err(|e| busy("commands server", format!("{e:?}")))?;
+        let skills = request_response_server::<SkillMessage, SkillAck>(
+            &node,
+            &sname(instance, Svc::Skills)?,
+            qos::SKILLS_MAX_CLIENTS,
+            "skills",
+            busy,
+        )?;
+        let commands = request_response_server::<CommandRequest, CommandResponse>(
+            &node,
+            &sname(instance, Svc::Commands)?,
+            qos::COMMANDS_MAX_CLIENTS,
+            "commands",
+            busy,
+        )?;
         let events_svc = node
             .service_builder(&sname(instance, Svc::Events)?)
             .publish_subscribe::<EventMsg>()
@@ -232,12 +237,26 @@ impl Services {
             .create()
             .map_err(|e| busy("events publisher", format!("{e:?}")))?;
         let telemetry_factory = telemetry_service(&node, instance)?;
+        let wake_factory = node
+            .service_builder(&wake_sname(instance)?)
+            .event()
+            .max_listeners(1)
+            .max_notifiers(WAKE_MAX_NOTIFIERS)
+            .max_nodes(qos::MAX_NODES)
+            .open_or_create()
+            .map_err(|e| ipc_err("wake service")(format!("{e:?}")))?;
+        let wake = wake_factory
+            .listener_builder()
+            .create()
+            .map_err(|e| busy("wake listener", format!("{e:?}")))?;
         Ok(Services {
             node,
             skills,
             commands,
             events,
             telemetry_factory,
+            wake: Some(wake),
+            _wake_factory: wake_factory,
             event_seq: 0,
             events_dropped: 0,
         })

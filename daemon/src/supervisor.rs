@@ -1,7 +1,7 @@
 //! The supervisor: the daemon's non-real-time main loop, shaped like iceoryx2's server example.
 //!
 //! ```text
-//! while node.wait(CYCLE) is ok:
+//! while waitset.wait(wake notification or CYCLE) is not a termination request:
 //!     skills requests   → validate → store            → ack / reasoned rejection
 //!     command requests  → validate → condition → plan → feasibility dry run → RT queue → ack
 //!     RT events         → events service
@@ -17,11 +17,13 @@ use std::time::{Duration, Instant};
 
 use crate::Vector7;
 use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::{CallbackProgression, SignalHandlingMode, WaitSetBuilder};
+use iceoryx2::waitset::WaitSetRunResult;
 use mimic_promp::Evaluator;
 use mimic_shm_schema::{
-    CommandKind, CommandRequest, CommandResponse, EventKind, EventMsg, LoopStatsMsg,
-    Name, Percentiles, RejectCode, RunResultMsg, SkillAck, SkillMessage, StatusMsg, TelemetryMsg,
-    Text, MAX_LISTED_SKILLS,
+    CommandKind, CommandRequest, CommandResponse, EventKind, EventMsg, LoopStatsMsg, Name,
+    Percentiles, RejectCode, RunResultMsg, SkillAck, SkillMessage, StatusMsg, TelemetryMsg, Text,
+    MAX_LISTED_SKILLS,
 };
 use mimic_sim::{Data, Model};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
@@ -31,13 +33,15 @@ use crate::feasibility::{self, FeasibilityOptions};
 use crate::ik::{Ik, IkConfig, IkStatus};
 use crate::plan::{LinearPlan, Plan};
 use crate::rt::{Clock, RtCommand, RtEvent, RtHandle, RunResult};
-use crate::services::{Ipc, Services};
+use crate::services::{Ipc, Services, WakeListener};
 use crate::stats::{StatsSnapshot, TimingStats};
 use crate::store::{SkillStore, StoredSkill};
 use crate::telemetry::ExecState;
 
-/// Period of the supervisor loop: bounds request latency (a request waits at most this long).
-pub const CYCLE: Duration = Duration::from_micros(100);
+/// Longest wait of the supervisor loop: a client's wake-up notification ends the wait at once,
+/// so this only paces the periodic work (reclaiming plans, forwarding RT events) and bounds the
+/// latency of a request whose notification was lost.
+pub const CYCLE: Duration = Duration::from_millis(1);
 
 /// The wire code of an executor state (the schema uses the executor's numbering).
 pub fn wire_state(s: u8) -> u32 {
@@ -193,12 +197,14 @@ impl Supervisor {
     /// Serves until SIGINT/SIGTERM, then stops the arm and returns.
     pub fn run(&mut self) -> anyhow::Result<()> {
         tracing::info!(instance = %self.cfg.instance, "serving");
-        while self.svc.node.wait(CYCLE).is_ok() {
-            self.tick();
-            if !self.rt.is_running() {
-                anyhow::bail!("the real-time thread ended unexpectedly");
-            }
-        }
+        let wake = self
+            .svc
+            .wake
+            .take()
+            .ok_or_else(|| anyhow::anyhow!("the wake listener is already in use"))?;
+        let served = self.serve(&wake);
+        self.svc.wake = Some(wake);
+        served?;
         tracing::info!("termination requested: stopping the arm");
         self.stop_arm(Duration::from_secs(10));
         let ev = EventMsg::new(
@@ -212,10 +218,44 @@ impl Supervisor {
         Ok(())
     }
 
-    /// One pass: requests, events, housekeeping. Public for in-process tests.
-    pub fn tick(&mut self) {
-        self.serve_skills();
-        self.serve_commands();
+    /// Waits for wake-up notifications (or [`CYCLE`]) and serves, until SIGINT/SIGTERM.
+    fn serve(&mut self, wake: &WakeListener) -> anyhow::Result<()> {
+        let waitset = WaitSetBuilder::new()
+            .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+            .create::<Ipc>()
+            .map_err(|e| anyhow::anyhow!("iceoryx2: creating the wait set failed: {e:?}"))?;
+        let _guard = waitset
+            .attach_notification(wake)
+            .map_err(|e| anyhow::anyhow!("iceoryx2: attaching the wake listener failed: {e:?}"))?;
+        let mut pending = false;
+        loop {
+            // Requests left over by the bounded serving pass: look again without waiting.
+            let timeout = if pending { Duration::ZERO } else { CYCLE };
+            let r = waitset
+                .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout)
+                .map_err(|e| anyhow::anyhow!("iceoryx2: waiting for requests failed: {e:?}"))?;
+            if matches!(
+                r,
+                WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt
+            ) {
+                break;
+            }
+            // Consume the notifications first: a request sent before its notification is then
+            // always seen by the serving pass below.
+            let _ = wake.try_wait(|_| {});
+            pending = self.tick();
+            if !self.rt.is_running() {
+                anyhow::bail!("the real-time thread ended unexpectedly");
+            }
+        }
+        Ok(())
+    }
+
+    /// One pass: requests, events, housekeeping. Public for in-process tests. Returns whether
+    /// requests may still be waiting (a serving bound was reached).
+    pub fn tick(&mut self) -> bool {
+        let more_skills = self.serve_skills();
+        let more_commands = self.serve_commands();
         self.forward_events();
         self.rt.reclaim();
         self.drain_telemetry();
@@ -230,6 +270,7 @@ impl Supervisor {
             }
             self.last_cleanup = Instant::now();
         }
+        more_skills || more_commands
     }
 
     fn drain_telemetry(&mut self) {
@@ -259,15 +300,15 @@ impl Supervisor {
         tracing::warn!("the arm did not come to rest within {timeout:?}");
     }
 
-    fn serve_skills(&mut self) {
+    fn serve_skills(&mut self) -> bool {
         // Bounded: a flood of requests cannot starve the command server.
         for _ in 0..4 {
             let req = match self.svc.skills.receive() {
                 Ok(Some(r)) => r,
-                Ok(None) => return,
+                Ok(None) => return false,
                 Err(e) => {
                     tracing::warn!("skills receive failed: {e:?}");
-                    return;
+                    return false;
                 }
             };
             let msg: &SkillMessage = req.payload();
@@ -277,6 +318,7 @@ impl Supervisor {
                 tracing::warn!("could not answer a skill push (client gone)");
             }
         }
+        true
     }
 
     fn handle_skill(&mut self, msg: &SkillMessage, seq: u64) -> SkillAck {
@@ -318,14 +360,14 @@ impl Supervisor {
         }
     }
 
-    fn serve_commands(&mut self) {
+    fn serve_commands(&mut self) -> bool {
         for _ in 0..8 {
             let req = match self.svc.commands.receive() {
                 Ok(Some(r)) => r,
-                Ok(None) => return,
+                Ok(None) => return false,
                 Err(e) => {
                     tracing::warn!("commands receive failed: {e:?}");
-                    return;
+                    return false;
                 }
             };
             let msg: CommandRequest = *req.payload();
@@ -334,6 +376,7 @@ impl Supervisor {
                 tracing::warn!("could not answer a command (client gone)");
             }
         }
+        true
     }
 
     /// Handles one command request (validated here; never panics on bad input).

@@ -70,6 +70,10 @@ pub struct PrepareOptions {
     /// Samples per demo on the common grid (default: the median frame count, within 20..=2000).
     pub samples: Option<usize>,
     /// Longest interior gap (seconds) bridged by interpolation; longer gaps are an error.
+    /// Default 0.25 s: up to 6 missing frames at 30 fps, during which a hand drawing at ~100 mm/s
+    /// moves ~25 mm, about the longest chord a linear bridge can stand in for on a 6–8 cm digit;
+    /// longer losses (hand out of view, estimator failure) are better re-recorded than invented.
+    /// The synthetic recordings' longest gap (their 5-frame occlusion) is 0.2 s.
     pub max_gap_s: f64,
     /// Idle trimming speed threshold (m/s); 0 = off. Default: 0.025 for recordings (a still hand's
     /// keypoint jitter reads up to ~15 mm/s; drawing moves at ~100 mm/s), off otherwise.

@@ -61,7 +61,7 @@ pub struct Noise {
     pub depth_m: f64,
     /// Probability that a hand pixel has no depth reading (0).
     pub depth_holes: f64,
-    /// Isolated frames where the estimator loses the hand.
+    /// Isolated frames where the estimator loses the hand (never adjacent to the occlusion).
     pub dropped_frames: usize,
     /// Length (frames) of one occlusion; 0 = none.
     pub occlusion_frames: usize,
@@ -69,7 +69,8 @@ pub struct Noise {
 
 impl Noise {
     /// The default: 1.5 mm keypoint noise (≈2.6 mm in 3-D), 0.3 px, 1 mm depth noise, 2 % holes,
-    /// 3 dropped frames and a 5-frame occlusion.
+    /// 3 isolated dropped frames (never next to the occlusion) and a 5-frame occlusion, so the
+    /// longest run without a hand is 0.2 s at 30 fps.
     pub const DEFAULT: Noise = Noise {
         keypoint_m: 0.0015,
         pixel: 0.3,
@@ -463,13 +464,27 @@ pub fn generate(task: Task, index: usize, opts: &SynthOptions) -> SynthDemo {
     let mut visible = vec![true; n];
     let noise = opts.noise;
     if n > 30 {
-        for _ in 0..noise.dropped_frames {
-            let k = rng.gen_range(10..n - 10);
+        let dropped: Vec<usize> = (0..noise.dropped_frames)
+            .map(|_| rng.gen_range(10..n - 10))
+            .collect();
+        let occlusion = (noise.occlusion_frames > 0).then(|| {
+            let k = rng.gen_range(n / 3..(2 * n / 3).max(n / 3 + 1));
+            k..(k + noise.occlusion_frames).min(n)
+        });
+        for mut k in dropped {
+            // A dropped frame stays isolated: one touching the occlusion moves one frame further
+            // out, so the longest gap is the occlusion alone (6 intervals, 0.2 s at 30 fps).
+            if let Some(o) = &occlusion {
+                if k + 1 == o.start {
+                    k = o.start.saturating_sub(2);
+                } else if k == o.end {
+                    k = (o.end + 1).min(n - 1);
+                }
+            }
             visible[k] = false;
         }
-        if noise.occlusion_frames > 0 {
-            let k = rng.gen_range(n / 3..(2 * n / 3).max(n / 3 + 1));
-            for v in visible.iter_mut().skip(k).take(noise.occlusion_frames) {
+        if let Some(o) = occlusion {
+            for v in &mut visible[o] {
                 *v = false;
             }
         }

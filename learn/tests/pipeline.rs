@@ -183,3 +183,34 @@ fn placement_maps_ground_truth_like_the_demos() {
         }
     }
 }
+
+/// The generator's longest run without a hand (its occlusion; dropped frames never touch it)
+/// stays within the default `max_gap_s`, for every task over many seeds.
+#[test]
+fn synthetic_gaps_fit_the_default_max_gap() {
+    let max_gap = PrepareOptions::default().max_gap_s;
+    let tasks = (0..10).map(synth::Task::Digit).chain([synth::Task::Place]);
+    for task in tasks {
+        for seed in 0..20 {
+            let opts = SynthOptions {
+                seed,
+                ..SynthOptions::default()
+            };
+            for index in 0..10 {
+                let demo = synth::generate(task, index, &opts);
+                let mut last_seen: Option<f64> = None;
+                let mut longest: f64 = 0.0;
+                for f in demo.frames.iter().filter(|f| f.visible) {
+                    if let Some(t0) = last_seen {
+                        longest = longest.max(f.t - t0);
+                    }
+                    last_seen = Some(f.t);
+                }
+                assert!(
+                    longest <= 0.2 + 1e-9 && longest < max_gap,
+                    "{task:?} seed {seed} demo {index}: gap {longest:.3} s"
+                );
+            }
+        }
+    }
+}

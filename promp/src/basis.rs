@@ -126,21 +126,15 @@ impl Basis {
     /// Normalised basis values φ(z) into `out[..n]` (no allocation). `out` shorter than `n`
     /// receives only its first `out.len()` values.
     pub fn values(&self, z: f64, out: &mut [f64]) {
-        let mut phi = [0.0; MAX_BASIS];
-        let mut dphi = [0.0; MAX_BASIS];
-        let n = self.n.min(MAX_BASIS);
-        eval_into(n, self.width, z, &mut phi, &mut dphi);
-        let m = n.min(out.len());
+        let (phi, _) = self.eval(z);
+        let m = self.n.min(MAX_BASIS).min(out.len());
         out[..m].copy_from_slice(&phi[..m]);
     }
 
     /// Derivatives dφ/dz of the normalised basis into `out[..n]` (no allocation).
     pub fn derivatives(&self, z: f64, out: &mut [f64]) {
-        let mut phi = [0.0; MAX_BASIS];
-        let mut dphi = [0.0; MAX_BASIS];
-        let n = self.n.min(MAX_BASIS);
-        eval_into(n, self.width, z, &mut phi, &mut dphi);
-        let m = n.min(out.len());
+        let (_, dphi) = self.eval(z);
+        let m = self.n.min(MAX_BASIS).min(out.len());
         out[..m].copy_from_slice(&dphi[..m]);
     }
 
@@ -154,29 +148,23 @@ impl Basis {
 
     /// The T×n design matrix Φ with row t = φ(`phases[t]`)ᵀ.
     pub fn matrix(&self, phases: &[f64]) -> DMatrix<f64> {
-        let n = self.n.min(MAX_BASIS);
-        let mut m = DMatrix::zeros(phases.len(), n);
-        let mut phi = [0.0; MAX_BASIS];
-        let mut dphi = [0.0; MAX_BASIS];
-        for (r, &z) in phases.iter().enumerate() {
-            eval_into(n, self.width, z, &mut phi, &mut dphi);
-            for i in 0..n {
-                m[(r, i)] = phi[i];
-            }
-        }
-        m
+        self.matrix_of(phases, false)
     }
 
     /// The T×n matrix of derivatives dφ/dz at `phases`.
     pub fn derivative_matrix(&self, phases: &[f64]) -> DMatrix<f64> {
+        self.matrix_of(phases, true)
+    }
+
+    /// T×n matrix of the values (or, with `derivative`, the derivatives) at `phases`.
+    fn matrix_of(&self, phases: &[f64], derivative: bool) -> DMatrix<f64> {
         let n = self.n.min(MAX_BASIS);
         let mut m = DMatrix::zeros(phases.len(), n);
-        let mut phi = [0.0; MAX_BASIS];
-        let mut dphi = [0.0; MAX_BASIS];
         for (r, &z) in phases.iter().enumerate() {
-            eval_into(n, self.width, z, &mut phi, &mut dphi);
+            let (phi, dphi) = self.eval(z);
+            let row = if derivative { &dphi } else { &phi };
             for i in 0..n {
-                m[(r, i)] = dphi[i];
+                m[(r, i)] = row[i];
             }
         }
         m

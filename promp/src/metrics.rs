@@ -4,6 +4,8 @@
 //! `min(3, dims)` dimensions (x, y, z of a task-space pose, so errors are in metres for poses;
 //! both dimensions for 2-D handwriting). The log-likelihood uses all dimensions.
 
+use std::borrow::Borrow;
+
 use nalgebra::{Cholesky, DVector};
 
 use crate::{fit_weights, Demo, FitOptions, ProMp, PrompError, MAX_DIMS};
@@ -69,19 +71,9 @@ pub fn fit_error(
     ridge_lambda: f64,
     err_dims: &[usize],
 ) -> Result<f64, PrompError> {
-    check(p, demos, err_dims)?;
-    let (mut sum, mut count) = (0.0, 0usize);
-    let mut y = [0.0; MAX_DIMS];
-    let mut dy = [0.0; MAX_DIMS];
-    for demo in demos {
-        let w = fit_weights(&p.basis, demo, ridge_lambda)?;
-        for (r, &z) in demo.phases().iter().enumerate() {
-            ProMp::eval_weights(&p.basis, p.dims, w.as_slice(), z, &mut y, &mut dy);
-            sum += dist(&y, demo, r, err_dims);
-            count += 1;
-        }
-    }
-    Ok(sum / count as f64)
+    mean_error(p, demos, err_dims, |demo| {
+        fit_weights(&p.basis, demo, ridge_lambda)
+    })
 }
 
 /// Mean reproduction error of the ProMP mean over `err_dims` (see
@@ -91,13 +83,25 @@ pub fn reproduction_error(
     demos: &[Demo],
     err_dims: &[usize],
 ) -> Result<f64, PrompError> {
+    mean_error(p, demos, err_dims, |_| Ok(&p.mu_w))
+}
+
+/// Mean distance over `err_dims`, across every sample of every demo, between the demo and the
+/// trajectory of the weights `weights` gives for it.
+fn mean_error<W: Borrow<DVector<f64>>>(
+    p: &ProMp,
+    demos: &[Demo],
+    err_dims: &[usize],
+    mut weights: impl FnMut(&Demo) -> Result<W, PrompError>,
+) -> Result<f64, PrompError> {
     check(p, demos, err_dims)?;
     let (mut sum, mut count) = (0.0, 0usize);
     let mut y = [0.0; MAX_DIMS];
     let mut dy = [0.0; MAX_DIMS];
     for demo in demos {
+        let w = weights(demo)?;
         for (r, &z) in demo.phases().iter().enumerate() {
-            ProMp::eval_weights(&p.basis, p.dims, p.mu_w.as_slice(), z, &mut y, &mut dy);
+            ProMp::eval_weights(&p.basis, p.dims, w.borrow().as_slice(), z, &mut y, &mut dy);
             sum += dist(&y, demo, r, err_dims);
             count += 1;
         }

@@ -667,21 +667,18 @@ impl ProMp {
 
     /// Mean position Ψ_zᵀ μ_ω at phase z (length `dims`).
     pub fn mean_at(&self, z: f64) -> DVector<f64> {
-        let mut y = [0.0; MAX_DIMS];
-        let mut dy = [0.0; MAX_DIMS];
-        Self::eval_weights(
-            &self.basis,
-            self.dims,
-            self.mu_w.as_slice(),
-            z,
-            &mut y,
-            &mut dy,
-        );
+        let (y, _) = self.mean_and_velocity_at(z);
         DVector::from_column_slice(&y[..self.dims.min(MAX_DIMS)])
     }
 
     /// Mean velocity d/dz at phase z (divide by the duration for d/dt).
     pub fn mean_velocity_at(&self, z: f64) -> DVector<f64> {
+        let (_, dy) = self.mean_and_velocity_at(z);
+        DVector::from_column_slice(&dy[..self.dims.min(MAX_DIMS)])
+    }
+
+    /// Mean position and d/dz velocity at phase z, in the first `dims` entries.
+    fn mean_and_velocity_at(&self, z: f64) -> ([f64; MAX_DIMS], [f64; MAX_DIMS]) {
         let mut y = [0.0; MAX_DIMS];
         let mut dy = [0.0; MAX_DIMS];
         Self::eval_weights(
@@ -692,7 +689,7 @@ impl ProMp {
             &mut y,
             &mut dy,
         );
-        DVector::from_column_slice(&dy[..self.dims.min(MAX_DIMS)])
+        (y, dy)
     }
 
     /// Trajectory of arbitrary weights `w` (e.g. a sample) at `phases`, T×dims.

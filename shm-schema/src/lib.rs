@@ -15,6 +15,9 @@
 //! | `mimic/<instance>/commands` | request/response | [`CommandRequest`] → [`CommandResponse`] |
 //! | `mimic/<instance>/telemetry` | publish/subscribe | [`TelemetryMsg`], one per tick |
 //! | `mimic/<instance>/events` | publish/subscribe | [`EventMsg`] |
+//!
+//! plus an event service, [`wake_service_name`] (`mimic/<instance>/wake`), that clients notify
+//! after each request so the daemon answers without waiting for its next periodic pass.
 
 use iceoryx2::prelude::ZeroCopySend;
 
@@ -82,6 +85,13 @@ impl Service {
 /// The iceoryx2 service name of `service` for daemon `instance`: `mimic/<instance>/<service>`.
 pub fn service_name(instance: &str, service: Service) -> String {
     format!("mimic/{instance}/{}", service.suffix())
+}
+
+/// The iceoryx2 event service of daemon `instance` that clients notify right after sending a
+/// request, so the daemon wakes at once instead of at its next periodic pass:
+/// `mimic/<instance>/wake`.
+pub fn wake_service_name(instance: &str) -> String {
+    format!("mimic/{instance}/wake")
 }
 
 /// The iceoryx2 node name of the daemon serving `instance` (used to detect a live daemon).

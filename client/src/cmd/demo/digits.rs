@@ -177,13 +177,10 @@ pub struct Execution {
     pub sim_per_wall: f64,
 }
 
-/// Pipeline options for the synthetic recordings: the defaults, except that gaps up to 0.4 s are
-/// bridged (the generator's 5-frame occlusion can merge with a dropped frame next to it).
+/// Pipeline options for the synthetic recordings: the defaults (the generator's longest gap, its
+/// 5-frame occlusion, is 0.2 s, within the default `max_gap_s`).
 pub fn recording_options() -> PrepareOptions {
-    PrepareOptions {
-        max_gap_s: 0.4,
-        ..PrepareOptions::default()
-    }
+    PrepareOptions::default()
 }
 
 /// Everything `demo digits` reports (`report.json`, and `--json` on stdout).

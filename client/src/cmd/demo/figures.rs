@@ -14,16 +14,19 @@ use crate::figures::{self as fig, Panel, SweepRow};
 /// Phases at which means and bands are drawn.
 const PLOT_SAMPLES: usize = 300;
 
-/// One Figure 4 panel: demonstrations, mean and ±2σ band in x–y (mm, robot frame).
+/// One Figure 4 panel: demonstrations, mean and ±2σ band over the sheet (mm, robot frame),
+/// drawn as the demonstrator sees the sheet: −y to the right, x (away from them) up, so the
+/// digits read upright.
 pub fn panel(title: &str, s: &LearnedSkill) -> Panel {
-    let mm = |v: f64| v * 1e3;
+    // Robot frame (x, y) → page (right, up) = (−y, x), in mm.
+    let page = |x: f64, y: f64| [-y * 1e3, x * 1e3];
     let demos = s
         .prepared
         .demos
         .iter()
         .map(|d| {
             (0..d.len())
-                .map(|r| [mm(d.y[(r, 0)]), mm(d.y[(r, 1)])])
+                .map(|r| page(d.y[(r, 0)], d.y[(r, 1)]))
                 .collect()
         })
         .collect();
@@ -34,7 +37,7 @@ pub fn panel(title: &str, s: &LearnedSkill) -> Panel {
         title: title.to_string(),
         demos,
         mean: (0..mean.nrows())
-            .map(|r| [mm(mean[(r, 0)]), mm(mean[(r, 1)])])
+            .map(|r| page(mean[(r, 0)], mean[(r, 1)]))
             .collect(),
         band: (0..mean.nrows())
             .map(|r| {
@@ -44,9 +47,14 @@ pub fn panel(title: &str, s: &LearnedSkill) -> Panel {
                     2.0 * std[(r, 0)],
                     2.0 * std[(r, 1)],
                 );
-                ([mm(x - sx), mm(y - sy)], [mm(x + sx), mm(y + sy)])
+                // Lower and upper corners on the page: −(y + sy) < −(y − sy).
+                (page(x - sx, y + sy), page(x + sx, y - sy))
             })
             .collect(),
+        axis_labels: [
+            "−y [mm] (robot frame, to the demonstrator's right)".into(),
+            "x [mm] (robot frame, away from the robot)".into(),
+        ],
     }
 }
 
