@@ -86,6 +86,7 @@ fn ipc<E: core::fmt::Debug>(what: &str) -> impl FnOnce(E) -> ClientError + '_ {
 
 /// Whether a live `mimicd` node serves `instance` (dead daemons' nodes do not count).
 pub fn daemon_alive(instance: &str) -> bool {
+    quiet_iceoryx2();
     let wanted = daemon_node_name(instance);
     let mut alive = false;
     let _ = Node::<Ipc>::list(Config::global_config(), |state| {

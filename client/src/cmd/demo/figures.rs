@@ -52,8 +52,8 @@ pub fn panel(title: &str, s: &LearnedSkill) -> Panel {
             })
             .collect(),
         axis_labels: [
-            "−y [mm] (robot frame, to the demonstrator's right)".into(),
-            "x [mm] (robot frame, away from the robot)".into(),
+            "−y [mm] (robot frame)".into(),
+            "x [mm] (robot frame)".into(),
         ],
     }
 }
