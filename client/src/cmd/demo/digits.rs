@@ -218,19 +218,7 @@ pub struct DigitsReport {
 
 fn check_args(a: &Args) -> anyhow::Result<Vec<usize>> {
     let usage = |m: String| anyhow::Error::new(Exit::new(UNAVAILABLE, m));
-    if a.demos < 2 {
-        return Err(usage(format!(
-            "--demos {}: a ProMP needs at least 2 demonstrations (the paper uses 10)",
-            a.demos
-        )));
-    }
-    if a.basis == 0 || a.basis > mimic_promp::MAX_BASIS {
-        return Err(usage(format!(
-            "--basis {}: choose 1..={} basis functions",
-            a.basis,
-            mimic_promp::MAX_BASIS
-        )));
-    }
+    report::check_counts(Some(a.demos), a.basis)?;
     if a.digits.is_empty() {
         return Err(usage(
             "--digits: give at least one digit, e.g. --digits 0,3,7".into(),

@@ -74,13 +74,7 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
     let t0 = Instant::now();
     let usage = |m: String| anyhow::Error::new(Exit::new(UNAVAILABLE, m));
     let counts = report::parse_sweep(&a.sweep).map_err(usage)?;
-    if a.basis == 0 || a.basis > mimic_promp::MAX_BASIS {
-        return Err(usage(format!(
-            "--basis {}: choose 1..={}",
-            a.basis,
-            mimic_promp::MAX_BASIS
-        )));
-    }
+    report::check_counts(None, a.basis)?;
     if a.shape.is_empty()
         || !a
             .shape

@@ -23,6 +23,7 @@ use super::daemon_guard::{DaemonGuard, DaemonKind};
 use super::digits::{learn_recordings, recording_options, LearnedSkill};
 use super::draw::{self, Sample};
 use super::progress::Progress;
+use super::report;
 use crate::exit::{Exit, FAILURE, REJECTED, UNAVAILABLE};
 use crate::ipc::{
     ClientError, DaemonClient, RunRequest, TelemetryStream, Via, DEFAULT_VIA_SIGMA_M,
@@ -531,19 +532,7 @@ fn return_cube(
 pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
     let t0 = Instant::now();
     let usage = |m: String| anyhow::Error::new(Exit::new(UNAVAILABLE, m));
-    if a.demos < 2 {
-        return Err(usage(format!(
-            "--demos {}: a ProMP needs at least 2 demonstrations",
-            a.demos
-        )));
-    }
-    if a.basis == 0 || a.basis > mimic_promp::MAX_BASIS {
-        return Err(usage(format!(
-            "--basis {}: choose 1..={}",
-            a.basis,
-            mimic_promp::MAX_BASIS
-        )));
-    }
+    report::check_counts(Some(a.demos), a.basis)?;
     if !(a.speed.is_finite() && a.speed > 0.0 && a.speed <= 4.0) {
         return Err(usage(format!(
             "--speed {}: give a factor in (0, 4]",

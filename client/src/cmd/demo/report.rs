@@ -209,6 +209,24 @@ pub fn sweep(
         .collect())
 }
 
+/// Checks the demonstration count (≥ 2, when the demo takes one) and the basis count
+/// (1..=`MAX_BASIS`); a bad value is a usage error (exit code 2).
+pub fn check_counts(demos: Option<usize>, basis: usize) -> anyhow::Result<()> {
+    let usage = |m: String| anyhow::Error::new(crate::exit::Exit::new(crate::exit::UNAVAILABLE, m));
+    if let Some(n) = demos.filter(|&n| n < 2) {
+        return Err(usage(format!(
+            "--demos {n}: a ProMP needs at least 2 demonstrations (the paper uses 10)"
+        )));
+    }
+    if basis == 0 || basis > mimic_promp::MAX_BASIS {
+        return Err(usage(format!(
+            "--basis {basis}: choose 1..={} basis functions",
+            mimic_promp::MAX_BASIS
+        )));
+    }
+    Ok(())
+}
+
 /// Parses a sweep range `FROM:TO:STEP` (inclusive), e.g. `4:30:2`.
 pub fn parse_sweep(s: &str) -> Result<Vec<usize>, String> {
     let parts: Vec<&str> = s.split(':').collect();
