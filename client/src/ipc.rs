@@ -608,20 +608,14 @@ impl DaemonClient {
         // SAFETY: initialised above.
         let req = unsafe { req.assume_init() };
         let pending = req.send().map_err(ipc("sending the skill"))?;
-        self.wake_daemon();
-        let sent = Instant::now();
-        let deadline = sent + self.request_timeout;
-        loop {
-            if let Some(resp) = pending.receive().map_err(ipc("receiving the skill ack"))? {
-                let ack = *resp;
-                ack.validate()?;
-                return Ok(ack);
-            }
-            if Instant::now() >= deadline {
-                return Err(self.timeout("push"));
-            }
-            poll_pause(sent);
-        }
+        let ack = self.await_response("push", || {
+            Ok(pending
+                .receive()
+                .map_err(ipc("receiving the skill ack"))?
+                .map(|resp| *resp))
+        })?;
+        ack.validate()?;
+        Ok(ack)
     }
 
     /// Uploads a skill; a rejection becomes [`ClientError::Rejected`]. Returns the ack.
@@ -656,17 +650,32 @@ impl DaemonClient {
             .commands
             .send_copy(req)
             .map_err(ipc("sending the command"))?;
+        let r = self.await_response("command", || {
+            Ok(pending
+                .receive()
+                .map_err(ipc("receiving the response"))?
+                .map(|resp| *resp))
+        })?;
+        r.validate()?;
+        Ok(r)
+    }
+
+    /// Wakes the daemon, then polls `receive` until it yields the response to the request just
+    /// sent, or the request timeout passes.
+    fn await_response<T>(
+        &self,
+        what: &'static str,
+        mut receive: impl FnMut() -> Result<Option<T>, ClientError>,
+    ) -> Result<T, ClientError> {
         self.wake_daemon();
         let sent = Instant::now();
         let deadline = sent + self.request_timeout;
         loop {
-            if let Some(resp) = pending.receive().map_err(ipc("receiving the response"))? {
-                let r = *resp;
-                r.validate()?;
-                return Ok(r);
+            if let Some(resp) = receive()? {
+                return Ok(resp);
             }
             if Instant::now() >= deadline {
-                return Err(self.timeout("command"));
+                return Err(self.timeout(what));
             }
             poll_pause(sent);
         }
