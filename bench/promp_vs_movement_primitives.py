@@ -2,8 +2,9 @@
 """Side-by-side timing of mimic-promp (Rust) and the PyPI package movement_primitives.
 
 Both run in this one invocation on identical data (10 demonstrations x 1000 samples x 6 dims,
-written to a temporary CSV) with identical basis counts, basis width (movement_primitives'
-own h = -1 / (8 n^2 ln 0.7)), ridge factor and via points:
+written to a temporary CSV) with identical basis counts, basis centres (mimic's midpoints,
+set on every movement_primitives ProMP), basis width (movement_primitives' own
+h = -1 / (8 n^2 ln 0.7)), ridge factor and via points:
 
   fit          per-demo ridge weights (movement_primitives: ProMP.weights) + mean/covariance
                (np.mean, np.cov with N-1, ProMP.from_weight_distribution);
@@ -95,22 +96,34 @@ def main():
             sys.exit("bench_compare failed: " + out.stderr.strip())
         rust = json.loads(out.stdout)
 
+    # mimic's basis centres: midpoints of n equal intervals, (i + 1/2) / n. movement_primitives
+    # keeps them in `centers` (its default is linspace(0, 1, n)); every ProMP it creates,
+    # including the one condition_position returns, gets ours before it is used.
+    centres = (np.arange(n) + 0.5) / n
+
+    def ours(p):
+        p.centers = centres
+        return p
+
     def fit():
-        p = ProMP(dims, n)
+        p = ours(ProMP(dims, n))
         w = np.array([p.weights(t.copy(), y, lmbda) for y in demos])
         p.from_weight_distribution(w.mean(axis=0), np.cov(w, rowvar=False))
         return p
 
+    def condition3(p):
+        c = ours(p.condition_position(goal, ycov, t=0.2))
+        c = ours(c.condition_position(goal, ycov, t=0.6))
+        return ours(c.condition_position(goal, ycov, t=1.0))
+
     py_fit = median_us(a.repeat, fit)
     p = fit()
-    py_c1 = median_us(a.repeat * 20, lambda: p.condition_position(goal, ycov, t=1.0))
-    py_c3 = median_us(a.repeat * 20, lambda: p.condition_position(goal, ycov, t=0.2)
-                      .condition_position(goal, ycov, t=0.6).condition_position(goal, ycov, t=1.0))
+    py_c1 = median_us(a.repeat * 20, lambda: ours(p.condition_position(goal, ycov, t=1.0)))
+    py_c3 = median_us(a.repeat * 20, lambda: condition3(p))
 
     phases = np.array(rust["phases"])
-    c1 = p.condition_position(goal, ycov, t=1.0)
-    c3 = p.condition_position(goal, ycov, t=0.2).condition_position(goal, ycov, t=0.6) \
-        .condition_position(goal, ycov, t=1.0)
+    c1 = ours(p.condition_position(goal, ycov, t=1.0))
+    c3 = condition3(p)
     diff = {
         "mean": float(np.abs(p.mean_trajectory(phases.copy()) - np.array(rust["mean"])).max()),
         "mean_cond1": float(np.abs(c1.mean_trajectory(phases.copy()) - np.array(rust["mean_cond1"])).max()),

@@ -419,6 +419,17 @@ pub fn skill_to_message(
     seq: u64,
     out: &mut SkillMessage,
 ) -> Result<(), SchemaError> {
+    write_skill(skill, seq, out, true)
+}
+
+/// [`skill_to_message`]; with `zero_tail` false the unused tail of `sigma_w_packed` is left as
+/// it is ([`SkillMessage::fill_used`]).
+fn write_skill(
+    skill: &SkillFile,
+    seq: u64,
+    out: &mut SkillMessage,
+    zero_tail: bool,
+) -> Result<(), SchemaError> {
     let dims: Vec<&str> = skill.dims.iter().map(String::as_str).collect();
     // Capacities first: they are the most useful reason for an oversized skill.
     if dims.is_empty() || dims.len() > MAX_DIMS {
@@ -448,7 +459,7 @@ pub fn skill_to_message(
             "sigma_y must be {dn}x{dn} (one row per dim)"
         )));
     }
-    out.fill(
+    out.fill_used(
         seq,
         &skill.name,
         &dims,
@@ -460,6 +471,10 @@ pub fn skill_to_message(
         |i, j| skill.sigma_w[i][j],
         |i, j| skill.sigma_y[i][j],
     )?;
+    if zero_tail {
+        let k = out.n_weights();
+        out.sigma_w_packed[mimic_shm_schema::packed_len(k)..].fill(0.0);
+    }
     out.placement_mode = match skill.placement.mode.as_str() {
         "draw" => placement::DRAW,
         "place" => placement::PLACE,
@@ -596,13 +611,26 @@ impl DaemonClient {
         &mut self,
         fill: impl FnOnce(&mut SkillMessage),
     ) -> Result<SkillAck, ClientError> {
+        // SAFETY: SkillMessage is plain data; all-zero bytes are valid.
+        self.send_skill(
+            |slot| unsafe { mimic_shm_schema::zero_in_place(slot) },
+            fill,
+        )
+    }
+
+    /// Loans a request, lets `prepare` initialise it and `fill` write it (after the header),
+    /// sends it and waits for the ack.
+    fn send_skill(
+        &mut self,
+        prepare: impl FnOnce(&mut core::mem::MaybeUninit<SkillMessage>) -> &mut SkillMessage,
+        fill: impl FnOnce(&mut SkillMessage),
+    ) -> Result<SkillAck, ClientError> {
         let seq = self.next_seq();
         let mut req = self
             .skills
             .loan_uninit()
             .map_err(ipc("loaning a skill request"))?;
-        // SAFETY: SkillMessage is plain data; all-zero bytes are valid.
-        let msg = unsafe { mimic_shm_schema::zero_in_place(req.payload_mut()) };
+        let msg = prepare(req.payload_mut());
         msg.header = mimic_shm_schema::Header::new(seq);
         fill(msg);
         // SAFETY: initialised above.
@@ -621,10 +649,17 @@ impl DaemonClient {
     /// Uploads a skill; a rejection becomes [`ClientError::Rejected`]. Returns the ack.
     pub fn push(&mut self, skill: &SkillFile) -> Result<SkillAck, ClientError> {
         let mut local: Result<(), SchemaError> = Ok(());
-        let ack = self.push_raw(|m| {
-            let seq = m.header.seq;
-            local = skill_to_message(skill, seq, m);
-        });
+        // Only the used part of the ~800 KB message is written: everything but the covariance
+        // is zeroed, the covariance up to K(K+1)/2 entries (the daemon reads no further).
+        let ack = self.send_skill(
+            // SAFETY: the slot is an iceoryx2 shared-memory sample: initialised memory that
+            // only ever holds SkillMessage bytes, any of which is a valid SkillMessage.
+            |slot| unsafe { SkillMessage::prepare_in_place(slot) },
+            |m| {
+                let seq = m.header.seq;
+                local = write_skill(skill, seq, m, false);
+            },
+        );
         // A skill that does not fit the wire format never reaches the daemon's store: report the
         // local reason (the daemon rejected the half-filled message anyway).
         local.map_err(|e| ClientError::Rejected {

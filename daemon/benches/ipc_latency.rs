@@ -2,8 +2,11 @@
 //! each printed next to an in-process iceoryx2 baseline of the same message types measured in
 //! the same run (ratio = mimicd / baseline), plus the daemon's resident memory.
 //!
-//! Run: `cargo bench -p mimic-daemon --bench ipc_latency` (builds and spawns
-//! `target/release/mimicd --clock realtime`).
+//! Run: `cargo bench -p mimic-daemon --bench ipc_latency` (spawns `target/release/mimicd
+//! --clock realtime`, building it only when missing: run `cargo build --release --bins` after a
+//! change). Extra daemon flags come from `MIMIC_BENCH_DAEMON_ARGS`, e.g.
+//! `MIMIC_BENCH_DAEMON_ARGS="--rt-priority 80 --cpu 1"` (RT thread SCHED_FIFO 80 on CPU 1,
+//! supervisor SCHED_FIFO 70 on another CPU); the flags used are printed with the results.
 
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -73,7 +76,7 @@ fn skill_message(m: &mut SkillMessage, dims: usize, n: usize, seq: u64) {
             }
         })
         .collect();
-    m.fill(
+    m.fill_used(
         seq,
         "bench",
         &names[..dims],
@@ -102,8 +105,9 @@ fn push(
 ) -> f64 {
     let t0 = Instant::now();
     let mut req = client.loan_uninit().expect("loan");
-    // SAFETY: plain data, zero is valid.
-    let m = unsafe { mimic_shm_schema::zero_in_place(req.payload_mut()) };
+    // Like `mimic push`: only the used part of the ~800 KB message is written.
+    // SAFETY: a shared-memory sample (initialised memory, any bit pattern is valid).
+    let m = unsafe { SkillMessage::prepare_in_place(req.payload_mut()) };
     skill_message(m, dims, n, 1);
     // SAFETY: initialised above.
     let pending = unsafe { req.assume_init() }.send().expect("send");
@@ -136,8 +140,10 @@ fn main() {
         assert!(st.is_ok_and(|s| s.success()), "could not build mimicd");
     }
     let instance = format!("bench-{}", std::process::id());
+    let extra = std::env::var("MIMIC_BENCH_DAEMON_ARGS").unwrap_or_default();
     let child = Command::new(&mimicd)
         .args(["--clock", "realtime", "--instance", &instance])
+        .args(extra.split_whitespace())
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
@@ -204,6 +210,9 @@ fn main() {
     let d_push_small: Vec<f64> = (0..200)
         .map(|_| push(&skill_client, &notifier, 3, 18))
         .collect();
+    let d_push_6x18: Vec<f64> = (0..200)
+        .map(|_| push(&skill_client, &notifier, 6, 18))
+        .collect();
     let d_push_full: Vec<f64> = (0..10)
         .map(|_| push(&skill_client, &notifier, 6, 64))
         .collect();
@@ -224,6 +233,11 @@ fn main() {
                 .map(|l| l.to_string())
         })
         .unwrap_or_default();
+
+    // The daemon is stopped before the baseline runs: its RT thread and supervisor would
+    // otherwise compete with the two spinning baseline threads for the CPUs (on a 2-CPU machine
+    // that alone shows up as millisecond p99s).
+    drop(child);
 
     // --- in-process baseline: same types, an echo server thread polling without sleeping ---
     let base = format!("mimic-bench-base-{}", std::process::id());
@@ -284,6 +298,9 @@ fn main() {
         .unwrap();
     std::thread::sleep(Duration::from_millis(100));
     let b_ping: Vec<f64> = (0..2000).map(|_| request(&bclient, None, ping)).collect();
+    // Samples published while the ping loop ran wait in the subscriber's buffer (up to
+    // TELEMETRY_BUFFER ms old): drop them, like for mimicd above, and time fresh ones only.
+    while bsub.receive().unwrap().is_some() {}
     let mut b_tel = Vec::new();
     while b_tel.len() < 3000 {
         if let Some(s) = bsub.receive().unwrap() {
@@ -294,8 +311,6 @@ fn main() {
     }
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     let _ = server.join();
-
-    drop(child);
 
     let bp = summarize(
         "baseline request/response (in-process echo, busy server)",
@@ -309,6 +324,13 @@ fn main() {
             summarize(
                 "mimicd push→ack, 3 dims × 18 basis (800 KB message)",
                 d_push_small,
+            ),
+            &bp,
+        ),
+        (
+            summarize(
+                "mimicd push→ack, 6 dims × 18 basis (digits/place size)",
+                d_push_6x18,
             ),
             &bp,
         ),
@@ -342,4 +364,5 @@ fn main() {
         );
     }
     println!("mimicd resident memory: {rss}");
+    println!("mimicd flags: --clock realtime {extra}");
 }

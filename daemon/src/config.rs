@@ -1,10 +1,31 @@
 //! mimicd's configuration: command-line flags, optionally layered over a TOML file.
 //!
 //! Precedence: a flag given on the command line wins over the file, the file over the defaults.
+//!
+//! Scheduling: `rt_priority` gives the RT thread SCHED_FIFO at that priority and the supervisor
+//! thread (which answers requests) SCHED_FIFO [`SUPERVISOR_PRIORITY_BELOW_RT`] levels lower
+//! (at least 1; none when `rt_priority` is 1). `cpu` pins the RT thread; `supervisor_cpu` pins
+//! the supervisor, which otherwise takes the lowest other allowed CPU when `cpu` is given. Every
+//! refusal by the OS is a logged warning, never an error.
 
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
+
+/// How many SCHED_FIFO levels the supervisor thread runs below the RT thread.
+pub const SUPERVISOR_PRIORITY_BELOW_RT: i32 = 10;
+
+/// SCHED_FIFO priority of the supervisor for an RT priority: lower than it, at least 1.
+pub fn supervisor_priority(rt_priority: i32) -> Option<i32> {
+    let p = rt_priority - SUPERVISOR_PRIORITY_BELOW_RT;
+    if p >= 1 {
+        Some(p)
+    } else if rt_priority > 1 {
+        Some(1)
+    } else {
+        None
+    }
+}
 
 /// How the control loop is paced.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, clap::ValueEnum)]
@@ -40,6 +61,9 @@ pub struct FileConfig {
     pub rt_priority: Option<i32>,
     /// CPU to pin the RT thread to.
     pub cpu: Option<usize>,
+    /// CPU to pin the supervisor (request serving) thread to. Without it, a given `cpu` makes
+    /// the supervisor take the lowest other CPU it may run on, so the two never share one.
+    pub supervisor_cpu: Option<usize>,
     /// Log format.
     pub log_format: Option<LogFormat>,
     /// Ticks run back to back after a late wake-up before the rest are skipped.
@@ -61,6 +85,8 @@ pub struct DaemonConfig {
     pub rt_priority: Option<i32>,
     /// CPU pinning, if requested.
     pub cpu: Option<usize>,
+    /// CPU pinning of the supervisor thread, if requested (see [`FileConfig::supervisor_cpu`]).
+    pub supervisor_cpu: Option<usize>,
     /// Log format.
     pub log_format: LogFormat,
     /// Overrun policy: catch-up ticks.
@@ -119,6 +145,7 @@ impl DaemonConfig {
             clock: cli.clock.or(file.clock).unwrap_or(ClockArg::Realtime),
             rt_priority: cli.rt_priority.or(file.rt_priority),
             cpu: cli.cpu.or(file.cpu),
+            supervisor_cpu: cli.supervisor_cpu.or(file.supervisor_cpu),
             log_format: cli
                 .log_format
                 .or(file.log_format)
@@ -164,6 +191,14 @@ mod tests {
         assert_eq!(c.instance, "b");
         assert_eq!(c.clock, ClockArg::Fast);
         assert_eq!(c.cpu, Some(1));
+        assert_eq!(c.supervisor_cpu, None);
+    }
+
+    #[test]
+    fn supervisor_runs_below_the_rt_thread() {
+        assert_eq!(supervisor_priority(80), Some(70));
+        assert_eq!(supervisor_priority(5), Some(1));
+        assert_eq!(supervisor_priority(1), None);
     }
 
     #[test]

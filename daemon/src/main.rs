@@ -7,7 +7,8 @@ use std::sync::Arc;
 
 use anyhow::Context;
 use clap::Parser;
-use mimic_daemon::config::{ClockArg, DaemonConfig, FileConfig, LogFormat};
+use mimic_daemon::clock::setup_rt_thread;
+use mimic_daemon::config::{supervisor_priority, ClockArg, DaemonConfig, FileConfig, LogFormat};
 use mimic_daemon::rt::{self, Clock, RtConfig};
 use mimic_daemon::services::{scan_nodes, IpcTelemetrySink, ServiceError, Services};
 use mimic_daemon::supervisor::{feasibility_options, Supervisor, SupervisorConfig};
@@ -30,6 +31,10 @@ Services (per instance): mimic/<instance>/skills, /commands (request/response), 
 /events (publish/subscribe). Several daemons can run side by side with different --instance names.\n\n\
 Examples:\n  mimicd                          # instance \"default\", realtime clock, digits scene\n  \
 mimicd --clock fast --instance test1\n  mimicd --scene place --rt-priority 80 --cpu 1\n\n\
+Scheduling: --rt-priority P runs the control loop SCHED_FIFO P and the supervisor SCHED_FIFO \
+P-10 (at least 1); --cpu C pins the loop to C and the supervisor to another CPU \
+(--supervisor-cpu to choose it). Both shorten request latency on a busy machine; refusals are \
+warnings. The supervisor's feasibility dry runs then also run at that priority.\n\n\
 SIGINT/SIGTERM stop the arm smoothly, remove the services and exit 0. Exit code 2: another \
 mimicd already serves the instance, or bad usage; 1: any other failure."
 )]
@@ -46,12 +51,17 @@ struct Cli {
     /// Instance name; prefixes every service name (one daemon per instance) [default: default].
     #[arg(long, env = "MIMIC_INSTANCE")]
     instance: Option<String>,
-    /// SCHED_FIFO priority (1-99) of the real-time thread; needs CAP_SYS_NICE (warns otherwise).
+    /// SCHED_FIFO priority (1-99) of the real-time thread; the supervisor thread gets SCHED_FIFO
+    /// 10 levels lower (at least 1). Needs CAP_SYS_NICE (warns otherwise).
     #[arg(long)]
     rt_priority: Option<i32>,
-    /// Pin the real-time thread to this CPU.
+    /// Pin the real-time thread to this CPU (the supervisor thread then takes another one).
     #[arg(long)]
     cpu: Option<usize>,
+    /// Pin the supervisor thread (which answers requests) to this CPU [default: with --cpu, the
+    /// lowest other allowed CPU; without, unpinned].
+    #[arg(long)]
+    supervisor_cpu: Option<usize>,
     /// TOML file with the same settings (flags given here win over it).
     #[arg(long, value_name = "FILE.toml")]
     config: Option<PathBuf>,
@@ -95,6 +105,7 @@ fn main() -> ExitCode {
         clock: cli.clock,
         rt_priority: cli.rt_priority,
         cpu: cli.cpu,
+        supervisor_cpu: cli.supervisor_cpu,
         log_format: cli.log_format,
         max_catchup_ticks: cli.max_catchup_ticks,
         feasibility_samples: None,
@@ -123,6 +134,21 @@ fn main() -> ExitCode {
             ExitCode::from(code)
         }
     }
+}
+
+/// The lowest CPU this process may run on other than `rt_cpu`, if any.
+fn other_allowed_cpu(rt_cpu: usize) -> Option<usize> {
+    // SAFETY: a zeroed cpu_set_t is a valid empty set; the kernel fills it.
+    let set = unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
+            return None;
+        }
+        set
+    };
+    // SAFETY: CPU_ISSET reads the set within its size.
+    (0..8 * std::mem::size_of::<libc::cpu_set_t>())
+        .find(|&c| c != rt_cpu && unsafe { libc::CPU_ISSET(c, &set) })
 }
 
 fn run(cfg: &DaemonConfig) -> anyhow::Result<()> {
@@ -180,6 +206,19 @@ fn run(cfg: &DaemonConfig) -> anyhow::Result<()> {
     let handle = rt::spawn(rt_cfg, make_sink).context("starting the real-time thread")?;
     for w in handle.setup.warnings.iter() {
         tracing::warn!("{w}");
+    }
+    // The supervisor runs on this thread; set it up after the RT thread started so that thread
+    // does not inherit these settings.
+    let sup_cpu = cfg
+        .supervisor_cpu
+        .or_else(|| cfg.cpu.and_then(other_allowed_cpu));
+    let sup_prio = cfg.rt_priority.and_then(supervisor_priority);
+    if sup_cpu.is_some() || sup_prio.is_some() {
+        let rep = setup_rt_thread(sup_prio, false, sup_cpu);
+        for w in &rep.warnings {
+            tracing::warn!("supervisor: {w}");
+        }
+        tracing::info!(priority = ?rep.fifo_priority, cpu = ?rep.cpu, "supervisor scheduling");
     }
     tracing::info!(
         instance = %cfg.instance,

@@ -4,7 +4,7 @@ use std::collections::BTreeMap;
 
 use mimic_promp::{Basis, ProMp};
 use mimic_shm_schema::{
-    packed_index, placement, RejectCode, SchemaError, SkillMessage, MAX_LISTED_SKILLS,
+    packed_len, placement, RejectCode, SchemaError, SkillMessage, MAX_LISTED_SKILLS,
 };
 use nalgebra::{DMatrix, DVector, Quaternion, UnitQuaternion};
 
@@ -30,7 +30,16 @@ pub struct StoredSkill {
 impl StoredSkill {
     /// Validates a received message and converts it.
     pub fn from_message(msg: &SkillMessage) -> Result<StoredSkill, SchemaError> {
-        msg.validate()?;
+        Self::from_message_with(msg, &mut Vec::new())
+    }
+
+    /// [`StoredSkill::from_message`] with a reusable scratch buffer for the PSD check (see
+    /// [`SkillMessage::validate_with`]).
+    pub fn from_message_with(
+        msg: &SkillMessage,
+        scratch: &mut Vec<f64>,
+    ) -> Result<StoredSkill, SchemaError> {
+        msg.validate_with(scratch)?;
         let dims = msg.dims as usize;
         let n = msg.n_basis as usize;
         let k = dims * n;
@@ -51,7 +60,7 @@ impl StoredSkill {
                 width: msg.width,
             },
             mu_w: DVector::from_column_slice(&msg.mu_w[..k]),
-            sigma_w: DMatrix::from_fn(k, k, |i, j| msg.sigma_w_packed[packed_index(k, i, j)]),
+            sigma_w: unpack_symmetric(k, &msg.sigma_w_packed[..packed_len(k)]),
             sigma_y: DMatrix::from_fn(dims, dims, |i, j| msg.sigma_y[i * dims + j]),
         };
         let [w, x, y, z] = msg.reference_orientation_wxyz;
@@ -69,6 +78,30 @@ impl StoredSkill {
             start_point: msg.start_point,
         })
     }
+}
+
+/// The full `k × k` matrix of a packed upper triangle (row `r` holds columns `r..k`). Packed row
+/// `r` is column `r` below the diagonal (a contiguous copy); the upper half is then mirrored in
+/// cache-sized tiles.
+fn unpack_symmetric(k: usize, packed: &[f64]) -> DMatrix<f64> {
+    let mut m = DMatrix::zeros(k, k);
+    let full = m.as_mut_slice(); // column-major: (i, j) at i + j·k
+    let mut row = 0;
+    for r in 0..k {
+        full[r * k + r..(r + 1) * k].copy_from_slice(&packed[row..row + k - r]);
+        row += k - r;
+    }
+    const T: usize = 16;
+    for j0 in (0..k).step_by(T) {
+        for i0 in (0..=j0).step_by(T) {
+            for j in j0..(j0 + T).min(k) {
+                for i in i0..(i0 + T).min(j) {
+                    full[i + j * k] = full[j + i * k];
+                }
+            }
+        }
+    }
+    m
 }
 
 /// Skills by name, at most [`MAX_LISTED_SKILLS`] (so `mimic skills` can list them all).

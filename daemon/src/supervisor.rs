@@ -83,6 +83,8 @@ pub struct Supervisor {
     /// The motion handed to the RT thread and not yet reported finished/faulted/stopped. The
     /// shared stats lag by up to a stats period, so this is what decides "busy".
     active_run: Option<u64>,
+    /// Scratch of the Σ_ω PSD check, sized for the largest skill once (no allocation per push).
+    psd_scratch: Vec<f64>,
 }
 
 fn percentiles_us(p: &crate::stats::Percentiles) -> Percentiles {
@@ -191,6 +193,7 @@ impl Supervisor {
             },
             last_cleanup: Instant::now(),
             active_run: None,
+            psd_scratch: vec![0.0; mimic_shm_schema::PACKED_COV_LEN],
         })
     }
 
@@ -328,7 +331,7 @@ impl Supervisor {
             Name::empty()
         };
         let n = self.store.len();
-        let skill = match StoredSkill::from_message(msg) {
+        let skill = match StoredSkill::from_message_with(msg, &mut self.psd_scratch) {
             Ok(s) => s,
             Err(e) => {
                 tracing::warn!(skill = %msg.name.to_string_lossy(), "skill rejected: {e}");

@@ -4,8 +4,14 @@ use nalgebra::DMatrix;
 
 use crate::{PrompError, MAX_BASIS};
 
-/// `n` Gaussian RBFs `exp(−(z − c_i)² / (2h))` with centres evenly spaced on [0, 1]
-/// (`n = 1` → centre 0.5), normalised so they sum to one at every phase.
+/// `n` Gaussian RBFs `exp(−(z − c_i)² / (2h))` with centres evenly spaced on [0, 1] at the
+/// midpoints of n equal intervals, `c_i = (i + ½)/n` (`n = 1` → centre 0.5), normalised so they
+/// sum to one at every phase.
+///
+/// Why midpoints rather than centres on both ends (`i/(n−1)`): with a fixed width the spans of
+/// end-centred bases are not nested, and on the LASA handwriting data the fit error then rises
+/// from one basis count to the next for some shapes (JShape_2 at n = 9, +5 %); with midpoint
+/// centres it falls at every step from 4 to 18 for all 16 shapes (a test checks this).
 ///
 /// Because the basis is normalised, adding a constant `c` to every weight of a dimension adds
 /// exactly `c` to that dimension's trajectory (used by [`crate::ProMp::shifted`]).
@@ -17,20 +23,16 @@ pub struct Basis {
     pub width: f64,
 }
 
-/// Centre of basis function `i` of `n`.
+/// Centre of basis function `i` of `n`: `(i + ½)/n`.
 #[inline]
 pub(crate) fn centre(i: usize, n: usize) -> f64 {
-    if n == 1 {
-        0.5
-    } else {
-        i as f64 * spacing(n)
-    }
+    (i as f64 + 0.5) * spacing(n)
 }
 
 /// Distance between neighbouring centres (a multiplication per centre instead of a division).
 #[inline]
 fn spacing(n: usize) -> f64 {
-    1.0 / (n - 1).max(1) as f64
+    1.0 / n.max(1) as f64
 }
 
 /// Evaluates the normalised basis and its derivative d/dz at `z` into `phi[..n]`, `dphi[..n]`.
@@ -58,7 +60,7 @@ pub(crate) fn eval_into(n: usize, width: f64, z: f64, phi: &mut [f64], dphi: &mu
     }
     let step = spacing(n);
     // Nearest centre; `as usize` saturates (negative and NaN → 0).
-    let k = ((z * (n - 1) as f64).round().max(0.0) as usize).min(n - 1);
+    let k = ((z * n as f64 - 0.5).round().max(0.0) as usize).min(n - 1);
     let dk = z - centre(k, n);
     let half_inv_h = 0.5 * inv_h;
     let q = libm::exp(-step * step * inv_h);
@@ -118,7 +120,7 @@ impl Basis {
         Ok(())
     }
 
-    /// Centres of the basis functions, evenly spaced on [0, 1].
+    /// Centres of the basis functions, `(i + ½)/n`.
     pub fn centres(&self) -> Vec<f64> {
         (0..self.n).map(|i| centre(i, self.n)).collect()
     }

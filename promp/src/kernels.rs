@@ -1,138 +1,577 @@
-//! Small dense kernels of the conditioning update, written so the compiler vectorises them.
+//! Dense kernels of the conditioning update.
 //!
-//! Each kernel has one generic body; on x86-64 CPUs with AVX2 the same body is compiled a second
-//! time with AVX2 enabled and picked at run time. Only IEEE multiplications and additions are
-//! used, in the same order in both versions (no fused multiply-add), so results are bit-identical
-//! on every machine.
+//! Every element has one fixed expression: a chain of fused multiply-adds in a fixed order.
+//! IEEE 754 specifies a fused multiply-add exactly, so every [`Path`] gives the same bits on every
+//! machine: AVX-512, AVX2 with FMA, and the portable code (where `f64::mul_add` is the hardware
+//! instruction, or the correctly rounded software routine on CPUs without FMA — slow, but the
+//! same result). The fastest path the CPU supports is chosen at run time.
+
+/// How a kernel is executed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Path {
+    /// 512-bit vectors, explicit tiles (x86-64 with AVX-512F).
+    #[cfg(target_arch = "x86_64")]
+    Avx512,
+    /// The portable code compiled for AVX2 + FMA (x86-64).
+    #[cfg(target_arch = "x86_64")]
+    Avx2Fma,
+    /// The portable code for the build target.
+    Portable,
+}
+
+impl Path {
+    /// The fastest path this CPU supports.
+    pub(crate) fn best() -> Path {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::is_x86_feature_detected!("avx512f") {
+                return Path::Avx512;
+            }
+            if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+                return Path::Avx2Fma;
+            }
+        }
+        Path::Portable
+    }
+
+    /// Every path this CPU supports (for the tests that compare them).
+    #[cfg(test)]
+    pub(crate) fn available() -> Vec<Path> {
+        let mut v = vec![Path::Portable];
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+                v.push(Path::Avx2Fma);
+            }
+            if std::is_x86_feature_detected!("avx512f") {
+                v.push(Path::Avx512);
+            }
+        }
+        v
+    }
+}
+
+/// Runs `portable::$f(args)` on `path`: the AVX2 path is the same code compiled with AVX2 + FMA.
+macro_rules! dispatch {
+    ($path:expr, $f:ident ( $($arg:expr),* )) => {
+        match $path {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Path::Avx512` is only produced when the CPU supports AVX-512F; the callers
+            // checked the slice lengths the kernel relies on.
+            Path::Avx512 => unsafe { avx512::$f($($arg),*) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Path::Avx2Fma` is only produced when the CPU supports AVX2 and FMA.
+            Path::Avx2Fma => unsafe { avx2::$f($($arg),*) },
+            Path::Portable => portable::$f($($arg),*),
+        }
+    };
+}
 
 /// `sig − Cᵀ C` for the column-major d×d matrix `sig`, where `ct` holds m columns `ct_k` of
-/// length d (`Cᵀ = [ct_0 … ct_{m−1}]`), written into a new vector in one pass per column (no
-/// separate copy of `sig`).
+/// length d (`Cᵀ = [ct_0 … ct_{m−1}]`), column-major.
 ///
-/// Only the lower triangle (i ≥ j) is computed; the upper triangle is copied from it, so the
-/// result is exactly symmetric (the upper triangle of `sig` is not read).
-pub(crate) fn minus_gram(sig: &[f64], ct: &[f64], d: usize, m: usize) -> Vec<f64> {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::is_x86_feature_detected!("avx2") {
-            // SAFETY: the running CPU supports AVX2, checked just above.
-            return unsafe { minus_gram_avx2(sig, ct, d, m) };
-        }
-    }
-    minus_gram_body(sig, ct, d, m)
+/// Lower triangle (i ≥ j): `x ← sig[i,j]`, then `x ← fma(−ct_k[j], ct_k[i], x)` for
+/// k = 0, 1, …, m−1. The upper triangle is the mirror of the lower one, so the result is exactly
+/// symmetric (the upper triangle of `sig` is not read).
+///
+/// The result replaces the contents of `out`, reusing its allocation when it is large enough.
+pub(crate) fn minus_gram_into(out: &mut Vec<f64>, sig: &[f64], ct: &[f64], d: usize, m: usize) {
+    minus_gram_on(Path::best(), out, sig, ct, d, m);
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn minus_gram_avx2(sig: &[f64], ct: &[f64], d: usize, m: usize) -> Vec<f64> {
-    minus_gram_body(sig, ct, d, m)
-}
-
-#[inline(always)]
-fn minus_gram_body(sig: &[f64], ct: &[f64], d: usize, m: usize) -> Vec<f64> {
-    let mut out: Vec<f64> = Vec::with_capacity(d * d);
-    if sig.len() < d * d || ct.len() < d * m {
+/// [`minus_gram_into`] on a given path.
+pub(crate) fn minus_gram_on(
+    path: Path,
+    out: &mut Vec<f64>,
+    sig: &[f64],
+    ct: &[f64],
+    d: usize,
+    m: usize,
+) {
+    out.clear();
+    if sig.len() != d * d || ct.len() < d * m {
         out.extend_from_slice(sig);
-        return out;
-    }
-    let col = |k: usize| &ct[k * d..(k + 1) * d];
-    let zero = vec![0.0; d];
-    for j in 0..d {
-        // Upper part (rows < j): already computed as row j of the earlier columns.
-        for i in 0..j {
-            let v = out[i * d + j];
-            out.push(v);
-        }
-        // Lower part (rows ≥ j): copy the column and subtract up to four rank-one terms.
-        let s = &sig[j * d + j..(j + 1) * d];
-        let k0 = m.min(4);
-        let c: [&[f64]; 4] = [
-            if k0 > 0 { &col(0)[j..] } else { &zero[j..] },
-            if k0 > 1 { &col(1)[j..] } else { &zero[j..] },
-            if k0 > 2 { &col(2)[j..] } else { &zero[j..] },
-            if k0 > 3 { &col(3)[j..] } else { &zero[j..] },
-        ];
-        let a = [c[0][0], c[1][0], c[2][0], c[3][0]];
-        out.extend(s.iter().zip(c[0]).zip(c[1]).zip(c[2]).zip(c[3]).map(
-            |((((x, p0), p1), p2), p3)| x - ((a[0] * p0 + a[1] * p1) + (a[2] * p2 + a[3] * p3)),
-        ));
-        let o = &mut out[j * d + j..(j + 1) * d];
-        let mut k = k0;
-        while k + 4 <= m {
-            let (c0, c1, c2, c3) = (
-                &col(k)[j..],
-                &col(k + 1)[j..],
-                &col(k + 2)[j..],
-                &col(k + 3)[j..],
-            );
-            let (a0, a1, a2, a3) = (c0[0], c1[0], c2[0], c3[0]);
-            for ((((x, p0), p1), p2), p3) in o.iter_mut().zip(c0).zip(c1).zip(c2).zip(c3) {
-                *x -= (a0 * p0 + a1 * p1) + (a2 * p2 + a3 * p3);
-            }
-            k += 4;
-        }
-        if k + 2 <= m {
-            let (c0, c1) = (&col(k)[j..], &col(k + 1)[j..]);
-            let (a0, a1) = (c0[0], c1[0]);
-            for ((x, p0), p1) in o.iter_mut().zip(c0).zip(c1) {
-                *x -= a0 * p0 + a1 * p1;
-            }
-            k += 2;
-        }
-        if k < m {
-            let c0 = &col(k)[j..];
-            let a0 = c0[0];
-            for (x, p0) in o.iter_mut().zip(c0) {
-                *x -= a0 * p0;
-            }
-        }
-    }
-    out
-}
-
-/// `out += Σ_i h[i] · cols[:, base + i]` for i in 0..h.len(), where `cols` is a column-major
-/// matrix with columns of length `d` (one row of `H Σ_ω`, using Σ_ω's symmetry).
-pub(crate) fn add_combination(out: &mut [f64], cols: &[f64], d: usize, base: usize, h: &[f64]) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::is_x86_feature_detected!("avx2") {
-            // SAFETY: the running CPU supports AVX2, checked just above.
-            unsafe { add_combination_avx2(out, cols, d, base, h) };
-            return;
-        }
-    }
-    add_combination_body(out, cols, d, base, h);
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn add_combination_avx2(out: &mut [f64], cols: &[f64], d: usize, base: usize, h: &[f64]) {
-    add_combination_body(out, cols, d, base, h);
-}
-
-#[inline(always)]
-fn add_combination_body(out: &mut [f64], cols: &[f64], d: usize, base: usize, h: &[f64]) {
-    let n = h.len();
-    if out.len() < d || cols.len() < (base + n) * d {
         return;
     }
-    let out = &mut out[..d];
-    let col = |i: usize| &cols[(base + i) * d..(base + i + 1) * d];
-    let mut i = 0;
-    while i + 4 <= n {
-        let (c0, c1, c2, c3) = (col(i), col(i + 1), col(i + 2), col(i + 3));
-        let (a0, a1, a2, a3) = (h[i], h[i + 1], h[i + 2], h[i + 3]);
-        for ((((x, p0), p1), p2), p3) in out.iter_mut().zip(c0).zip(c1).zip(c2).zip(c3) {
-            *x += (a0 * p0 + a1 * p1) + (a2 * p2 + a3 * p3);
-        }
-        i += 4;
+    dispatch!(path, minus_gram(out, sig, ct, d, m));
+}
+
+/// `out[r] = Σ_i h[i] · cols[r, base + i]` for r in 0..d, where `cols` is a column-major matrix
+/// with columns of length `d` (one row of `H Σ_ω`, using Σ_ω's symmetry). Per element:
+/// `x ← 0`, then `x ← fma(h[i], cols[r, base + i], x)` for i = 0, 1, ….
+pub(crate) fn combination_on(
+    path: Path,
+    out: &mut [f64],
+    cols: &[f64],
+    d: usize,
+    base: usize,
+    h: &[f64],
+) {
+    if out.len() < d || cols.len() < (base + h.len()) * d {
+        return;
     }
-    while i < n {
-        let (c0, a0) = (col(i), h[i]);
-        for (x, p0) in out.iter_mut().zip(c0) {
-            *x += a0 * p0;
+    dispatch!(path, combination(out, cols, d, base, h));
+}
+
+/// [`combination_on`] for several rows sharing one basis block: `bt[r·d..(r+1)·d] = Σ_i h[i] ·
+/// cols[:, base + i]` for every `(r, h)` in `rows` (all `h` of the same length). The same
+/// expression per element as [`combination_on`]; the columns are read once per group of rows.
+pub(crate) fn combination_rows(
+    bt: &mut [f64],
+    cols: &[f64],
+    d: usize,
+    base: usize,
+    rows: &[(usize, &[f64])],
+) {
+    combination_rows_on(Path::best(), bt, cols, d, base, rows);
+}
+
+/// [`combination_rows`] on a given path.
+pub(crate) fn combination_rows_on(
+    path: Path,
+    bt: &mut [f64],
+    cols: &[f64],
+    d: usize,
+    base: usize,
+    rows: &[(usize, &[f64])],
+) {
+    let n = rows.first().map_or(0, |(_, h)| h.len());
+    let fits = |(r, h): &(usize, &[f64])| h.len() == n && (r + 1) * d <= bt.len();
+    if !rows.iter().all(fits) || cols.len() < (base + n) * d {
+        return;
+    }
+    match path {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `Path::Avx512` only exists on CPUs with AVX-512F; lengths checked above.
+        Path::Avx512 => unsafe { avx512::combination_rows(bt, cols, d, base, rows) },
+        _ => {
+            for &(r, h) in rows {
+                combination_on(path, &mut bt[r * d..(r + 1) * d], cols, d, base, h);
+            }
         }
-        i += 1;
+    }
+}
+
+/// Forward substitution on the m columns of length d in `ct` (column-major, `ct_j` at
+/// `ct[j·d..]`) with the lower-triangular m×m factor `l` (column-major): afterwards
+/// `ct ← ct L⁻ᵀ`. Per element: `x ← ct_j[i]`, `x ← fma(−l[j,k], ct_k[i], x)` for k = 0..j−1, then
+/// `x ← x · (1 / l[j,j])`.
+pub(crate) fn solve_lower_rows(ct: &mut [f64], d: usize, l: &[f64], m: usize) {
+    solve_lower_rows_on(Path::best(), ct, d, l, m);
+}
+
+/// [`solve_lower_rows`] on a given path.
+pub(crate) fn solve_lower_rows_on(path: Path, ct: &mut [f64], d: usize, l: &[f64], m: usize) {
+    if ct.len() < d * m || l.len() < m * m {
+        return;
+    }
+    dispatch!(path, solve_lower_rows(ct, d, l, m));
+}
+
+/// `y[i] = fma(a, x[i], y[i])` over the common length.
+pub(crate) fn axpy(y: &mut [f64], a: f64, x: &[f64]) {
+    axpy_on(Path::best(), y, a, x);
+}
+
+/// [`axpy`] on a given path.
+pub(crate) fn axpy_on(path: Path, y: &mut [f64], a: f64, x: &[f64]) {
+    dispatch!(path, axpy(y, a, x));
+}
+
+/// The reference code of every kernel; also compiled for AVX2 + FMA by [`avx2`].
+mod portable {
+    /// `out` arrives empty.
+    #[inline(always)]
+    pub(super) fn minus_gram(out: &mut Vec<f64>, sig: &[f64], ct: &[f64], d: usize, m: usize) {
+        out.extend_from_slice(sig);
+        for j in 0..d {
+            let o = &mut out[j * d + j..(j + 1) * d];
+            for k in 0..m {
+                let c = &ct[k * d + j..(k + 1) * d];
+                axpy(o, -c[0], c);
+            }
+        }
+        for j in 0..d {
+            for i in 0..j {
+                out[j * d + i] = out[i * d + j];
+            }
+        }
+    }
+
+    #[inline(always)]
+    pub(super) fn combination(out: &mut [f64], cols: &[f64], d: usize, base: usize, h: &[f64]) {
+        let out = &mut out[..d];
+        out.fill(0.0);
+        for (i, &a) in h.iter().enumerate() {
+            axpy(out, a, &cols[(base + i) * d..(base + i + 1) * d]);
+        }
+    }
+
+    #[inline(always)]
+    pub(super) fn solve_lower_rows(ct: &mut [f64], d: usize, l: &[f64], m: usize) {
+        for j in 0..m {
+            let (done, rest) = ct.split_at_mut(j * d);
+            let cj = &mut rest[..d];
+            for k in 0..j {
+                axpy(cj, -l[k * m + j], &done[k * d..(k + 1) * d]);
+            }
+            let inv = 1.0 / l[j * m + j];
+            for x in cj.iter_mut() {
+                *x *= inv;
+            }
+        }
+    }
+
+    #[inline(always)]
+    pub(super) fn axpy(y: &mut [f64], a: f64, x: &[f64]) {
+        for (y, x) in y.iter_mut().zip(x) {
+            *y = a.mul_add(*x, *y);
+        }
+    }
+}
+
+/// [`portable`] compiled with AVX2 + FMA, so `mul_add` becomes the vector instruction.
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    /// # Safety
+    /// The CPU must support AVX2 and FMA.
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn minus_gram(
+        out: &mut Vec<f64>,
+        sig: &[f64],
+        ct: &[f64],
+        d: usize,
+        m: usize,
+    ) {
+        super::portable::minus_gram(out, sig, ct, d, m);
+    }
+
+    /// # Safety
+    /// The CPU must support AVX2 and FMA.
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn combination(
+        out: &mut [f64],
+        cols: &[f64],
+        d: usize,
+        base: usize,
+        h: &[f64],
+    ) {
+        super::portable::combination(out, cols, d, base, h);
+    }
+
+    /// # Safety
+    /// The CPU must support AVX2 and FMA.
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn solve_lower_rows(ct: &mut [f64], d: usize, l: &[f64], m: usize) {
+        super::portable::solve_lower_rows(ct, d, l, m);
+    }
+
+    /// # Safety
+    /// The CPU must support AVX2 and FMA.
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn axpy(y: &mut [f64], a: f64, x: &[f64]) {
+        super::portable::axpy(y, a, x);
+    }
+}
+
+/// Explicit AVX-512 code of the kernels.
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    use std::arch::x86_64::*;
+
+    /// Lanes per vector.
+    const L: usize = 8;
+
+    /// Mask of the first `n ≤ 8` lanes.
+    #[inline(always)]
+    fn lanes(n: usize) -> __mmask8 {
+        if n >= L {
+            0xff
+        } else {
+            ((1u32 << n) - 1) as __mmask8
+        }
+    }
+
+    /// 8×8 tiles of the lower triangle, each kept in registers while all m terms are applied
+    /// (two tiles of one column block at a time, so each broadcast coefficient feeds two
+    /// multiply-adds), then stored once; off-diagonal tiles are also stored transposed into the
+    /// upper triangle (an in-register transpose, so no strided reads).
+    ///
+    /// # Safety
+    /// The CPU must support AVX-512F; `sig.len() == d²`, `ct.len() ≥ d·m`; `out` arrives empty.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn minus_gram(
+        out: &mut Vec<f64>,
+        sig: &[f64],
+        ct: &[f64],
+        d: usize,
+        m: usize,
+    ) {
+        out.reserve(d * d);
+        let o = out.as_mut_ptr();
+        let s = sig.as_ptr();
+        let blocks = d.div_ceil(L);
+        let c = ct.as_ptr();
+        for jb in 0..blocks {
+            let j0 = jb * L;
+            let cols = (d - j0).min(L);
+            let mut ib = jb;
+            while ib < blocks {
+                let i0 = ib * L;
+                if ib + 1 < blocks {
+                    // Tiles ib (full) and ib + 1.
+                    let mask1 = lanes(d - i0 - L);
+                    let mut a0 = load_tile(s, d, i0, j0, cols, 0xff);
+                    let mut a1 = load_tile(s, d, i0 + L, j0, cols, mask1);
+                    // Only the last column block can be narrower than 8, and its only tile is
+                    // the single diagonal one below: here cols == 8.
+                    for k in 0..m {
+                        let ck = c.add(k * d);
+                        let p0 = _mm512_loadu_pd(ck.add(i0));
+                        let p1 = _mm512_maskz_loadu_pd(mask1, ck.add(i0 + L));
+                        for jj in 0..L {
+                            let a = _mm512_set1_pd(*ck.add(j0 + jj));
+                            a0[jj] = _mm512_fnmadd_pd(a, p0, a0[jj]);
+                            a1[jj] = _mm512_fnmadd_pd(a, p1, a1[jj]);
+                        }
+                    }
+                    store_tile(o, d, i0, j0, cols, ib == jb, &a0);
+                    store_tile(o, d, i0 + L, j0, cols, false, &a1);
+                    ib += 2;
+                } else {
+                    let mask = lanes(d - i0);
+                    let mut a0 = load_tile(s, d, i0, j0, cols, mask);
+                    for k in 0..m {
+                        let ck = c.add(k * d);
+                        let p0 = _mm512_maskz_loadu_pd(mask, ck.add(i0));
+                        for (jj, acc) in a0.iter_mut().enumerate().take(cols) {
+                            *acc = _mm512_fnmadd_pd(_mm512_set1_pd(*ck.add(j0 + jj)), p0, *acc);
+                        }
+                    }
+                    store_tile(o, d, i0, j0, cols, ib == jb, &a0);
+                    ib += 1;
+                }
+            }
+        }
+        // Every element was written: lower tiles in full, upper ones by mirror or transpose.
+        out.set_len(d * d);
+    }
+
+    /// Columns j0..j0+cols, rows i0.. (lanes in `mask`) of the column-major d×d `s`; the other
+    /// columns are zero.
+    #[inline(always)]
+    unsafe fn load_tile(
+        s: *const f64,
+        d: usize,
+        i0: usize,
+        j0: usize,
+        cols: usize,
+        mask: __mmask8,
+    ) -> [__m512d; L] {
+        let mut t = [_mm512_setzero_pd(); L];
+        for (jj, v) in t.iter_mut().enumerate().take(cols) {
+            *v = _mm512_maskz_loadu_pd(mask, s.add((j0 + jj) * d + i0));
+        }
+        t
+    }
+
+    /// Stores the lower-triangle tile at rows i0.., columns j0..j0+cols, and its mirror: within
+    /// the tile for a diagonal tile, else transposed at rows j0..j0+8, columns i0.. (then
+    /// cols == 8, as only the last column block can be narrower and its only tile is diagonal).
+    #[inline(always)]
+    unsafe fn store_tile(
+        o: *mut f64,
+        d: usize,
+        i0: usize,
+        j0: usize,
+        cols: usize,
+        diagonal: bool,
+        acc: &[__m512d; L],
+    ) {
+        let rows = (d - i0).min(L);
+        let mask = lanes(rows);
+        let t = transpose(acc);
+        if diagonal {
+            // Column jj takes rows < jj from the transpose (the mirror of its lower part), in
+            // registers: reading back the masked stores would stall store-to-load forwarding.
+            for (jj, (a, tr)) in acc.iter().zip(&t).enumerate().take(cols) {
+                let column = _mm512_mask_blend_pd(lanes(jj), *a, *tr);
+                _mm512_mask_storeu_pd(o.add((j0 + jj) * d + i0), mask, column);
+            }
+        } else {
+            for (jj, a) in acc.iter().enumerate() {
+                _mm512_mask_storeu_pd(o.add((j0 + jj) * d + i0), mask, *a);
+            }
+            for (ii, row) in t.iter().enumerate().take(rows) {
+                _mm512_storeu_pd(o.add((i0 + ii) * d + j0), *row);
+            }
+        }
+    }
+
+    /// `t[l][r] = v[r][l]`: the 8×8 transpose in 24 shuffles.
+    #[inline(always)]
+    unsafe fn transpose(v: &[__m512d; L]) -> [__m512d; L] {
+        let a0 = _mm512_unpacklo_pd(v[0], v[1]);
+        let a1 = _mm512_unpackhi_pd(v[0], v[1]);
+        let a2 = _mm512_unpacklo_pd(v[2], v[3]);
+        let a3 = _mm512_unpackhi_pd(v[2], v[3]);
+        let a4 = _mm512_unpacklo_pd(v[4], v[5]);
+        let a5 = _mm512_unpackhi_pd(v[4], v[5]);
+        let a6 = _mm512_unpacklo_pd(v[6], v[7]);
+        let a7 = _mm512_unpackhi_pd(v[6], v[7]);
+        // 128-bit lanes (0, 2) and (1, 3) of each pair.
+        let x0 = _mm512_shuffle_f64x2::<0x88>(a0, a2);
+        let y0 = _mm512_shuffle_f64x2::<0xdd>(a0, a2);
+        let x1 = _mm512_shuffle_f64x2::<0x88>(a1, a3);
+        let y1 = _mm512_shuffle_f64x2::<0xdd>(a1, a3);
+        let x4 = _mm512_shuffle_f64x2::<0x88>(a4, a6);
+        let y4 = _mm512_shuffle_f64x2::<0xdd>(a4, a6);
+        let x5 = _mm512_shuffle_f64x2::<0x88>(a5, a7);
+        let y5 = _mm512_shuffle_f64x2::<0xdd>(a5, a7);
+        [
+            _mm512_shuffle_f64x2::<0x88>(x0, x4),
+            _mm512_shuffle_f64x2::<0x88>(x1, x5),
+            _mm512_shuffle_f64x2::<0x88>(y0, y4),
+            _mm512_shuffle_f64x2::<0x88>(y1, y5),
+            _mm512_shuffle_f64x2::<0xdd>(x0, x4),
+            _mm512_shuffle_f64x2::<0xdd>(x1, x5),
+            _mm512_shuffle_f64x2::<0xdd>(y0, y4),
+            _mm512_shuffle_f64x2::<0xdd>(y1, y5),
+        ]
+    }
+
+    /// # Safety
+    /// The CPU must support AVX-512F.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn axpy(y: &mut [f64], a: f64, x: &[f64]) {
+        let n = y.len().min(x.len());
+        let (py, px) = (y.as_mut_ptr(), x.as_ptr());
+        let av = _mm512_set1_pd(a);
+        let mut i = 0;
+        while i < n {
+            let mask = lanes(n - i);
+            let v = _mm512_fmadd_pd(
+                av,
+                _mm512_maskz_loadu_pd(mask, px.add(i)),
+                _mm512_maskz_loadu_pd(mask, py.add(i)),
+            );
+            _mm512_mask_storeu_pd(py.add(i), mask, v);
+            i += L;
+        }
+    }
+
+    /// Four 8-row chunks at a time through all m columns (they stay in L1; four independent
+    /// dependency chains keep the multiply-add units busy).
+    ///
+    /// # Safety
+    /// The CPU must support AVX-512F; `ct.len() ≥ d·m`, `l.len() ≥ m²`.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn solve_lower_rows(ct: &mut [f64], d: usize, l: &[f64], m: usize) {
+        const V: usize = 4;
+        let c = ct.as_mut_ptr();
+        let l = l.as_ptr();
+        let mut i = 0;
+        while i < d {
+            let masks: [__mmask8; V] = std::array::from_fn(|v| lanes(d.saturating_sub(i + v * L)));
+            for j in 0..m {
+                let cj = c.add(j * d + i);
+                let mut x: [__m512d; V] =
+                    std::array::from_fn(|v| _mm512_maskz_loadu_pd(masks[v], cj.add(v * L)));
+                for k in 0..j {
+                    let lk = _mm512_set1_pd(*l.add(k * m + j));
+                    let ck = c.add(k * d + i);
+                    for v in 0..V {
+                        let p = _mm512_maskz_loadu_pd(masks[v], ck.add(v * L));
+                        x[v] = _mm512_fnmadd_pd(lk, p, x[v]);
+                    }
+                }
+                let inv = _mm512_set1_pd(1.0 / *l.add(j * m + j));
+                for v in 0..V {
+                    _mm512_mask_storeu_pd(cj.add(v * L), masks[v], _mm512_mul_pd(x[v], inv));
+                }
+            }
+            i += V * L;
+        }
+    }
+
+    /// Groups of up to four rows: each loaded column chunk feeds every row of the group.
+    ///
+    /// # Safety
+    /// The CPU must support AVX-512F; every row fits in `bt`, every `h` has the same length n,
+    /// `cols.len() ≥ (base + n)·d`.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn combination_rows(
+        bt: &mut [f64],
+        cols: &[f64],
+        d: usize,
+        base: usize,
+        rows: &[(usize, &[f64])],
+    ) {
+        let mut g = 0;
+        while g < rows.len() {
+            let left = rows.len() - g;
+            let group = &rows[g..g + left.min(4)];
+            match group.len() {
+                1 => rows_group::<1, 8>(bt, cols, d, base, group),
+                2 => rows_group::<2, 6>(bt, cols, d, base, group),
+                3 => rows_group::<3, 4>(bt, cols, d, base, group),
+                _ => rows_group::<4, 4>(bt, cols, d, base, group),
+            }
+            g += group.len();
+        }
+    }
+
+    /// G rows, V vectors of each per chunk of rows of the columns.
+    #[inline(always)]
+    unsafe fn rows_group<const G: usize, const V: usize>(
+        bt: &mut [f64],
+        cols: &[f64],
+        d: usize,
+        base: usize,
+        rows: &[(usize, &[f64])],
+    ) {
+        let n = rows[0].1.len();
+        let o = bt.as_mut_ptr();
+        let c = cols.as_ptr().add(base * d);
+        let h: [*const f64; G] = std::array::from_fn(|g| rows[g].1.as_ptr());
+        let out: [*mut f64; G] = std::array::from_fn(|g| o.add(rows[g].0 * d));
+        let mut r0 = 0;
+        while r0 < d {
+            let masks: [__mmask8; V] = std::array::from_fn(|v| lanes(d.saturating_sub(r0 + v * L)));
+            let mut acc = [[_mm512_setzero_pd(); V]; G];
+            for i in 0..n {
+                let ci = c.add(i * d + r0);
+                let p: [__m512d; V] =
+                    std::array::from_fn(|v| _mm512_maskz_loadu_pd(masks[v], ci.add(v * L)));
+                for g in 0..G {
+                    let a = _mm512_set1_pd(*h[g].add(i));
+                    for v in 0..V {
+                        acc[g][v] = _mm512_fmadd_pd(a, p[v], acc[g][v]);
+                    }
+                }
+            }
+            for g in 0..G {
+                for v in 0..V {
+                    _mm512_mask_storeu_pd(out[g].add(r0 + v * L), masks[v], acc[g][v]);
+                }
+            }
+            r0 += V * L;
+        }
+    }
+
+    /// One row: eight vectors of accumulators per pass over the columns.
+    ///
+    /// # Safety
+    /// The CPU must support AVX-512F; `out.len() ≥ d`, `cols.len() ≥ (base + h.len())·d`.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn combination(
+        out: &mut [f64],
+        cols: &[f64],
+        d: usize,
+        base: usize,
+        h: &[f64],
+    ) {
+        rows_group::<1, 8>(out, cols, d, base, &[(0, h)]);
     }
 }
 
@@ -140,47 +579,191 @@ fn add_combination_body(out: &mut [f64], cols: &[f64], d: usize, base: usize, h:
 mod tests {
     use super::*;
 
-    #[test]
-    fn kernels_match_naive_and_keep_symmetry() {
-        let d = 13;
-        let m = 7;
-        let ct: Vec<f64> = (0..d * m)
-            .map(|i| ((i * 37 % 11) as f64 - 5.0) * 0.1)
-            .collect();
+    fn symmetric(d: usize) -> Vec<f64> {
         let mut a = vec![0.0; d * d];
         for j in 0..d {
             for i in 0..d {
-                a[j * d + i] = 1.0 / (1.0 + (i as f64 - j as f64).abs());
+                a[j * d + i] = 1.0 / (1.0 + (i as f64 - j as f64).abs()) + 0.01 * (i * j) as f64;
             }
         }
-        let naive = minus_gram(&a, &ct, d, m);
-        // Every remainder path (m mod 4, m < 4, m = 0).
-        for mm in [0, 1, 2, 3, 4, 5, 6, 7] {
-            let mut naive_m = a.clone();
-            for j in 0..d {
-                for i in 0..d {
-                    for k in 0..mm {
-                        naive_m[j * d + i] -= ct[k * d + j] * ct[k * d + i];
+        a
+    }
+
+    fn columns(d: usize, m: usize) -> Vec<f64> {
+        (0..d * m)
+            .map(|i| ((i * 37 % 11) as f64 - 5.0) * 0.1 + (i as f64).sin() * 1e-3)
+            .collect()
+    }
+
+    fn minus_gram(sig: &[f64], ct: &[f64], d: usize, m: usize) -> Vec<f64> {
+        let mut out = Vec::new();
+        minus_gram_into(&mut out, sig, ct, d, m);
+        out
+    }
+
+    fn minus_gram_path(path: Path, sig: &[f64], ct: &[f64], d: usize, m: usize) -> Vec<f64> {
+        // A used, too long buffer: its contents must not leak into the result.
+        let mut out = vec![f64::NAN; d * d + 3];
+        minus_gram_on(path, &mut out, sig, ct, d, m);
+        out
+    }
+
+    fn same_bits(a: &[f64], b: &[f64]) -> bool {
+        a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+    }
+
+    #[test]
+    fn gram_update_matches_naive_is_symmetric_and_path_independent() {
+        // Sizes around the tile width and the sizes conditioning uses.
+        for d in [1, 2, 7, 8, 9, 15, 16, 17, 31, 54, 108] {
+            let a = symmetric(d);
+            let ct = columns(d, 19);
+            for m in [0, 1, 2, 3, 4, 5, 6, 7, 18, 19] {
+                let got = minus_gram(&a, &ct, d, m);
+                for j in 0..d {
+                    for i in 0..d {
+                        let mut naive = a[j * d + i];
+                        for k in 0..m {
+                            naive -= ct[k * d + j] * ct[k * d + i];
+                        }
+                        let g = got[j * d + i];
+                        assert!((g - naive).abs() < 1e-12, "d={d} m={m} ({i},{j})");
+                        assert_eq!(g.to_bits(), got[i * d + j].to_bits(), "d={d} m={m}");
                     }
                 }
-            }
-            let got = minus_gram(&a, &ct, d, mm);
-            for j in 0..d {
-                for i in 0..d {
-                    assert!(
-                        (got[j * d + i] - naive_m[j * d + i]).abs() < 1e-12,
-                        "m={mm}"
-                    );
-                    assert_eq!(got[j * d + i].to_bits(), got[i * d + j].to_bits(), "m={mm}");
+                for path in Path::available() {
+                    let other = minus_gram_path(path, &a, &ct, d, m);
+                    assert!(same_bits(&got, &other), "d={d} m={m} {path:?}");
                 }
             }
         }
-        let h = [0.5, -1.0, 2.0, 0.25, 3.0];
-        let mut out = vec![1.0; d];
-        add_combination(&mut out, &naive, d, 2, &h);
-        for r in 0..d {
-            let e: f64 = 1.0 + (0..5).map(|i| h[i] * naive[(2 + i) * d + r]).sum::<f64>();
-            assert!((out[r] - e).abs() < 1e-12);
+    }
+
+    #[test]
+    fn gram_update_ignores_the_upper_triangle() {
+        let d = 20;
+        let mut a = symmetric(d);
+        let ct = columns(d, 6);
+        let reference = minus_gram(&a, &ct, d, 6);
+        for j in 1..d {
+            for i in 0..j {
+                a[j * d + i] = f64::NAN;
+            }
+        }
+        for path in Path::available() {
+            assert!(
+                same_bits(&minus_gram_path(path, &a, &ct, d, 6), &reference),
+                "{path:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn forward_substitution_solves_and_is_path_independent() {
+        let m = 7;
+        // A well-conditioned lower-triangular factor, column-major.
+        let mut l = vec![0.0; m * m];
+        for c in 0..m {
+            for r in c..m {
+                l[c * m + r] = if r == c {
+                    1.5 + 0.1 * r as f64
+                } else {
+                    0.3 - 0.05 * (r + c) as f64
+                };
+            }
+        }
+        for d in [1, 8, 13, 108] {
+            let b = columns(d, m);
+            let mut got = b.clone();
+            solve_lower_rows(&mut got, d, &l, m);
+            // got · Lᵀ must give back b: b_j = Σ_k≤j l[j,k] got_k.
+            for j in 0..m {
+                for i in 0..d {
+                    let e: f64 = (0..=j).map(|k| l[k * m + j] * got[k * d + i]).sum();
+                    assert!((e - b[j * d + i]).abs() < 1e-12, "d={d}");
+                }
+            }
+            for path in Path::available() {
+                let mut other = b.clone();
+                solve_lower_rows_on(path, &mut other, d, &l, m);
+                assert!(same_bits(&got, &other), "d={d} {path:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn axpy_is_exact_and_path_independent() {
+        for n in [0, 1, 7, 8, 9, 108] {
+            let x: Vec<f64> = (0..n).map(|i| (i as f64).cos()).collect();
+            let y0: Vec<f64> = (0..n).map(|i| (i as f64 * 0.3).sin()).collect();
+            let mut reference = y0.clone();
+            axpy(&mut reference, -0.7, &x);
+            for i in 0..n {
+                assert_eq!(
+                    reference[i].to_bits(),
+                    (-0.7f64).mul_add(x[i], y0[i]).to_bits()
+                );
+            }
+            for path in Path::available() {
+                let mut got = y0.clone();
+                got.push(5.0);
+                axpy_on(path, &mut got, -0.7, &x);
+                assert_eq!(got[n], 5.0, "wrote past the common length");
+                assert!(same_bits(&got[..n], &reference), "n={n} {path:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn grouped_rows_match_single_rows() {
+        let d = 54;
+        let cols = symmetric(d);
+        let hs: Vec<Vec<f64>> = (0..6)
+            .map(|g| (0..9).map(|i| (g * 9 + i) as f64 * 0.01 - 0.2).collect())
+            .collect();
+        for count in 1..=6 {
+            let rows: Vec<(usize, &[f64])> = (0..count)
+                .map(|g| (count - 1 - g, hs[g].as_slice()))
+                .collect();
+            let mut reference = vec![0.0; d * count];
+            for &(r, h) in &rows {
+                combination_on(
+                    Path::Portable,
+                    &mut reference[r * d..(r + 1) * d],
+                    &cols,
+                    d,
+                    18,
+                    h,
+                );
+            }
+            for path in Path::available() {
+                let mut got = vec![9.0; d * count];
+                combination_rows_on(path, &mut got, &cols, d, 18, &rows);
+                assert!(same_bits(&got, &reference), "{count} rows {path:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn combination_matches_naive_and_is_path_independent() {
+        for d in [1, 5, 8, 31, 32, 33, 54, 65, 108] {
+            let cols = symmetric(d);
+            let n = d.min(7);
+            let h: Vec<f64> = (0..n).map(|i| 0.5 - 0.3 * i as f64).collect();
+            for base in [0, d - n] {
+                let mut reference = vec![-3.0; d];
+                combination_on(Path::best(), &mut reference, &cols, d, base, &h);
+                for (r, got) in reference.iter().enumerate() {
+                    let e: f64 = (0..n).map(|i| h[i] * cols[(base + i) * d + r]).sum();
+                    assert!((got - e).abs() < 1e-12, "d={d} r={r}");
+                }
+                for path in Path::available() {
+                    let mut got = vec![7.0; d + 1];
+                    combination_on(path, &mut got, &cols, d, base, &h);
+                    assert_eq!(got[d], 7.0, "wrote past d");
+                    assert!(same_bits(&got[..d], &reference), "d={d} {path:?}");
+                }
+            }
         }
     }
 }

@@ -266,6 +266,11 @@ pub(crate) fn check_psd(what: &'static str, m: &DMatrix<f64>) -> Result<(), Prom
             }
         }
     }
+    // A diagonal matrix (the usual observation noise σ²·I) is PSD iff its diagonal is ≥ 0.
+    let diagonal = (0..m.ncols()).all(|c| (0..m.nrows()).all(|r| r == c || m[(r, c)] == 0.0));
+    if diagonal && (0..m.nrows().min(m.ncols())).all(|i| m[(i, i)] >= 0.0) {
+        return Ok(());
+    }
     if Cholesky::new(m.clone()).is_some() {
         return Ok(());
     }
@@ -771,12 +776,33 @@ impl ProMp {
     /// `μ* = μ + K (y* − H μ)`, `Σ*_ω = Σ_ω − K S Kᵀ`. With independent Σ* per observation this is
     /// exactly the sequential application (up to rounding). `S = L Lᵀ` (Cholesky) and `K S Kᵀ`
     /// is formed as `CᵀC` with `C = L⁻¹ H Σ_ω`; only its lower triangle is computed and the upper
-    /// one copied, so the result is exactly symmetric. The kernels use plain IEEE arithmetic (no
-    /// FMA; AVX2, when present, only widens the vectors), so results are bit-identical across
-    /// machines. Cost O((dims·n)² · m) for m stacked scalar observations.
+    /// one mirrored, so the result is exactly symmetric. The dense kernels are chains of fused
+    /// multiply-adds in a fixed order (IEEE 754 defines them exactly), so the result has the same
+    /// bits on every machine, with or without AVX-512. Cost O((dims·n)² · m) for m stacked scalar
+    /// observations.
     pub fn condition(&self, obs: &[Observation]) -> Result<ProMp, PrompError> {
+        let mut out = ProMp {
+            dims: self.dims,
+            basis: self.basis,
+            mu_w: DVector::zeros(0),
+            sigma_w: DMatrix::zeros(0, 0),
+            sigma_y: self.sigma_y.clone(),
+        };
+        self.condition_into(obs, &mut out)?;
+        Ok(out)
+    }
+
+    /// [`ProMp::condition`] into `out`, reusing its allocations (for callers that condition
+    /// repeatedly: a 6 × 18 Σ_ω is 93 KB). Same result, bit for bit. `self` is never changed; on
+    /// error the contents of `out` are unspecified.
+    pub fn condition_into(&self, obs: &[Observation], out: &mut ProMp) -> Result<(), PrompError> {
+        out.dims = self.dims;
+        out.basis = self.basis;
+        out.sigma_y.clone_from(&self.sigma_y);
         if obs.is_empty() {
-            return Ok(self.clone());
+            out.mu_w.clone_from(&self.mu_w);
+            out.sigma_w.clone_from(&self.sigma_w);
+            return Ok(());
         }
         let n = self.basis.n;
         let dn = self.dims * n;
@@ -785,22 +811,23 @@ impl ProMp {
             o.validate(i, self.dims)?;
             m += o.rows();
         }
-        // Rows of H, sparse: (dimension block, basis row values).
-        let mut rows: Vec<(usize, [f64; MAX_BASIS])> = Vec::with_capacity(m);
-        let mut ystar = DVector::zeros(m);
+        // Rows of H, sparse: (dimension block, index of the basis row values in `evals`).
+        let evals: Vec<([f64; MAX_BASIS], [f64; MAX_BASIS])> =
+            obs.iter().map(|o| self.basis.eval(o.phase)).collect();
+        let mut rows: Vec<(usize, &[f64])> = Vec::with_capacity(m);
+        let mut resid = DVector::zeros(m);
         let mut s = DMatrix::zeros(m, m);
         let mut r0 = 0;
-        for o in obs {
-            let (phi, dphi) = self.basis.eval(o.phase);
+        for (o, (phi, dphi)) in obs.iter().zip(&evals) {
             for (j, &d) in o.dims.iter().enumerate() {
-                rows.push((d, phi));
-                ystar[r0 + j] = o.value[j];
+                rows.push((d, &phi[..n]));
+                resid[r0 + j] = o.value[j];
             }
             if let Some(v) = &o.velocity {
                 let k = o.dims.len();
                 for (j, &d) in o.dims.iter().enumerate() {
-                    rows.push((d, dphi));
-                    ystar[r0 + k + j] = v[j];
+                    rows.push((d, &dphi[..n]));
+                    resid[r0 + k + j] = v[j];
                 }
             }
             let k = o.rows();
@@ -809,98 +836,85 @@ impl ProMp {
         }
         // Bt = Σ_ω Hᵀ (D×m): column r = Σ_i h_i Σ_ω[:, block + i] (contiguous columns).
         let sig = self.sigma_w.as_slice();
+        // Rows observing the same dimension (and so the same columns) are done together.
         let mut bt = vec![0.0; dn * m];
-        for (r, (d, h)) in rows.iter().enumerate() {
-            crate::kernels::add_combination(&mut bt[r * dn..(r + 1) * dn], sig, dn, d * n, &h[..n]);
+        let mut group: Vec<(usize, &[f64])> = Vec::with_capacity(m);
+        for dim in 0..self.dims {
+            group.clear();
+            group.extend(
+                rows.iter()
+                    .enumerate()
+                    .filter(|(_, (d, _))| *d == dim)
+                    .map(|(r, (_, h))| (r, *h)),
+            );
+            if !group.is_empty() {
+                crate::kernels::combination_rows(&mut bt, sig, dn, dim * n, &group);
+            }
         }
-        // S += H Σ_ω Hᵀ ; residual y* − H μ.
-        let mut resid = ystar;
-        for (r2, (d, h)) in rows.iter().enumerate() {
+        // S += H Σ_ω Hᵀ, lower triangle computed and mirrored (exactly symmetric, as the
+        // Cholesky factorisation expects); residual y* − H μ.
+        for (r2, &(d, h)) in rows.iter().enumerate() {
             let base = d * n;
-            for r in 0..m {
+            let s_col = &mut s.as_mut_slice()[r2 * m..(r2 + 1) * m];
+            for (r, x) in s_col.iter_mut().enumerate().skip(r2) {
                 let col = &bt[r * dn + base..r * dn + base + n];
-                let mut acc = 0.0;
-                for i in 0..n {
-                    acc += col[i] * h[i];
-                }
-                s[(r, r2)] += acc;
+                *x += dot(col, h);
             }
-            let mut hm = 0.0;
-            for i in 0..n {
-                hm += h[i] * self.mu_w[base + i];
-            }
-            resid[r2] -= hm;
+            resid[r2] -= dot(h, &self.mu_w.as_slice()[base..base + n]);
         }
-        symmetrise(&mut s);
+        for c in 0..m {
+            for r in 0..c {
+                s[(r, c)] = s[(c, r)];
+            }
+        }
         let not_pd = || {
             PrompError::NotPositiveDefinite {
             what: "Σ* + Ψᵀ Σ_ω Ψ",
             detail: "innovation covariance could not be factorised; check sigma_w and the observations' sigma".into(),
         }
         };
-        let l = Cholesky::new(s).ok_or_else(not_pd)?.l();
+        let mut l = s.as_slice().to_vec();
+        if !cholesky_in_place(&mut l, m) {
+            return Err(not_pd());
+        }
         // Ct = Bt L⁻ᵀ (so that C = L⁻¹ H Σ_ω), by forward substitution on whole columns.
         let mut ct = bt;
-        for j in 0..m {
-            let (done, rest) = ct.split_at_mut(j * dn);
-            let cj = &mut rest[..dn];
-            for k in 0..j {
-                let ljk = l[(j, k)];
-                if ljk != 0.0 {
-                    let ck = &done[k * dn..(k + 1) * dn];
-                    for (x, y) in cj.iter_mut().zip(ck) {
-                        *x -= ljk * y;
-                    }
-                }
-            }
-            let ljj = l[(j, j)];
-            if ljj.is_nan() || ljj <= 0.0 {
-                return Err(not_pd());
-            }
-            let inv = 1.0 / ljj;
-            for x in cj.iter_mut() {
-                *x *= inv;
-            }
-        }
+        crate::kernels::solve_lower_rows(&mut ct, dn, &l, m);
         // v = L⁻¹ (y* − H μ).
         let mut v = resid;
         for j in 0..m {
             let mut x = v[j];
             for k in 0..j {
-                x -= l[(j, k)] * v[k];
+                x -= l[k * m + j] * v[k];
             }
-            v[j] = x / l[(j, j)];
+            v[j] = x / l[j * m + j];
         }
         // μ* = μ + Cᵀ v.
-        let mut mu_w = self.mu_w.clone();
+        out.mu_w.clone_from(&self.mu_w);
         for (k, &vk) in v.iter().enumerate() {
-            let ck = &ct[k * dn..(k + 1) * dn];
-            for (x, c) in mu_w.as_mut_slice().iter_mut().zip(ck) {
-                *x += vk * c;
-            }
+            crate::kernels::axpy(out.mu_w.as_mut_slice(), vk, &ct[k * dn..(k + 1) * dn]);
         }
-        // Σ* = Σ − Cᵀ C: lower triangle computed, upper triangle copied (exactly symmetric).
-        let sigma_w = DMatrix::from_vec(
-            dn,
-            dn,
-            crate::kernels::minus_gram(self.sigma_w.as_slice(), &ct, dn, m),
-        );
+        // Σ* = Σ − Cᵀ C: lower triangle computed, upper triangle mirrored (exactly symmetric),
+        // written over out's old Σ_ω buffer.
+        let mut buffer: Vec<f64> = std::mem::replace(&mut out.sigma_w, DMatrix::zeros(0, 0))
+            .data
+            .into();
+        crate::kernels::minus_gram_into(&mut buffer, self.sigma_w.as_slice(), &ct, dn, m);
+        out.sigma_w = DMatrix::from_vec(dn, dn, buffer);
         // Σ_ω was finite, so a NaN/∞ anywhere in C shows up on the diagonal (Σ_jj − Σ_k C_kj²).
-        let finite = mu_w.as_slice().iter().all(|x| x.is_finite())
-            && (0..dn).all(|j| sigma_w[(j, j)].is_finite());
-        if !finite {
+        let diagonal_finite = out
+            .sigma_w
+            .as_slice()
+            .iter()
+            .step_by(dn + 1)
+            .all(|x| x.is_finite());
+        if !(diagonal_finite && out.mu_w.iter().all(|x| x.is_finite())) {
             return Err(PrompError::NotPositiveDefinite {
                 what: "conditioned sigma_w",
                 detail: "update produced non-finite values".into(),
             });
         }
-        Ok(ProMp {
-            dims: self.dims,
-            basis: self.basis,
-            mu_w,
-            sigma_w,
-            sigma_y: self.sigma_y.clone(),
-        })
+        Ok(())
     }
 
     /// A sampler holding the square root of Σ_ω (compute once, sample many times).
@@ -949,6 +963,55 @@ impl ProMp {
     }
 }
 
+/// Cholesky factor of the symmetric m×m column-major `a`, in place: afterwards its lower
+/// triangle holds L with `a = L Lᵀ` (the strict upper triangle is left as it was). False if `a` is
+/// not positive definite (a pivot ≤ 0 or NaN). Plain left-looking loops: conditioning's m is
+/// small (one row per observed scalar).
+fn cholesky_in_place(a: &mut [f64], m: usize) -> bool {
+    if a.len() < m * m {
+        return false;
+    }
+    for j in 0..m {
+        let mut pivot = a[j * m + j];
+        for k in 0..j {
+            pivot -= a[k * m + j] * a[k * m + j];
+        }
+        if pivot.is_nan() || pivot <= 0.0 {
+            return false;
+        }
+        let ljj = pivot.sqrt();
+        a[j * m + j] = ljj;
+        let inv = 1.0 / ljj;
+        for i in (j + 1)..m {
+            let mut x = a[j * m + i];
+            for k in 0..j {
+                x -= a[k * m + i] * a[k * m + j];
+            }
+            a[j * m + i] = x * inv;
+        }
+    }
+    true
+}
+
+/// `Σ a_i b_i` over the common length in four interleaved partial sums (independent chains),
+/// combined as `(s0 + s1) + (s2 + s3)`: one fixed order, the same bits everywhere.
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut s = [0.0; 4];
+    let mut i = 0;
+    while i + 4 <= n {
+        for (k, acc) in s.iter_mut().enumerate() {
+            *acc += a[i + k] * b[i + k];
+        }
+        i += 4;
+    }
+    for (k, acc) in s.iter_mut().enumerate().take(n - i) {
+        *acc += a[i + k] * b[i + k];
+    }
+    (s[0] + s[1]) + (s[2] + s[3])
+}
+
 /// Replaces `m` with `(m + mᵀ)/2`.
 pub(crate) fn symmetrise(m: &mut DMatrix<f64>) {
     let k = m.nrows();
@@ -958,5 +1021,86 @@ pub(crate) fn symmetrise(m: &mut DMatrix<f64>) {
             m[(r, c)] = v;
             m[(c, r)] = v;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn demos(dims: usize) -> Vec<Demo> {
+        (0..6)
+            .map(|k| {
+                let t: Vec<f64> = (0..200).map(|i| i as f64 * 0.01).collect();
+                let y = DMatrix::from_fn(200, dims, |r, d| {
+                    (t[r] * (1.0 + 0.1 * k as f64) + d as f64).sin() * 0.1 + 0.01 * k as f64
+                });
+                Demo::new(t, y).unwrap()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn condition_into_matches_condition_bit_for_bit_whatever_out_held() {
+        let p = ProMp::fit(
+            &demos(3),
+            &FitOptions {
+                n_basis: 9,
+                ..FitOptions::default()
+            },
+        )
+        .unwrap();
+        let obs = [
+            Observation::all_dims(0.3, &[0.05, 0.02, -0.01], 1e-6),
+            Observation::all_dims(1.0, &[0.1, 0.0, 0.03], 1e-8),
+        ];
+        let expected = p.condition(&obs).unwrap();
+        // A reused output of another shape (different dims and basis), and one of the same shape.
+        let mut out = ProMp::fit(
+            &demos(2),
+            &FitOptions {
+                n_basis: 20,
+                ..FitOptions::default()
+            },
+        )
+        .unwrap();
+        for _ in 0..2 {
+            p.condition_into(&obs, &mut out).unwrap();
+            assert_eq!(out.dims, expected.dims);
+            assert_eq!(out.basis, expected.basis);
+            assert_eq!(out.sigma_w.shape(), expected.sigma_w.shape());
+            let bits = |m: &[f64]| m.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(out.mu_w.as_slice()), bits(expected.mu_w.as_slice()));
+            assert_eq!(
+                bits(out.sigma_w.as_slice()),
+                bits(expected.sigma_w.as_slice())
+            );
+            assert_eq!(bits(out.sigma_y.as_slice()), bits(p.sigma_y.as_slice()));
+        }
+        // No observations: a copy.
+        p.condition_into(&[], &mut out).unwrap();
+        assert_eq!(out.sigma_w, p.sigma_w);
+        assert_eq!(out.mu_w, p.mu_w);
+    }
+
+    #[test]
+    fn small_cholesky_factors_and_refuses_indefinite() {
+        let m = 5;
+        let b = DMatrix::from_fn(m, m, |r, c| {
+            ((r * 7 + c * 3) % 5) as f64 - 2.0 + (r == c) as u8 as f64
+        });
+        let a = &b * b.transpose() + DMatrix::identity(m, m) * 0.5;
+        let mut l = a.as_slice().to_vec();
+        assert!(cholesky_in_place(&mut l, m));
+        let lm = DMatrix::from_fn(m, m, |r, c| if r >= c { l[c * m + r] } else { 0.0 });
+        assert!((&lm * lm.transpose() - &a).amax() < 1e-12);
+        let mut indefinite = DMatrix::<f64>::identity(3, 3);
+        indefinite[(2, 2)] = -1.0;
+        assert!(!cholesky_in_place(
+            &mut indefinite.as_mut_slice().to_vec(),
+            3
+        ));
+        let mut nan = vec![f64::NAN; 4];
+        assert!(!cholesky_in_place(&mut nan, 2));
     }
 }

@@ -10,8 +10,9 @@ use serde::{Deserialize, Serialize};
 use crate::model::min_eigenvalue;
 use crate::{Basis, ProMp, MAX_BASIS, MAX_DIMS};
 
-/// Version written by this library; files with another version are rejected.
-pub const SKILL_FORMAT_VERSION: u32 = 1;
+/// Version written by this library; files with another version are rejected. Version 2: basis
+/// centres at the interval midpoints `(i + ½)/n` (version 1 had them on both ends, `i/(n−1)`).
+pub const SKILL_FORMAT_VERSION: u32 = 2;
 
 /// Errors reading, writing or validating a skill file.
 #[derive(Debug, thiserror::Error)]

@@ -140,14 +140,14 @@ fn each_malformed_field_is_named() {
     s.provenance.log_likelihood = f64::NEG_INFINITY;
     expect_invalid(&s, "provenance.log_likelihood", "not finite");
     let mut s = good.clone();
-    s.format_version = 2;
-    assert!(matches!(
-        s.validate(),
-        Err(SkillError::Version {
-            found: 2,
-            expected: 1
-        })
-    ));
+    // Version 1 files (basis centres on both ends) are refused, as is any other version.
+    for version in [1, SKILL_FORMAT_VERSION + 1] {
+        s.format_version = version;
+        assert!(matches!(
+            s.validate(),
+            Err(SkillError::Version { found, expected: SKILL_FORMAT_VERSION }) if found == version
+        ));
+    }
 }
 
 #[test]

@@ -27,7 +27,9 @@ pub mod placement {
 ///
 /// Weights are stacked per dimension (`mu_w[d * n_basis + i]`), like `mimic_promp::ProMp`.
 /// `sigma_w_packed` holds the packed upper triangle of the `K × K` covariance (`K = dims ·
-/// n_basis`) in its first `K(K+1)/2` entries ([`crate::packed_index`]); the rest is zero.
+/// n_basis`) in its first `K(K+1)/2` entries ([`crate::packed_index`]). Entries past the used
+/// parts of `mu_w` and `sigma_w_packed` are never read, and [`SkillMessage::fill_used`] leaves
+/// the covariance's tail as it is (so a sender writes only what it uses).
 /// About 800 KB: allocate with [`SkillMessage::new_boxed`] or write it in a loaned sample.
 #[derive(Clone, Copy, ZeroCopySend)]
 #[repr(C)]
@@ -85,6 +87,25 @@ impl SkillMessage {
         unsafe { crate::boxed_zeroed::<Self>() }
     }
 
+    /// Zeroes every field of a loaned sample but `sigma_w_packed` (the ~800 KB covariance,
+    /// written by [`SkillMessage::fill_used`] as far as it is used) and returns the message.
+    ///
+    /// # Safety
+    /// The bytes of `slot` must be initialised memory, e.g. an iceoryx2 shared-memory sample
+    /// (mapped zero-filled by the kernel and only ever written with whole messages). Every bit
+    /// pattern is a valid `SkillMessage` (integers, floats and byte arrays only).
+    pub unsafe fn prepare_in_place(
+        slot: &mut core::mem::MaybeUninit<SkillMessage>,
+    ) -> &mut SkillMessage {
+        let head = core::mem::offset_of!(SkillMessage, sigma_w_packed);
+        // SAFETY: `head` bytes from the start of the slot lie inside it; the caller guarantees
+        // the rest is initialised and any bit pattern is valid.
+        unsafe {
+            core::ptr::write_bytes(slot.as_mut_ptr().cast::<u8>(), 0, head);
+            slot.assume_init_mut()
+        }
+    }
+
     /// Number of weights `K = dims · n_basis` (unchecked counts are clamped to capacity).
     pub fn n_weights(&self) -> usize {
         (self.dims as usize).min(MAX_DIMS) * (self.n_basis as usize).min(MAX_BASIS)
@@ -95,10 +116,13 @@ impl SkillMessage {
         self.sigma_w_packed[packed_index(self.n_weights(), i, j)]
     }
 
-    /// Fills everything but the header from plain data. `sigma_w(i, j)` gives the full matrix;
-    /// its symmetry is checked here (the packed form cannot carry an asymmetry).
+    /// Fills everything from plain data (header with `seq`; placement none, start point zero,
+    /// reserved bytes zero). `sigma_w(i, j)` gives the full matrix; its symmetry is checked here
+    /// (the packed form cannot carry an asymmetry). `sigma_w_packed` past its first `K(K+1)/2`
+    /// entries is left untouched: in a loaned shared-memory sample the ~800 KB need not be
+    /// rewritten for a small skill, and a receiver never reads it.
     #[allow(clippy::too_many_arguments)]
-    pub fn fill(
+    pub fn fill_used(
         &mut self,
         seq: u64,
         name: &str,
@@ -137,16 +161,24 @@ impl SkillMessage {
         }
         self.dims = dims as u32;
         self.n_basis = n_basis as u32;
+        self.placement_mode = placement::NONE;
+        self.reserved0 = 0;
+        self.start_point = [0.0; 3];
+        self.reserved = [0; 512];
         self.width = width;
         self.duration_s = duration_s;
         self.reference_orientation_wxyz = reference_orientation_wxyz;
+        self.dim_names = [Name::empty(); MAX_DIMS];
         for (slot, dn) in self.dim_names.iter_mut().zip(dim_names) {
             *slot = Name::new(dn).map_err(|err| SchemaError::BadName { field: "dims", err })?;
         }
         self.mu_w[..k].copy_from_slice(mu_w);
         self.mu_w[k..].fill(0.0);
+        // Row i of the packed triangle (columns i..k) is contiguous.
+        let mut row = 0;
         for i in 0..k {
-            for j in i..k {
+            let packed = &mut self.sigma_w_packed[row..row + k - i];
+            for (j, slot) in (i..k).zip(packed) {
                 let (a, b) = (sigma_w(i, j), sigma_w(j, i));
                 let scale = a.abs().max(b.abs()).max(1e-300);
                 if (a - b).abs() > SYMMETRY_REL_TOL * scale && (a - b).abs() > 1e-300 {
@@ -154,10 +186,10 @@ impl SkillMessage {
                         "sigma_w is not symmetric at ({i},{j}): {a:e} vs {b:e}"
                     )));
                 }
-                self.sigma_w_packed[packed_index(k, i, j)] = 0.5 * (a + b);
+                *slot = 0.5 * (a + b);
             }
+            row += k - i;
         }
-        self.sigma_w_packed[packed_len(k)..].fill(0.0);
         self.sigma_y = [0.0; MAX_DIMS * MAX_DIMS];
         for i in 0..dims {
             for j in 0..dims {
@@ -170,8 +202,17 @@ impl SkillMessage {
     /// Checks everything a daemon relies on: header, counts within capacity, finite numbers,
     /// width > 0, duration > 0, names UTF-8, a unit-norm reference orientation, Σ_y symmetric
     /// with a non-negative diagonal, Σ_ω positive semi-definite (Cholesky with tolerance
-    /// [`PSD_REL_TOL`]). Allocates one scratch buffer for the factor; no I/O.
+    /// [`PSD_REL_TOL`]). Allocates one scratch buffer for the factor; no I/O. A server checking
+    /// many messages uses [`SkillMessage::validate_with`] instead.
     pub fn validate(&self) -> Result<(), SchemaError> {
+        self.validate_with(&mut Vec::new())
+    }
+
+    /// [`SkillMessage::validate`] with a caller-owned scratch buffer for the Cholesky factor: it
+    /// grows to `K(K+1)/2` values when shorter and is otherwise reused, so a server that keeps
+    /// one (sized [`crate::PACKED_COV_LEN`] up front) validates without allocating. Same checks,
+    /// same decisions.
+    pub fn validate_with(&self, scratch: &mut Vec<f64>) -> Result<(), SchemaError> {
         self.header.validate()?;
         self.name
             .validate_name()
@@ -250,8 +291,10 @@ impl SkillMessage {
                 });
             }
         }
-        let mut scratch = vec![0.0; nk];
-        check_psd_packed(k, &self.sigma_w_packed[..nk], PSD_REL_TOL, &mut scratch)
+        if scratch.len() < nk {
+            scratch.resize(nk, 0.0);
+        }
+        check_psd_packed(k, &self.sigma_w_packed[..nk], PSD_REL_TOL, scratch)
             .map_err(SchemaError::NotPsd)?;
         Ok(())
     }
@@ -329,7 +372,7 @@ mod tests {
         let names = ["x", "y", "z", "rx", "ry", "rz", "g"];
         let k = k_dims * n;
         let mu: Vec<f64> = (0..k).map(|i| i as f64 * 1e-3).collect();
-        m.fill(
+        m.fill_used(
             7,
             "angle",
             &names[..k_dims],
@@ -408,7 +451,7 @@ mod tests {
     fn asymmetric_input_is_refused_when_packing() {
         let mut m = SkillMessage::new_boxed();
         let err = m
-            .fill(
+            .fill_used(
                 1,
                 "s",
                 &["x"],
