@@ -1,6 +1,7 @@
 //! Wake-up lateness of the real-time loop against `cyclictest` (rt-tests) in the same run:
 //! `cyclictest -p80 -i1000 -l 5000 -q` vs mimicd's loop at SCHED_FIFO 80 (when permitted),
-//! with a pure `clock_nanosleep` wait and with the hybrid sleep-then-spin wait.
+//! with a pure `clock_nanosleep` wait and with the hybrid sleep-then-spin wait (50 µs, the
+//! default, and 200 µs, longer than this VM's p99 wake-up lateness; `mimicd --spin-us`).
 //!
 //! Run: `cargo bench -p mimic-daemon --bench jitter`
 
@@ -93,6 +94,7 @@ fn main() {
     let ct = cyclictest();
     let sleep = ours(0);
     let hybrid = ours(50_000);
+    let wide = ours(200_000);
     println!("wake-up lateness over {LOOPS} periods of 1 ms (µs)");
     println!("{:<38} {:>8} {:>8} {:>8}", "", "p50", "p99", "max");
     match ct {
@@ -114,13 +116,20 @@ fn main() {
         "{:<38} {:>8.1} {:>8.1} {:>8.1}",
         "mimicd loop, sleep + 50 µs spin", hybrid.0, hybrid.1, hybrid.2
     );
+    println!(
+        "{:<38} {:>8.1} {:>8.1} {:>8.1}",
+        "mimicd loop, sleep + 200 µs spin", wide.0, wide.1, wide.2
+    );
     if let Some((a, b, _)) = ct {
         println!(
-            "ratio vs cyclictest: sleep p50 {:.2}x p99 {:.2}x; hybrid p50 {:.2}x p99 {:.2}x",
+            "ratio vs cyclictest: sleep p50 {:.2}x p99 {:.2}x; hybrid 50 µs p50 {:.2}x p99 {:.2}x; \
+             hybrid 200 µs p50 {:.2}x p99 {:.2}x",
             sleep.0 / a.max(0.1),
             sleep.1 / b.max(0.1),
             hybrid.0 / a.max(0.1),
-            hybrid.1 / b.max(0.1)
+            hybrid.1 / b.max(0.1),
+            wide.0 / a.max(0.1),
+            wide.1 / b.max(0.1)
         );
     }
 }

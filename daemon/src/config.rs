@@ -47,6 +47,9 @@ pub enum LogFormat {
     Json,
 }
 
+/// Default spin window of the hybrid wait, µs.
+pub const DEFAULT_SPIN_US: u32 = 50;
+
 /// Everything `mimicd` can be configured with (the TOML file uses the same names).
 #[derive(Debug, Clone, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -68,6 +71,10 @@ pub struct FileConfig {
     pub log_format: Option<LogFormat>,
     /// Ticks run back to back after a late wake-up before the rest are skipped.
     pub max_catchup_ticks: Option<u32>,
+    /// Last part of each 1 ms wait spent spinning instead of sleeping, µs (0 = pure sleep). A
+    /// window longer than the machine's wake-up lateness (cyclictest's p99) hides it, at the
+    /// cost of that share of a CPU.
+    pub spin_us: Option<u32>,
     /// Phases sampled by the feasibility dry run.
     pub feasibility_samples: Option<usize>,
 }
@@ -91,6 +98,8 @@ pub struct DaemonConfig {
     pub log_format: LogFormat,
     /// Overrun policy: catch-up ticks.
     pub max_catchup_ticks: u32,
+    /// Spin window of the hybrid wait, µs (see [`FileConfig::spin_us`]).
+    pub spin_us: u32,
     /// Feasibility dry-run samples (None = the RT module's default).
     pub feasibility_samples: Option<usize>,
 }
@@ -154,6 +163,7 @@ impl DaemonConfig {
                 .max_catchup_ticks
                 .or(file.max_catchup_ticks)
                 .unwrap_or(10),
+            spin_us: cli.spin_us.or(file.spin_us).unwrap_or(DEFAULT_SPIN_US),
             feasibility_samples: cli.feasibility_samples.or(file.feasibility_samples),
         };
         mimic_shm_schema::validate_instance(&cfg.instance)
@@ -164,6 +174,12 @@ impl DaemonConfig {
                     "rt_priority {p} is outside 1..=99 (SCHED_FIFO)"
                 )));
             }
+        }
+        if cfg.spin_us > 900 {
+            return Err(ConfigError::Invalid(format!(
+                "spin_us {} is above 900 (the period is 1000 µs)",
+                cfg.spin_us
+            )));
         }
         if cfg.max_catchup_ticks > 1000 {
             return Err(ConfigError::Invalid(format!(
@@ -199,6 +215,25 @@ mod tests {
         assert_eq!(supervisor_priority(80), Some(70));
         assert_eq!(supervisor_priority(5), Some(1));
         assert_eq!(supervisor_priority(1), None);
+    }
+
+    #[test]
+    fn spin_window_defaults_and_is_bounded() {
+        let c = DaemonConfig::resolve(FileConfig::default(), FileConfig::default()).unwrap();
+        assert_eq!(c.spin_us, DEFAULT_SPIN_US);
+        let file: FileConfig = toml::from_str("spin_us = 200").unwrap();
+        assert_eq!(
+            DaemonConfig::resolve(FileConfig::default(), file)
+                .unwrap()
+                .spin_us,
+            200
+        );
+        let cli = FileConfig {
+            spin_us: Some(950),
+            ..FileConfig::default()
+        };
+        let e = DaemonConfig::resolve(cli, FileConfig::default()).unwrap_err();
+        assert!(e.to_string().contains("spin_us"));
     }
 
     #[test]

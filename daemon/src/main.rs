@@ -71,6 +71,11 @@ struct Cli {
     /// Overrun policy: ticks run back to back after a late wake-up before the rest are skipped.
     #[arg(long)]
     max_catchup_ticks: Option<u32>,
+    /// Last part of each 1 ms wait spent spinning instead of sleeping, in µs (0-900, default
+    /// 50). Longer than the machine's wake-up lateness (see `cyclictest -p80`) hides it, at the
+    /// cost of that share of the loop's CPU.
+    #[arg(long, value_name = "US")]
+    spin_us: Option<u32>,
 }
 
 fn init_logging(format: LogFormat) {
@@ -108,6 +113,7 @@ fn main() -> ExitCode {
         supervisor_cpu: cli.supervisor_cpu,
         log_format: cli.log_format,
         max_catchup_ticks: cli.max_catchup_ticks,
+        spin_us: cli.spin_us,
         feasibility_samples: None,
     };
     let cfg = match DaemonConfig::resolve(flags, file) {
@@ -192,6 +198,7 @@ fn run(cfg: &DaemonConfig) -> anyhow::Result<()> {
     rt_cfg.rt_priority = cfg.rt_priority;
     rt_cfg.cpu = cfg.cpu;
     rt_cfg.max_catchup_ticks = cfg.max_catchup_ticks;
+    rt_cfg.spin_ns = u64::from(cfg.spin_us) * 1000;
     let ik_cfg = rt_cfg.ik;
     let dropped = Arc::new(AtomicU64::new(0));
     let instance = cfg.instance.clone();
