@@ -28,13 +28,8 @@ pub struct StoredSkill {
 }
 
 impl StoredSkill {
-    /// Validates a received message and converts it.
-    pub fn from_message(msg: &SkillMessage) -> Result<StoredSkill, SchemaError> {
-        Self::from_message_with(msg, &mut Vec::new())
-    }
-
-    /// [`StoredSkill::from_message`] with a reusable scratch buffer for the PSD check (see
-    /// [`SkillMessage::validate_with`]).
+    /// Validates a received message and converts it; `scratch` is the reusable buffer of the
+    /// PSD check (see [`SkillMessage::validate_with`]).
     pub fn from_message_with(
         msg: &SkillMessage,
         scratch: &mut Vec<f64>,

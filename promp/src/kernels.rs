@@ -96,26 +96,11 @@ pub(crate) fn minus_gram_on(
     dispatch!(path, minus_gram(out, sig, ct, d, m));
 }
 
-/// `out[r] = Σ_i h[i] · cols[r, base + i]` for r in 0..d, where `cols` is a column-major matrix
-/// with columns of length `d` (one row of `H Σ_ω`, using Σ_ω's symmetry). Per element:
-/// `x ← 0`, then `x ← fma(h[i], cols[r, base + i], x)` for i = 0, 1, ….
-pub(crate) fn combination_on(
-    path: Path,
-    out: &mut [f64],
-    cols: &[f64],
-    d: usize,
-    base: usize,
-    h: &[f64],
-) {
-    if out.len() < d || cols.len() < (base + h.len()) * d {
-        return;
-    }
-    dispatch!(path, combination(out, cols, d, base, h));
-}
-
-/// [`combination_on`] for several rows sharing one basis block: `bt[r·d..(r+1)·d] = Σ_i h[i] ·
-/// cols[:, base + i]` for every `(r, h)` in `rows` (all `h` of the same length). The same
-/// expression per element as [`combination_on`]; the columns are read once per group of rows.
+/// `bt[r·d..(r+1)·d] = Σ_i h[i] · cols[:, base + i]` for every `(r, h)` in `rows`, where `cols`
+/// is a column-major matrix with columns of length `d` (rows of `H Σ_ω` sharing one basis block,
+/// using Σ_ω's symmetry; all `h` of the same length). Per element: `x ← 0`, then
+/// `x ← fma(h[i], cols[r, base + i], x)` for i = 0, 1, …. The columns are read once per group of
+/// rows.
 pub(crate) fn combination_rows(
     bt: &mut [f64],
     cols: &[f64],
@@ -140,16 +125,7 @@ pub(crate) fn combination_rows_on(
     if !rows.iter().all(fits) || cols.len() < (base + n) * d {
         return;
     }
-    match path {
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: `Path::Avx512` only exists on CPUs with AVX-512F; lengths checked above.
-        Path::Avx512 => unsafe { avx512::combination_rows(bt, cols, d, base, rows) },
-        _ => {
-            for &(r, h) in rows {
-                combination_on(path, &mut bt[r * d..(r + 1) * d], cols, d, base, h);
-            }
-        }
-    }
+    dispatch!(path, combination_rows(bt, cols, d, base, rows));
 }
 
 /// Forward substitution on the m columns of length d in `ct` (column-major, `ct_j` at
@@ -199,11 +175,19 @@ mod portable {
     }
 
     #[inline(always)]
-    pub(super) fn combination(out: &mut [f64], cols: &[f64], d: usize, base: usize, h: &[f64]) {
-        let out = &mut out[..d];
-        out.fill(0.0);
-        for (i, &a) in h.iter().enumerate() {
-            axpy(out, a, &cols[(base + i) * d..(base + i + 1) * d]);
+    pub(super) fn combination_rows(
+        bt: &mut [f64],
+        cols: &[f64],
+        d: usize,
+        base: usize,
+        rows: &[(usize, &[f64])],
+    ) {
+        for &(r, h) in rows {
+            let out = &mut bt[r * d..(r + 1) * d];
+            out.fill(0.0);
+            for (i, &a) in h.iter().enumerate() {
+                axpy(out, a, &cols[(base + i) * d..(base + i + 1) * d]);
+            }
         }
     }
 
@@ -249,14 +233,14 @@ mod avx2 {
     /// # Safety
     /// The CPU must support AVX2 and FMA.
     #[target_feature(enable = "avx2,fma")]
-    pub(super) unsafe fn combination(
-        out: &mut [f64],
+    pub(super) unsafe fn combination_rows(
+        bt: &mut [f64],
         cols: &[f64],
         d: usize,
         base: usize,
-        h: &[f64],
+        rows: &[(usize, &[f64])],
     ) {
-        super::portable::combination(out, cols, d, base, h);
+        super::portable::combination_rows(bt, cols, d, base, rows);
     }
 
     /// # Safety
@@ -558,21 +542,6 @@ mod avx512 {
             r0 += V * L;
         }
     }
-
-    /// One row: eight vectors of accumulators per pass over the columns.
-    ///
-    /// # Safety
-    /// The CPU must support AVX-512F; `out.len() ≥ d`, `cols.len() ≥ (base + h.len())·d`.
-    #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn combination(
-        out: &mut [f64],
-        cols: &[f64],
-        d: usize,
-        base: usize,
-        h: &[f64],
-    ) {
-        rows_group::<1, 8>(out, cols, d, base, &[(0, h)]);
-    }
 }
 
 #[cfg(test)]
@@ -727,14 +696,7 @@ mod tests {
                 .collect();
             let mut reference = vec![0.0; d * count];
             for &(r, h) in &rows {
-                combination_on(
-                    Path::Portable,
-                    &mut reference[r * d..(r + 1) * d],
-                    &cols,
-                    d,
-                    18,
-                    h,
-                );
+                combination_rows_on(Path::Portable, &mut reference, &cols, d, 18, &[(r, h)]);
             }
             for path in Path::available() {
                 let mut got = vec![9.0; d * count];
@@ -752,14 +714,14 @@ mod tests {
             let h: Vec<f64> = (0..n).map(|i| 0.5 - 0.3 * i as f64).collect();
             for base in [0, d - n] {
                 let mut reference = vec![-3.0; d];
-                combination_on(Path::best(), &mut reference, &cols, d, base, &h);
+                combination_rows(&mut reference, &cols, d, base, &[(0, &h)]);
                 for (r, got) in reference.iter().enumerate() {
                     let e: f64 = (0..n).map(|i| h[i] * cols[(base + i) * d + r]).sum();
                     assert!((got - e).abs() < 1e-12, "d={d} r={r}");
                 }
                 for path in Path::available() {
                     let mut got = vec![7.0; d + 1];
-                    combination_on(path, &mut got, &cols, d, base, &h);
+                    combination_rows_on(path, &mut got, &cols, d, base, &[(0, &h)]);
                     assert_eq!(got[d], 7.0, "wrote past d");
                     assert!(same_bits(&got[..d], &reference), "d={d} {path:?}");
                 }

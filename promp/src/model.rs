@@ -851,8 +851,7 @@ impl ProMp {
                 crate::kernels::combination_rows(&mut bt, sig, dn, dim * n, &group);
             }
         }
-        // S += H Σ_ω Hᵀ, lower triangle computed and mirrored (exactly symmetric, as the
-        // Cholesky factorisation expects); residual y* − H μ.
+        // S += H Σ_ω Hᵀ, lower triangle only (all the factorisation reads); residual y* − H μ.
         for (r2, &(d, h)) in rows.iter().enumerate() {
             let base = d * n;
             let s_col = &mut s.as_mut_slice()[r2 * m..(r2 + 1) * m];
@@ -862,24 +861,21 @@ impl ProMp {
             }
             resid[r2] -= dot(h, &self.mu_w.as_slice()[base..base + n]);
         }
-        for c in 0..m {
-            for r in 0..c {
-                s[(r, c)] = s[(c, r)];
-            }
-        }
         let not_pd = || {
             PrompError::NotPositiveDefinite {
             what: "Σ* + Ψᵀ Σ_ω Ψ",
             detail: "innovation covariance could not be factorised; check sigma_w and the observations' sigma".into(),
         }
         };
-        let mut l = s.as_slice().to_vec();
-        if !cholesky_in_place(&mut l, m) {
+        // S is factorised in place; its lower triangle becomes L.
+        let l = s.as_mut_slice();
+        if !cholesky_in_place(l, m) {
             return Err(not_pd());
         }
+        let l: &[f64] = l;
         // Ct = Bt L⁻ᵀ (so that C = L⁻¹ H Σ_ω), by forward substitution on whole columns.
         let mut ct = bt;
-        crate::kernels::solve_lower_rows(&mut ct, dn, &l, m);
+        crate::kernels::solve_lower_rows(&mut ct, dn, l, m);
         // v = L⁻¹ (y* − H μ).
         let mut v = resid;
         for j in 0..m {
@@ -963,10 +959,10 @@ impl ProMp {
     }
 }
 
-/// Cholesky factor of the symmetric m×m column-major `a`, in place: afterwards its lower
-/// triangle holds L with `a = L Lᵀ` (the strict upper triangle is left as it was). False if `a` is
-/// not positive definite (a pivot ≤ 0 or NaN). Plain left-looking loops: conditioning's m is
-/// small (one row per observed scalar).
+/// Cholesky factor of the symmetric m×m column-major `a` (only its lower triangle is read), in
+/// place: afterwards its lower triangle holds L with `a = L Lᵀ` (the strict upper triangle is
+/// left as it was). False if `a` is not positive definite (a pivot ≤ 0 or NaN). Plain
+/// left-looking loops: conditioning's m is small (one row per observed scalar).
 fn cholesky_in_place(a: &mut [f64], m: usize) -> bool {
     if a.len() < m * m {
         return false;
@@ -1094,6 +1090,19 @@ mod tests {
         assert!(cholesky_in_place(&mut l, m));
         let lm = DMatrix::from_fn(m, m, |r, c| if r >= c { l[c * m + r] } else { 0.0 });
         assert!((&lm * lm.transpose() - &a).amax() < 1e-12);
+        // Only the lower triangle is read (conditioning fills no more than that).
+        let mut lower_only = a.as_slice().to_vec();
+        for c in 1..m {
+            for r in 0..c {
+                lower_only[c * m + r] = f64::NAN;
+            }
+        }
+        assert!(cholesky_in_place(&mut lower_only, m));
+        for c in 0..m {
+            for r in c..m {
+                assert_eq!(lower_only[c * m + r].to_bits(), l[c * m + r].to_bits());
+            }
+        }
         let mut indefinite = DMatrix::<f64>::identity(3, 3);
         indefinite[(2, 2)] = -1.0;
         assert!(!cholesky_in_place(

@@ -77,6 +77,27 @@ pub struct LearnedSkill {
 }
 
 impl LearnedSkill {
+    /// Writes the skill file of `learned` to `path` and keeps everything together.
+    pub fn save(
+        name: String,
+        prepared: Prepared,
+        learned: Learned,
+        truth: Option<DMatrix<f64>>,
+        path: PathBuf,
+    ) -> anyhow::Result<LearnedSkill> {
+        learned
+            .skill
+            .save(&path)
+            .with_context(|| format!("saving {}", path.display()))?;
+        Ok(LearnedSkill {
+            name,
+            prepared,
+            learned,
+            truth,
+            path,
+        })
+    }
+
     /// RMS 3-D distance of the ProMP mean to the ground truth on the demonstrations' grid.
     pub fn mean_to_truth(&self) -> Option<f64> {
         let truth = self.truth.as_ref()?;
@@ -314,18 +335,9 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
             )
             .with_context(|| format!("learning digit {d}"))?;
             let path = skill_dir.join(format!("{name}.json"));
-            learned
-                .skill
-                .save(&path)
-                .with_context(|| format!("saving {}", path.display()))?;
+            let skill = LearnedSkill::save(name, prepared, learned, truth, path)?;
             progress.inc(1);
-            Ok(LearnedSkill {
-                name,
-                prepared,
-                learned,
-                truth,
-                path,
-            })
+            Ok(skill)
         })
         .collect::<anyhow::Result<_>>()?;
     if !a.keep_recordings {

@@ -143,17 +143,7 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
         },
     )?;
     let path = out.join(format!("{name}.json"));
-    learned
-        .skill
-        .save(&path)
-        .with_context(|| format!("saving {}", path.display()))?;
-    let s = LearnedSkill {
-        name: name.clone(),
-        prepared,
-        learned,
-        truth: None,
-        path,
-    };
+    let s = LearnedSkill::save(name.clone(), prepared, learned, None, path)?;
     progress.inc(1);
     let sweep = report::sweep(&[s.prepared.demos.as_slice()], &counts, &fit)?;
     progress.inc(1);

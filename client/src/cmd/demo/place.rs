@@ -248,19 +248,15 @@ pub fn learn_place(a: &Args, out: &Path, progress: &Progress) -> anyhow::Result<
     // becomes a top-down grasp and the demonstrated world-frame rotation relative to the start
     // is kept: R'(z) = R(z)·D with D = R(0)⁻¹·R_down.
     retarget_grasp(&mut learned, tool_down())?;
-    let path = out.join("place.json");
-    learned
-        .skill
-        .save(&path)
-        .with_context(|| format!("saving {}", path.display()))?;
-    progress.inc(1);
-    Ok(LearnedSkill {
-        name: "place".into(),
+    let skill = LearnedSkill::save(
+        "place".into(),
         prepared,
         learned,
         truth,
-        path,
-    })
+        out.join("place.json"),
+    )?;
+    progress.inc(1);
+    Ok(skill)
 }
 
 /// Right-multiplies every orientation of a 6-D skill by the constant D = R(0)⁻¹·R_down, so its
