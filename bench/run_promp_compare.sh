@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # Runs the ProMP side-by-side benchmark: mimic-promp (Rust, release build) against the PyPI
-# package movement_primitives, in one invocation on identical data. Installs the Python
-# dependencies (movement_primitives, numpy, scipy) with pip if they are missing.
-# Usage: bench/run_promp_compare.sh [--repeat R] [--n-basis N] [--json]
+# package movement_primitives, in one invocation on identical data, interleaving the two sides
+# operation by operation over K rounds so each speed-up ratio compares times taken moments apart.
+# Installs the Python dependencies (movement_primitives, numpy, scipy) with pip if they are missing.
+# Respects CARGO_TARGET_DIR.
+# Usage: bench/run_promp_compare.sh [--rounds K] [--repeat R] [--n-basis N] [--json]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-python3}

@@ -614,25 +614,32 @@ impl DaemonClient {
         // SAFETY: SkillMessage is plain data; all-zero bytes are valid.
         self.send_skill(
             |slot| unsafe { mimic_shm_schema::zero_in_place(slot) },
-            fill,
+            |m| {
+                fill(m);
+                Ok(())
+            },
         )
     }
 
     /// Loans a request, lets `prepare` initialise it and `fill` write it (after the header),
     /// sends it and waits for the ack.
+    ///
+    /// When `fill` fails nothing is sent: the loaned sample is dropped (iceoryx2 returns it to
+    /// the pool), the sequence number stays unused and `fill`'s error is returned.
     fn send_skill(
         &mut self,
         prepare: impl FnOnce(&mut core::mem::MaybeUninit<SkillMessage>) -> &mut SkillMessage,
-        fill: impl FnOnce(&mut SkillMessage),
+        fill: impl FnOnce(&mut SkillMessage) -> Result<(), ClientError>,
     ) -> Result<SkillAck, ClientError> {
-        let seq = self.next_seq();
+        let seq = self.seq + 1;
         let mut req = self
             .skills
             .loan_uninit()
             .map_err(ipc("loaning a skill request"))?;
         let msg = prepare(req.payload_mut());
         msg.header = mimic_shm_schema::Header::new(seq);
-        fill(msg);
+        fill(msg)?;
+        self.seq = seq;
         // SAFETY: initialised above.
         let req = unsafe { req.assume_init() };
         let pending = req.send().map_err(ipc("sending the skill"))?;
@@ -648,7 +655,6 @@ impl DaemonClient {
 
     /// Uploads a skill; a rejection becomes [`ClientError::Rejected`]. Returns the ack.
     pub fn push(&mut self, skill: &SkillFile) -> Result<SkillAck, ClientError> {
-        let mut local: Result<(), SchemaError> = Ok(());
         // Only the used part of the ~800 KB message is written: everything but the covariance
         // is zeroed, the covariance up to K(K+1)/2 entries (the daemon reads no further).
         let ack = self.send_skill(
@@ -657,16 +663,14 @@ impl DaemonClient {
             |slot| unsafe { SkillMessage::prepare_in_place(slot) },
             |m| {
                 let seq = m.header.seq;
-                local = write_skill(skill, seq, m, false);
+                // A skill that does not fit the wire format is not sent: the local reason is
+                // reported as the rejection the daemon would give.
+                write_skill(skill, seq, m, false).map_err(|e| ClientError::Rejected {
+                    code: e.code(),
+                    detail: e.to_string(),
+                })
             },
-        );
-        // A skill that does not fit the wire format never reaches the daemon's store: report the
-        // local reason (the daemon rejected the half-filled message anyway).
-        local.map_err(|e| ClientError::Rejected {
-            code: e.code(),
-            detail: e.to_string(),
-        })?;
-        let ack = ack?;
+        )?;
         if ack.accepted == 1 {
             Ok(ack)
         } else {

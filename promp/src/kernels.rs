@@ -75,8 +75,16 @@ macro_rules! dispatch {
 /// symmetric (the upper triangle of `sig` is not read).
 ///
 /// The result replaces the contents of `out`, reusing its allocation when it is large enough.
-pub(crate) fn minus_gram_into(out: &mut Vec<f64>, sig: &[f64], ct: &[f64], d: usize, m: usize) {
-    minus_gram_on(Path::best(), out, sig, ct, d, m);
+/// Returns whether every diagonal entry of the result is finite (a NaN or ∞ anywhere in `ct`
+/// reaches the diagonal), so callers need not read the d² result again to check it.
+pub(crate) fn minus_gram_into(
+    out: &mut Vec<f64>,
+    sig: &[f64],
+    ct: &[f64],
+    d: usize,
+    m: usize,
+) -> bool {
+    minus_gram_on(Path::best(), out, sig, ct, d, m)
 }
 
 /// [`minus_gram_into`] on a given path.
@@ -87,13 +95,13 @@ pub(crate) fn minus_gram_on(
     ct: &[f64],
     d: usize,
     m: usize,
-) {
+) -> bool {
     out.clear();
     if sig.len() != d * d || ct.len() < d * m {
         out.extend_from_slice(sig);
-        return;
+        return false;
     }
-    dispatch!(path, minus_gram(out, sig, ct, d, m));
+    dispatch!(path, minus_gram(out, sig, ct, d, m))
 }
 
 /// `bt[r·d..(r+1)·d] = Σ_i h[i] · cols[:, base + i]` for every `(r, h)` in `rows`, where `cols`
@@ -156,22 +164,31 @@ pub(crate) fn axpy_on(path: Path, y: &mut [f64], a: f64, x: &[f64]) {
 
 /// The reference code of every kernel; also compiled for AVX2 + FMA by [`avx2`].
 mod portable {
-    /// `out` arrives empty.
+    /// `out` arrives empty. True if every diagonal entry is finite.
     #[inline(always)]
-    pub(super) fn minus_gram(out: &mut Vec<f64>, sig: &[f64], ct: &[f64], d: usize, m: usize) {
+    pub(super) fn minus_gram(
+        out: &mut Vec<f64>,
+        sig: &[f64],
+        ct: &[f64],
+        d: usize,
+        m: usize,
+    ) -> bool {
         out.extend_from_slice(sig);
+        let mut finite = true;
         for j in 0..d {
             let o = &mut out[j * d + j..(j + 1) * d];
             for k in 0..m {
                 let c = &ct[k * d + j..(k + 1) * d];
                 axpy(o, -c[0], c);
             }
+            finite &= o[0].is_finite();
         }
         for j in 0..d {
             for i in 0..j {
                 out[j * d + i] = out[i * d + j];
             }
         }
+        finite
     }
 
     #[inline(always)]
@@ -226,8 +243,8 @@ mod avx2 {
         ct: &[f64],
         d: usize,
         m: usize,
-    ) {
-        super::portable::minus_gram(out, sig, ct, d, m);
+    ) -> bool {
+        super::portable::minus_gram(out, sig, ct, d, m)
     }
 
     /// # Safety
@@ -279,7 +296,9 @@ mod avx512 {
     /// 8×8 tiles of the lower triangle, each kept in registers while all m terms are applied
     /// (two tiles of one column block at a time, so each broadcast coefficient feeds two
     /// multiply-adds), then stored once; off-diagonal tiles are also stored transposed into the
-    /// upper triangle (an in-register transpose, so no strided reads).
+    /// upper triangle (an in-register transpose, so no strided reads). Before each pair, the
+    /// lines it will store into are requested (prefetch for writing), so their fetches overlap
+    /// the arithmetic: the output is larger than L1. True if every diagonal entry is finite.
     ///
     /// # Safety
     /// The CPU must support AVX-512F; `sig.len() == d²`, `ct.len() ≥ d·m`; `out` arrives empty.
@@ -290,12 +309,13 @@ mod avx512 {
         ct: &[f64],
         d: usize,
         m: usize,
-    ) {
+    ) -> bool {
         out.reserve(d * d);
         let o = out.as_mut_ptr();
         let s = sig.as_ptr();
         let blocks = d.div_ceil(L);
         let c = ct.as_ptr();
+        let mut finite = true;
         for jb in 0..blocks {
             let j0 = jb * L;
             let cols = (d - j0).min(L);
@@ -305,6 +325,7 @@ mod avx512 {
                 if ib + 1 < blocks {
                     // Tiles ib (full) and ib + 1.
                     let mask1 = lanes(d - i0 - L);
+                    prefetch_pair(o, d, i0, (d - i0).min(2 * L), j0);
                     let mut a0 = load_tile(s, d, i0, j0, cols, 0xff);
                     let mut a1 = load_tile(s, d, i0 + L, j0, cols, mask1);
                     // Only the last column block can be narrower than 8, and its only tile is
@@ -319,7 +340,7 @@ mod avx512 {
                             a1[jj] = _mm512_fnmadd_pd(a, p1, a1[jj]);
                         }
                     }
-                    store_tile(o, d, i0, j0, cols, ib == jb, &a0);
+                    finite &= store_tile(o, d, i0, j0, cols, ib == jb, &a0);
                     store_tile(o, d, i0 + L, j0, cols, false, &a1);
                     ib += 2;
                 } else {
@@ -332,13 +353,31 @@ mod avx512 {
                             *acc = _mm512_fnmadd_pd(_mm512_set1_pd(*ck.add(j0 + jj)), p0, *acc);
                         }
                     }
-                    store_tile(o, d, i0, j0, cols, ib == jb, &a0);
+                    finite &= store_tile(o, d, i0, j0, cols, ib == jb, &a0);
                     ib += 1;
                 }
             }
         }
         // Every element was written: lower tiles in full, upper ones by mirror or transpose.
         out.set_len(d * d);
+        finite
+    }
+
+    /// Prefetch for writing: the lines of columns j0..j0+8, rows i0..i0+rows (the tiles) and of
+    /// columns i0..i0+rows, rows j0..j0+8 (their transposes).
+    #[inline(always)]
+    unsafe fn prefetch_pair(o: *mut f64, d: usize, i0: usize, rows: usize, j0: usize) {
+        for jj in 0..L {
+            let p = o.add((j0 + jj) * d + i0) as *const i8;
+            _mm_prefetch::<_MM_HINT_ET0>(p);
+            _mm_prefetch::<_MM_HINT_ET0>(p.wrapping_add(64));
+            _mm_prefetch::<_MM_HINT_ET0>(p.wrapping_add(8 * rows - 1));
+        }
+        for ii in 0..rows {
+            let p = o.add((i0 + ii) * d + j0) as *const i8;
+            _mm_prefetch::<_MM_HINT_ET0>(p);
+            _mm_prefetch::<_MM_HINT_ET0>(p.wrapping_add(8 * L - 1));
+        }
     }
 
     /// Columns j0..j0+cols, rows i0.. (lanes in `mask`) of the column-major d×d `s`; the other
@@ -362,6 +401,7 @@ mod avx512 {
     /// Stores the lower-triangle tile at rows i0.., columns j0..j0+cols, and its mirror: within
     /// the tile for a diagonal tile, else transposed at rows j0..j0+8, columns i0.. (then
     /// cols == 8, as only the last column block can be narrower and its only tile is diagonal).
+    /// For a diagonal tile, true if its diagonal entries are finite (else always true).
     #[inline(always)]
     unsafe fn store_tile(
         o: *mut f64,
@@ -371,17 +411,22 @@ mod avx512 {
         cols: usize,
         diagonal: bool,
         acc: &[__m512d; L],
-    ) {
+    ) -> bool {
         let rows = (d - i0).min(L);
         let mask = lanes(rows);
         let t = transpose(acc);
         if diagonal {
             // Column jj takes rows < jj from the transpose (the mirror of its lower part), in
             // registers: reading back the masked stores would stall store-to-load forwarding.
+            let mut entries = _mm512_setzero_pd();
             for (jj, (a, tr)) in acc.iter().zip(&t).enumerate().take(cols) {
                 let column = _mm512_mask_blend_pd(lanes(jj), *a, *tr);
                 _mm512_mask_storeu_pd(o.add((j0 + jj) * d + i0), mask, column);
+                entries = _mm512_mask_mov_pd(entries, 1 << jj, column);
             }
+            // x − x is 0 for finite x, NaN for ±∞ and NaN.
+            let zero = _mm512_sub_pd(entries, entries);
+            _mm512_cmp_pd_mask::<_CMP_EQ_OQ>(zero, _mm512_setzero_pd()) == 0xff
         } else {
             for (jj, a) in acc.iter().enumerate() {
                 _mm512_mask_storeu_pd(o.add((j0 + jj) * d + i0), mask, *a);
@@ -389,6 +434,7 @@ mod avx512 {
             for (ii, row) in t.iter().enumerate().take(rows) {
                 _mm512_storeu_pd(o.add((i0 + ii) * d + j0), *row);
             }
+            true
         }
     }
 
@@ -514,6 +560,8 @@ mod avx512 {
         base: usize,
         rows: &[(usize, &[f64])],
     ) {
+        // Columns ahead to prefetch: measured 9 % faster on a 6 × 18 covariance from L2.
+        const AHEAD: usize = 4;
         let n = rows[0].1.len();
         let o = bt.as_mut_ptr();
         let c = cols.as_ptr().add(base * d);
@@ -525,6 +573,9 @@ mod avx512 {
             let mut acc = [[_mm512_setzero_pd(); V]; G];
             for i in 0..n {
                 let ci = c.add(i * d + r0);
+                for v in 0..V {
+                    _mm_prefetch::<_MM_HINT_T0>(ci.wrapping_add(AHEAD * d + v * L) as *const i8);
+                }
                 let p: [__m512d; V] =
                     std::array::from_fn(|v| _mm512_maskz_loadu_pd(masks[v], ci.add(v * L)));
                 for g in 0..G {
@@ -603,6 +654,28 @@ mod tests {
                 for path in Path::available() {
                     let other = minus_gram_path(path, &a, &ct, d, m);
                     assert!(same_bits(&got, &other), "d={d} m={m} {path:?}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn gram_update_reports_non_finite_diagonal_entries() {
+        // A NaN or ∞ in any column of C reaches the diagonal; huge finite entries overflow it.
+        for d in [1, 7, 8, 9, 17, 108] {
+            let a = symmetric(d);
+            for (bad, value) in [(0, f64::NAN), (d / 2, f64::INFINITY), (d - 1, 1e200)] {
+                let mut ct = columns(d, 3);
+                ct[d + bad] = value;
+                for path in Path::available() {
+                    let mut out = Vec::new();
+                    assert!(
+                        !minus_gram_on(path, &mut out, &a, &ct, d, 3),
+                        "d={d} {path:?}"
+                    );
+                    let mut out = Vec::new();
+                    let ok = minus_gram_on(path, &mut out, &a, &columns(d, 3), d, 3);
+                    assert!(ok, "d={d} {path:?}");
                 }
             }
         }

@@ -255,6 +255,21 @@ impl RidgeCache {
 /// Checks that `m` is symmetric (relative tolerance 1e-9) and positive semi-definite
 /// (minimum eigenvalue ≥ −1e-9 · max(1, ‖m‖_max)).
 pub(crate) fn check_psd(what: &'static str, m: &DMatrix<f64>) -> Result<(), PrompError> {
+    // A diagonal matrix (the usual observation noise σ²·I) is PSD iff its diagonal is ≥ 0.
+    let rows = m.nrows();
+    let diagonal = m.is_square()
+        && m.as_slice()
+            .chunks(rows.max(1))
+            .enumerate()
+            .all(|(c, column)| {
+                column
+                    .iter()
+                    .enumerate()
+                    .all(|(r, &v)| if r == c { v >= 0.0 } else { v == 0.0 })
+            });
+    if diagonal {
+        return Ok(());
+    }
     let scale = m.iter().fold(0.0_f64, |a, v| a.max(v.abs())).max(1e-300);
     for r in 0..m.nrows() {
         for c in (r + 1)..m.ncols() {
@@ -265,11 +280,6 @@ pub(crate) fn check_psd(what: &'static str, m: &DMatrix<f64>) -> Result<(), Prom
                 });
             }
         }
-    }
-    // A diagonal matrix (the usual observation noise σ²·I) is PSD iff its diagonal is ≥ 0.
-    let diagonal = (0..m.ncols()).all(|c| (0..m.nrows()).all(|r| r == c || m[(r, c)] == 0.0));
-    if diagonal && (0..m.nrows().min(m.ncols())).all(|i| m[(i, i)] >= 0.0) {
-        return Ok(());
     }
     if Cholesky::new(m.clone()).is_some() {
         return Ok(());
@@ -839,7 +849,9 @@ impl ProMp {
         // Rows observing the same dimension (and so the same columns) are done together.
         let mut bt = vec![0.0; dn * m];
         let mut group: Vec<(usize, &[f64])> = Vec::with_capacity(m);
-        for dim in 0..self.dims {
+        // Last dimension first: the columns read last (the first ones) are still in L1 when the
+        // covariance update starts with them.
+        for dim in (0..self.dims).rev() {
             group.clear();
             group.extend(
                 rows.iter()
@@ -895,16 +907,11 @@ impl ProMp {
         let mut buffer: Vec<f64> = std::mem::replace(&mut out.sigma_w, DMatrix::zeros(0, 0))
             .data
             .into();
-        crate::kernels::minus_gram_into(&mut buffer, self.sigma_w.as_slice(), &ct, dn, m);
+        let diagonal_finite =
+            crate::kernels::minus_gram_into(&mut buffer, self.sigma_w.as_slice(), &ct, dn, m);
         out.sigma_w = DMatrix::from_vec(dn, dn, buffer);
         // Σ_ω was finite, so a NaN/∞ anywhere in C shows up on the diagonal (Σ_jj − Σ_k C_kj²).
-        let diagonal_finite = out
-            .sigma_w
-            .as_slice()
-            .iter()
-            .step_by(dn + 1)
-            .all(|x| x.is_finite());
-        if !(diagonal_finite && out.mu_w.iter().all(|x| x.is_finite())) {
+        if !(diagonal_finite && out.mu_w.as_slice().iter().all(|x| x.is_finite())) {
             return Err(PrompError::NotPositiveDefinite {
                 what: "conditioned sigma_w",
                 detail: "update produced non-finite values".into(),

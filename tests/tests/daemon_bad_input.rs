@@ -1,5 +1,6 @@
 //! Bad input never crashes mimicd: each broken skill or request is rejected with its reason
-//! (machine-readable code + sentence), and the daemon then serves a valid push and run.
+//! (machine-readable code + sentence), and the daemon then serves a valid push and run. A skill
+//! that does not fit the wire format is refused by the client without sending anything.
 
 mod daemon_common;
 
@@ -8,7 +9,10 @@ use std::time::Duration;
 
 use daemon_common::*;
 use mimic_client::ipc::{skill_to_message, ClientError, RunRequest};
-use mimic_shm_schema::{packed_index, CommandKind, CommandRequest, Name, RejectCode, ViaPointMsg};
+use mimic_shm_schema::{
+    packed_index, CommandKind, CommandRequest, EventKind, EventMsg, Name, RejectCode, ViaPointMsg,
+    MAX_BASIS, MAX_DIMS,
+};
 
 #[test]
 fn broken_skills_and_requests_are_rejected_with_reasons() {
@@ -214,4 +218,113 @@ fn broken_skills_and_requests_are_rejected_with_reasons() {
         "only the valid skill is stored"
     );
     let _ = Duration::ZERO;
+}
+
+/// Drains the client's event buffer until `n_stored` `SkillStored` events have arrived (or 5 s
+/// pass) and returns every event seen.
+fn events_until_stored(c: &mimic_client::ipc::DaemonClient, n_stored: usize) -> Vec<EventMsg> {
+    let deadline = std::time::Instant::now() + Duration::from_secs(5);
+    let mut seen = Vec::new();
+    loop {
+        while let Some(ev) = c.try_event().expect("event receive") {
+            seen.push(ev);
+        }
+        let stored = seen
+            .iter()
+            .filter(|e| e.event_kind() == Some(EventKind::SkillStored))
+            .count();
+        if stored >= n_stored || std::time::Instant::now() >= deadline {
+            return seen;
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
+#[test]
+fn a_skill_that_does_not_fit_the_wire_format_is_not_sent() {
+    let d = Daemon::spawn("fast", "nosend");
+    let mut c = d.client();
+    let (skill, _) = lasa_skill("Line", "line", 0.06, 1.5);
+
+    let first = c.push(&skill).expect("a valid skill is accepted");
+    assert_eq!(first.accepted, 1);
+    assert_eq!(first.n_skills, 1);
+
+    // Each one fails the client's capacity/shape checks, which run before anything is sent.
+    let mut too_many_dims = skill.clone();
+    too_many_dims.dims = (0..=MAX_DIMS).map(|i| format!("d{i}")).collect();
+    let mut too_many_basis = skill.clone();
+    too_many_basis.basis.n = MAX_BASIS + 1;
+    let mut ragged_sigma_w = skill.clone();
+    ragged_sigma_w.sigma_w[1].pop();
+    let n_dims = MAX_DIMS + 1;
+    let n_basis = MAX_BASIS + 1;
+    let cases = [
+        (
+            &too_many_dims,
+            RejectCode::Capacity,
+            format!("dims = {n_dims} is outside 1..={MAX_DIMS}"),
+        ),
+        (
+            &too_many_basis,
+            RejectCode::Capacity,
+            format!("basis.n = {n_basis} is outside 1..={MAX_BASIS}"),
+        ),
+        (
+            &ragged_sigma_w,
+            RejectCode::Inconsistent,
+            "sigma_w must be".to_string(),
+        ),
+    ];
+    for (bad, want_code, want_detail) in cases {
+        match c.push(bad) {
+            Err(ClientError::Rejected { code, detail }) => {
+                assert_eq!(code, want_code, "{detail}");
+                assert!(detail.contains(&want_detail), "{detail}");
+            }
+            other => panic!("expected a local rejection ({want_detail}), got {other:?}"),
+        }
+    }
+
+    // The same client still pushes, and the daemon sees this request right after the first:
+    // the failed pushes used no sequence number (the ack echoes the request's).
+    let second = c
+        .push(&skill)
+        .expect("a valid push after the local failures");
+    assert_eq!(second.accepted, 1);
+    assert_eq!(second.replaced, 1);
+    assert_eq!(second.n_skills, 1);
+    assert_eq!(second.header.seq, first.header.seq + 1);
+
+    // The daemon publishes a `Rejected` event for every skill message it refuses (its only
+    // record of refused pushes; the status has no such counter). Events arrive in order, so
+    // none between the two `SkillStored` events means it received none of the failed pushes.
+    let events = events_until_stored(&c, 2);
+    let kinds: Vec<_> = events.iter().map(|e| e.event_kind()).collect();
+    assert_eq!(
+        kinds,
+        vec![Some(EventKind::SkillStored), Some(EventKind::SkillStored)],
+        "events: {:?}",
+        events
+            .iter()
+            .map(|e| e.detail.to_string_lossy())
+            .collect::<Vec<_>>()
+    );
+    assert_eq!(c.skills().unwrap(), vec!["line".to_string()]);
+
+    // Control: the message the failed pushes used to send (header, zeroed body) is rejected by
+    // the daemon and does show up as a `Rejected` event.
+    let ack = c.push_raw(|_| {}).expect("the daemon answers");
+    assert_eq!(ack.accepted, 0);
+    let deadline = std::time::Instant::now() + Duration::from_secs(5);
+    let rejected = loop {
+        match c.try_event().expect("event receive") {
+            Some(ev) => break Some(ev),
+            None if std::time::Instant::now() >= deadline => break None,
+            None => std::thread::sleep(Duration::from_millis(1)),
+        }
+    };
+    let rejected = rejected.expect("a Rejected event for the zeroed message");
+    assert_eq!(rejected.event_kind(), Some(EventKind::Rejected));
+    assert_eq!(RejectCode::from_u32(rejected.code), ack.reject_code());
 }
