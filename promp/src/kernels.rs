@@ -152,14 +152,59 @@ pub(crate) fn solve_lower_rows_on(path: Path, ct: &mut [f64], d: usize, l: &[f64
     dispatch!(path, solve_lower_rows(ct, d, l, m));
 }
 
-/// `y[i] = fma(a, x[i], y[i])` over the common length.
-pub(crate) fn axpy(y: &mut [f64], a: f64, x: &[f64]) {
-    axpy_on(Path::best(), y, a, x);
+/// `y = x + Σ_k v[k] · cols_k` where `cols` holds `v.len()` columns of length `y.len()`
+/// (column-major). Per element: `y ← x`, then `y ← fma(v[k], cols_k[i], y)` for k = 0, 1, ….
+/// True if every result is finite (false, and `y` unspecified, if the sizes do not fit).
+pub(crate) fn add_columns(y: &mut [f64], x: &[f64], cols: &[f64], v: &[f64]) -> bool {
+    add_columns_on(Path::best(), y, x, cols, v)
 }
 
-/// [`axpy`] on a given path.
-pub(crate) fn axpy_on(path: Path, y: &mut [f64], a: f64, x: &[f64]) {
-    dispatch!(path, axpy(y, a, x));
+/// [`add_columns`] on a given path.
+pub(crate) fn add_columns_on(
+    path: Path,
+    y: &mut [f64],
+    x: &[f64],
+    cols: &[f64],
+    v: &[f64],
+) -> bool {
+    if x.len() != y.len() || cols.len() < y.len() * v.len() {
+        return false;
+    }
+    dispatch!(path, add_columns(y, x, cols, v))
+}
+
+/// The innovation terms of conditioning on the m rows `(dimension, h)` of H, given
+/// `bt = Σ_ω Hᵀ` (m columns of length d): for r ≥ r2, `s[r2·m + r] += dot(bt_r[b..b + n], h)`
+/// where (dimension, h) = `rows[r2]`, b = dimension · n (the lower triangle of the column-major
+/// m×m `s` gains H Σ_ω Hᵀ), and `resid[r2] −= dot(h, mu[b..b + n])`, each dot product in the
+/// order of [`dot_on`].
+pub(crate) fn innovation(
+    s: &mut [f64],
+    resid: &mut [f64],
+    bt: &[f64],
+    mu: &[f64],
+    n: usize,
+    rows: &[(usize, &[f64])],
+) {
+    let m = rows.len();
+    let d = mu.len();
+    let fits = rows
+        .iter()
+        .all(|(dim, h)| h.len() == n && (dim + 1) * n <= d);
+    if !fits || s.len() < m * m || resid.len() < m || bt.len() < d * m {
+        return;
+    }
+    dispatch!(Path::best(), innovation(s, resid, bt, mu, n, rows));
+}
+
+/// `Σ a[i] b[i]` over the common length, in the order of an 8-lane vector loop: lane l holds
+/// `a[l]·b[l]`, then `fma(a[i], b[i], ·)` for i = l + 8, l + 16, … (zeros past the end, as
+/// masked lanes are), and the lanes are added as `((x0 + x1) + (x2 + x3)) + ((x4 + x5) +
+/// (x6 + x7))`. Used inside [`innovation`]; this entry point is for the tests.
+#[cfg(test)]
+pub(crate) fn dot_on(path: Path, a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    dispatch!(path, dot(&a[..n], &b[..n]))
 }
 
 /// The reference code of every kernel; also compiled for AVX2 + FMA by [`avx2`].
@@ -229,6 +274,54 @@ mod portable {
             *y = a.mul_add(*x, *y);
         }
     }
+
+    #[inline(always)]
+    pub(super) fn add_columns(y: &mut [f64], x: &[f64], cols: &[f64], v: &[f64]) -> bool {
+        y.copy_from_slice(x);
+        let d = y.len();
+        for (k, &a) in v.iter().enumerate() {
+            axpy(y, a, &cols[k * d..(k + 1) * d]);
+        }
+        y.iter().all(|x| x.is_finite())
+    }
+
+    #[inline(always)]
+    pub(super) fn innovation(
+        s: &mut [f64],
+        resid: &mut [f64],
+        bt: &[f64],
+        mu: &[f64],
+        n: usize,
+        rows: &[(usize, &[f64])],
+    ) {
+        let (m, d) = (rows.len(), mu.len());
+        for (r2, &(dim, h)) in rows.iter().enumerate() {
+            let b = dim * n;
+            for r in r2..m {
+                s[r2 * m + r] += dot(&bt[r * d + b..r * d + b + n], h);
+            }
+            resid[r2] -= dot(h, &mu[b..b + n]);
+        }
+    }
+
+    /// `a` and `b` of the same length.
+    #[inline(always)]
+    pub(super) fn dot(a: &[f64], b: &[f64]) -> f64 {
+        let n = a.len();
+        let at = |i: usize| if i < n { (a[i], b[i]) } else { (0.0, 0.0) };
+        let x: [f64; 8] = std::array::from_fn(|l| {
+            let (p, q) = at(l);
+            let mut acc = p * q;
+            let mut i = l + 8;
+            while i < n.div_ceil(8) * 8 {
+                let (p, q) = at(i);
+                acc = p.mul_add(q, acc);
+                i += 8;
+            }
+            acc
+        });
+        ((x[0] + x[1]) + (x[2] + x[3])) + ((x[4] + x[5]) + (x[6] + x[7]))
+    }
 }
 
 /// [`portable`] compiled with AVX2 + FMA, so `mul_add` becomes the vector instruction.
@@ -270,8 +363,30 @@ mod avx2 {
     /// # Safety
     /// The CPU must support AVX2 and FMA.
     #[target_feature(enable = "avx2,fma")]
-    pub(super) unsafe fn axpy(y: &mut [f64], a: f64, x: &[f64]) {
-        super::portable::axpy(y, a, x);
+    pub(super) unsafe fn add_columns(y: &mut [f64], x: &[f64], cols: &[f64], v: &[f64]) -> bool {
+        super::portable::add_columns(y, x, cols, v)
+    }
+
+    /// # Safety
+    /// The CPU must support AVX2 and FMA.
+    #[cfg(test)]
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn dot(a: &[f64], b: &[f64]) -> f64 {
+        super::portable::dot(a, b)
+    }
+
+    /// # Safety
+    /// The CPU must support AVX2 and FMA.
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn innovation(
+        s: &mut [f64],
+        resid: &mut [f64],
+        bt: &[f64],
+        mu: &[f64],
+        n: usize,
+        rows: &[(usize, &[f64])],
+    ) {
+        super::portable::innovation(s, resid, bt, mu, n, rows);
     }
 }
 
@@ -470,24 +585,82 @@ mod avx512 {
         ]
     }
 
+    /// Eight rows at a time, through every column, in registers (one pass over `y`).
+    ///
     /// # Safety
-    /// The CPU must support AVX-512F.
+    /// The CPU must support AVX-512F; `x.len() == y.len()`, `cols.len() ≥ y.len()·v.len()`.
     #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn axpy(y: &mut [f64], a: f64, x: &[f64]) {
-        let n = y.len().min(x.len());
-        let (py, px) = (y.as_mut_ptr(), x.as_ptr());
-        let av = _mm512_set1_pd(a);
+    pub(super) unsafe fn add_columns(y: &mut [f64], x: &[f64], cols: &[f64], v: &[f64]) -> bool {
+        let d = y.len();
+        let (py, px, pc) = (y.as_mut_ptr(), x.as_ptr(), cols.as_ptr());
+        let zero = _mm512_setzero_pd();
+        let mut finite = true;
         let mut i = 0;
-        while i < n {
-            let mask = lanes(n - i);
-            let v = _mm512_fmadd_pd(
-                av,
-                _mm512_maskz_loadu_pd(mask, px.add(i)),
-                _mm512_maskz_loadu_pd(mask, py.add(i)),
-            );
-            _mm512_mask_storeu_pd(py.add(i), mask, v);
+        while i < d {
+            let mask = lanes(d - i);
+            let mut acc = _mm512_maskz_loadu_pd(mask, px.add(i));
+            for (k, &a) in v.iter().enumerate() {
+                let c = _mm512_maskz_loadu_pd(mask, pc.add(k * d + i));
+                acc = _mm512_fmadd_pd(_mm512_set1_pd(a), c, acc);
+            }
+            _mm512_mask_storeu_pd(py.add(i), mask, acc);
+            // x − x is 0 for finite x, NaN for ±∞ and NaN (masked-off lanes hold 0).
+            finite &= _mm512_cmp_pd_mask::<_CMP_EQ_OQ>(_mm512_sub_pd(acc, acc), zero) == 0xff;
             i += L;
         }
+        finite
+    }
+
+    /// # Safety
+    /// The CPU must support AVX-512F; the sizes checked by [`super::innovation`].
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn innovation(
+        s: &mut [f64],
+        resid: &mut [f64],
+        bt: &[f64],
+        mu: &[f64],
+        n: usize,
+        rows: &[(usize, &[f64])],
+    ) {
+        // The same loops as the portable code, with the vector dot inlined (a call per dot
+        // product would cost more than the product).
+        let (m, d) = (rows.len(), mu.len());
+        for (r2, &(dim, h)) in rows.iter().enumerate() {
+            let b = dim * n;
+            for r in r2..m {
+                s[r2 * m + r] += dot(&bt[r * d + b..r * d + b + n], h);
+            }
+            resid[r2] -= dot(h, &mu[b..b + n]);
+        }
+    }
+
+    /// # Safety
+    /// The CPU must support AVX-512F; `a` and `b` of the same length.
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn dot(a: &[f64], b: &[f64]) -> f64 {
+        let n = a.len();
+        let (pa, pb) = (a.as_ptr(), b.as_ptr());
+        let mask = lanes(n);
+        let mut acc = _mm512_mul_pd(
+            _mm512_maskz_loadu_pd(mask, pa),
+            _mm512_maskz_loadu_pd(mask, pb),
+        );
+        let mut i = L;
+        while i < n {
+            let mask = lanes(n - i);
+            let p = _mm512_maskz_loadu_pd(mask, pa.add(i));
+            acc = _mm512_fmadd_pd(p, _mm512_maskz_loadu_pd(mask, pb.add(i)), acc);
+            i += L;
+        }
+        // Neighbouring lanes, then neighbouring pairs, then the two halves.
+        let pairs = _mm512_add_pd(acc, _mm512_permute_pd::<0x55>(acc));
+        let quads = _mm512_add_pd(pairs, _mm512_permutex_pd::<0x4e>(pairs));
+        let halves = _mm256_add_pd(
+            _mm512_castpd512_pd256(quads),
+            _mm512_extractf64x4_pd::<1>(quads),
+        );
+        _mm256_cvtsd_f64(halves)
     }
 
     /// Four 8-row chunks at a time through all m columns (they stay in L1; four independent
@@ -734,24 +907,60 @@ mod tests {
     }
 
     #[test]
-    fn axpy_is_exact_and_path_independent() {
-        for n in [0, 1, 7, 8, 9, 108] {
-            let x: Vec<f64> = (0..n).map(|i| (i as f64).cos()).collect();
-            let y0: Vec<f64> = (0..n).map(|i| (i as f64 * 0.3).sin()).collect();
-            let mut reference = y0.clone();
-            axpy(&mut reference, -0.7, &x);
-            for i in 0..n {
-                assert_eq!(
-                    reference[i].to_bits(),
-                    (-0.7f64).mul_add(x[i], y0[i]).to_bits()
-                );
+    fn column_sums_are_exact_and_path_independent() {
+        for d in [0, 1, 7, 8, 9, 108] {
+            let x: Vec<f64> = (0..d).map(|i| (i as f64 * 0.3).sin()).collect();
+            let cols = columns(d, 6);
+            let v = [-0.7, 0.2, 1.5, -3.0, 0.01, 2.5];
+            let mut reference = vec![0.0; d];
+            assert!(add_columns(&mut reference, &x, &cols, &v));
+            for i in 0..d {
+                let mut y = x[i];
+                for (k, &a) in v.iter().enumerate() {
+                    y = a.mul_add(cols[k * d + i], y);
+                }
+                assert_eq!(reference[i].to_bits(), y.to_bits(), "d={d} i={i}");
             }
             for path in Path::available() {
-                let mut got = y0.clone();
-                got.push(5.0);
-                axpy_on(path, &mut got, -0.7, &x);
-                assert_eq!(got[n], 5.0, "wrote past the common length");
-                assert!(same_bits(&got[..n], &reference), "n={n} {path:?}");
+                let mut got = vec![f64::NAN; d];
+                assert!(add_columns_on(path, &mut got, &x, &cols, &v), "{path:?}");
+                assert!(same_bits(&got, &reference), "d={d} {path:?}");
+                if d > 0 {
+                    let mut huge = cols.clone();
+                    huge[d + d / 2] = f64::INFINITY;
+                    assert!(!add_columns_on(path, &mut got, &x, &huge, &v), "{path:?}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn dot_follows_the_lane_order_on_every_path() {
+        for n in [0, 1, 2, 7, 8, 9, 17, 18, 19, 64] {
+            let a: Vec<f64> = (0..n).map(|i| 1.0 / (1.0 + i as f64) - 0.3).collect();
+            let b: Vec<f64> = (0..n).map(|i| (i as f64 * 0.7).cos() * 1e3).collect();
+            // The documented order, written out.
+            let mut lane = [0.0f64; 8];
+            for (l, x) in lane.iter_mut().enumerate() {
+                let mut i = l;
+                *x = if i < n { a[i] * b[i] } else { 0.0 };
+                i += 8;
+                while i < n.div_ceil(8) * 8 {
+                    let (p, q) = if i < n { (a[i], b[i]) } else { (0.0, 0.0) };
+                    *x = p.mul_add(q, *x);
+                    i += 8;
+                }
+            }
+            let want = ((lane[0] + lane[1]) + (lane[2] + lane[3]))
+                + ((lane[4] + lane[5]) + (lane[6] + lane[7]));
+            let exact: f64 = a.iter().zip(&b).map(|(p, q)| p * q).sum();
+            assert!((want - exact).abs() <= 1e-9 * (1.0 + exact.abs()), "n={n}");
+            for path in Path::available() {
+                assert_eq!(
+                    dot_on(path, &a, &b).to_bits(),
+                    want.to_bits(),
+                    "n={n} {path:?}"
+                );
             }
         }
     }

@@ -470,7 +470,13 @@ impl Observation {
                 self.value.len()
             )));
         }
-        if let Some((j, v)) = self.value.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+        if let Some((j, v)) = self
+            .value
+            .as_slice()
+            .iter()
+            .enumerate()
+            .find(|(_, v)| !v.is_finite())
+        {
             return Err(bad(format!("value[{j}] = {v} is not finite")));
         }
         if let Some(vel) = &self.velocity {
@@ -492,7 +498,8 @@ impl Observation {
                 self.sigma.ncols()
             )));
         }
-        if let Some((j, v)) = self.sigma.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+        let sigma = self.sigma.as_slice();
+        if let Some((j, v)) = sigma.iter().enumerate().find(|(_, v)| !v.is_finite()) {
             return Err(bad(format!("sigma entry {j} = {v} is not finite")));
         }
         check_psd("sigma", &self.sigma).map_err(|e| bad(e.to_string()))?;
@@ -821,33 +828,42 @@ impl ProMp {
             o.validate(i, self.dims)?;
             m += o.rows();
         }
-        // Rows of H, sparse: (dimension block, index of the basis row values in `evals`).
-        let evals: Vec<([f64; MAX_BASIS], [f64; MAX_BASIS])> =
-            obs.iter().map(|o| self.basis.eval(o.phase)).collect();
+        // One scratch buffer (one allocation): per observation φ(z) and dφ/dz, the residual
+        // y* − H μ (m), S (m×m, column-major) and Bt = Σ_ω Hᵀ (D×m, later C = L⁻¹ H Σ_ω).
+        let mut scratch = vec![0.0; 2 * n * obs.len() + m + m * m + dn * m];
+        let (basis_values, rest) = scratch.split_at_mut(2 * n * obs.len());
+        let (resid, rest) = rest.split_at_mut(m);
+        let (s, bt) = rest.split_at_mut(m * m);
+        for (o, values) in obs.iter().zip(basis_values.chunks_exact_mut(2 * n)) {
+            let (phi, dphi) = values.split_at_mut(n);
+            crate::basis::eval_into(n, self.basis.width, o.phase, phi, dphi);
+        }
+        // Rows of H, sparse: (observed dimension, its basis row values).
         let mut rows: Vec<(usize, &[f64])> = Vec::with_capacity(m);
-        let mut resid = DVector::zeros(m);
-        let mut s = DMatrix::zeros(m, m);
         let mut r0 = 0;
-        for (o, (phi, dphi)) in obs.iter().zip(&evals) {
+        for (o, values) in obs.iter().zip(basis_values.chunks_exact(2 * n)) {
+            let (phi, dphi) = values.split_at(n);
+            let k = o.dims.len();
             for (j, &d) in o.dims.iter().enumerate() {
-                rows.push((d, &phi[..n]));
+                rows.push((d, phi));
                 resid[r0 + j] = o.value[j];
             }
             if let Some(v) = &o.velocity {
-                let k = o.dims.len();
                 for (j, &d) in o.dims.iter().enumerate() {
-                    rows.push((d, &dphi[..n]));
+                    rows.push((d, dphi));
                     resid[r0 + k + j] = v[j];
                 }
             }
             let k = o.rows();
-            s.view_mut((r0, r0), (k, k)).copy_from(&o.sigma);
+            for (c, column) in o.sigma.as_slice().chunks_exact(k).enumerate() {
+                let start = (r0 + c) * m + r0;
+                s[start..start + k].copy_from_slice(column);
+            }
             r0 += k;
         }
         // Bt = Σ_ω Hᵀ (D×m): column r = Σ_i h_i Σ_ω[:, block + i] (contiguous columns).
         let sig = self.sigma_w.as_slice();
         // Rows observing the same dimension (and so the same columns) are done together.
-        let mut bt = vec![0.0; dn * m];
         let mut group: Vec<(usize, &[f64])> = Vec::with_capacity(m);
         // Last dimension first: the columns read last (the first ones) are still in L1 when the
         // covariance update starts with them.
@@ -860,19 +876,11 @@ impl ProMp {
                     .map(|(r, (_, h))| (r, *h)),
             );
             if !group.is_empty() {
-                crate::kernels::combination_rows(&mut bt, sig, dn, dim * n, &group);
+                crate::kernels::combination_rows(bt, sig, dn, dim * n, &group);
             }
         }
         // S += H Σ_ω Hᵀ, lower triangle only (all the factorisation reads); residual y* − H μ.
-        for (r2, &(d, h)) in rows.iter().enumerate() {
-            let base = d * n;
-            let s_col = &mut s.as_mut_slice()[r2 * m..(r2 + 1) * m];
-            for (r, x) in s_col.iter_mut().enumerate().skip(r2) {
-                let col = &bt[r * dn + base..r * dn + base + n];
-                *x += dot(col, h);
-            }
-            resid[r2] -= dot(h, &self.mu_w.as_slice()[base..base + n]);
-        }
+        crate::kernels::innovation(s, resid, bt, self.mu_w.as_slice(), n, &rows);
         let not_pd = || {
             PrompError::NotPositiveDefinite {
             what: "Σ* + Ψᵀ Σ_ω Ψ",
@@ -880,16 +888,15 @@ impl ProMp {
         }
         };
         // S is factorised in place; its lower triangle becomes L.
-        let l = s.as_mut_slice();
-        if !cholesky_in_place(l, m) {
+        if !cholesky_in_place(s, m) {
             return Err(not_pd());
         }
-        let l: &[f64] = l;
+        let l: &[f64] = s;
         // Ct = Bt L⁻ᵀ (so that C = L⁻¹ H Σ_ω), by forward substitution on whole columns.
-        let mut ct = bt;
-        crate::kernels::solve_lower_rows(&mut ct, dn, l, m);
+        let ct = bt;
+        crate::kernels::solve_lower_rows(ct, dn, l, m);
         // v = L⁻¹ (y* − H μ).
-        let mut v = resid;
+        let v = resid;
         for j in 0..m {
             let mut x = v[j];
             for k in 0..j {
@@ -898,20 +905,21 @@ impl ProMp {
             v[j] = x / l[j * m + j];
         }
         // μ* = μ + Cᵀ v.
-        out.mu_w.clone_from(&self.mu_w);
-        for (k, &vk) in v.iter().enumerate() {
-            crate::kernels::axpy(out.mu_w.as_mut_slice(), vk, &ct[k * dn..(k + 1) * dn]);
+        if out.mu_w.len() != dn {
+            out.mu_w = DVector::zeros(dn);
         }
+        let mean_finite =
+            crate::kernels::add_columns(out.mu_w.as_mut_slice(), self.mu_w.as_slice(), ct, v);
         // Σ* = Σ − Cᵀ C: lower triangle computed, upper triangle mirrored (exactly symmetric),
         // written over out's old Σ_ω buffer.
         let mut buffer: Vec<f64> = std::mem::replace(&mut out.sigma_w, DMatrix::zeros(0, 0))
             .data
             .into();
         let diagonal_finite =
-            crate::kernels::minus_gram_into(&mut buffer, self.sigma_w.as_slice(), &ct, dn, m);
+            crate::kernels::minus_gram_into(&mut buffer, self.sigma_w.as_slice(), ct, dn, m);
         out.sigma_w = DMatrix::from_vec(dn, dn, buffer);
         // Σ_ω was finite, so a NaN/∞ anywhere in C shows up on the diagonal (Σ_jj − Σ_k C_kj²).
-        if !(diagonal_finite && out.mu_w.as_slice().iter().all(|x| x.is_finite())) {
+        if !(diagonal_finite && mean_finite) {
             return Err(PrompError::NotPositiveDefinite {
                 what: "conditioned sigma_w",
                 detail: "update produced non-finite values".into(),
@@ -994,25 +1002,6 @@ fn cholesky_in_place(a: &mut [f64], m: usize) -> bool {
         }
     }
     true
-}
-
-/// `Σ a_i b_i` over the common length in four interleaved partial sums (independent chains),
-/// combined as `(s0 + s1) + (s2 + s3)`: one fixed order, the same bits everywhere.
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let n = a.len().min(b.len());
-    let (a, b) = (&a[..n], &b[..n]);
-    let mut s = [0.0; 4];
-    let mut i = 0;
-    while i + 4 <= n {
-        for (k, acc) in s.iter_mut().enumerate() {
-            *acc += a[i + k] * b[i + k];
-        }
-        i += 4;
-    }
-    for (k, acc) in s.iter_mut().enumerate().take(n - i) {
-        *acc += a[i + k] * b[i + k];
-    }
-    (s[0] + s[1]) + (s[2] + s[3])
 }
 
 /// Replaces `m` with `(m + mᵀ)/2`.
