@@ -294,6 +294,21 @@ mod portable {
         n: usize,
         rows: &[(usize, &[f64])],
     ) {
+        innovation_with(s, resid, bt, mu, n, rows, dot);
+    }
+
+    /// [`super::innovation`]'s loops around the dot product `dot` of a path (inlined into that
+    /// path's code: a call per dot product would cost more than the product).
+    #[inline(always)]
+    pub(super) fn innovation_with(
+        s: &mut [f64],
+        resid: &mut [f64],
+        bt: &[f64],
+        mu: &[f64],
+        n: usize,
+        rows: &[(usize, &[f64])],
+        dot: impl Fn(&[f64], &[f64]) -> f64,
+    ) {
         let (m, d) = (rows.len(), mu.len());
         for (r2, &(dim, h)) in rows.iter().enumerate() {
             let b = dim * n;
@@ -539,9 +554,7 @@ mod avx512 {
                 _mm512_mask_storeu_pd(o.add((j0 + jj) * d + i0), mask, column);
                 entries = _mm512_mask_mov_pd(entries, 1 << jj, column);
             }
-            // x − x is 0 for finite x, NaN for ±∞ and NaN.
-            let zero = _mm512_sub_pd(entries, entries);
-            _mm512_cmp_pd_mask::<_CMP_EQ_OQ>(zero, _mm512_setzero_pd()) == 0xff
+            all_finite(entries)
         } else {
             for (jj, a) in acc.iter().enumerate() {
                 _mm512_mask_storeu_pd(o.add((j0 + jj) * d + i0), mask, *a);
@@ -551,6 +564,12 @@ mod avx512 {
             }
             true
         }
+    }
+
+    /// True if every lane is finite: x − x is 0 for finite x, NaN for ±∞ and NaN.
+    #[inline(always)]
+    unsafe fn all_finite(v: __m512d) -> bool {
+        _mm512_cmp_pd_mask::<_CMP_EQ_OQ>(_mm512_sub_pd(v, v), _mm512_setzero_pd()) == 0xff
     }
 
     /// `t[l][r] = v[r][l]`: the 8×8 transpose in 24 shuffles.
@@ -593,7 +612,6 @@ mod avx512 {
     pub(super) unsafe fn add_columns(y: &mut [f64], x: &[f64], cols: &[f64], v: &[f64]) -> bool {
         let d = y.len();
         let (py, px, pc) = (y.as_mut_ptr(), x.as_ptr(), cols.as_ptr());
-        let zero = _mm512_setzero_pd();
         let mut finite = true;
         let mut i = 0;
         while i < d {
@@ -604,8 +622,8 @@ mod avx512 {
                 acc = _mm512_fmadd_pd(_mm512_set1_pd(a), c, acc);
             }
             _mm512_mask_storeu_pd(py.add(i), mask, acc);
-            // x − x is 0 for finite x, NaN for ±∞ and NaN (masked-off lanes hold 0).
-            finite &= _mm512_cmp_pd_mask::<_CMP_EQ_OQ>(_mm512_sub_pd(acc, acc), zero) == 0xff;
+            // Masked-off lanes hold 0.
+            finite &= all_finite(acc);
             i += L;
         }
         finite
@@ -622,16 +640,8 @@ mod avx512 {
         n: usize,
         rows: &[(usize, &[f64])],
     ) {
-        // The same loops as the portable code, with the vector dot inlined (a call per dot
-        // product would cost more than the product).
-        let (m, d) = (rows.len(), mu.len());
-        for (r2, &(dim, h)) in rows.iter().enumerate() {
-            let b = dim * n;
-            for r in r2..m {
-                s[r2 * m + r] += dot(&bt[r * d + b..r * d + b + n], h);
-            }
-            resid[r2] -= dot(h, &mu[b..b + n]);
-        }
+        // SAFETY (of the calls): this function requires AVX-512F, as `dot` does.
+        super::portable::innovation_with(s, resid, bt, mu, n, rows, |a, b| unsafe { dot(a, b) });
     }
 
     /// # Safety

@@ -220,20 +220,19 @@ fn broken_skills_and_requests_are_rejected_with_reasons() {
     let _ = Duration::ZERO;
 }
 
-/// Drains the client's event buffer until `n_stored` `SkillStored` events have arrived (or 5 s
-/// pass) and returns every event seen.
-fn events_until_stored(c: &mimic_client::ipc::DaemonClient, n_stored: usize) -> Vec<EventMsg> {
+/// Drains the client's event buffer until `done(events so far)` holds (or 5 s pass) and returns
+/// every event seen, in order.
+fn events_until(
+    c: &mimic_client::ipc::DaemonClient,
+    done: impl Fn(&[EventMsg]) -> bool,
+) -> Vec<EventMsg> {
     let deadline = std::time::Instant::now() + Duration::from_secs(5);
     let mut seen = Vec::new();
     loop {
         while let Some(ev) = c.try_event().expect("event receive") {
             seen.push(ev);
         }
-        let stored = seen
-            .iter()
-            .filter(|e| e.event_kind() == Some(EventKind::SkillStored))
-            .count();
-        if stored >= n_stored || std::time::Instant::now() >= deadline {
+        if done(&seen) || std::time::Instant::now() >= deadline {
             return seen;
         }
         std::thread::sleep(Duration::from_millis(1));
@@ -299,7 +298,8 @@ fn a_skill_that_does_not_fit_the_wire_format_is_not_sent() {
     // The daemon publishes a `Rejected` event for every skill message it refuses (its only
     // record of refused pushes; the status has no such counter). Events arrive in order, so
     // none between the two `SkillStored` events means it received none of the failed pushes.
-    let events = events_until_stored(&c, 2);
+    let stored = |e: &EventMsg| e.event_kind() == Some(EventKind::SkillStored);
+    let events = events_until(&c, |seen| seen.iter().filter(|e| stored(e)).count() >= 2);
     let kinds: Vec<_> = events.iter().map(|e| e.event_kind()).collect();
     assert_eq!(
         kinds,
@@ -316,15 +316,10 @@ fn a_skill_that_does_not_fit_the_wire_format_is_not_sent() {
     // the daemon and does show up as a `Rejected` event.
     let ack = c.push_raw(|_| {}).expect("the daemon answers");
     assert_eq!(ack.accepted, 0);
-    let deadline = std::time::Instant::now() + Duration::from_secs(5);
-    let rejected = loop {
-        match c.try_event().expect("event receive") {
-            Some(ev) => break Some(ev),
-            None if std::time::Instant::now() >= deadline => break None,
-            None => std::thread::sleep(Duration::from_millis(1)),
-        }
-    };
-    let rejected = rejected.expect("a Rejected event for the zeroed message");
+    let events = events_until(&c, |seen| !seen.is_empty());
+    let rejected = events
+        .first()
+        .expect("a Rejected event for the zeroed message");
     assert_eq!(rejected.event_kind(), Some(EventKind::Rejected));
     assert_eq!(RejectCode::from_u32(rejected.code), ack.reject_code());
 }
