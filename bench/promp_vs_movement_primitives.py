@@ -27,6 +27,8 @@ Prints a table with, per operation, the median over rounds of each side's per-ro
 the median of the per-round speed-up ratios (Python time / Rust time) and their range (min-max),
 plus the largest difference between the two implementations' mean trajectories as a correctness
 check (exit code 1 if it exceeds 1e-6).
+Both processes inherit this script's CPU affinity: bench/run_promp_compare.sh pins them to one
+CPU (MIMIC_BENCH_CPU says which, and is reported as "cpu").
 Usage: promp_vs_movement_primitives.py [--rounds K] [--repeat R] [--n-basis N] [--json]
 """
 import argparse
@@ -216,6 +218,7 @@ def main():
         "evaluator_update_ns": update_ns,
         "sample_us": sample_us,
         "max_abs_mean_difference": diff,
+        "cpu": os.environ.get("MIMIC_BENCH_CPU", "unknown"),
     }
     if a.json:
         print(json.dumps(result))
@@ -225,8 +228,8 @@ def main():
         spread = f"{row['speedup_min']:.1f}-{row['speedup_max']:.1f}x"
         print(f"{row['what']:44s} {row['movement_primitives_us']:17.1f} us {row['mimic_us']:11.1f} us "
               f"{row['speedup']:9.1f}x {spread:>14s}")
-    print(f"({a.rounds} interleaved rounds: times are medians over rounds, speed-up is the median "
-          f"of the per-round ratios, range their min-max)")
+    print(f"({a.rounds} interleaved rounds on CPU {result['cpu']}: times are medians over rounds, "
+          f"speed-up is the median of the per-round ratios, range their min-max)")
     print(f"mimic Evaluator::update (6 dims, {n} basis): {update_ns:.0f} ns; "
           f"weight sample: {sample_us:.1f} us")
     print("max |mean difference| between implementations: " +
