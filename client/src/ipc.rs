@@ -23,10 +23,10 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use mimic_promp::skill::SkillFile;
 use mimic_shm_schema::{
-    daemon_node_name, exec_state, placement, qos, service_name, wake_service_name, CommandKind,
-    CommandRequest, CommandResponse, EventKind, EventMsg, LoopStatsMsg, Name, RejectCode,
-    RunResultMsg, SchemaError, Service as Svc, SkillAck, SkillMessage, StatusMsg, TelemetryMsg,
-    ViaPointMsg, MAX_DIMS, MAX_VIA_POINTS,
+    daemon_node_name, exec_state, placement, qos, run_flags, service_name, wake_service_name,
+    CommandKind, CommandRequest, CommandResponse, EventKind, EventMsg, LoopStatsMsg, Name,
+    RejectCode, RunResultMsg, SchemaError, Service as Svc, SkillAck, SkillMessage, StatusMsg,
+    TelemetryMsg, ViaPointMsg, MAX_DIMS, MAX_VIA_POINTS,
 };
 use serde::Serialize;
 
@@ -136,6 +136,9 @@ pub struct RunRequest {
     pub offset: Option<[f64; 3]>,
     /// `Some(seed)`: execute a seeded sample instead of the mean.
     pub sample_seed: Option<u64>,
+    /// Simulator only: loose objects back at the scene's start when execution begins
+    /// (`run_flags::RESET_OBJECTS`).
+    pub reset_objects: bool,
 }
 
 impl RunRequest {
@@ -178,6 +181,9 @@ impl RunRequest {
         if let Some(seed) = self.sample_seed {
             r.run.sample = 1;
             r.run.seed = seed;
+        }
+        if self.reset_objects {
+            r.run.flags |= run_flags::RESET_OBJECTS;
         }
         r.validate()?;
         Ok(r)

@@ -20,7 +20,9 @@
 //! `qvel = 0`, fingers at their commanded opening, MuJoCo's solver warm start cleared,
 //! `ctrl = q_start`, then `mj_forward`. The correction is micro-radians and is reported as
 //! [`RunResult::start_correction_rad`]. This is a simulator-only canonicalisation — a real
-//! robot would start from its measured state.
+//! robot would start from its measured state. Loose objects stay where earlier motions left
+//! them, unless the run asks for them back ([`Plan::reset_objects`], `mimic run
+//! --reset-objects`): then every free joint also returns to its pose at the scene's start.
 
 use crate::Vector7;
 use crossbeam::queue::ArrayQueue;
@@ -179,6 +181,9 @@ pub struct Executor {
     gripper_ctrl_range: (f64, f64),
     finger_qpos: Option<[usize; 2]>,
     object_qpos: Option<usize>,
+    /// Every loose body's `qpos` address and its 7 coordinates when the executor was built
+    /// (the scene's start), for runs that ask for their objects back ([`Plan::reset_objects`]).
+    object_start: Vec<(usize, [f64; 7])>,
     gripper_width_cmd: f64,
     q_cmd: Vector7<f64>,
     qd_cmd: Vector7<f64>,
@@ -282,6 +287,14 @@ impl Executor {
             .joint(&format!("{}_joint", mimic_sim::scene::CUBE_NAMES[0]))
             .ok()
             .map(|j| m.joint_qpos_adr(j));
+        let object_start = m
+            .free_joints()
+            .into_iter()
+            .map(|j| {
+                let a = m.joint_qpos_adr(j);
+                (a, std::array::from_fn(|k| d.qpos()[a + k]))
+            })
+            .collect();
         let q = Vector7::from_fn(|i, _| d.qpos()[qpos_adr[i]]);
         let gripper_width_cmd = finger_qpos
             .map(|f| d.qpos()[f[0]] + d.qpos()[f[1]])
@@ -302,6 +315,7 @@ impl Executor {
             gripper_ctrl_range,
             finger_qpos,
             object_qpos,
+            object_start,
             gripper_width_cmd,
             q_cmd: q,
             qd_cmd: Vector7::zeros(),
@@ -504,12 +518,24 @@ impl Executor {
         self.hold_after_stop_is_fault = true;
     }
 
-    /// Simulator-only canonical rest state at `q_start` (see the module docs). Returns the
-    /// largest joint correction applied, rad.
-    fn canonicalise(&mut self, m: &Model, d: &mut Data, q_start: &Vector7<f64>) -> f64 {
+    /// Simulator-only canonical rest state at `q_start` (see the module docs), with the loose
+    /// objects back at the scene's start when `reset_objects`. Returns the largest joint
+    /// correction applied, rad.
+    fn canonicalise(
+        &mut self,
+        m: &Model,
+        d: &mut Data,
+        q_start: &Vector7<f64>,
+        reset_objects: bool,
+    ) -> f64 {
         let mut corr: f64 = 0.0;
         {
             let qpos = d.qpos_mut();
+            if reset_objects {
+                for (a, pose) in &self.object_start {
+                    qpos[*a..*a + 7].copy_from_slice(pose);
+                }
+            }
             for i in 0..7 {
                 corr = corr.max((qpos[self.qpos_adr[i]] - q_start[i]).abs());
                 qpos[self.qpos_adr[i]] = q_start[i];
@@ -656,7 +682,8 @@ impl Executor {
                     self.settle_count = 0;
                 }
                 if self.settle_count >= self.cfg.settle_ticks {
-                    self.start_correction = self.canonicalise(m, d, &q_start);
+                    let reset_objects = self.plan.as_ref().is_some_and(|p| p.reset_objects);
+                    self.start_correction = self.canonicalise(m, d, &q_start, reset_objects);
                     self.approach_s = (info.tick + 1 - self.approach_started_tick) as f64 * self.dt;
                     self.begin_tracked_motion(info);
                     if let Some(p) = self.plan.as_ref() {
@@ -842,9 +869,10 @@ impl Executor {
 }
 
 /// Feeds the deterministic fields of a sample into the run's hash: run-relative tick, phase,
-/// q, q̇, q_cmd, target and actual TCP, IK residuals — never wall-clock timings or absolute time.
+/// q, q̇, q_cmd, target and actual TCP, IK residuals, the manipulated object's position — never
+/// wall-clock timings or absolute time.
 fn hash_sample(h: &mut blake3::Hasher, s: &TelemetrySample) {
-    let mut buf = [0u8; 8 * (2 + 7 * 3 + 7 * 2 + 2)];
+    let mut buf = [0u8; 8 * (2 + 7 * 3 + 7 * 2 + 2 + 3)];
     let mut o = 0;
     let mut put = |v: u64| {
         buf[o..o + 8].copy_from_slice(&v.to_le_bytes());
@@ -863,5 +891,9 @@ fn hash_sample(h: &mut blake3::Hasher, s: &TelemetrySample) {
     }
     put(s.ik_residual_pos.to_bits());
     put(s.ik_residual_rot.to_bits());
+    // The manipulated object too: a run is only repeated if the scene is.
+    for v in &s.object_pos {
+        put(v.to_bits());
+    }
     h.update(&buf);
 }

@@ -28,6 +28,9 @@ pub struct Plan {
     pub reference_orientation: UnitQuaternion<f64>,
     /// Joint configuration at phase 0; filled by [`crate::feasibility::check`].
     pub q_start: Vector7<f64>,
+    /// Simulator only: put every loose object back at the scene's start when the executing phase
+    /// begins (`run_flags::RESET_OBJECTS`), so repeated runs are bit-identical.
+    pub reset_objects: bool,
 }
 
 /// A Cartesian straight line from wherever the TCP is commanded now, with minimum-jerk timing.
@@ -146,6 +149,7 @@ impl Plan {
             duration_s,
             reference_orientation,
             q_start: Vector7::zeros(),
+            reset_objects: false,
         }
     }
 

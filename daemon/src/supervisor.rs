@@ -21,9 +21,9 @@ use iceoryx2::prelude::{CallbackProgression, SignalHandlingMode, WaitSetBuilder}
 use iceoryx2::waitset::WaitSetRunResult;
 use mimic_promp::Evaluator;
 use mimic_shm_schema::{
-    CommandKind, CommandRequest, CommandResponse, EventKind, EventMsg, LoopStatsMsg, Name,
-    Percentiles, RejectCode, RunResultMsg, SkillAck, SkillMessage, StatusMsg, TelemetryMsg, Text,
-    MAX_LISTED_SKILLS,
+    run_flags, CommandKind, CommandRequest, CommandResponse, EventKind, EventMsg, LoopStatsMsg,
+    Name, Percentiles, RejectCode, RunResultMsg, SkillAck, SkillMessage, StatusMsg, TelemetryMsg,
+    Text, MAX_LISTED_SKILLS,
 };
 use mimic_sim::{Data, Model};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
@@ -598,9 +598,11 @@ impl Supervisor {
             prepared.duration_s,
             skill.reference_orientation,
         ));
+        plan.reset_objects = msg.run.flags & run_flags::RESET_OBJECTS != 0;
         let report = feasibility::check(&self.m, &mut self.d, &mut plan, &self.cfg.feasibility)
             .map_err(|inf| (RejectCode::Infeasible, inf.to_string(), inf.phase))?;
         let duration_s = plan.duration_s;
+        let plan_resets_objects = plan.reset_objects;
         let skill_name = msg.run.skill;
         self.rt.send(RtCommand::Run(plan)).map_err(|_| {
             (
@@ -612,13 +614,15 @@ impl Supervisor {
         self.next_run_id += 1;
         self.active_run = Some(run_id);
         self.run_skills.insert(run_id, skill_name);
-        let detail = format!(
-            "run {run_id}: {name} for {duration_s:.2} s ({}), peak joint speed {:.0}% of limit",
+        let detail =
+            format!(
+            "run {run_id}: {name} for {duration_s:.2} s ({}{}), peak joint speed {:.0}% of limit",
             if msg.run.sample == 1 {
                 format!("sample seed {}", msg.run.seed)
             } else {
                 "mean".into()
             },
+            if plan_resets_objects { ", objects reset" } else { "" },
             report.peak_velocity_ratio * 100.0
         );
         tracing::info!(run_id, skill = name, duration_s, "run accepted");

@@ -143,12 +143,23 @@ pub struct RunParams {
     pub sample: u32,
     /// 1: `goal` is used (an observation at phase 1).
     pub has_goal: u32,
-    /// Reserved; zero.
-    pub reserved0: u32,
+    /// Options, a set of [`run_flags`] bits (0: none; other bits are refused).
+    pub flags: u32,
     /// Via points.
     pub via: [ViaPointMsg; MAX_VIA_POINTS],
     /// Goal observation (its phase is forced to 1 by the daemon).
     pub goal: ViaPointMsg,
+}
+
+/// Bits of [`RunParams::flags`].
+pub mod run_flags {
+    /// Simulator only: when the executing phase starts (where the arm is put into its canonical
+    /// rest state), every loose object (free joint) goes back to the pose the scene started it
+    /// in, at rest, so repeated runs of the same request are bit-identical even after something
+    /// moved the objects.
+    pub const RESET_OBJECTS: u32 = 1;
+    /// Every defined bit.
+    pub const ALL: u32 = RESET_OBJECTS;
 }
 
 /// Parameters of [`CommandKind::Move`] (straight line in Cartesian space).
@@ -270,6 +281,12 @@ impl CommandRequest {
                         value: u64::from(r.n_via),
                         max: MAX_VIA_POINTS as u64,
                     });
+                }
+                if r.flags & !run_flags::ALL != 0 {
+                    return Err(SchemaError::Inconsistent(format!(
+                        "run.flags has undefined bits {:#x}",
+                        r.flags & !run_flags::ALL
+                    )));
                 }
                 if r.sample > 1 || r.has_goal > 1 {
                     return Err(SchemaError::Inconsistent(
@@ -548,6 +565,16 @@ mod tests {
         r.run.via[0].value[1] = f64::NAN;
         assert_eq!(r.validate().unwrap_err().code(), RejectCode::NotFinite);
         r.run.via[0].value[1] = 0.0;
+        r.run.flags = run_flags::RESET_OBJECTS;
+        r.validate().unwrap();
+        r.run.flags = run_flags::RESET_OBJECTS | 0x10;
+        let e = r.validate().unwrap_err();
+        assert_eq!(e.code(), RejectCode::Inconsistent);
+        assert!(
+            e.to_string().contains("run.flags has undefined bits 0x10"),
+            "{e}"
+        );
+        r.run.flags = 0;
         r.run.n_via = 17;
         assert_eq!(r.validate().unwrap_err().code(), RejectCode::Capacity);
         r.kind = 77;

@@ -330,6 +330,16 @@ impl Model {
         let adr = unsafe { slice(self.m().jnt_qposadr, self.njnt()) };
         adr[j.0] as usize
     }
+    /// The free joints (6-DOF loose bodies: 7 `qpos` coordinates, position then quaternion),
+    /// in joint order.
+    pub fn free_joints(&self) -> Vec<JointId> {
+        // SAFETY: jnt_type has njnt entries.
+        let types = unsafe { slice(self.m().jnt_type, self.njnt()) };
+        (0..self.njnt())
+            .filter(|&j| types[j] == ffi::mjtJoint__mjJNT_FREE as i32)
+            .map(JointId)
+            .collect()
+    }
     /// Index of the joint's first degree of freedom in `qvel`.
     pub fn joint_dof_adr(&self, j: JointId) -> usize {
         // SAFETY: jnt_dofadr has njnt entries.

@@ -161,6 +161,22 @@ fn place_scene_geometry_matches_scene_constants() {
         }
         assert!((d.body_pos(b) - p).norm() < 1e-12);
     }
+    // The loose bodies are exactly the cubes, each with its own 7 qpos coordinates.
+    let free: Vec<_> = m
+        .free_joints()
+        .into_iter()
+        .map(|j| m.joint_name(j).unwrap_or("").to_string())
+        .collect();
+    let expected: Vec<_> = scene::CUBE_NAMES
+        .iter()
+        .map(|n| format!("{n}_joint"))
+        .collect();
+    assert_eq!(free, expected);
+    let drawing = load("digits");
+    assert!(
+        drawing.free_joints().is_empty(),
+        "the drawing scene has no loose bodies"
+    );
     let (t, s) = geom_pose(&m, &mut d, scene::TARGET_GEOM);
     assert!(
         (t.x - scene::TARGET_CENTER[0]).abs() < 1e-12

@@ -82,6 +82,11 @@ pub struct RunArgs {
     /// Seed of the sample (same seed, same trajectory).
     #[arg(long)]
     pub seed: Option<u64>,
+    /// Simulator only: when execution begins, put every loose object (the cubes of the place
+    /// scene) back where the scene started it, at rest, so the same request gives the same
+    /// telemetry hash whatever earlier motions did to the objects.
+    #[arg(long)]
+    pub reset_objects: bool,
     /// Wait until the skill has finished and print its result.
     #[arg(long)]
     pub wait: bool,
@@ -306,6 +311,7 @@ fn run_skill(a: &RunArgs, global: &Global) -> anyhow::Result<()> {
         let v = numbers(o, "--offset", &[3])?;
         req.offset = Some([v[0], v[1], v[2]]);
     }
+    req.reset_objects = a.reset_objects;
     if a.sample {
         req.sample_seed = a.seed;
     } else if a.seed.is_some() {

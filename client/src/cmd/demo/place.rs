@@ -500,11 +500,12 @@ fn place_one(
     Ok(ex.samples)
 }
 
-/// Carries the cube from wherever it is back to `home` (cube centre) with straight-line moves.
-fn return_cube(
+/// Carries the cube from wherever it is to `to` (cube centre on the table) with straight-line
+/// moves and a real grasp.
+pub fn carry_cube(
     client: &mut DaemonClient,
     stream: &TelemetryStream,
-    home: [f64; 3],
+    to: [f64; 3],
 ) -> anyhow::Result<()> {
     let q = tool_down();
     let obj = latest(stream)?.object_pos;
@@ -514,7 +515,7 @@ fn return_cube(
         [obj[0], obj[1], obj[2] - GRASP_BELOW_CENTRE_M],
         &q,
     )?;
-    let at = [home[0], home[1], home[2] - GRASP_BELOW_CENTRE_M];
+    let at = [to[0], to[1], to[2] - GRASP_BELOW_CENTRE_M];
     let p = latest(stream)?.tcp_actual;
     draw::move_to(client, &pose([p[0], p[1], p[2] + HOVER_M], &q))?;
     draw::move_to(client, &pose([at[0], at[1], at[2] + HOVER_M], &q))?;
@@ -770,7 +771,7 @@ fn execute(
         rows.push(row);
         progress.inc(1);
         if i + 1 < targets.len() {
-            return_cube(client, &stream, home)
+            carry_cube(client, &stream, home)
                 .context("carrying the cube back to the table centre")?;
         }
     }
