@@ -614,15 +614,16 @@ impl Supervisor {
         self.next_run_id += 1;
         self.active_run = Some(run_id);
         self.run_skills.insert(run_id, skill_name);
-        let detail =
-            format!(
-            "run {run_id}: {name} for {duration_s:.2} s ({}{}), peak joint speed {:.0}% of limit",
-            if msg.run.sample == 1 {
-                format!("sample seed {}", msg.run.seed)
-            } else {
-                "mean".into()
-            },
-            if plan_resets_objects { ", objects reset" } else { "" },
+        let mut what = if msg.run.sample == 1 {
+            format!("sample seed {}", msg.run.seed)
+        } else {
+            "mean".to_string()
+        };
+        if plan_resets_objects {
+            what.push_str(", objects reset");
+        }
+        let detail = format!(
+            "run {run_id}: {name} for {duration_s:.2} s ({what}), peak joint speed {:.0}% of limit",
             report.peak_velocity_ratio * 100.0
         );
         tracing::info!(run_id, skill = name, duration_s, "run accepted");
