@@ -847,6 +847,11 @@ mod tests {
         // A NaN or ∞ in any column of C reaches the diagonal; huge finite entries overflow it.
         for d in [1, 7, 8, 9, 17, 108] {
             let a = symmetric(d);
+            for path in Path::available() {
+                let mut out = Vec::new();
+                let ok = minus_gram_on(path, &mut out, &a, &columns(d, 3), d, 3);
+                assert!(ok, "d={d} {path:?}");
+            }
             for (bad, value) in [(0, f64::NAN), (d / 2, f64::INFINITY), (d - 1, 1e200)] {
                 let mut ct = columns(d, 3);
                 ct[d + bad] = value;
@@ -856,9 +861,6 @@ mod tests {
                         !minus_gram_on(path, &mut out, &a, &ct, d, 3),
                         "d={d} {path:?}"
                     );
-                    let mut out = Vec::new();
-                    let ok = minus_gram_on(path, &mut out, &a, &columns(d, 3), d, 3);
-                    assert!(ok, "d={d} {path:?}");
                 }
             }
         }
