@@ -2,9 +2,9 @@
 
 use std::collections::BTreeMap;
 
-use mimic_promp::{Basis, ProMp};
+use mimic_promp::{Basis, ProMp, SymmetricMatrix};
 use mimic_shm_schema::{
-    packed_len, placement, RejectCode, SchemaError, SkillMessage, MAX_LISTED_SKILLS,
+    packed_index, packed_len, placement, RejectCode, SchemaError, SkillMessage, MAX_LISTED_SKILLS,
 };
 use nalgebra::{DMatrix, DVector, Quaternion, UnitQuaternion};
 
@@ -75,28 +75,10 @@ impl StoredSkill {
     }
 }
 
-/// The full `k × k` matrix of a packed upper triangle (row `r` holds columns `r..k`). Packed row
-/// `r` is column `r` below the diagonal (a contiguous copy); the upper half is then mirrored in
-/// cache-sized tiles.
-fn unpack_symmetric(k: usize, packed: &[f64]) -> DMatrix<f64> {
-    let mut m = DMatrix::zeros(k, k);
-    let full = m.as_mut_slice(); // column-major: (i, j) at i + j·k
-    let mut row = 0;
-    for r in 0..k {
-        full[r * k + r..(r + 1) * k].copy_from_slice(&packed[row..row + k - r]);
-        row += k - r;
-    }
-    const T: usize = 16;
-    for j0 in (0..k).step_by(T) {
-        for i0 in (0..=j0).step_by(T) {
-            for j in j0..(j0 + T).min(k) {
-                for i in i0..(i0 + T).min(j) {
-                    full[i + j * k] = full[j + i * k];
-                }
-            }
-        }
-    }
-    m
+/// The `k × k` symmetric matrix of a packed upper triangle (row `r` holds columns `r..k`, i.e.
+/// column `r` from the diagonal down).
+fn unpack_symmetric(k: usize, packed: &[f64]) -> SymmetricMatrix {
+    SymmetricMatrix::from_lower_fn(k, |i, j| packed[packed_index(k, i, j)])
 }
 
 /// Skills by name, at most [`MAX_LISTED_SKILLS`] (so `mimic skills` can list them all).

@@ -41,8 +41,13 @@ fn direct_eval(b: &Basis, w: &[f64], dims: usize, z: f64) -> [f64; 7] {
     y
 }
 
-/// Baseline: eqs. 10–12 with dense matrices, `K = Σ Hᵀ (Σ* + H Σ Hᵀ)⁻¹`.
-fn dense_condition(p: &ProMp, obs: &[Observation]) -> (DVector<f64>, DMatrix<f64>) {
+/// Baseline: eqs. 10–12 with dense matrices, `K = Σ Hᵀ (Σ* + H Σ Hᵀ)⁻¹` (`sigma_w`: the dense
+/// Σ_ω of `p`, converted outside the timed code).
+fn dense_condition(
+    p: &ProMp,
+    sigma_w: &DMatrix<f64>,
+    obs: &[Observation],
+) -> (DVector<f64>, DMatrix<f64>) {
     let n = p.basis.n;
     let m: usize = obs.iter().map(|o| o.dims.len()).sum();
     let mut h = DMatrix::zeros(m, p.dims * n);
@@ -63,11 +68,11 @@ fn dense_condition(p: &ProMp, obs: &[Observation]) -> (DVector<f64>, DMatrix<f64
             .copy_from(&o.sigma);
         r += o.dims.len();
     }
-    let sh = &p.sigma_w * h.transpose();
+    let sh = sigma_w * h.transpose();
     let s = s_star + &h * &sh;
     let k = sh * s.try_inverse().expect("invertible");
     let mu = &p.mu_w + &k * (y - &h * &p.mu_w);
-    let sigma = &p.sigma_w - &k * (&h * &p.sigma_w);
+    let sigma = sigma_w - &k * (&h * sigma_w);
     (mu, sigma)
 }
 
@@ -172,14 +177,15 @@ fn main() {
     let c1 = median_ns(21, 50, || {
         black_box(p.condition(&one).ok());
     });
+    let sigma_w = p.sigma_w.to_dense();
     let c1_base = median_ns(21, 50, || {
-        black_box(dense_condition(&p, &one));
+        black_box(dense_condition(&p, &sigma_w, &one));
     });
     let c3 = median_ns(21, 50, || {
         black_box(p.condition(&three).ok());
     });
     let c3_base = median_ns(21, 50, || {
-        black_box(dense_condition(&p, &three));
+        black_box(dense_condition(&p, &sigma_w, &three));
     });
     let fit = median_ns(7, 2, || {
         black_box(ProMp::fit(&demos, &opts).ok());

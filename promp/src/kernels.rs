@@ -6,6 +6,10 @@
 //! instruction, or the correctly rounded software routine on CPUs without FMA — slow, but the
 //! same result). The fastest path the CPU supports is chosen at run time.
 
+use std::mem::MaybeUninit;
+
+use crate::symmetric::{padded, tile_count, TILE};
+
 /// How a kernel is executed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) enum Path {
@@ -67,73 +71,90 @@ macro_rules! dispatch {
     };
 }
 
-/// `sig − Cᵀ C` for the column-major d×d matrix `sig`, where `ct` holds m columns `ct_k` of
-/// length d (`Cᵀ = [ct_0 … ct_{m−1}]`), column-major.
+/// `sig − Cᵀ C` for the d×d symmetric `sig`, stored in [`crate::symmetric`]'s tiles (`sig` and
+/// `out` are their flat storage), where `ct` holds m columns `c_k` of length ld = 8⌈d/8⌉
+/// (`Cᵀ = [c_0 … c_{m−1}]`, column-major), entries past d zero. The result is written to `out`,
+/// same layout.
 ///
-/// Lower triangle (i ≥ j): `x ← sig[i,j]`, then `x ← fma(−ct_k[j], ct_k[i], x)` for
-/// k = 0, 1, …, m−1. The upper triangle is the mirror of the lower one, so the result is exactly
-/// symmetric (the upper triangle of `sig` is not read).
-///
-/// The result replaces the contents of `out`, reusing its allocation when it is large enough.
-/// Returns whether every diagonal entry of the result is finite (a NaN or ∞ anywhere in `ct`
-/// reaches the diagonal), so callers need not read the d² result again to check it.
-pub(crate) fn minus_gram_into(
-    out: &mut Vec<f64>,
+/// Every stored entry (i, j) — padding and the upper halves of diagonal tiles included — is
+/// `x ← sig[i,j]`, then `x ← fma(−c_k[j], c_k[i], x)` for k = 0, 1, …, m−1. The product
+/// `c_k[j]·c_k[i]` does not depend on the order of its factors, so a diagonal tile that was an
+/// exact mirror stays one, and padding stays +0 (for finite C).
+/// Every value of `out` is written (it may arrive uninitialised). Returns whether every
+/// diagonal entry of the result is finite (a NaN or ∞ anywhere in `ct` reaches the diagonal),
+/// so callers need not read the result again to check it; `None`, with nothing written, if the
+/// sizes do not fit.
+pub(crate) fn minus_gram_tiles(
+    out: &mut [MaybeUninit<f64>],
     sig: &[f64],
     ct: &[f64],
     d: usize,
     m: usize,
-) -> bool {
-    minus_gram_on(Path::best(), out, sig, ct, d, m)
+) -> Option<bool> {
+    minus_gram_tiles_on(Path::best(), out, sig, ct, d, m)
 }
 
-/// [`minus_gram_into`] on a given path.
-pub(crate) fn minus_gram_on(
+/// [`minus_gram_tiles`] on a given path.
+pub(crate) fn minus_gram_tiles_on(
     path: Path,
-    out: &mut Vec<f64>,
+    out: &mut [MaybeUninit<f64>],
     sig: &[f64],
     ct: &[f64],
     d: usize,
     m: usize,
-) -> bool {
-    out.clear();
-    if sig.len() != d * d || ct.len() < d * m {
-        out.extend_from_slice(sig);
-        return false;
+) -> Option<bool> {
+    let len = tile_count(d) * TILE * TILE;
+    if sig.len() != len || out.len() != len || ct.len() < padded(d) * m {
+        return None;
     }
-    dispatch!(path, minus_gram(out, sig, ct, d, m))
+    Some(dispatch!(path, minus_gram_tiles(out, sig, ct, d, m)))
 }
 
-/// `bt[r·d..(r+1)·d] = Σ_i h[i] · cols[:, base + i]` for every `(r, h)` in `rows`, where `cols`
-/// is a column-major matrix with columns of length `d` (rows of `H Σ_ω` sharing one basis block,
-/// using Σ_ω's symmetry; all `h` of the same length). Per element: `x ← 0`, then
-/// `x ← fma(h[i], cols[r, base + i], x)` for i = 0, 1, …. The columns are read once per group of
-/// rows.
-pub(crate) fn combination_rows(
+/// `bt_r = Σ h̃_r` (column r of `Σ_ω Hᵀ`, `bt[r·ld..(r+1)·ld]` with ld = 8⌈d/8⌉, entries past d
+/// zero) for every row r = `(dimension, h)` of H, where `h̃_r` holds `h` in entries
+/// `dimension·n..dimension·n + n` and zeros elsewhere, and the d×d symmetric Σ is stored in
+/// [`crate::symmetric`]'s tiles (`sig`, flat).
+///
+/// Per row, with lo = dimension·n, hi = lo + n and the tile rows and columns of 8 entries (T
+/// the tile of Σ at tile row I, tile column J ≤ I; entries past d are 0): `y ← 0`, then for
+/// J = 0, 1, …:
+/// - if tile column J overlaps lo..hi, for I = J, J+1, …: for each row i of tile row I,
+///   `y[i] ← fma(h̃[j], T[i,j], y[i])` for the tile's columns j in order (the direct part: T's
+///   own columns, the diagonal tile in full);
+/// - for the tile rows I > J that overlap lo..hi, in order: `p[j][i] ← fma(T[i,j], h̃[i], p[j][i])`
+///   from p = 0 (8 lanes i per column j), then `y[j] ← y[j] + (((p0 + p1) + (p2 + p3)) +
+///   ((p4 + p5) + (p6 + p7)))` over the lanes of p[j] (the mirror part: Σ's upper triangle
+///   read through the lower one).
+///
+/// Does nothing if the sizes do not fit.
+pub(crate) fn symmetric_rows(
     bt: &mut [f64],
-    cols: &[f64],
+    sig: &[f64],
     d: usize,
-    base: usize,
+    n: usize,
     rows: &[(usize, &[f64])],
 ) {
-    combination_rows_on(Path::best(), bt, cols, d, base, rows);
+    symmetric_rows_on(Path::best(), bt, sig, d, n, rows);
 }
 
-/// [`combination_rows`] on a given path.
-pub(crate) fn combination_rows_on(
+/// [`symmetric_rows`] on a given path.
+pub(crate) fn symmetric_rows_on(
     path: Path,
     bt: &mut [f64],
-    cols: &[f64],
+    sig: &[f64],
     d: usize,
-    base: usize,
+    n: usize,
     rows: &[(usize, &[f64])],
 ) {
-    let n = rows.first().map_or(0, |(_, h)| h.len());
-    let fits = |(r, h): &(usize, &[f64])| h.len() == n && (r + 1) * d <= bt.len();
-    if !rows.iter().all(fits) || cols.len() < (base + n) * d {
+    let fits = |(dim, h): &(usize, &[f64])| h.len() == n && (dim + 1) * n <= d;
+    if n == 0
+        || !rows.iter().all(fits)
+        || bt.len() < rows.len() * padded(d)
+        || sig.len() != tile_count(d) * TILE * TILE
+    {
         return;
     }
-    dispatch!(path, combination_rows(bt, cols, d, base, rows));
+    dispatch!(path, symmetric_rows(bt, sig, d, n, rows));
 }
 
 /// Forward substitution on the m columns of length d in `ct` (column-major, `ct_j` at
@@ -152,11 +173,12 @@ pub(crate) fn solve_lower_rows_on(path: Path, ct: &mut [f64], d: usize, l: &[f64
     dispatch!(path, solve_lower_rows(ct, d, l, m));
 }
 
-/// `y = x + Σ_k v[k] · cols_k` where `cols` holds `v.len()` columns of length `y.len()`
-/// (column-major). Per element: `y ← x`, then `y ← fma(v[k], cols_k[i], y)` for k = 0, 1, ….
-/// True if every result is finite (false, and `y` unspecified, if the sizes do not fit).
-pub(crate) fn add_columns(y: &mut [f64], x: &[f64], cols: &[f64], v: &[f64]) -> bool {
-    add_columns_on(Path::best(), y, x, cols, v)
+/// `y = x + Σ_k v[k] · cols_k` where `cols` holds `v.len()` columns, `cols_k` starting at
+/// `cols[k·ld]` (column-major, `ld ≥ y.len()`). Per element: `y ← x`, then
+/// `y ← fma(v[k], cols_k[i], y)` for k = 0, 1, …. True if every result is finite (false, and
+/// `y` unspecified, if the sizes do not fit).
+pub(crate) fn add_columns(y: &mut [f64], x: &[f64], cols: &[f64], ld: usize, v: &[f64]) -> bool {
+    add_columns_on(Path::best(), y, x, cols, ld, v)
 }
 
 /// [`add_columns`] on a given path.
@@ -165,16 +187,18 @@ pub(crate) fn add_columns_on(
     y: &mut [f64],
     x: &[f64],
     cols: &[f64],
+    ld: usize,
     v: &[f64],
 ) -> bool {
-    if x.len() != y.len() || cols.len() < y.len() * v.len() {
+    if x.len() != y.len() || ld < y.len() || cols.len() < ld * v.len() {
         return false;
     }
-    dispatch!(path, add_columns(y, x, cols, v))
+    dispatch!(path, add_columns(y, x, cols, ld, v))
 }
 
 /// The innovation terms of conditioning on the m rows `(dimension, h)` of H, given
-/// `bt = Σ_ω Hᵀ` (m columns of length d): for r ≥ r2, `s[r2·m + r] += dot(bt_r[b..b + n], h)`
+/// `bt = Σ_ω Hᵀ` (m columns, `bt_r` at `bt[r·ld..]`, ld ≥ d = `mu.len()`): for r ≥ r2,
+/// `s[r2·m + r] += dot(bt_r[b..b + n], h)`
 /// where (dimension, h) = `rows[r2]`, b = dimension · n (the lower triangle of the column-major
 /// m×m `s` gains H Σ_ω Hᵀ), and `resid[r2] −= dot(h, mu[b..b + n])`, each dot product in the
 /// order of [`dot_on`].
@@ -182,6 +206,7 @@ pub(crate) fn innovation(
     s: &mut [f64],
     resid: &mut [f64],
     bt: &[f64],
+    ld: usize,
     mu: &[f64],
     n: usize,
     rows: &[(usize, &[f64])],
@@ -191,10 +216,10 @@ pub(crate) fn innovation(
     let fits = rows
         .iter()
         .all(|(dim, h)| h.len() == n && (dim + 1) * n <= d);
-    if !fits || s.len() < m * m || resid.len() < m || bt.len() < d * m {
+    if !fits || s.len() < m * m || resid.len() < m || ld < d || bt.len() < ld * m {
         return;
     }
-    dispatch!(Path::best(), innovation(s, resid, bt, mu, n, rows));
+    dispatch!(Path::best(), innovation(s, resid, bt, ld, mu, n, rows));
 }
 
 /// `Σ a[i] b[i]` over the common length, in the order of an 8-lane vector loop: lane l holds
@@ -209,46 +234,100 @@ pub(crate) fn dot_on(path: Path, a: &[f64], b: &[f64]) -> f64 {
 
 /// The reference code of every kernel; also compiled for AVX2 + FMA by [`avx2`].
 mod portable {
-    /// `out` arrives empty. True if every diagonal entry is finite.
+    use std::mem::MaybeUninit;
+
+    use crate::symmetric::{padded, tile_rows, TILE};
+
+    /// True if every diagonal entry is finite.
     #[inline(always)]
-    pub(super) fn minus_gram(
-        out: &mut Vec<f64>,
+    pub(super) fn minus_gram_tiles(
+        out: &mut [MaybeUninit<f64>],
         sig: &[f64],
         ct: &[f64],
         d: usize,
         m: usize,
     ) -> bool {
-        out.extend_from_slice(sig);
+        let (b, ld) = (tile_rows(d), padded(d));
         let mut finite = true;
-        for j in 0..d {
-            let o = &mut out[j * d + j..(j + 1) * d];
-            for k in 0..m {
-                let c = &ct[k * d + j..(k + 1) * d];
-                axpy(o, -c[0], c);
-            }
-            finite &= o[0].is_finite();
-        }
-        for j in 0..d {
-            for i in 0..j {
-                out[j * d + i] = out[i * d + j];
+        let mut t = 0;
+        for tj in 0..b {
+            for ti in tj..b {
+                let (o, s) = (&mut out[t * 64..][..64], &sig[t * 64..][..64]);
+                for jj in 0..TILE {
+                    let j = tj * TILE + jj;
+                    for ii in 0..TILE {
+                        let i = ti * TILE + ii;
+                        let mut x = s[jj * TILE + ii];
+                        for k in 0..m {
+                            x = (-ct[k * ld + j]).mul_add(ct[k * ld + i], x);
+                        }
+                        o[jj * TILE + ii] = MaybeUninit::new(x);
+                        if i == j && i < d {
+                            finite &= x.is_finite();
+                        }
+                    }
+                }
+                t += 1;
             }
         }
         finite
     }
 
     #[inline(always)]
-    pub(super) fn combination_rows(
+    pub(super) fn symmetric_rows(
         bt: &mut [f64],
-        cols: &[f64],
+        sig: &[f64],
         d: usize,
-        base: usize,
+        n: usize,
         rows: &[(usize, &[f64])],
     ) {
-        for &(r, h) in rows {
-            let out = &mut bt[r * d..(r + 1) * d];
-            out.fill(0.0);
-            for (i, &a) in h.iter().enumerate() {
-                axpy(out, a, &cols[(base + i) * d..(base + i + 1) * d]);
+        let (b, ld) = (tile_rows(d), padded(d));
+        for (r, &(dim, h)) in rows.iter().enumerate() {
+            let (lo, hi) = (dim * n, dim * n + n);
+            let coef = |j: usize| {
+                if (lo..hi).contains(&j) {
+                    h[j - lo]
+                } else {
+                    0.0
+                }
+            };
+            let y = &mut bt[r * ld..(r + 1) * ld];
+            y.fill(0.0);
+            // First tile of tile column J.
+            let mut first = 0;
+            for tj in 0..b {
+                let j0 = tj * TILE;
+                let tile = |ti: usize| &sig[(first + ti - tj) * 64..][..64];
+                if j0 < hi && lo < j0 + TILE {
+                    for ti in tj..b {
+                        let t = tile(ti);
+                        for ii in 0..TILE {
+                            let i = ti * TILE + ii;
+                            let mut x = y[i];
+                            for jj in 0..TILE {
+                                x = coef(j0 + jj).mul_add(t[jj * TILE + ii], x);
+                            }
+                            y[i] = x;
+                        }
+                    }
+                }
+                let (from, to) = ((tj + 1).max(lo / TILE), b.min(hi.div_ceil(TILE)));
+                if from < to {
+                    let mut p = [[0.0f64; TILE]; TILE];
+                    for ti in from..to {
+                        let t = tile(ti);
+                        for (jj, pj) in p.iter_mut().enumerate() {
+                            for (ii, x) in pj.iter_mut().enumerate() {
+                                *x = t[jj * TILE + ii].mul_add(coef(ti * TILE + ii), *x);
+                            }
+                        }
+                    }
+                    for (jj, q) in p.iter().enumerate() {
+                        let sum = ((q[0] + q[1]) + (q[2] + q[3])) + ((q[4] + q[5]) + (q[6] + q[7]));
+                        y[j0 + jj] += sum;
+                    }
+                }
+                first += b - tj;
             }
         }
     }
@@ -276,11 +355,17 @@ mod portable {
     }
 
     #[inline(always)]
-    pub(super) fn add_columns(y: &mut [f64], x: &[f64], cols: &[f64], v: &[f64]) -> bool {
+    pub(super) fn add_columns(
+        y: &mut [f64],
+        x: &[f64],
+        cols: &[f64],
+        ld: usize,
+        v: &[f64],
+    ) -> bool {
         y.copy_from_slice(x);
         let d = y.len();
         for (k, &a) in v.iter().enumerate() {
-            axpy(y, a, &cols[k * d..(k + 1) * d]);
+            axpy(y, a, &cols[k * ld..k * ld + d]);
         }
         y.iter().all(|x| x.is_finite())
     }
@@ -290,30 +375,33 @@ mod portable {
         s: &mut [f64],
         resid: &mut [f64],
         bt: &[f64],
+        ld: usize,
         mu: &[f64],
         n: usize,
         rows: &[(usize, &[f64])],
     ) {
-        innovation_with(s, resid, bt, mu, n, rows, dot);
+        innovation_with(s, resid, bt, ld, mu, n, rows, dot);
     }
 
     /// [`super::innovation`]'s loops around the dot product `dot` of a path (inlined into that
     /// path's code: a call per dot product would cost more than the product).
     #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
     pub(super) fn innovation_with(
         s: &mut [f64],
         resid: &mut [f64],
         bt: &[f64],
+        ld: usize,
         mu: &[f64],
         n: usize,
         rows: &[(usize, &[f64])],
         dot: impl Fn(&[f64], &[f64]) -> f64,
     ) {
-        let (m, d) = (rows.len(), mu.len());
+        let m = rows.len();
         for (r2, &(dim, h)) in rows.iter().enumerate() {
             let b = dim * n;
             for r in r2..m {
-                s[r2 * m + r] += dot(&bt[r * d + b..r * d + b + n], h);
+                s[r2 * m + r] += dot(&bt[r * ld + b..r * ld + b + n], h);
             }
             resid[r2] -= dot(h, &mu[b..b + n]);
         }
@@ -345,27 +433,27 @@ mod avx2 {
     /// # Safety
     /// The CPU must support AVX2 and FMA.
     #[target_feature(enable = "avx2,fma")]
-    pub(super) unsafe fn minus_gram(
-        out: &mut Vec<f64>,
+    pub(super) unsafe fn minus_gram_tiles(
+        out: &mut [std::mem::MaybeUninit<f64>],
         sig: &[f64],
         ct: &[f64],
         d: usize,
         m: usize,
     ) -> bool {
-        super::portable::minus_gram(out, sig, ct, d, m)
+        super::portable::minus_gram_tiles(out, sig, ct, d, m)
     }
 
     /// # Safety
     /// The CPU must support AVX2 and FMA.
     #[target_feature(enable = "avx2,fma")]
-    pub(super) unsafe fn combination_rows(
+    pub(super) unsafe fn symmetric_rows(
         bt: &mut [f64],
-        cols: &[f64],
+        sig: &[f64],
         d: usize,
-        base: usize,
+        n: usize,
         rows: &[(usize, &[f64])],
     ) {
-        super::portable::combination_rows(bt, cols, d, base, rows);
+        super::portable::symmetric_rows(bt, sig, d, n, rows);
     }
 
     /// # Safety
@@ -378,8 +466,14 @@ mod avx2 {
     /// # Safety
     /// The CPU must support AVX2 and FMA.
     #[target_feature(enable = "avx2,fma")]
-    pub(super) unsafe fn add_columns(y: &mut [f64], x: &[f64], cols: &[f64], v: &[f64]) -> bool {
-        super::portable::add_columns(y, x, cols, v)
+    pub(super) unsafe fn add_columns(
+        y: &mut [f64],
+        x: &[f64],
+        cols: &[f64],
+        ld: usize,
+        v: &[f64],
+    ) -> bool {
+        super::portable::add_columns(y, x, cols, ld, v)
     }
 
     /// # Safety
@@ -397,11 +491,12 @@ mod avx2 {
         s: &mut [f64],
         resid: &mut [f64],
         bt: &[f64],
+        ld: usize,
         mu: &[f64],
         n: usize,
         rows: &[(usize, &[f64])],
     ) {
-        super::portable::innovation(s, resid, bt, mu, n, rows);
+        super::portable::innovation(s, resid, bt, ld, mu, n, rows);
     }
 }
 
@@ -409,6 +504,8 @@ mod avx2 {
 #[cfg(target_arch = "x86_64")]
 mod avx512 {
     use std::arch::x86_64::*;
+
+    use crate::symmetric::{padded, tile_rows};
 
     /// Lanes per vector.
     const L: usize = 8;
@@ -423,147 +520,172 @@ mod avx512 {
         }
     }
 
-    /// 8×8 tiles of the lower triangle, each kept in registers while all m terms are applied
-    /// (two tiles of one column block at a time, so each broadcast coefficient feeds two
-    /// multiply-adds), then stored once; off-diagonal tiles are also stored transposed into the
-    /// upper triangle (an in-register transpose, so no strided reads). Before each pair, the
-    /// lines it will store into are requested (prefetch for writing), so their fetches overlap
-    /// the arithmetic: the output is larger than L1. True if every diagonal entry is finite.
+    /// Tile column by tile column: the diagonal tile, then the tiles below two at a time (each
+    /// broadcast coefficient feeds two multiply-adds), each kept in registers while all m terms
+    /// are applied and stored once. With the tiles aligned, every load and store of the matrix
+    /// is one whole cache line. True if every diagonal entry is finite.
     ///
     /// # Safety
-    /// The CPU must support AVX-512F; `sig.len() == d²`, `ct.len() ≥ d·m`; `out` arrives empty.
+    /// The CPU must support AVX-512F; the sizes checked by [`super::minus_gram_tiles`].
     #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn minus_gram(
-        out: &mut Vec<f64>,
+    pub(super) unsafe fn minus_gram_tiles(
+        out: &mut [std::mem::MaybeUninit<f64>],
         sig: &[f64],
         ct: &[f64],
         d: usize,
         m: usize,
     ) -> bool {
-        out.reserve(d * d);
-        let o = out.as_mut_ptr();
-        let s = sig.as_ptr();
-        let blocks = d.div_ceil(L);
-        let c = ct.as_ptr();
+        let (b, ld) = (tile_rows(d), padded(d));
+        let (o, s, c) = (out.as_mut_ptr().cast::<f64>(), sig.as_ptr(), ct.as_ptr());
         let mut finite = true;
-        for jb in 0..blocks {
-            let j0 = jb * L;
-            let cols = (d - j0).min(L);
-            let mut ib = jb;
-            while ib < blocks {
-                let i0 = ib * L;
-                if ib + 1 < blocks {
-                    // Tiles ib (full) and ib + 1.
-                    let mask1 = lanes(d - i0 - L);
-                    prefetch_pair(o, d, i0, (d - i0).min(2 * L), j0);
-                    let mut a0 = load_tile(s, d, i0, j0, cols, 0xff);
-                    let mut a1 = load_tile(s, d, i0 + L, j0, cols, mask1);
-                    // Only the last column block can be narrower than 8, and its only tile is
-                    // the single diagonal one below: here cols == 8.
-                    for k in 0..m {
-                        let ck = c.add(k * d);
-                        let p0 = _mm512_loadu_pd(ck.add(i0));
-                        let p1 = _mm512_maskz_loadu_pd(mask1, ck.add(i0 + L));
-                        for jj in 0..L {
-                            let a = _mm512_set1_pd(*ck.add(j0 + jj));
-                            a0[jj] = _mm512_fnmadd_pd(a, p0, a0[jj]);
-                            a1[jj] = _mm512_fnmadd_pd(a, p1, a1[jj]);
-                        }
-                    }
-                    finite &= store_tile(o, d, i0, j0, cols, ib == jb, &a0);
-                    store_tile(o, d, i0 + L, j0, cols, false, &a1);
-                    ib += 2;
-                } else {
-                    let mask = lanes(d - i0);
-                    let mut a0 = load_tile(s, d, i0, j0, cols, mask);
-                    for k in 0..m {
-                        let ck = c.add(k * d);
-                        let p0 = _mm512_maskz_loadu_pd(mask, ck.add(i0));
-                        for (jj, acc) in a0.iter_mut().enumerate().take(cols) {
-                            *acc = _mm512_fnmadd_pd(_mm512_set1_pd(*ck.add(j0 + jj)), p0, *acc);
-                        }
-                    }
-                    finite &= store_tile(o, d, i0, j0, cols, ib == jb, &a0);
-                    ib += 1;
-                }
+        let mut t = 0;
+        for tj in 0..b {
+            let j0 = tj * L;
+            let diagonal = update_tiles::<1>(o, s, c, ld, m, t, j0, j0);
+            // The diagonal tile's diagonal: entry (jj, jj) is lane jj of column jj.
+            let mut entries = _mm512_setzero_pd();
+            for (jj, column) in diagonal.iter().enumerate().take(d - j0) {
+                entries = _mm512_mask_mov_pd(entries, 1 << jj, *column);
+            }
+            finite &= all_finite(entries);
+            t += 1;
+            let mut ti = tj + 1;
+            while ti + 1 < b {
+                update_tiles::<2>(o, s, c, ld, m, t, ti * L, j0);
+                t += 2;
+                ti += 2;
+            }
+            if ti < b {
+                update_tiles::<1>(o, s, c, ld, m, t, ti * L, j0);
+                t += 1;
             }
         }
-        // Every element was written: lower tiles in full, upper ones by mirror or transpose.
-        out.set_len(d * d);
         finite
     }
 
-    /// Prefetch for writing: the lines of columns j0..j0+8, rows i0..i0+rows (the tiles) and of
-    /// columns i0..i0+rows, rows j0..j0+8 (their transposes).
+    /// `N` consecutive tiles from tile number `t` (rows i0.., i0 + 8.., columns j0..j0 + 8) of
+    /// [`minus_gram_tiles`]. Returns the first tile.
     #[inline(always)]
-    unsafe fn prefetch_pair(o: *mut f64, d: usize, i0: usize, rows: usize, j0: usize) {
-        for jj in 0..L {
-            let p = o.add((j0 + jj) * d + i0) as *const i8;
-            _mm_prefetch::<_MM_HINT_ET0>(p);
-            _mm_prefetch::<_MM_HINT_ET0>(p.wrapping_add(64));
-            _mm_prefetch::<_MM_HINT_ET0>(p.wrapping_add(8 * rows - 1));
-        }
-        for ii in 0..rows {
-            let p = o.add((i0 + ii) * d + j0) as *const i8;
-            _mm_prefetch::<_MM_HINT_ET0>(p);
-            _mm_prefetch::<_MM_HINT_ET0>(p.wrapping_add(8 * L - 1));
-        }
-    }
-
-    /// Columns j0..j0+cols, rows i0.. (lanes in `mask`) of the column-major d×d `s`; the other
-    /// columns are zero.
-    #[inline(always)]
-    unsafe fn load_tile(
-        s: *const f64,
-        d: usize,
-        i0: usize,
-        j0: usize,
-        cols: usize,
-        mask: __mmask8,
-    ) -> [__m512d; L] {
-        let mut t = [_mm512_setzero_pd(); L];
-        for (jj, v) in t.iter_mut().enumerate().take(cols) {
-            *v = _mm512_maskz_loadu_pd(mask, s.add((j0 + jj) * d + i0));
-        }
-        t
-    }
-
-    /// Stores the lower-triangle tile at rows i0.., columns j0..j0+cols, and its mirror: within
-    /// the tile for a diagonal tile, else transposed at rows j0..j0+8, columns i0.. (then
-    /// cols == 8, as only the last column block can be narrower and its only tile is diagonal).
-    /// For a diagonal tile, true if its diagonal entries are finite (else always true).
-    #[inline(always)]
-    unsafe fn store_tile(
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn update_tiles<const N: usize>(
         o: *mut f64,
-        d: usize,
+        s: *const f64,
+        c: *const f64,
+        ld: usize,
+        m: usize,
+        t: usize,
         i0: usize,
         j0: usize,
-        cols: usize,
-        diagonal: bool,
-        acc: &[__m512d; L],
-    ) -> bool {
-        let rows = (d - i0).min(L);
-        let mask = lanes(rows);
-        let t = transpose(acc);
-        if diagonal {
-            // Column jj takes rows < jj from the transpose (the mirror of its lower part), in
-            // registers: reading back the masked stores would stall store-to-load forwarding.
-            let mut entries = _mm512_setzero_pd();
-            for (jj, (a, tr)) in acc.iter().zip(&t).enumerate().take(cols) {
-                let column = _mm512_mask_blend_pd(lanes(jj), *a, *tr);
-                _mm512_mask_storeu_pd(o.add((j0 + jj) * d + i0), mask, column);
-                entries = _mm512_mask_mov_pd(entries, 1 << jj, column);
+    ) -> [__m512d; L] {
+        let (o, s) = (o.add(t * L * L), s.add(t * L * L));
+        let mut acc: [[__m512d; L]; N] = std::array::from_fn(|q| {
+            std::array::from_fn(|jj| _mm512_loadu_pd(s.add((q * L + jj) * L)))
+        });
+        for k in 0..m {
+            let ck = c.add(k * ld);
+            let p: [__m512d; N] = std::array::from_fn(|q| _mm512_loadu_pd(ck.add(i0 + q * L)));
+            for jj in 0..L {
+                let a = _mm512_set1_pd(*ck.add(j0 + jj));
+                for q in 0..N {
+                    acc[q][jj] = _mm512_fnmadd_pd(a, p[q], acc[q][jj]);
+                }
             }
-            all_finite(entries)
-        } else {
-            for (jj, a) in acc.iter().enumerate() {
-                _mm512_mask_storeu_pd(o.add((j0 + jj) * d + i0), mask, *a);
-            }
-            for (ii, row) in t.iter().enumerate().take(rows) {
-                _mm512_storeu_pd(o.add((i0 + ii) * d + j0), *row);
-            }
-            true
         }
+        for q in 0..N {
+            for jj in 0..L {
+                _mm512_storeu_pd(o.add((q * L + jj) * L), acc[q][jj]);
+            }
+        }
+        acc[0]
+    }
+
+    /// Tile column by tile column, every row's work on it while the column is in L1: the
+    /// direct part with the 8 coefficients broadcast, the mirror part as 8 lane-wise products
+    /// summed over the tile rows and reduced once at the end. The rows are independent, so the
+    /// loop order does not change a result. (Grouping the rows of one dimension so that each
+    /// tile load serves several rows measured no faster with three via points and 15 % slower
+    /// with one.)
+    ///
+    /// # Safety
+    /// The CPU must support AVX-512F; the sizes checked by [`super::symmetric_rows`].
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn symmetric_rows(
+        bt: &mut [f64],
+        sig: &[f64],
+        d: usize,
+        n: usize,
+        rows: &[(usize, &[f64])],
+    ) {
+        let (b, ld) = (tile_rows(d), padded(d));
+        bt[..rows.len() * ld].fill(0.0);
+        let s = sig.as_ptr();
+        let mut first = 0;
+        for tj in 0..b {
+            let j0 = tj * L;
+            let tile = |ti: usize| s.add((first + ti - tj) * L * L);
+            for (r, &(dim, h)) in rows.iter().enumerate() {
+                let (lo, hi) = (dim * n, dim * n + n);
+                let hp = h.as_ptr();
+                let y = bt.as_mut_ptr().add(r * ld);
+                if j0 < hi && lo < j0 + L {
+                    let coef = |j: usize| {
+                        if (lo..hi).contains(&j) {
+                            *hp.add(j - lo)
+                        } else {
+                            0.0
+                        }
+                    };
+                    let a: [__m512d; L] = std::array::from_fn(|jj| _mm512_set1_pd(coef(j0 + jj)));
+                    for ti in tj..b {
+                        let (t, yi) = (tile(ti), y.add(ti * L));
+                        let mut x = _mm512_loadu_pd(yi);
+                        for jj in 0..L {
+                            x = _mm512_fmadd_pd(a[jj], _mm512_loadu_pd(t.add(jj * L)), x);
+                        }
+                        _mm512_storeu_pd(yi, x);
+                    }
+                }
+                let (from, to) = ((tj + 1).max(lo / L), b.min(hi.div_ceil(L)));
+                if from < to {
+                    let mut p = [_mm512_setzero_pd(); L];
+                    for ti in from..to {
+                        let t = tile(ti);
+                        // h̃ over the tile's rows: lanes outside lo..hi are masked off (not read).
+                        let i0 = ti * L;
+                        let inside = lanes(hi.min(i0 + L) - i0) & !lanes(lo.saturating_sub(i0));
+                        let hv =
+                            _mm512_maskz_loadu_pd(inside, hp.wrapping_add(i0).wrapping_sub(lo));
+                        for jj in 0..L {
+                            p[jj] = _mm512_fmadd_pd(_mm512_loadu_pd(t.add(jj * L)), hv, p[jj]);
+                        }
+                    }
+                    let yj = y.add(j0);
+                    _mm512_storeu_pd(yj, _mm512_add_pd(_mm512_loadu_pd(yj), lane_sums(&p)));
+                }
+            }
+            first += b - tj;
+        }
+    }
+
+    /// Lane jj: the sum of `v[jj]`'s lanes as `((x0 + x1) + (x2 + x3)) + ((x4 + x5) + (x6 + x7))`.
+    #[inline(always)]
+    unsafe fn lane_sums(v: &[__m512d; L]) -> __m512d {
+        // Neighbouring lanes of two vectors at once: [v0₀₁, v1₀₁, v0₂₃, v1₂₃, …].
+        let pair = |a: __m512d, b: __m512d| {
+            _mm512_add_pd(_mm512_unpacklo_pd(a, b), _mm512_unpackhi_pd(a, b))
+        };
+        let (s01, s23) = (pair(v[0], v[1]), pair(v[2], v[3]));
+        let (s45, s67) = (pair(v[4], v[5]), pair(v[6], v[7]));
+        // 128-bit lanes (0, 2) + (1, 3): [v0₀₋₃, v1₀₋₃, v0₄₋₇, v1₄₋₇, v2₀₋₃, v3₀₋₃, v2₄₋₇, v3₄₋₇].
+        let quad = |a: __m512d, b: __m512d| {
+            _mm512_add_pd(
+                _mm512_shuffle_f64x2::<0x88>(a, b),
+                _mm512_shuffle_f64x2::<0xdd>(a, b),
+            )
+        };
+        let (u0, u1) = (quad(s01, s23), quad(s45, s67));
+        // The same again puts each vector's two halves in one lane pair, in order v0 … v7.
+        quad(u0, u1)
     }
 
     /// True if every lane is finite: x − x is 0 for finite x, NaN for ±∞ and NaN.
@@ -572,44 +694,18 @@ mod avx512 {
         _mm512_cmp_pd_mask::<_CMP_EQ_OQ>(_mm512_sub_pd(v, v), _mm512_setzero_pd()) == 0xff
     }
 
-    /// `t[l][r] = v[r][l]`: the 8×8 transpose in 24 shuffles.
-    #[inline(always)]
-    unsafe fn transpose(v: &[__m512d; L]) -> [__m512d; L] {
-        let a0 = _mm512_unpacklo_pd(v[0], v[1]);
-        let a1 = _mm512_unpackhi_pd(v[0], v[1]);
-        let a2 = _mm512_unpacklo_pd(v[2], v[3]);
-        let a3 = _mm512_unpackhi_pd(v[2], v[3]);
-        let a4 = _mm512_unpacklo_pd(v[4], v[5]);
-        let a5 = _mm512_unpackhi_pd(v[4], v[5]);
-        let a6 = _mm512_unpacklo_pd(v[6], v[7]);
-        let a7 = _mm512_unpackhi_pd(v[6], v[7]);
-        // 128-bit lanes (0, 2) and (1, 3) of each pair.
-        let x0 = _mm512_shuffle_f64x2::<0x88>(a0, a2);
-        let y0 = _mm512_shuffle_f64x2::<0xdd>(a0, a2);
-        let x1 = _mm512_shuffle_f64x2::<0x88>(a1, a3);
-        let y1 = _mm512_shuffle_f64x2::<0xdd>(a1, a3);
-        let x4 = _mm512_shuffle_f64x2::<0x88>(a4, a6);
-        let y4 = _mm512_shuffle_f64x2::<0xdd>(a4, a6);
-        let x5 = _mm512_shuffle_f64x2::<0x88>(a5, a7);
-        let y5 = _mm512_shuffle_f64x2::<0xdd>(a5, a7);
-        [
-            _mm512_shuffle_f64x2::<0x88>(x0, x4),
-            _mm512_shuffle_f64x2::<0x88>(x1, x5),
-            _mm512_shuffle_f64x2::<0x88>(y0, y4),
-            _mm512_shuffle_f64x2::<0x88>(y1, y5),
-            _mm512_shuffle_f64x2::<0xdd>(x0, x4),
-            _mm512_shuffle_f64x2::<0xdd>(x1, x5),
-            _mm512_shuffle_f64x2::<0xdd>(y0, y4),
-            _mm512_shuffle_f64x2::<0xdd>(y1, y5),
-        ]
-    }
-
     /// Eight rows at a time, through every column, in registers (one pass over `y`).
     ///
     /// # Safety
     /// The CPU must support AVX-512F; `x.len() == y.len()`, `cols.len() ≥ y.len()·v.len()`.
     #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn add_columns(y: &mut [f64], x: &[f64], cols: &[f64], v: &[f64]) -> bool {
+    pub(super) unsafe fn add_columns(
+        y: &mut [f64],
+        x: &[f64],
+        cols: &[f64],
+        ld: usize,
+        v: &[f64],
+    ) -> bool {
         let d = y.len();
         let (py, px, pc) = (y.as_mut_ptr(), x.as_ptr(), cols.as_ptr());
         let mut finite = true;
@@ -618,7 +714,7 @@ mod avx512 {
             let mask = lanes(d - i);
             let mut acc = _mm512_maskz_loadu_pd(mask, px.add(i));
             for (k, &a) in v.iter().enumerate() {
-                let c = _mm512_maskz_loadu_pd(mask, pc.add(k * d + i));
+                let c = _mm512_maskz_loadu_pd(mask, pc.add(k * ld + i));
                 acc = _mm512_fmadd_pd(_mm512_set1_pd(a), c, acc);
             }
             _mm512_mask_storeu_pd(py.add(i), mask, acc);
@@ -636,12 +732,14 @@ mod avx512 {
         s: &mut [f64],
         resid: &mut [f64],
         bt: &[f64],
+        ld: usize,
         mu: &[f64],
         n: usize,
         rows: &[(usize, &[f64])],
     ) {
         // SAFETY (of the calls): this function requires AVX-512F, as `dot` does.
-        super::portable::innovation_with(s, resid, bt, mu, n, rows, |a, b| unsafe { dot(a, b) });
+        let dot = |a: &[f64], b: &[f64]| unsafe { dot(a, b) };
+        super::portable::innovation_with(s, resid, bt, ld, mu, n, rows, dot);
     }
 
     /// # Safety
@@ -706,81 +804,14 @@ mod avx512 {
             i += V * L;
         }
     }
-
-    /// Groups of up to four rows: each loaded column chunk feeds every row of the group.
-    ///
-    /// # Safety
-    /// The CPU must support AVX-512F; every row fits in `bt`, every `h` has the same length n,
-    /// `cols.len() ≥ (base + n)·d`.
-    #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn combination_rows(
-        bt: &mut [f64],
-        cols: &[f64],
-        d: usize,
-        base: usize,
-        rows: &[(usize, &[f64])],
-    ) {
-        let mut g = 0;
-        while g < rows.len() {
-            let left = rows.len() - g;
-            let group = &rows[g..g + left.min(4)];
-            match group.len() {
-                1 => rows_group::<1, 8>(bt, cols, d, base, group),
-                2 => rows_group::<2, 6>(bt, cols, d, base, group),
-                3 => rows_group::<3, 4>(bt, cols, d, base, group),
-                _ => rows_group::<4, 4>(bt, cols, d, base, group),
-            }
-            g += group.len();
-        }
-    }
-
-    /// G rows, V vectors of each per chunk of rows of the columns.
-    #[inline(always)]
-    unsafe fn rows_group<const G: usize, const V: usize>(
-        bt: &mut [f64],
-        cols: &[f64],
-        d: usize,
-        base: usize,
-        rows: &[(usize, &[f64])],
-    ) {
-        // Columns ahead to prefetch: measured 9 % faster on a 6 × 18 covariance from L2.
-        const AHEAD: usize = 4;
-        let n = rows[0].1.len();
-        let o = bt.as_mut_ptr();
-        let c = cols.as_ptr().add(base * d);
-        let h: [*const f64; G] = std::array::from_fn(|g| rows[g].1.as_ptr());
-        let out: [*mut f64; G] = std::array::from_fn(|g| o.add(rows[g].0 * d));
-        let mut r0 = 0;
-        while r0 < d {
-            let masks: [__mmask8; V] = std::array::from_fn(|v| lanes(d.saturating_sub(r0 + v * L)));
-            let mut acc = [[_mm512_setzero_pd(); V]; G];
-            for i in 0..n {
-                let ci = c.add(i * d + r0);
-                for v in 0..V {
-                    _mm_prefetch::<_MM_HINT_T0>(ci.wrapping_add(AHEAD * d + v * L) as *const i8);
-                }
-                let p: [__m512d; V] =
-                    std::array::from_fn(|v| _mm512_maskz_loadu_pd(masks[v], ci.add(v * L)));
-                for g in 0..G {
-                    let a = _mm512_set1_pd(*h[g].add(i));
-                    for v in 0..V {
-                        acc[g][v] = _mm512_fmadd_pd(a, p[v], acc[g][v]);
-                    }
-                }
-            }
-            for g in 0..G {
-                for v in 0..V {
-                    _mm512_mask_storeu_pd(out[g].add(r0 + v * L), masks[v], acc[g][v]);
-                }
-            }
-            r0 += V * L;
-        }
-    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::symmetric::{tile_index, tile_rows};
+    use crate::SymmetricMatrix;
+    use nalgebra::DMatrix;
 
     fn symmetric(d: usize) -> Vec<f64> {
         let mut a = vec![0.0; d * d];
@@ -792,50 +823,106 @@ mod tests {
         a
     }
 
+    /// The tiled storage of the dense column-major d×d `a`.
+    fn tiles(a: &[f64], d: usize) -> Vec<f64> {
+        let m = DMatrix::from_column_slice(d, d, a);
+        SymmetricMatrix::from_lower(&m).unwrap().as_slice().to_vec()
+    }
+
+    /// Entry (i, j), i ≥ j or both in one tile, of tiled storage.
+    fn tiled_entry(t: &[f64], d: usize, i: usize, j: usize) -> f64 {
+        let (ti, tj) = if i / TILE >= j / TILE { (i, j) } else { (j, i) };
+        let k = tile_index(ti / TILE, tj / TILE, tile_rows(d));
+        t[k * 64 + (tj % TILE) * TILE + ti % TILE]
+    }
+
     fn columns(d: usize, m: usize) -> Vec<f64> {
         (0..d * m)
             .map(|i| ((i * 37 % 11) as f64 - 5.0) * 0.1 + (i as f64).sin() * 1e-3)
             .collect()
     }
 
-    fn minus_gram(sig: &[f64], ct: &[f64], d: usize, m: usize) -> Vec<f64> {
-        let mut out = Vec::new();
-        minus_gram_into(&mut out, sig, ct, d, m);
+    /// `columns(d, m)` laid out with the tiles' padded column length, zero padding.
+    fn padded_columns(d: usize, m: usize) -> Vec<f64> {
+        let (c, ld) = (columns(d, m), padded(d));
+        let mut out = vec![0.0; ld * m];
+        for k in 0..m {
+            out[k * ld..k * ld + d].copy_from_slice(&c[k * d..(k + 1) * d]);
+        }
         out
     }
 
-    fn minus_gram_path(path: Path, sig: &[f64], ct: &[f64], d: usize, m: usize) -> Vec<f64> {
-        // A used, too long buffer: its contents must not leak into the result.
-        let mut out = vec![f64::NAN; d * d + 3];
-        minus_gram_on(path, &mut out, sig, ct, d, m);
-        out
+    /// [`minus_gram_tiles_on`] into an output full of NaN (none of it may survive).
+    fn minus_gram_path(
+        path: Path,
+        sig: &[f64],
+        ct: &[f64],
+        d: usize,
+        m: usize,
+    ) -> (Vec<f64>, Option<bool>) {
+        let mut out = vec![MaybeUninit::new(f64::NAN); tile_count(d) * 64];
+        let finite = minus_gram_tiles_on(path, &mut out, sig, ct, d, m);
+        // SAFETY: every value was initialised (NaN, or the kernel's result).
+        (
+            out.iter().map(|x| unsafe { x.assume_init() }).collect(),
+            finite,
+        )
     }
 
     fn same_bits(a: &[f64], b: &[f64]) -> bool {
         a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
     }
 
+    /// Every stored entry past d is +0 and every diagonal tile is its own exact mirror.
+    fn assert_layout(t: &[f64], d: usize, what: &str) {
+        let b = tile_rows(d);
+        for tj in 0..b {
+            for ti in tj..b {
+                let tile = &t[tile_index(ti, tj, b) * 64..][..64];
+                for jj in 0..TILE {
+                    for ii in 0..TILE {
+                        let (i, j) = (ti * TILE + ii, tj * TILE + jj);
+                        let v = tile[jj * TILE + ii];
+                        if i >= d || j >= d {
+                            assert_eq!(v.to_bits(), 0, "{what}: padding ({i},{j})");
+                        } else if ti == tj {
+                            assert_eq!(
+                                v.to_bits(),
+                                tile[ii * TILE + jj].to_bits(),
+                                "{what}: ({i},{j})"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+
     #[test]
-    fn gram_update_matches_naive_is_symmetric_and_path_independent() {
+    fn gram_update_matches_naive_keeps_the_layout_and_is_path_independent() {
         // Sizes around the tile width and the sizes conditioning uses.
         for d in [1, 2, 7, 8, 9, 15, 16, 17, 31, 54, 108] {
             let a = symmetric(d);
-            let ct = columns(d, 19);
+            let sig = tiles(&a, d);
+            let ct = padded_columns(d, 19);
+            let ld = padded(d);
             for m in [0, 1, 2, 3, 4, 5, 6, 7, 18, 19] {
-                let got = minus_gram(&a, &ct, d, m);
+                let (got, finite) = minus_gram_path(Path::Portable, &sig, &ct, d, m);
+                assert_eq!(finite, Some(true), "d={d} m={m}");
+                assert_layout(&got, d, &format!("d={d} m={m}"));
                 for j in 0..d {
-                    for i in 0..d {
+                    for i in j..d {
                         let mut naive = a[j * d + i];
                         for k in 0..m {
-                            naive -= ct[k * d + j] * ct[k * d + i];
+                            naive -= ct[k * ld + j] * ct[k * ld + i];
                         }
-                        let g = got[j * d + i];
+                        let g = tiled_entry(&got, d, i, j);
                         assert!((g - naive).abs() < 1e-12, "d={d} m={m} ({i},{j})");
-                        assert_eq!(g.to_bits(), got[i * d + j].to_bits(), "d={d} m={m}");
                     }
                 }
                 for path in Path::available() {
-                    let other = minus_gram_path(path, &a, &ct, d, m);
+                    let (other, finite) = minus_gram_path(path, &sig, &ct, d, m);
+                    assert_eq!(finite, Some(true), "d={d} m={m} {path:?}");
                     assert!(same_bits(&got, &other), "d={d} m={m} {path:?}");
                 }
             }
@@ -843,45 +930,70 @@ mod tests {
     }
 
     #[test]
-    fn gram_update_reports_non_finite_diagonal_entries() {
+    fn gram_update_reports_non_finite_diagonal_entries_and_refuses_wrong_sizes() {
         // A NaN or ∞ in any column of C reaches the diagonal; huge finite entries overflow it.
         for d in [1, 7, 8, 9, 17, 108] {
-            let a = symmetric(d);
-            for path in Path::available() {
-                let mut out = Vec::new();
-                let ok = minus_gram_on(path, &mut out, &a, &columns(d, 3), d, 3);
-                assert!(ok, "d={d} {path:?}");
-            }
+            let sig = tiles(&symmetric(d), d);
+            let ld = padded(d);
             for (bad, value) in [(0, f64::NAN), (d / 2, f64::INFINITY), (d - 1, 1e200)] {
-                let mut ct = columns(d, 3);
-                ct[d + bad] = value;
+                let mut ct = padded_columns(d, 3);
+                ct[ld + bad] = value;
                 for path in Path::available() {
-                    let mut out = Vec::new();
-                    assert!(
-                        !minus_gram_on(path, &mut out, &a, &ct, d, 3),
+                    assert_eq!(
+                        minus_gram_path(path, &sig, &ct, d, 3).1,
+                        Some(false),
                         "d={d} {path:?}"
                     );
                 }
             }
+            let ct = padded_columns(d, 3);
+            let mut short = vec![MaybeUninit::new(0.0); tile_count(d) * 64 - 1];
+            assert_eq!(minus_gram_tiles(&mut short, &sig, &ct, d, 3), None);
+            let (_, finite) = minus_gram_path(Path::best(), &sig, &ct[..ld * 3 - 1], d, 3);
+            assert_eq!(finite, None, "d={d}");
         }
     }
 
     #[test]
-    fn gram_update_ignores_the_upper_triangle() {
-        let d = 20;
-        let mut a = symmetric(d);
-        let ct = columns(d, 6);
-        let reference = minus_gram(&a, &ct, d, 6);
-        for j in 1..d {
-            for i in 0..j {
-                a[j * d + i] = f64::NAN;
+    fn symmetric_rows_match_the_dense_product_and_are_path_independent() {
+        for (dims, n) in [(1, 1), (1, 7), (2, 4), (3, 9), (2, 17), (6, 18), (7, 12)] {
+            let d = dims * n;
+            let (a, ld) = (symmetric(d), padded(d));
+            let sig = tiles(&a, d);
+            let hs: Vec<Vec<f64>> = (0..4)
+                .map(|g| {
+                    (0..n)
+                        .map(|i| ((g * n + i) % 7) as f64 * 0.1 - 0.25)
+                        .collect()
+                })
+                .collect();
+            // Every dimension once, then the first and last again with other coefficients.
+            let mut rows: Vec<(usize, &[f64])> =
+                (0..dims).map(|k| (k, hs[k % 2].as_slice())).collect();
+            rows.push((0, &hs[2]));
+            rows.push((dims - 1, &hs[3]));
+            let mut reference = vec![f64::NAN; ld * rows.len()];
+            symmetric_rows_on(Path::Portable, &mut reference, &sig, d, n, &rows);
+            for (r, &(dim, h)) in rows.iter().enumerate() {
+                for i in 0..ld {
+                    let got = reference[r * ld + i];
+                    if i >= d {
+                        assert_eq!(got.to_bits(), 0, "padding d={d} r={r} i={i}");
+                        continue;
+                    }
+                    let e: f64 = (0..n).map(|c| a[(dim * n + c) * d + i] * h[c]).sum();
+                    assert!((got - e).abs() < 1e-12, "d={d} r={r} i={i}: {got} vs {e}");
+                }
             }
-        }
-        for path in Path::available() {
-            assert!(
-                same_bits(&minus_gram_path(path, &a, &ct, d, 6), &reference),
-                "{path:?}"
-            );
+            for path in Path::available() {
+                let mut got = vec![7.0; ld * rows.len() + 1];
+                symmetric_rows_on(path, &mut got, &sig, d, n, &rows);
+                assert_eq!(got[ld * rows.len()], 7.0, "wrote past the rows");
+                assert!(
+                    same_bits(&got[..ld * rows.len()], &reference),
+                    "d={d} {path:?}"
+                );
+            }
         }
     }
 
@@ -925,7 +1037,7 @@ mod tests {
             let cols = columns(d, 6);
             let v = [-0.7, 0.2, 1.5, -3.0, 0.01, 2.5];
             let mut reference = vec![0.0; d];
-            assert!(add_columns(&mut reference, &x, &cols, &v));
+            assert!(add_columns(&mut reference, &x, &cols, d, &v));
             for i in 0..d {
                 let mut y = x[i];
                 for (k, &a) in v.iter().enumerate() {
@@ -935,12 +1047,15 @@ mod tests {
             }
             for path in Path::available() {
                 let mut got = vec![f64::NAN; d];
-                assert!(add_columns_on(path, &mut got, &x, &cols, &v), "{path:?}");
+                assert!(add_columns_on(path, &mut got, &x, &cols, d, &v), "{path:?}");
                 assert!(same_bits(&got, &reference), "d={d} {path:?}");
                 if d > 0 {
                     let mut huge = cols.clone();
                     huge[d + d / 2] = f64::INFINITY;
-                    assert!(!add_columns_on(path, &mut got, &x, &huge, &v), "{path:?}");
+                    assert!(
+                        !add_columns_on(path, &mut got, &x, &huge, d, &v),
+                        "{path:?}"
+                    );
                 }
             }
         }
@@ -973,52 +1088,6 @@ mod tests {
                     want.to_bits(),
                     "n={n} {path:?}"
                 );
-            }
-        }
-    }
-
-    #[test]
-    fn grouped_rows_match_single_rows() {
-        let d = 54;
-        let cols = symmetric(d);
-        let hs: Vec<Vec<f64>> = (0..6)
-            .map(|g| (0..9).map(|i| (g * 9 + i) as f64 * 0.01 - 0.2).collect())
-            .collect();
-        for count in 1..=6 {
-            let rows: Vec<(usize, &[f64])> = (0..count)
-                .map(|g| (count - 1 - g, hs[g].as_slice()))
-                .collect();
-            let mut reference = vec![0.0; d * count];
-            for &(r, h) in &rows {
-                combination_rows_on(Path::Portable, &mut reference, &cols, d, 18, &[(r, h)]);
-            }
-            for path in Path::available() {
-                let mut got = vec![9.0; d * count];
-                combination_rows_on(path, &mut got, &cols, d, 18, &rows);
-                assert!(same_bits(&got, &reference), "{count} rows {path:?}");
-            }
-        }
-    }
-
-    #[test]
-    fn combination_matches_naive_and_is_path_independent() {
-        for d in [1, 5, 8, 31, 32, 33, 54, 65, 108] {
-            let cols = symmetric(d);
-            let n = d.min(7);
-            let h: Vec<f64> = (0..n).map(|i| 0.5 - 0.3 * i as f64).collect();
-            for base in [0, d - n] {
-                let mut reference = vec![-3.0; d];
-                combination_rows(&mut reference, &cols, d, base, &[(0, &h)]);
-                for (r, got) in reference.iter().enumerate() {
-                    let e: f64 = (0..n).map(|i| h[i] * cols[(base + i) * d + r]).sum();
-                    assert!((got - e).abs() < 1e-12, "d={d} r={r}");
-                }
-                for path in Path::available() {
-                    let mut got = vec![7.0; d + 1];
-                    combination_rows_on(path, &mut got, &cols, d, base, &[(0, &h)]);
-                    assert_eq!(got[d], 7.0, "wrote past d");
-                    assert!(same_bits(&got[..d], &reference), "d={d} {path:?}");
-                }
             }
         }
     }

@@ -7,6 +7,8 @@
 //! - [`ProMp::condition`]: via points, goals, starts (eqs. 10–12).
 //! - [`ProMp::sample_weights`]: portable seeded samples.
 //! - [`Evaluator`]: the allocation-free per-tick evaluator for the 1 kHz loop.
+//! - [`SymmetricMatrix`]: how Σ_ω is stored (its lower triangle of aligned 8×8 tiles, the layout
+//!   conditioning streams fastest).
 //! - [`metrics`], [`task_space`], [`skill`]: quality figures, pose ↔ task vector, skill files.
 //!
 //! Pure library: no I/O except [`skill::SkillFile::load`]/[`skill::SkillFile::save`], never prints.
@@ -22,12 +24,14 @@ mod kernels;
 pub mod metrics;
 mod model;
 pub mod skill;
+mod symmetric;
 pub mod task_space;
 
 pub use basis::Basis;
 pub use error::PrompError;
 pub use evaluator::Evaluator;
 pub use model::{fit_weights, Demo, FitOptions, NormalStream, Observation, ProMp, Sampler};
+pub use symmetric::SymmetricMatrix;
 
 /// Maximum number of task dimensions (capacity of the IPC schema).
 pub const MAX_DIMS: usize = 7;

@@ -6,7 +6,7 @@ use rand_chacha::rand_core::SeedableRng;
 use rand_chacha::ChaCha20Rng;
 
 use crate::basis::eval_into;
-use crate::{Basis, PrompError, MAX_BASIS, MAX_DIMS};
+use crate::{Basis, PrompError, SymmetricMatrix, MAX_BASIS, MAX_DIMS};
 
 /// One demonstration: time stamps `t` (strictly increasing, seconds or any unit) and samples
 /// `y` (T×dims, one row per time stamp).
@@ -195,8 +195,9 @@ pub struct ProMp {
     pub basis: Basis,
     /// Mean weights, length `dims * basis.n`.
     pub mu_w: DVector<f64>,
-    /// Weight covariance, `(dims·n)×(dims·n)`, symmetric positive semi-definite.
-    pub sigma_w: DMatrix<f64>,
+    /// Weight covariance, `(dims·n)×(dims·n)`, symmetric positive semi-definite (stored as its
+    /// lower triangle of tiles, the layout conditioning streams fastest).
+    pub sigma_w: SymmetricMatrix,
     /// Observation noise covariance Σ_y, `dims×dims`.
     pub sigma_y: DMatrix<f64>,
 }
@@ -514,20 +515,36 @@ impl ProMp {
         basis: Basis,
         dims: usize,
         mu_w: DVector<f64>,
-        sigma_w: DMatrix<f64>,
+        mut sigma_w: DMatrix<f64>,
         sigma_y: DMatrix<f64>,
     ) -> Result<ProMp, PrompError> {
+        // The dense Σ_ω's own checks first: storing it keeps only its lower triangle.
+        let d = dims * basis.n;
+        if sigma_w.shape() != (d, d) {
+            return Err(PrompError::Shape {
+                what: "sigma_w",
+                got: format!("{}×{}", sigma_w.nrows(), sigma_w.ncols()),
+                expected: format!("{d}×{d}"),
+            });
+        }
+        if let Some(index) = sigma_w.iter().position(|v| !v.is_finite()) {
+            return Err(PrompError::NonFiniteParameter {
+                what: "sigma_w",
+                index,
+            });
+        }
+        check_psd("sigma_w", &sigma_w)?;
+        // Within the validation tolerance, make the covariances exactly symmetric (conditioning
+        // then keeps them so).
+        symmetrise(&mut sigma_w);
         let mut p = ProMp {
             dims,
             basis,
             mu_w,
-            sigma_w,
+            sigma_w: SymmetricMatrix::from_lower(&sigma_w)?,
             sigma_y,
         };
         p.validate()?;
-        // Within the validation tolerance, make the covariances exactly symmetric (conditioning
-        // then keeps them so).
-        symmetrise(&mut p.sigma_w);
         symmetrise(&mut p.sigma_y);
         Ok(p)
     }
@@ -549,10 +566,10 @@ impl ProMp {
                 expected: format!("dims*n = {d}"),
             });
         }
-        if self.sigma_w.shape() != (d, d) {
+        if self.sigma_w.dim() != d {
             return Err(PrompError::Shape {
                 what: "sigma_w",
-                got: format!("{}×{}", self.sigma_w.nrows(), self.sigma_w.ncols()),
+                got: format!("{0}×{0}", self.sigma_w.dim()),
                 expected: format!("{d}×{d}"),
             });
         }
@@ -565,14 +582,19 @@ impl ProMp {
         }
         for (what, it) in [
             ("mu_w", self.mu_w.as_slice()),
-            ("sigma_w", self.sigma_w.as_slice()),
             ("sigma_y", self.sigma_y.as_slice()),
         ] {
             if let Some(index) = it.iter().position(|v| !v.is_finite()) {
                 return Err(PrompError::NonFiniteParameter { what, index });
             }
         }
-        check_psd("sigma_w", &self.sigma_w)?;
+        if let Some((i, j)) = self.sigma_w.first_non_finite() {
+            return Err(PrompError::NonFiniteParameter {
+                what: "sigma_w",
+                index: j * d + i,
+            });
+        }
+        check_psd("sigma_w", &self.sigma_w.to_dense())?;
         check_psd("sigma_y", &self.sigma_y)?;
         Ok(())
     }
@@ -643,7 +665,7 @@ impl ProMp {
             dims,
             basis,
             mu_w,
-            sigma_w,
+            sigma_w: SymmetricMatrix::from_lower(&sigma_w)?,
             sigma_y,
         })
     }
@@ -736,35 +758,23 @@ impl ProMp {
         self.trajectory_of(&self.mu_w, phases)
     }
 
-    /// `Σ_ω Ψ_z` restricted to the observed rows: D×dims (position) — the building block of
-    /// [`ProMp::cov_at`]. Uses the block structure of Ψ (one φ per dimension).
-    fn sigma_psi(&self, phi: &[f64]) -> DMatrix<f64> {
-        let n = self.basis.n;
-        let dn = self.dims * n;
-        let mut out = DMatrix::zeros(dn, self.dims);
-        for b in 0..self.dims {
-            for i in 0..n {
-                let p = phi[i];
-                let col = self.sigma_w.column(b * n + i);
-                for r in 0..dn {
-                    out[(r, b)] += col[r] * p;
-                }
-            }
-        }
-        out
-    }
-
     /// Marginal covariance of y at phase z (eq. 7): `Ψ_zᵀ Σ_ω Ψ_z + Σ_y`, dims×dims.
     pub fn cov_at(&self, z: f64) -> DMatrix<f64> {
         let n = self.basis.n;
+        let dn = self.dims * n;
         let (phi, _) = self.basis.eval(z);
-        let sp = self.sigma_psi(&phi[..n]);
+        let phi = &phi[..n];
+        // Σ_ω Ψ_z, one column per dimension (column b = Σ_ω times φ in block b).
+        let ld = crate::symmetric::padded(dn);
+        let mut sp = vec![0.0; ld * self.dims];
+        let rows: Vec<(usize, &[f64])> = (0..self.dims).map(|b| (b, phi)).collect();
+        crate::kernels::symmetric_rows(&mut sp, self.sigma_w.as_slice(), dn, n, &rows);
         let mut c = self.sigma_y.clone();
         for a in 0..self.dims {
             for b in 0..self.dims {
                 let mut acc = 0.0;
                 for i in 0..n {
-                    acc += phi[i] * sp[(a * n + i, b)];
+                    acc += phi[i] * sp[b * ld + a * n + i];
                 }
                 c[(a, b)] += acc;
             }
@@ -792,8 +802,8 @@ impl ProMp {
     /// observed dimension's block: `S = Σ* + H Σ_ω Hᵀ`, `K = Σ_ω Hᵀ S⁻¹`,
     /// `μ* = μ + K (y* − H μ)`, `Σ*_ω = Σ_ω − K S Kᵀ`. With independent Σ* per observation this is
     /// exactly the sequential application (up to rounding). `S = L Lᵀ` (Cholesky) and `K S Kᵀ`
-    /// is formed as `CᵀC` with `C = L⁻¹ H Σ_ω`; only its lower triangle is computed and the upper
-    /// one mirrored, so the result is exactly symmetric. The dense kernels are chains of fused
+    /// is formed as `CᵀC` with `C = L⁻¹ H Σ_ω`, only on the stored lower triangle of tiles (see
+    /// [`SymmetricMatrix`]), so the result is exactly symmetric. The dense kernels are chains of fused
     /// multiply-adds in a fixed order (IEEE 754 defines them exactly), so the result has the same
     /// bits on every machine, with or without AVX-512. Cost O((dims·n)² · m) for m stacked scalar
     /// observations.
@@ -802,7 +812,7 @@ impl ProMp {
             dims: self.dims,
             basis: self.basis,
             mu_w: DVector::zeros(0),
-            sigma_w: DMatrix::zeros(0, 0),
+            sigma_w: SymmetricMatrix::zeros(0),
             sigma_y: self.sigma_y.clone(),
         };
         self.condition_into(obs, &mut out)?;
@@ -828,12 +838,15 @@ impl ProMp {
             o.validate(i, self.dims)?;
             m += o.rows();
         }
-        // One scratch buffer (one allocation): per observation φ(z) and dφ/dz, the residual
-        // y* − H μ (m), S (m×m, column-major) and Bt = Σ_ω Hᵀ (D×m, later C = L⁻¹ H Σ_ω).
-        let mut scratch = vec![0.0; 2 * n * obs.len() + m + m * m + dn * m];
-        let (basis_values, rest) = scratch.split_at_mut(2 * n * obs.len());
-        let (resid, rest) = rest.split_at_mut(m);
-        let (s, bt) = rest.split_at_mut(m * m);
+        // One scratch buffer (one allocation): Bt = Σ_ω Hᵀ (m columns of ld ≥ D, the tiles'
+        // padded size, later C = L⁻¹ H Σ_ω; first, on a cache line), per observation φ(z) and
+        // dφ/dz, the residual y* − H μ (m) and S (m×m, column-major).
+        let ld = crate::symmetric::padded(dn);
+        let mut scratch = vec![0.0; 8 + ld * m + 2 * n * obs.len() + m + m * m];
+        let align = scratch.as_ptr().align_offset(64).min(8);
+        let (bt, rest) = scratch[align..].split_at_mut(ld * m);
+        let (basis_values, rest) = rest.split_at_mut(2 * n * obs.len());
+        let (resid, s) = rest.split_at_mut(m);
         for (o, values) in obs.iter().zip(basis_values.chunks_exact_mut(2 * n)) {
             let (phi, dphi) = values.split_at_mut(n);
             crate::basis::eval_into(n, self.basis.width, o.phase, phi, dphi);
@@ -861,26 +874,10 @@ impl ProMp {
             }
             r0 += k;
         }
-        // Bt = Σ_ω Hᵀ (D×m): column r = Σ_i h_i Σ_ω[:, block + i] (contiguous columns).
-        let sig = self.sigma_w.as_slice();
-        // Rows observing the same dimension (and so the same columns) are done together.
-        let mut group: Vec<(usize, &[f64])> = Vec::with_capacity(m);
-        // Last dimension first: the columns read last (the first ones) are still in L1 when the
-        // covariance update starts with them.
-        for dim in (0..self.dims).rev() {
-            group.clear();
-            group.extend(
-                rows.iter()
-                    .enumerate()
-                    .filter(|(_, (d, _))| *d == dim)
-                    .map(|(r, (_, h))| (r, *h)),
-            );
-            if !group.is_empty() {
-                crate::kernels::combination_rows(bt, sig, dn, dim * n, &group);
-            }
-        }
+        // Bt = Σ_ω Hᵀ (D×m): column r = Σ_ω h̃_r, h̃_r the row's h in its dimension's block.
+        crate::kernels::symmetric_rows(bt, self.sigma_w.as_slice(), dn, n, &rows);
         // S += H Σ_ω Hᵀ, lower triangle only (all the factorisation reads); residual y* − H μ.
-        crate::kernels::innovation(s, resid, bt, self.mu_w.as_slice(), n, &rows);
+        crate::kernels::innovation(s, resid, bt, ld, self.mu_w.as_slice(), n, &rows);
         let not_pd = || {
             PrompError::NotPositiveDefinite {
             what: "Σ* + Ψᵀ Σ_ω Ψ",
@@ -894,7 +891,7 @@ impl ProMp {
         let l: &[f64] = s;
         // Ct = Bt L⁻ᵀ (so that C = L⁻¹ H Σ_ω), by forward substitution on whole columns.
         let ct = bt;
-        crate::kernels::solve_lower_rows(ct, dn, l, m);
+        crate::kernels::solve_lower_rows(ct, ld, l, m);
         // v = L⁻¹ (y* − H μ), in scalar code: for a single vector, the column kernel above
         // (masked stores its next step reloads) measured 0.1 µs slower per conditioning.
         let v = resid;
@@ -910,15 +907,16 @@ impl ProMp {
             out.mu_w = DVector::zeros(dn);
         }
         let mean_finite =
-            crate::kernels::add_columns(out.mu_w.as_mut_slice(), self.mu_w.as_slice(), ct, v);
-        // Σ* = Σ − Cᵀ C: lower triangle computed, upper triangle mirrored (exactly symmetric),
-        // written over out's old Σ_ω buffer.
-        let mut buffer: Vec<f64> = std::mem::replace(&mut out.sigma_w, DMatrix::zeros(0, 0))
-            .data
-            .into();
-        let diagonal_finite =
-            crate::kernels::minus_gram_into(&mut buffer, self.sigma_w.as_slice(), ct, dn, m);
-        out.sigma_w = DMatrix::from_vec(dn, dn, buffer);
+            crate::kernels::add_columns(out.mu_w.as_mut_slice(), self.mu_w.as_slice(), ct, ld, v);
+        // Σ* = Σ − Cᵀ C, tile by tile (exactly symmetric), written over out's old Σ_ω buffer.
+        let mut diagonal_finite = false;
+        let written = out.sigma_w.overwrite(dn, |values| {
+            let sig = self.sigma_w.as_slice();
+            crate::kernels::minus_gram_tiles(values, sig, ct, dn, m)
+                .map(|finite| diagonal_finite = finite)
+                .is_some()
+        });
+        let diagonal_finite = diagonal_finite && written;
         // Σ_ω was finite, so a NaN/∞ anywhere in C shows up on the diagonal (Σ_jj − Σ_k C_kj²).
         if !(diagonal_finite && mean_finite) {
             return Err(PrompError::NotPositiveDefinite {
@@ -933,7 +931,7 @@ impl ProMp {
     pub fn sampler(&self) -> Sampler {
         Sampler {
             mu: self.mu_w.clone(),
-            l: sqrt_factor(&self.sigma_w),
+            l: sqrt_factor(&self.sigma_w.to_dense()),
         }
     }
 
@@ -1061,7 +1059,7 @@ mod tests {
             p.condition_into(&obs, &mut out).unwrap();
             assert_eq!(out.dims, expected.dims);
             assert_eq!(out.basis, expected.basis);
-            assert_eq!(out.sigma_w.shape(), expected.sigma_w.shape());
+            assert_eq!(out.sigma_w.dim(), expected.sigma_w.dim());
             let bits = |m: &[f64]| m.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
             assert_eq!(bits(out.mu_w.as_slice()), bits(expected.mu_w.as_slice()));
             assert_eq!(
@@ -1074,6 +1072,28 @@ mod tests {
         p.condition_into(&[], &mut out).unwrap();
         assert_eq!(out.sigma_w, p.sigma_w);
         assert_eq!(out.mu_w, p.mu_w);
+    }
+
+    #[test]
+    fn marginal_covariance_matches_the_dense_formula() {
+        let p = ProMp::fit(
+            &demos(3),
+            &FitOptions {
+                n_basis: 11,
+                ..FitOptions::default()
+            },
+        )
+        .unwrap();
+        let (n, dn) = (p.basis.n, 3 * p.basis.n);
+        let sigma_w = p.sigma_w.to_dense();
+        for z in [0.0, 0.37, 1.0] {
+            let (phi, _) = p.basis.eval(z);
+            let psi = DMatrix::from_fn(dn, 3, |r, d| if r / n == d { phi[r % n] } else { 0.0 });
+            let dense = psi.transpose() * &sigma_w * &psi + &p.sigma_y;
+            let got = p.cov_at(z);
+            assert!((&got - &dense).amax() < 1e-12 * dense.amax(), "z={z}");
+            assert_eq!(got, got.transpose());
+        }
     }
 
     #[test]

@@ -8,7 +8,7 @@ use nalgebra::{DMatrix, DVector, UnitQuaternion};
 use serde::{Deserialize, Serialize};
 
 use crate::model::min_eigenvalue;
-use crate::{Basis, ProMp, MAX_BASIS, MAX_DIMS};
+use crate::{Basis, ProMp, SymmetricMatrix, MAX_BASIS, MAX_DIMS};
 
 /// Version written by this library; files with another version are rejected. Version 2: basis
 /// centres at the interval midpoints `(i + ½)/n` (version 1 had them on both ends, `i/(n−1)`).
@@ -233,7 +233,7 @@ impl SkillFile {
                 width: p.basis.width,
             },
             mu_w: p.mu_w.iter().copied().collect(),
-            sigma_w: rows_of(&p.sigma_w),
+            sigma_w: rows_of(&p.sigma_w.to_dense()),
             sigma_y: rows_of(&p.sigma_y),
             duration_s,
             reference_orientation_wxyz: [q_ref.w, q_ref.i, q_ref.j, q_ref.k],
@@ -253,7 +253,8 @@ impl SkillFile {
         self.validate()?;
         let dims = self.dims.len();
         let d = dims * self.basis.n;
-        let sigma_w = DMatrix::from_fn(d, d, |r, c| self.sigma_w[r][c]);
+        // validate() checked that the matrix is exactly symmetric.
+        let sigma_w = SymmetricMatrix::from_lower_fn(d, |r, c| self.sigma_w[r][c]);
         let sigma_y = DMatrix::from_fn(dims, dims, |r, c| self.sigma_y[r][c]);
         Ok(ProMp {
             dims,

@@ -122,11 +122,9 @@ fn conditioning_passes_through_via_point_and_shrinks_covariance() {
             after[(d, d)]
         );
     }
-    assert_eq!(
-        c.sigma_w,
-        c.sigma_w.transpose(),
-        "Σ must stay exactly symmetric"
-    );
+    // Σ is symmetric by construction (one stored triangle); it must stay positive semi-definite.
+    c.validate()
+        .expect("conditioned ProMP must stay a valid ProMP");
     // self unchanged
     assert_eq!(p.cov_at(0.63), before);
     // Several via points at once, with a velocity (30 demos: enough variance for 7 constraints).
@@ -163,7 +161,12 @@ fn stacked_equals_sequential() {
     let both = p.condition(&[a.clone(), b.clone()]).unwrap();
     let seq = p.condition(&[a]).unwrap().condition(&[b]).unwrap();
     assert!((&both.mu_w - &seq.mu_w).abs().max() < 1e-9);
-    assert!((&both.sigma_w - &seq.sigma_w).abs().max() < 1e-9);
+    assert!(
+        (both.sigma_w.to_dense() - seq.sigma_w.to_dense())
+            .abs()
+            .max()
+            < 1e-9
+    );
 }
 
 #[test]

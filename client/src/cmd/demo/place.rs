@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use mimic_learn::synth::{self, SynthOptions, Task};
 use mimic_learn::workspace::{Mode, PlaceOptions, Workspace};
-use mimic_promp::{FitOptions, Observation};
+use mimic_promp::{FitOptions, Observation, SymmetricMatrix};
 use mimic_shm_schema::TelemetryMsg;
 use nalgebra::{Quaternion, UnitQuaternion};
 use rayon::prelude::*;
@@ -312,7 +312,7 @@ pub fn retarget_promp(
         }
     }
     p.mu_w = &t * &p.mu_w;
-    p.sigma_w = &t * &p.sigma_w * t.transpose();
+    let mut sigma_w = &t * p.sigma_w.to_dense() * t.transpose();
     let mut ty = nalgebra::DMatrix::<f64>::identity(6, 6);
     ty.view_mut((3, 3), (3, 3)).copy_from(&m);
     p.sigma_y = &ty * &p.sigma_y * ty.transpose();
@@ -322,7 +322,7 @@ pub fn retarget_promp(
     for r in 0..6 * n {
         for c in 0..6 * n {
             if (r < 3 * n) != (c < 3 * n) {
-                p.sigma_w[(r, c)] = 0.0;
+                sigma_w[(r, c)] = 0.0;
             }
         }
     }
@@ -333,11 +333,13 @@ pub fn retarget_promp(
             }
         }
     }
-    // Symmetric to the last bit, as the skill file's validation requires.
-    for mat in [&mut p.sigma_w, &mut p.sigma_y] {
+    // Symmetric to the last bit, as the skill file's validation requires (the stored Σ_ω keeps
+    // the lower triangle of the average).
+    for mat in [&mut sigma_w, &mut p.sigma_y] {
         let s = (&*mat + mat.transpose()) * 0.5;
         *mat = s;
     }
+    p.sigma_w = SymmetricMatrix::from_lower(&sigma_w)?;
     Ok(q_ref * d)
 }
 
