@@ -131,7 +131,21 @@ impl SymmetricMatrix {
 
     /// The dense n×n matrix.
     pub fn to_dense(&self) -> DMatrix<f64> {
-        DMatrix::from_fn(self.n, self.n, |i, j| self.get(i, j))
+        let n = self.n;
+        let mut m = DMatrix::zeros(n, n);
+        let dense = m.as_mut_slice();
+        for (tj, ti, tile) in self.tiles_with_position() {
+            // Each stored column segment, and its mirror for off-diagonal tiles.
+            for jj in 0..TILE.min(n - tj * TILE) {
+                let j = tj * TILE + jj;
+                for ii in 0..TILE.min(n - ti * TILE) {
+                    let (i, v) = (ti * TILE + ii, tile.0[jj * TILE + ii]);
+                    dense[j * n + i] = v;
+                    dense[i * n + j] = v;
+                }
+            }
+        }
+        m
     }
 
     /// The diagonal.
@@ -141,9 +155,27 @@ impl SymmetricMatrix {
 
     /// The first entry (i ≥ j, column by column) that is NaN or infinite, as (i, j).
     pub fn first_non_finite(&self) -> Option<(usize, usize)> {
-        (0..self.n)
-            .flat_map(|j| (j..self.n).map(move |i| (i, j)))
-            .find(|&(i, j)| !self.get(i, j).is_finite())
+        let n = self.n;
+        let mut first: Option<(usize, usize)> = None;
+        for (tj, ti, tile) in self.tiles_with_position() {
+            for (k, v) in tile.0.iter().enumerate() {
+                let (i, j) = (ti * TILE + k % TILE, tj * TILE + k / TILE);
+                let earlier = |(fi, fj): (usize, usize)| (j, i) < (fj, fi);
+                if !v.is_finite() && i >= j && i < n && first.is_none_or(earlier) {
+                    first = Some((i, j));
+                }
+            }
+        }
+        first
+    }
+
+    /// Every tile with its tile column and tile row, in storage order.
+    fn tiles_with_position(&self) -> impl Iterator<Item = (usize, usize, &Tile)> {
+        let b = tile_rows(self.n);
+        (0..b)
+            .flat_map(move |tj| (tj..b).map(move |ti| (tj, ti)))
+            .zip(&self.tiles)
+            .map(|((tj, ti), t)| (tj, ti, t))
     }
 
     /// All tiles as one slice of `tile_count(n) · 64` values (64-byte aligned).
@@ -274,6 +306,9 @@ mod tests {
         assert_eq!(d, d.transpose());
         s.set(19, 11, f64::INFINITY);
         assert_eq!(s.first_non_finite(), Some((19, 11)));
+        // Column by column: an entry of an earlier column comes first, wherever it is stored.
+        s.set(4, 15, f64::NAN);
+        assert_eq!(s.first_non_finite(), Some((15, 4)));
         assert!(SymmetricMatrix::from_lower(&DMatrix::zeros(3, 4)).is_err());
     }
 }
