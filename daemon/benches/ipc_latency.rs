@@ -121,6 +121,36 @@ fn push(
     }
 }
 
+/// The baseline's command service.
+type CommandsFactory = iceoryx2::service::port_factory::request_response::PortFactory<
+    Ipc,
+    CommandRequest,
+    (),
+    CommandResponse,
+    (),
+>;
+
+/// The baseline's telemetry service.
+type TelemetryFactory =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, TelemetryMsg, ()>;
+
+/// The in-process baseline's command and telemetry services under `base`, opened or created by
+/// whichever side (echo server or client) gets there first.
+fn baseline_services(node: &Node<Ipc>, base: &str) -> (CommandsFactory, TelemetryFactory) {
+    let commands = node
+        .service_builder(&ServiceName::new(&format!("{base}/cmd")).unwrap())
+        .request_response::<CommandRequest, CommandResponse>()
+        .open_or_create()
+        .unwrap();
+    let telemetry = node
+        .service_builder(&ServiceName::new(&format!("{base}/tel")).unwrap())
+        .publish_subscribe::<TelemetryMsg>()
+        .subscriber_max_buffer_size(qos::TELEMETRY_BUFFER)
+        .open_or_create()
+        .unwrap();
+    (commands, telemetry)
+}
+
 fn main() {
     set_log_level_from_env_or(LogLevel::Error);
     let exe = std::env::current_exe().unwrap();
@@ -241,26 +271,16 @@ fn main() {
 
     // --- in-process baseline: same types, an echo server thread polling without sleeping ---
     let base = format!("mimic-bench-base-{}", std::process::id());
-    let (b1, b2) = (base.clone(), base.clone());
+    let b1 = base.clone();
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let stop2 = stop.clone();
     let server = std::thread::spawn(move || {
         let node = NodeBuilder::new().create::<Ipc>().unwrap();
-        let svc = node
-            .service_builder(&ServiceName::new(&format!("{b1}/cmd")).unwrap())
-            .request_response::<CommandRequest, CommandResponse>()
-            .open_or_create()
-            .unwrap();
+        let (svc, tel) = baseline_services(&node, &b1);
         let server = svc
             .server_builder()
             .backpressure_strategy(BackpressureStrategy::DiscardData)
             .create()
-            .unwrap();
-        let tel = node
-            .service_builder(&ServiceName::new(&format!("{b1}/tel")).unwrap())
-            .publish_subscribe::<TelemetryMsg>()
-            .subscriber_max_buffer_size(qos::TELEMETRY_BUFFER)
-            .open_or_create()
             .unwrap();
         let publisher = tel.publisher_builder().create().unwrap();
         let mut next = Instant::now();
@@ -279,18 +299,8 @@ fn main() {
         }
     });
     std::thread::sleep(Duration::from_millis(200));
-    let bsvc = node
-        .service_builder(&ServiceName::new(&format!("{b2}/cmd")).unwrap())
-        .request_response::<CommandRequest, CommandResponse>()
-        .open_or_create()
-        .unwrap();
+    let (bsvc, btel) = baseline_services(&node, &base);
     let bclient = bsvc.client_builder().create().unwrap();
-    let btel = node
-        .service_builder(&ServiceName::new(&format!("{b2}/tel")).unwrap())
-        .publish_subscribe::<TelemetryMsg>()
-        .subscriber_max_buffer_size(qos::TELEMETRY_BUFFER)
-        .open_or_create()
-        .unwrap();
     let bsub = btel
         .subscriber_builder()
         .buffer_size(qos::TELEMETRY_BUFFER)

@@ -544,13 +544,20 @@ impl ProMp {
             sigma_w: SymmetricMatrix::from_lower(&sigma_w)?,
             sigma_y,
         };
-        p.validate()?;
+        // Σ_ω's PSD check ran on the dense input above; storing its lower triangle keeps that.
+        p.validate_checking_sigma_w(false)?;
         symmetrise(&mut p.sigma_y);
         Ok(p)
     }
 
     /// Checks every invariant of the parameters (see [`ProMp::new`]).
     pub fn validate(&self) -> Result<(), PrompError> {
+        self.validate_checking_sigma_w(true)
+    }
+
+    /// [`ProMp::validate`], with Σ_ω's positive semi-definiteness (a Cholesky factorisation of
+    /// the dense matrix) checked only if `sigma_w_psd`.
+    fn validate_checking_sigma_w(&self, sigma_w_psd: bool) -> Result<(), PrompError> {
         self.basis.validate()?;
         if self.dims == 0 || self.dims > MAX_DIMS {
             return Err(PrompError::DimsCount {
@@ -594,7 +601,9 @@ impl ProMp {
                 index: j * d + i,
             });
         }
-        check_psd("sigma_w", &self.sigma_w.to_dense())?;
+        if sigma_w_psd {
+            check_psd("sigma_w", &self.sigma_w.to_dense())?;
+        }
         check_psd("sigma_y", &self.sigma_y)?;
         Ok(())
     }
