@@ -697,7 +697,7 @@ mod avx512 {
     /// Eight rows at a time, through every column, in registers (one pass over `y`).
     ///
     /// # Safety
-    /// The CPU must support AVX-512F; `x.len() == y.len()`, `cols.len() ≥ y.len()·v.len()`.
+    /// The CPU must support AVX-512F; the sizes checked by [`super::add_columns`].
     #[target_feature(enable = "avx512f")]
     pub(super) unsafe fn add_columns(
         y: &mut [f64],
@@ -809,7 +809,6 @@ mod avx512 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::symmetric::{tile_index, tile_rows};
     use crate::SymmetricMatrix;
     use nalgebra::DMatrix;
 
@@ -827,13 +826,6 @@ mod tests {
     fn tiles(a: &[f64], d: usize) -> Vec<f64> {
         let m = DMatrix::from_column_slice(d, d, a);
         SymmetricMatrix::from_lower(&m).unwrap().as_slice().to_vec()
-    }
-
-    /// Entry (i, j), i ≥ j or both in one tile, of tiled storage.
-    fn tiled_entry(t: &[f64], d: usize, i: usize, j: usize) -> f64 {
-        let (ti, tj) = if i / TILE >= j / TILE { (i, j) } else { (j, i) };
-        let k = tile_index(ti / TILE, tj / TILE, tile_rows(d));
-        t[k * 64 + (tj % TILE) * TILE + ti % TILE]
     }
 
     fn columns(d: usize, m: usize) -> Vec<f64> {
@@ -873,31 +865,6 @@ mod tests {
         a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
     }
 
-    /// Every stored entry past d is +0 and every diagonal tile is its own exact mirror.
-    fn assert_layout(t: &[f64], d: usize, what: &str) {
-        let b = tile_rows(d);
-        for tj in 0..b {
-            for ti in tj..b {
-                let tile = &t[tile_index(ti, tj, b) * 64..][..64];
-                for jj in 0..TILE {
-                    for ii in 0..TILE {
-                        let (i, j) = (ti * TILE + ii, tj * TILE + jj);
-                        let v = tile[jj * TILE + ii];
-                        if i >= d || j >= d {
-                            assert_eq!(v.to_bits(), 0, "{what}: padding ({i},{j})");
-                        } else if ti == tj {
-                            assert_eq!(
-                                v.to_bits(),
-                                tile[ii * TILE + jj].to_bits(),
-                                "{what}: ({i},{j})"
-                            );
-                        }
-                    }
-                }
-            }
-        }
-    }
-
     #[test]
     fn gram_update_matches_naive_keeps_the_layout_and_is_path_independent() {
         // Sizes around the tile width and the sizes conditioning uses.
@@ -909,14 +876,15 @@ mod tests {
             for m in [0, 1, 2, 3, 4, 5, 6, 7, 18, 19] {
                 let (got, finite) = minus_gram_path(Path::Portable, &sig, &ct, d, m);
                 assert_eq!(finite, Some(true), "d={d} m={m}");
-                assert_layout(&got, d, &format!("d={d} m={m}"));
+                let got_matrix = SymmetricMatrix::from_storage(d, &got);
+                got_matrix.assert_layout(&format!("d={d} m={m}"));
                 for j in 0..d {
                     for i in j..d {
                         let mut naive = a[j * d + i];
                         for k in 0..m {
                             naive -= ct[k * ld + j] * ct[k * ld + i];
                         }
-                        let g = tiled_entry(&got, d, i, j);
+                        let g = got_matrix.get(i, j);
                         assert!((g - naive).abs() < 1e-12, "d={d} m={m} ({i},{j})");
                     }
                 }

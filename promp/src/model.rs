@@ -918,14 +918,10 @@ impl ProMp {
         let mean_finite =
             crate::kernels::add_columns(out.mu_w.as_mut_slice(), self.mu_w.as_slice(), ct, ld, v);
         // Σ* = Σ − Cᵀ C, tile by tile (exactly symmetric), written over out's old Σ_ω buffer.
-        let mut diagonal_finite = false;
-        let written = out.sigma_w.overwrite(dn, |values| {
-            let sig = self.sigma_w.as_slice();
+        let sig = self.sigma_w.as_slice();
+        let diagonal_finite = out.sigma_w.overwrite(dn, |values| {
             crate::kernels::minus_gram_tiles(values, sig, ct, dn, m)
-                .map(|finite| diagonal_finite = finite)
-                .is_some()
-        });
-        let diagonal_finite = diagonal_finite && written;
+        }) == Some(true);
         // Σ_ω was finite, so a NaN/∞ anywhere in C shows up on the diagonal (Σ_jj − Σ_k C_kj²).
         if !(diagonal_finite && mean_finite) {
             return Err(PrompError::NotPositiveDefinite {

@@ -134,16 +134,9 @@ impl SymmetricMatrix {
         let n = self.n;
         let mut m = DMatrix::zeros(n, n);
         let dense = m.as_mut_slice();
-        for (tj, ti, tile) in self.tiles_with_position() {
-            // Each stored column segment, and its mirror for off-diagonal tiles.
-            for jj in 0..TILE.min(n - tj * TILE) {
-                let j = tj * TILE + jj;
-                for ii in 0..TILE.min(n - ti * TILE) {
-                    let (i, v) = (ti * TILE + ii, tile.0[jj * TILE + ii]);
-                    dense[j * n + i] = v;
-                    dense[i * n + j] = v;
-                }
-            }
+        for (i, j, v) in self.stored().filter(|&(i, j, _)| i < n && j < n) {
+            dense[j * n + i] = v;
+            dense[i * n + j] = v;
         }
         m
     }
@@ -155,27 +148,49 @@ impl SymmetricMatrix {
 
     /// The first entry (i ≥ j, column by column) that is NaN or infinite, as (i, j).
     pub fn first_non_finite(&self) -> Option<(usize, usize)> {
-        let n = self.n;
-        let mut first: Option<(usize, usize)> = None;
-        for (tj, ti, tile) in self.tiles_with_position() {
-            for (k, v) in tile.0.iter().enumerate() {
-                let (i, j) = (ti * TILE + k % TILE, tj * TILE + k / TILE);
-                let earlier = |(fi, fj): (usize, usize)| (j, i) < (fj, fi);
-                if !v.is_finite() && i >= j && i < n && first.is_none_or(earlier) {
-                    first = Some((i, j));
-                }
-            }
-        }
-        first
+        self.stored()
+            .filter(|&(i, j, v)| i >= j && i < self.n && !v.is_finite())
+            .map(|(i, j, _)| (i, j))
+            .min_by_key(|&(i, j)| (j, i))
     }
 
-    /// Every tile with its tile column and tile row, in storage order.
-    fn tiles_with_position(&self) -> impl Iterator<Item = (usize, usize, &Tile)> {
+    /// Every stored value with its (i, j), padding and both halves of diagonal tiles included,
+    /// in storage order.
+    fn stored(&self) -> impl Iterator<Item = (usize, usize, f64)> + '_ {
         let b = tile_rows(self.n);
         (0..b)
-            .flat_map(move |tj| (tj..b).map(move |ti| (tj, ti)))
+            .flat_map(move |tj| (tj..b).map(move |ti| (ti, tj)))
             .zip(&self.tiles)
-            .map(|((tj, ti), t)| (tj, ti, t))
+            .flat_map(|((ti, tj), tile)| {
+                tile.0
+                    .iter()
+                    .enumerate()
+                    .map(move |(k, &v)| (ti * TILE + k % TILE, tj * TILE + k / TILE, v))
+            })
+    }
+
+    /// The matrix whose flat storage is `values` (a kernel's output), for the tests.
+    #[cfg(test)]
+    pub(crate) fn from_storage(n: usize, values: &[f64]) -> SymmetricMatrix {
+        let mut m = SymmetricMatrix::zeros(n);
+        m.as_mut_slice().copy_from_slice(values);
+        m
+    }
+
+    /// Asserts the layout's invariants: every value past n is +0, and every diagonal tile is its
+    /// own exact mirror.
+    #[cfg(test)]
+    pub(crate) fn assert_layout(&self, what: &str) {
+        for (i, j, v) in self.stored() {
+            if i >= self.n || j >= self.n {
+                assert_eq!(v.to_bits(), 0, "{what}: padding ({i},{j})");
+            } else if i / TILE == j / TILE {
+                // The transposed element of the same diagonal tile.
+                let t = tile_index(i / TILE, j / TILE, tile_rows(self.n));
+                let mirror = self.as_slice()[t * TILE * TILE + (i % TILE) * TILE + j % TILE];
+                assert_eq!(v.to_bits(), mirror.to_bits(), "{what}: ({i},{j})");
+            }
+        }
     }
 
     /// All tiles as one slice of `tile_count(n) · 64` values (64-byte aligned).
@@ -201,14 +216,14 @@ impl SymmetricMatrix {
     }
 
     /// Makes this an n×n matrix whose storage `write` fills completely: `write` gets the
-    /// (uninitialised) `tile_count(n) · 64` values, reusing the allocation, and returns whether
-    /// it wrote them all (else the matrix becomes n×n zeros). Skips zeroing 53 KB that is
-    /// overwritten at once.
-    pub(crate) fn overwrite(
+    /// (uninitialised) `tile_count(n) · 64` values, reusing the allocation, and returns `Some`
+    /// if it wrote them all (`None`: the matrix becomes n×n zeros). Returns what `write`
+    /// returned. Skips zeroing 53 KB that is overwritten at once.
+    pub(crate) fn overwrite<R>(
         &mut self,
         n: usize,
-        write: impl FnOnce(&mut [std::mem::MaybeUninit<f64>]) -> bool,
-    ) -> bool {
+        write: impl FnOnce(&mut [std::mem::MaybeUninit<f64>]) -> Option<R>,
+    ) -> Option<R> {
         let count = tile_count(n);
         self.n = n;
         self.tiles.clear();
@@ -221,14 +236,14 @@ impl SymmetricMatrix {
                 count * TILE * TILE,
             )
         };
-        if write(values) {
+        let written = write(values);
+        if written.is_some() {
             // SAFETY: `write` initialised all `count` tiles.
             unsafe { self.tiles.set_len(count) };
-            true
         } else {
             self.tiles.resize(count, Tile::ZERO);
-            false
         }
+        written
     }
 }
 
@@ -267,22 +282,9 @@ mod tests {
             assert_eq!(s.to_dense(), m, "n = {n}");
             assert_eq!(s.as_slice().len(), tile_count(n) * 64);
             assert_eq!(s.as_slice().as_ptr() as usize % 64, 0);
-            let b = tile_rows(n);
-            for tj in 0..b {
-                for ti in tj..b {
-                    let t = &s.as_slice()[tile_index(ti, tj, b) * 64..][..64];
-                    for jj in 0..TILE {
-                        for ii in 0..TILE {
-                            let (i, j) = (ti * TILE + ii, tj * TILE + jj);
-                            let v = t[jj * TILE + ii];
-                            if i >= n || j >= n {
-                                assert_eq!(v.to_bits(), 0, "padding ({i},{j}), n = {n}");
-                            } else {
-                                assert_eq!(v, m[(i, j)], "({i},{j}), n = {n}");
-                            }
-                        }
-                    }
-                }
+            s.assert_layout(&format!("n = {n}"));
+            for (i, j, v) in s.stored().filter(|&(i, j, _)| i < n && j < n) {
+                assert_eq!(v, m[(i, j)], "({i},{j}), n = {n}");
             }
         }
     }
