@@ -8,7 +8,7 @@ APT_PACKAGES=(libmujoco-dev libmujoco-samples libclang-dev rt-tests fonts-dejavu
 
 log() { printf '\033[1m[x]\033[0m %s\n' "$*" >&2; }
 
-setup() {
+packages() {
     local missing=()
     for p in "${APT_PACKAGES[@]}"; do
         dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
@@ -26,6 +26,10 @@ setup() {
         log "cargo not found: install a Rust toolchain >= 1.89 (rustup), then rerun ./x setup"
         exit 1
     fi
+}
+
+setup() {
+    packages
     log "building the workspace (release)"
     cargo build --release --workspace --locked
 }
@@ -37,9 +41,11 @@ demo() {
 }
 
 tests() {
-    setup
-    log "running the test suite (release)"
-    cargo test --workspace --release --locked
+    packages
+    # The `ci` profile (Cargo.toml): optimised code, built without LTO; the integration tests
+    # run the binaries built next to them (target/ci/mimicd, target/ci/mimic).
+    log "building and running the test suite (profile ci)"
+    cargo test --workspace --profile ci --locked
 }
 
 bench() {
@@ -60,7 +66,7 @@ case "${1:-help}" in
         sed -n '2p' "$0"
         echo "  setup  install Debian packages (apt-get) and build everything"
         echo "  demo   setup, then the main job (the digits demo, headless)"
-        echo "  test   setup, then the whole test suite"
+        echo "  test   install the Debian packages, then build and run the whole test suite"
         echo "  bench  setup, then the benchmarks (figures as ratios against baselines)"
         ;;
     *) echo "unknown command '$1'; try ./x help" >&2; exit 2 ;;

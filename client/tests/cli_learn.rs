@@ -37,10 +37,7 @@ impl Drop for Scratch {
     }
 }
 
-const LASA: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../../shared/data/lasa/Angle.csv"
-);
+const LASA: &str = concat!(env!("MIMIC_DATA_DIR"), "/lasa/Angle.csv");
 
 #[test]
 fn synth_then_learn_recordings() {

@@ -31,11 +31,12 @@ use nalgebra::{UnitQuaternion, Vector3};
 
 use crate::ik::{residuals, Ik, IkConfig, IkStatus};
 use crate::limits::JointLimits;
-use crate::motion::{min_jerk, JointMotion};
+use crate::motion::JointMotion;
 use crate::plan::{skill_name_bytes, LinearPlan, Plan, SKILL_NAME_LEN};
 use crate::rt::{FaultReason, RejectReason, Retired, RtCommand, RtEvent, RunResult};
 use crate::telemetry::{pose7, ExecState, TelemetrySample};
 use crate::RtError;
+use mimic_promp::timing::min_jerk;
 
 /// Tuning of the executor (motions, settling, fault thresholds, control law).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -590,12 +591,12 @@ impl Executor {
         if !self.cfg.gravity_compensation {
             return;
         }
+        // The arm's own joints only: loose objects (free joints) must keep their weight.
         // qfrc_bias is from the last forward pass (start of the previous step): one step stale,
         // which is far below the servo's resolution at 1 kHz.
-        let n = d.qfrc_bias().len().min(d.qfrc_applied().len());
-        for i in 0..n {
-            let b = d.qfrc_bias()[i];
-            d.qfrc_applied_mut()[i] = b;
+        for &dof in &self.dof_adr {
+            let b = d.qfrc_bias()[dof];
+            d.qfrc_applied_mut()[dof] = b;
         }
     }
 

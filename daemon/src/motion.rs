@@ -186,16 +186,6 @@ impl JointMotion {
     }
 }
 
-/// Minimum-jerk time scaling s(τ) = 10τ³ − 15τ⁴ + 6τ⁵ on τ ∈ [0, 1], with ds/dτ.
-pub fn min_jerk(tau: f64) -> (f64, f64) {
-    let t = tau.clamp(0.0, 1.0);
-    let t2 = t * t;
-    let t3 = t2 * t;
-    let s = t3 * (10.0 - 15.0 * t + 6.0 * t2);
-    let ds = 30.0 * t2 * (1.0 - 2.0 * t + t2);
-    (s, ds)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -243,13 +233,5 @@ mod tests {
         }
         // 2 rad/s at 15 rad/s² needs ≈ 0.13 s plus jerk ramps.
         assert!(n > 100 && n < 400, "{n} ticks");
-    }
-
-    #[test]
-    fn min_jerk_endpoints() {
-        assert_eq!(min_jerk(0.0), (0.0, 0.0));
-        let (s, ds) = min_jerk(1.0);
-        assert!((s - 1.0).abs() < 1e-15 && ds.abs() < 1e-12);
-        assert!((min_jerk(0.5).0 - 0.5).abs() < 1e-15);
     }
 }

@@ -17,8 +17,8 @@ use mimic_learn::camera::{hand_offset, DepthImage, DepthOptions};
 use mimic_learn::frame::TableFrame;
 use mimic_learn::hand::{tcp_pose, Handedness, N_KEYPOINTS};
 use mimic_learn::pipeline::{learn, prepare, Input, LearnOptions, PrepareOptions};
-use mimic_learn::synth::{self, SetKind, SynthOptions, Task};
 use mimic_promp::FitOptions;
+use mimic_synth::{self as synth, SetKind, SynthOptions, Task};
 use nalgebra::DMatrix;
 use rayon::prelude::*;
 

@@ -218,6 +218,9 @@ pub struct DepthOptions {
     pub surface_to_joint_m: f64,
 }
 
+/// Default distance from the visible skin to the joint centre along the viewing ray (metres).
+pub const DEFAULT_SURFACE_TO_JOINT_M: f64 = 0.010;
+
 impl Default for DepthOptions {
     fn default() -> Self {
         DepthOptions {
@@ -229,7 +232,7 @@ impl Default for DepthOptions {
                 kp::LITTLE_MCP,
             ],
             window_radius: 1,
-            surface_to_joint_m: 0.010,
+            surface_to_joint_m: DEFAULT_SURFACE_TO_JOINT_M,
         }
     }
 }

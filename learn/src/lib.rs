@@ -5,11 +5,12 @@
 //! normalised-hand-frame offset), [`frame`] (table frame from three points), [`workspace`]
 //! (scaling and placement into the robot workspace), [`align`] (time normalisation, DTW, idle
 //! trimming, gap filling), [`io`] (recording, pose CSV and LASA readers), [`pipeline`] (the
-//! entry point that turns inputs into `mimic_promp::Demo`s and a skill file) and [`synth`]
-//! (synthetic RGB-D hand recordings with ground truth).
+//! entry point that turns inputs into `mimic_promp::Demo`s and a skill file) and [`shape`]
+//! (timing-free comparison of a mean path with the demonstrated ones). Synthetic recordings
+//! with ground truth are written by the separate `mimic-synth` crate.
 //!
-//! The crate is a pure library: it reads the files it is asked to read, writes only what
-//! [`synth`] is asked to write, and never prints.
+//! The crate is a pure library: it reads the files it is asked to read, writes nothing, and
+//! never prints.
 
 #![warn(missing_docs)]
 
@@ -21,7 +22,7 @@ pub mod frame;
 pub mod hand;
 pub mod io;
 pub mod pipeline;
-pub mod synth;
+pub mod shape;
 pub mod workspace;
 
 pub use error::LearnError;

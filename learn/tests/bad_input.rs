@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use mimic_learn::pipeline::{prepare, Input, PrepareOptions};
-use mimic_learn::synth::{self, Noise, SynthOptions, Task};
+use mimic_synth::{self as synth, Noise, SynthOptions, Task};
 
 fn recording(dir: &Path, index: usize) {
     let opts = SynthOptions {

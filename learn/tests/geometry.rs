@@ -179,7 +179,7 @@ fn time_normalisation_resamples_linearly() {
 fn table_points_given_as_pixels_are_back_projected_through_depth() {
     use mimic_learn::camera::DepthOptions;
     use mimic_learn::io::{read_recording, TablePoint, TableSpec};
-    use mimic_learn::synth::{self, Noise, SynthOptions, Task};
+    use mimic_synth::{self as synth, Noise, SynthOptions, Task};
     let dir = tempfile::tempdir().unwrap();
     let opts = SynthOptions {
         noise: Noise::NONE,

@@ -1,10 +1,10 @@
 //! Whole pipeline: synthetic recordings and LASA → Demos → ProMP → skill file.
 
 use mimic_learn::pipeline::{learn, prepare, Alignment, Input, LearnOptions, PrepareOptions};
-use mimic_learn::synth::{self, SetKind, SynthOptions};
 use mimic_learn::workspace::Workspace;
 use mimic_promp::skill::SkillFile;
 use mimic_promp::FitOptions;
+use mimic_synth::{self as synth, SetKind, SynthOptions};
 
 fn learn_opts(n: usize) -> LearnOptions {
     LearnOptions {
@@ -128,10 +128,7 @@ fn place_set_subtracts_starts() {
 
 #[test]
 fn lasa_angle_learns() {
-    let path = std::path::PathBuf::from(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../shared/data/lasa/Angle.csv"
-    ));
+    let path = std::path::PathBuf::from(concat!(env!("MIMIC_DATA_DIR"), "/lasa/Angle.csv"));
     let p = prepare(&[Input::Lasa(path)], &PrepareOptions::default()).unwrap();
     assert_eq!(p.demos.len(), 7);
     assert_eq!(p.demos[0].y.nrows(), 1000);
@@ -146,7 +143,7 @@ fn lasa_angle_learns() {
 #[test]
 fn placement_maps_ground_truth_like_the_demos() {
     use mimic_learn::conv::{quat_from_na, vec_from_na};
-    use mimic_learn::synth::{Noise, Task};
+    use mimic_synth::{Noise, Task};
     let root = tempfile::tempdir().unwrap();
     let so = SynthOptions {
         seed: 21,

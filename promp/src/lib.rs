@@ -10,6 +10,7 @@
 //! - [`SymmetricMatrix`]: how Σ_ω is stored (its lower triangle of aligned 8×8 tiles, the layout
 //!   conditioning streams fastest).
 //! - [`metrics`], [`task_space`], [`skill`]: quality figures, pose ↔ task vector, skill files.
+//! - [`timing`]: the minimum-jerk time scaling shared by synthetic demonstrators and executors.
 //!
 //! Pure library: no I/O except [`skill::SkillFile::load`]/[`skill::SkillFile::save`], never prints.
 
@@ -26,6 +27,7 @@ mod model;
 pub mod skill;
 mod symmetric;
 pub mod task_space;
+pub mod timing;
 
 pub use basis::Basis;
 pub use error::PrompError;

@@ -1,5 +1,5 @@
 //! LASA handwriting: the engine against a plain dense least-squares computation of the same
-//! formulation, written here from scratch, on every shape in `../shared/data/lasa/`.
+//! formulation, written here from scratch, on every bundled shape in `data/lasa/`.
 
 use std::path::PathBuf;
 
@@ -8,10 +8,7 @@ use mimic_promp::{Basis, Demo, FitOptions, ProMp};
 use nalgebra::{DMatrix, DVector};
 
 fn lasa_dir() -> PathBuf {
-    PathBuf::from(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../shared/data/lasa"
-    ))
+    PathBuf::from(concat!(env!("MIMIC_DATA_DIR"), "/lasa"))
 }
 
 /// Parses `demo,t,x_mm,y_mm` into one 2-D demo (mm) per demo index.
@@ -47,7 +44,7 @@ fn load_shape(path: &PathBuf) -> Vec<Demo> {
 
 fn shapes() -> Vec<(String, Vec<Demo>)> {
     let mut paths: Vec<PathBuf> = std::fs::read_dir(lasa_dir())
-        .expect("../shared/data/lasa must exist next to the repository")
+        .expect("data/lasa (bundled with the repository)")
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.extension().is_some_and(|x| x == "csv"))
         .collect();

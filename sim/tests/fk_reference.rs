@@ -1,5 +1,7 @@
 //! Forward kinematics of our `tcp` site equals the reference Panda's (MuJoCo Menagerie skeleton)
-//! at random configurations within the joint limits.
+//! at random configurations within the joint limits. The reference poses are a committed fixture
+//! (`fixtures/panda_reference_fk.csv`, written once by `examples/reference_fk.rs` from the Menagerie
+//! model); nothing outside this repository is read.
 //!
 //! Orientation: our hand is mounted at exactly -pi/4 about the flange z axis; the reference
 //! writes that mount as the 7-digit quaternion (0.9238795, 0, 0, -0.3826834), which is
@@ -8,12 +10,47 @@
 //! it removed. The flange (link7) frames, which carry no such rounding, are compared directly.
 
 use mimic_sim::{kinematics, panda, scene_path, Data, Model};
-use rand::{Rng, SeedableRng};
+use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
 
-const REFERENCE: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../../shared/reference/panda_menagerie_kinematic.xml"
-);
+/// Reference poses computed once from the Menagerie Panda by `examples/reference_fk.rs`.
+const REFERENCE: &str = include_str!("fixtures/panda_reference_fk.csv");
+
+/// One row of the fixture: a configuration and the reference model's poses there.
+struct Reference {
+    q: [f64; 7],
+    tcp_pos: Vector3<f64>,
+    tcp_rot: Matrix3<f64>,
+    flange_pos: Vector3<f64>,
+    flange_quat: UnitQuaternion<f64>,
+}
+
+fn reference_rows() -> Vec<Reference> {
+    let mut lines = REFERENCE.lines().filter(|l| !l.starts_with('#'));
+    let header = lines.next().expect("fixture header");
+    assert_eq!(header.split(',').count(), 26, "fixture columns");
+    lines
+        .enumerate()
+        .map(|(i, l)| {
+            let v: Vec<f64> = l
+                .split(',')
+                .map(|c| {
+                    c.parse()
+                        .unwrap_or_else(|e| panic!("fixture row {i}: {c:?}: {e}"))
+                })
+                .collect();
+            assert_eq!(v.len(), 26, "fixture row {i}");
+            Reference {
+                q: std::array::from_fn(|k| v[k]),
+                tcp_pos: Vector3::new(v[7], v[8], v[9]),
+                tcp_rot: Matrix3::from_row_slice(&v[10..19]),
+                flange_pos: Vector3::new(v[19], v[20], v[21]),
+                flange_quat: UnitQuaternion::from_quaternion(Quaternion::new(
+                    v[22], v[23], v[24], v[25],
+                )),
+            }
+        })
+        .collect()
+}
 
 struct Fk {
     m: Model,
@@ -41,7 +78,7 @@ impl Fk {
         }
     }
 
-    fn pose(&mut self, q: &[f64; 7]) -> (nalgebra::Vector3<f64>, nalgebra::Matrix3<f64>) {
+    fn pose(&mut self, q: &[f64; 7]) -> (Vector3<f64>, Matrix3<f64>) {
         for (adr, qi) in self.qadr.iter().zip(q) {
             self.d.qpos_mut()[*adr] = *qi;
         }
@@ -49,18 +86,15 @@ impl Fk {
         (self.d.site_pos(self.tcp), self.d.site_rot(self.tcp))
     }
 
-    fn flange(&self) -> (nalgebra::Vector3<f64>, nalgebra::UnitQuaternion<f64>) {
+    fn flange(&self) -> (Vector3<f64>, UnitQuaternion<f64>) {
         (self.d.body_pos(self.link7), self.d.body_quat(self.link7))
     }
 }
 
-/// Angle (rad) of the hand mount about the flange z axis, measured from the model's FK at q = 0.
-fn hand_mount(fk: &mut Fk) -> f64 {
-    let (_, r) = fk.pose(&[0.0; 7]);
-    fk.pose(&[0.0; 7]);
-    let (_, flange) = fk.flange();
-    let rel = flange.to_rotation_matrix().matrix().transpose() * r;
-    let axis_err = (rel.column(2) - nalgebra::Vector3::z()).norm();
+/// Angle (rad) of the hand mount about the flange z axis, from the TCP and flange frames at q = 0.
+fn hand_mount(tcp_rot: &Matrix3<f64>, flange: &UnitQuaternion<f64>) -> f64 {
+    let rel = flange.to_rotation_matrix().matrix().transpose() * tcp_rot;
+    let axis_err = (rel.column(2) - Vector3::z()).norm();
     assert!(
         axis_err < 1e-12,
         "hand mount must be a pure rotation about z"
@@ -69,8 +103,8 @@ fn hand_mount(fk: &mut Fk) -> f64 {
 }
 
 /// Rotation angle of `r`, accurate near zero (acos of the trace loses half the digits there).
-fn rotation_angle(r: nalgebra::Matrix3<f64>) -> f64 {
-    let s = nalgebra::Vector3::new(
+fn rotation_angle(r: Matrix3<f64>) -> f64 {
+    let s = Vector3::new(
         r[(2, 1)] - r[(1, 2)],
         r[(0, 2)] - r[(2, 0)],
         r[(1, 0)] - r[(0, 1)],
@@ -83,17 +117,21 @@ fn rotation_angle(r: nalgebra::Matrix3<f64>) -> f64 {
 
 #[test]
 fn tcp_matches_reference_model_at_random_configurations() {
+    let reference = reference_rows();
+    assert_eq!(
+        reference.len(),
+        104,
+        "q = 0, home, both limits and 100 random configurations"
+    );
+    assert_eq!(
+        reference[0].q, [0.0; 7],
+        "the fixture starts at q = 0 (the hand mount)"
+    );
+    assert_eq!(reference[1].q, panda::HOME_Q, "then home");
     let mut ours = Fk::new(&scene_path("panda").expect("panda"));
-    let mut reference = Fk::new(std::path::Path::new(REFERENCE));
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x5eed);
-    let mut configs: Vec<[f64; 7]> = vec![panda::HOME_Q, panda::Q_MIN, panda::Q_MAX];
-    for _ in 0..100 {
-        configs.push(std::array::from_fn(|i| {
-            rng.gen_range(panda::Q_MIN[i]..=panda::Q_MAX[i])
-        }));
-    }
-    let ours_mount = hand_mount(&mut ours);
-    let ref_mount = hand_mount(&mut reference);
+    let (_, r0) = ours.pose(&[0.0; 7]);
+    let ours_mount = hand_mount(&r0, &ours.flange().1);
+    let ref_mount = hand_mount(&reference[0].tcp_rot, &reference[0].flange_quat);
     assert!(
         (ours_mount + std::f64::consts::FRAC_PI_4).abs() < 1e-15,
         "our hand is at -pi/4: {ours_mount}"
@@ -103,26 +141,28 @@ fn tcp_matches_reference_model_at_random_configurations() {
         delta.abs() < 1e-7,
         "reference hand mount differs by more than rounding: {delta:e}"
     );
-    // Rotation that maps our TCP frame onto the reference's (about the shared tool z axis).
-    let fix = *nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::z_axis(), delta).matrix();
+    // Rotation that maps our TCP frame onto the reference's (about the common tool z axis).
+    let fix = *nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), delta).matrix();
     let (mut worst_p, mut worst_r, mut worst_flange, mut worst_raw) =
         (0.0f64, 0.0f64, 0.0f64, 0.0f64);
     let mut spread = 0.0f64;
     let (p0, _) = ours.pose(&panda::HOME_Q);
-    for q in &configs {
-        let (p, r) = ours.pose(q);
-        let (pr, rr) = reference.pose(q);
+    for row in &reference {
+        let (p, r) = ours.pose(&row.q);
+        let (pr, rr) = (row.tcp_pos, row.tcp_rot);
         worst_p = worst_p.max((p - pr).norm());
         // Angle of the relative rotation R_ref^T R (with the reference's mount rounding removed).
-        let angle = rotation_angle;
-        worst_r = worst_r.max(angle(rr.transpose() * r * fix));
-        worst_raw = worst_raw.max(angle(rr.transpose() * r));
-        let ((fp, fq), (fpr, fqr)) = (ours.flange(), reference.flange());
-        worst_flange = worst_flange.max((fp - fpr).norm()).max(rotation_angle(
-            fqr.to_rotation_matrix().matrix().transpose() * fq.to_rotation_matrix().matrix(),
-        ));
+        worst_r = worst_r.max(rotation_angle(rr.transpose() * r * fix));
+        worst_raw = worst_raw.max(rotation_angle(rr.transpose() * r));
+        let (fp, fq) = ours.flange();
+        worst_flange = worst_flange
+            .max((fp - row.flange_pos).norm())
+            .max(rotation_angle(
+                row.flange_quat.to_rotation_matrix().matrix().transpose()
+                    * fq.to_rotation_matrix().matrix(),
+            ));
         assert!(
-            (r.transpose() * r - nalgebra::Matrix3::identity()).norm() < 1e-12,
+            (r.transpose() * r - Matrix3::identity()).norm() < 1e-12,
             "orthonormal"
         );
         spread = spread.max((p - p0).norm());
@@ -143,7 +183,7 @@ fn tcp_matches_reference_model_at_random_configurations() {
         worst_raw <= 1e-7,
         "raw TCP orientation difference {worst_raw:e} rad"
     );
-    eprintln!("FK vs reference over {} configs: pos {worst_p:e} m, rot {worst_r:e} rad (raw {worst_raw:e}), flange {worst_flange:e}", configs.len());
+    eprintln!("FK vs reference over {} configs: pos {worst_p:e} m, rot {worst_r:e} rad (raw {worst_raw:e}), flange {worst_flange:e}", reference.len());
     // The sample really exercised the workspace (guards against FK that ignores q).
     assert!(spread > 0.5, "TCP spread {spread} m");
 }

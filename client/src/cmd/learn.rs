@@ -60,7 +60,7 @@ In draw mode the demonstrations are scaled (only if too large) and moved into th
 centred in x–y with their lowest point --z-clearance above the box floor, so the pen touches the \
 sheet. In place mode each demonstration's start is subtracted.\n\n\
 The recording format is described in learn/README.md.",
-    after_help = "Examples:\n  mimic learn --format lasa ../shared/data/lasa/Angle.csv --basis 18 -o angle.json\n  \
+    after_help = "Examples:\n  mimic learn --format lasa data/lasa/Angle.csv --basis 18 -o angle.json\n  \
 mimic learn --format recording synth/digit_3/demo_* --basis 18 --align dtw -o digit3.json\n  \
 mimic learn --format recording place/demo_* --mode place --basis 12 -o place.json\n  \
 mimic learn --format lasa Angle.csv -o angle.json --sweep 4:30 --plot fig5.png"

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use mimic_learn::synth::{self, Noise, SetKind, SynthOptions};
+use mimic_synth::{self as synth, Noise, SetKind, SynthOptions};
 
 use crate::exit::{Exit, UNAVAILABLE};
 use crate::Global;

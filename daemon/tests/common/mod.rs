@@ -13,18 +13,15 @@ use mimic_promp::{fit_weights, Basis, Demo, Evaluator};
 use mimic_sim::{panda, scene_path, Data, Model};
 use nalgebra::{DMatrix, UnitQuaternion, Vector3};
 
-/// Path of a LASA shape relative to the workspace (CI keeps `shared/` next to the repo).
+/// Path of a bundled LASA shape (`data/lasa`).
 pub fn lasa_path(shape: &str) -> String {
-    format!(
-        "{}/../../shared/data/lasa/{shape}.csv",
-        env!("CARGO_MANIFEST_DIR")
-    )
+    format!("{}/lasa/{shape}.csv", env!("MIMIC_DATA_DIR"))
 }
 
 /// Demo `demo` of a LASA shape as (x, y) in metres: scaled so its larger extent is `size_m`,
 /// centred on `centre` (x, y) at height `z`.
 pub fn lasa_xyz(shape: &str, demo: u32, size_m: f64, centre: (f64, f64), z: f64) -> Vec<[f64; 3]> {
-    let text = std::fs::read_to_string(lasa_path(shape)).expect("LASA csv (../shared/data/lasa)");
+    let text = std::fs::read_to_string(lasa_path(shape)).expect("LASA csv (data/lasa)");
     let mut pts = Vec::new();
     for (i, line) in text.lines().enumerate().skip(1) {
         let f: Vec<&str> = line.split(',').collect();

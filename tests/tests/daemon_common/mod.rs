@@ -155,9 +155,7 @@ pub const DRAW_Z: f64 = 0.0007;
 /// Learns a 3-D (x, y, z) skill from one LASA shape: every demonstration scaled so the shape
 /// spans `size_m`, centred on the sheet at (0.5, 0), at height [`DRAW_Z`]; 18 basis functions.
 pub fn lasa_skill(shape: &str, name: &str, size_m: f64, duration_s: f64) -> (SkillFile, ProMp) {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data/lasa/").to_string()
-        + shape
-        + ".csv";
+    let path = concat!(env!("MIMIC_DATA_DIR"), "/lasa/").to_string() + shape + ".csv";
     let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("reading {path}: {e}"));
     let mut rows: Vec<(usize, f64, f64, f64)> = Vec::new();
     for (i, line) in text.lines().enumerate().skip(1) {

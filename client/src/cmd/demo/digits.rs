@@ -9,8 +9,8 @@ use std::time::Instant;
 
 use anyhow::Context;
 use mimic_learn::pipeline::{self, Input, LearnOptions, Learned, PrepareOptions, Prepared};
-use mimic_learn::synth::{self, SynthOptions, Task};
 use mimic_promp::FitOptions;
+use mimic_synth::{self as synth, SynthOptions, Task};
 use nalgebra::DMatrix;
 use rayon::prelude::*;
 use serde::Serialize;

@@ -17,7 +17,7 @@ use crate::exit::{Exit, FAILURE, UNAVAILABLE};
 use crate::Global;
 
 /// The LASA subset shipped next to the repository.
-pub const DEFAULT_DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data/lasa");
+pub const DEFAULT_DATA: &str = concat!(env!("MIMIC_DATA_DIR"), "/lasa");
 
 /// Arguments of `mimic demo lasa`.
 #[derive(Debug, clap::Args)]
@@ -25,7 +25,7 @@ pub struct Args {
     /// Shape to learn: the name of a CSV in the data folder, e.g. Angle, CShape, Sine.
     #[arg(long)]
     pub shape: String,
-    /// Folder of LASA CSVs (`demo,t,x_mm,y_mm`); default: ../shared/data/lasa next to the repository.
+    /// Folder of LASA CSVs (`demo,t,x_mm,y_mm`); default: the bundled data/lasa.
     #[arg(long)]
     pub data: Option<PathBuf>,
     /// Basis functions per dimension.

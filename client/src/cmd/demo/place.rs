@@ -11,10 +11,10 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use mimic_learn::synth::{self, SynthOptions, Task};
 use mimic_learn::workspace::{Mode, PlaceOptions, Workspace};
 use mimic_promp::{FitOptions, Observation, SymmetricMatrix};
 use mimic_shm_schema::TelemetryMsg;
+use mimic_synth::{self as synth, SynthOptions, Task};
 use nalgebra::{Quaternion, UnitQuaternion};
 use rayon::prelude::*;
 use serde::Serialize;

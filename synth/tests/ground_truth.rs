@@ -4,7 +4,7 @@ use mimic_learn::camera::DepthOptions;
 use mimic_learn::conv::angle_between;
 use mimic_learn::io::read_recording;
 use mimic_learn::pipeline::{self, Input, PrepareOptions};
-use mimic_learn::synth::{self, Noise, SynthOptions, Task};
+use mimic_synth::{self as synth, Noise, SynthOptions, Task};
 
 struct Errors {
     pos_rms: f64,

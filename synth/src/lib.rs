@@ -21,24 +21,24 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::camera::{DepthImage, Intrinsics};
-use crate::error::LearnError;
-use crate::hand::{kp, tcp_pose, Handedness, Pose, N_KEYPOINTS};
-use crate::io::{depth_path, CameraFile, TablePoint, TableSpec};
+use mimic_learn::camera::{DepthImage, Intrinsics, DEFAULT_SURFACE_TO_JOINT_M};
+use mimic_learn::error::LearnError;
+use mimic_learn::hand::{kp, tcp_pose, Handedness, Pose, N_KEYPOINTS};
+use mimic_learn::io::{depth_path, CameraFile, TablePoint, TableSpec};
+use mimic_promp::timing::min_jerk;
+use mimic_sim::scene::{CUBE_SIZE, SHEET_CENTER, SHEET_TOP_Z, TARGET_CENTER};
 
-/// Height of the sheet's top surface above the table (metres).
-pub const SHEET_TOP_Z: f64 = 0.0002;
-/// Centre of the A4 sheet (and of the table's drawing area).
-pub const SHEET_CENTRE: DVec3 = DVec3::new(0.5, 0.0, 0.0);
-/// Centre of the pick-and-place target area (robot's right).
-pub const TARGET_CENTRE: DVec3 = DVec3::new(0.5, -0.3, 0.0);
+/// Centre of the A4 sheet (and of the table's drawing area), on the table top.
+const SHEET_CENTRE: DVec3 = DVec3::new(SHEET_CENTER[0], SHEET_CENTER[1], 0.0);
+/// Centre of the pick-and-place target area (robot's right), on the table top.
+const TARGET_CENTRE: DVec3 = DVec3::new(TARGET_CENTER[0], TARGET_CENTER[1], 0.0);
 /// Half the edge of the cube being placed.
-pub const CUBE_HALF: f64 = 0.02;
+const CUBE_HALF: f64 = CUBE_SIZE / 2.0;
 /// Distance from the pinch point (TCP) to the pen tip along the TCP z-axis.
 pub const PEN_TIP_OFFSET: f64 = 0.03;
-/// Radius of the rendered sphere around the palm keypoints (wrist, MCPs), metres; equals the
-/// pipeline's default `surface_to_joint_m`.
-pub const PALM_RADIUS: f64 = 0.010;
+/// Radius of the rendered sphere around the palm keypoints (wrist, MCPs), metres: the skin-to-joint
+/// offset the pipeline assumes by default.
+pub const PALM_RADIUS: f64 = DEFAULT_SURFACE_TO_JOINT_M;
 
 /// What the virtual demonstrator does.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -342,11 +342,6 @@ pub fn digit_stroke(d: u8, n: usize) -> Vec<DVec2> {
     out
 }
 
-fn min_jerk(s: f64) -> f64 {
-    let s = s.clamp(0.0, 1.0);
-    s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
-}
-
 fn normal(rng: &mut ChaCha8Rng) -> f64 {
     // Box–Muller: portable, no extra dependency.
     let u1: f64 = rng.gen_range(f64::EPSILON..1.0);
@@ -493,7 +488,7 @@ pub fn generate(task: Task, index: usize, opts: &SynthOptions) -> SynthDemo {
     let frames = (0..n)
         .map(|i| {
             let t = i as f64 / fps;
-            let s = min_jerk(((t - idle0) / move_s).clamp(0.0, 1.0).powf(gamma));
+            let (s, _) = min_jerk(((t - idle0) / move_s).clamp(0.0, 1.0).powf(gamma));
             let (tcp_p, q, tip) = path(s);
             let mut world = [DVec3::ZERO; N_KEYPOINTS];
             for (w, h) in world.iter_mut().zip(&hand) {
