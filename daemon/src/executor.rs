@@ -181,6 +181,7 @@ pub struct Executor {
     gripper_ctrl_per_m: f64,
     gripper_ctrl_range: (f64, f64),
     finger_qpos: Option<[usize; 2]>,
+    finger_dof: Option<[usize; 2]>,
     object_qpos: Option<usize>,
     /// Every loose body's `qpos` address and its 7 coordinates when the executor was built
     /// (the scene's start), for runs that ask for their objects back ([`Plan::reset_objects`]).
@@ -276,13 +277,15 @@ impl Executor {
             }
             gripper_ctrl_range = m.actuator_ctrl_range(g).unwrap_or((f64::MIN, f64::MAX));
         }
-        let finger_qpos = match (
+        let fingers = match (
             m.joint(panda::FINGER_JOINT_NAMES[0]),
             m.joint(panda::FINGER_JOINT_NAMES[1]),
         ) {
-            (Ok(a), Ok(b)) => Some([m.joint_qpos_adr(a), m.joint_qpos_adr(b)]),
+            (Ok(a), Ok(b)) => Some((a, b)),
             _ => None,
         };
+        let finger_qpos = fingers.map(|(a, b)| [m.joint_qpos_adr(a), m.joint_qpos_adr(b)]);
+        let finger_dof = fingers.map(|(a, b)| [m.joint_dof_adr(a), m.joint_dof_adr(b)]);
         // The object the place demo manipulates: its free joint's x, y, z go into telemetry.
         let object_qpos = m
             .joint(&format!("{}_joint", mimic_sim::scene::CUBE_NAMES[0]))
@@ -315,6 +318,7 @@ impl Executor {
             gripper_ctrl_per_m,
             gripper_ctrl_range,
             finger_qpos,
+            finger_dof,
             object_qpos,
             object_start,
             gripper_width_cmd,
@@ -591,12 +595,16 @@ impl Executor {
         if !self.cfg.gravity_compensation {
             return;
         }
-        // The arm's own joints only: loose objects (free joints) must keep their weight.
+        // The robot's own joints only (arm and fingers): loose objects must keep their weight.
         // qfrc_bias is from the last forward pass (start of the previous step): one step stale,
         // which is far below the servo's resolution at 1 kHz.
-        for &dof in &self.dof_adr {
-            let b = d.qfrc_bias()[dof];
-            d.qfrc_applied_mut()[dof] = b;
+        let n = d.qfrc_bias().len();
+        let fingers = self.finger_dof.unwrap_or([n; 2]);
+        for &dof in self.dof_adr.iter().chain(&fingers) {
+            if dof < n {
+                let b = d.qfrc_bias()[dof];
+                d.qfrc_applied_mut()[dof] = b;
+            }
         }
     }
 

@@ -104,6 +104,8 @@ pub struct Arm {
     pub actuator: [usize; NJ],
     /// `qpos` index of finger_joint1 and finger_joint2.
     pub finger_qpos_adr: [usize; 2],
+    /// `qvel`/`qfrc_*` index of finger_joint1 and finger_joint2.
+    pub finger_dof_adr: [usize; 2],
     /// The gripper actuator.
     pub gripper: ActuatorId,
     /// The `tcp` site.
@@ -135,6 +137,7 @@ impl Arm {
             dof_adr,
             actuator,
             finger_qpos_adr: [m.joint_qpos_adr(f1), m.joint_qpos_adr(f2)],
+            finger_dof_adr: [m.joint_dof_adr(f1), m.joint_dof_adr(f2)],
             gripper: m.actuator(GRIPPER_ACTUATOR)?,
             tcp: m.site(TCP_SITE)?,
             hand: m.body(HAND_BODY)?,
@@ -182,18 +185,21 @@ impl Arm {
         let qpos = d.qpos();
         0.5 * (qpos[self.finger_qpos_adr[0]] + qpos[self.finger_qpos_adr[1]])
     }
-    /// Gravity (and Coriolis) compensation: `qfrc_applied = qfrc_bias` on the arm joints, using
-    /// the bias forces of the last `step`/`forward`. This is what `panda.xml` expects a controller
-    /// to do every tick so the servos hold poses precisely.
+    /// Gravity (and Coriolis) compensation of the robot's own joints: `qfrc_applied = qfrc_bias`
+    /// on the seven arm joints and the two fingers, using the bias forces of the last
+    /// `step`/`forward`. This is what `panda.xml` expects a controller to do every tick so the
+    /// servos hold poses precisely. Every other degree of freedom (the free joints of loose
+    /// objects) is left alone: objects keep their weight.
     pub fn compensate_gravity(&self, d: &mut Data) {
-        let mut bias = [0.0; NJ];
+        let mut bias = [0.0; NJ + 2];
+        let dofs = self.dof_adr.iter().chain(&self.finger_dof_adr);
         let qfrc_bias = d.qfrc_bias();
-        for i in 0..NJ {
-            bias[i] = qfrc_bias[self.dof_adr[i]];
+        for (b, &dof) in bias.iter_mut().zip(dofs.clone()) {
+            *b = qfrc_bias[dof];
         }
         let applied = d.qfrc_applied_mut();
-        for i in 0..NJ {
-            applied[self.dof_adr[i]] = bias[i];
+        for (b, &dof) in bias.iter().zip(dofs) {
+            applied[dof] = *b;
         }
     }
     /// TCP position and orientation in the world frame (after kinematics/forward/step).
