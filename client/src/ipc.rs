@@ -23,10 +23,10 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use mimic_promp::skill::SkillFile;
 use mimic_shm_schema::{
-    daemon_node_name, exec_state, placement, qos, run_flags, service_name, wake_service_name,
-    CommandKind, CommandRequest, CommandResponse, EventKind, EventMsg, LoopStatsMsg, Name,
-    RejectCode, RunResultMsg, SchemaError, Service as Svc, SkillAck, SkillMessage, StatusMsg,
-    TelemetryMsg, ViaPointMsg, MAX_DIMS, MAX_VIA_POINTS,
+    daemon_node_name, exec_state, qos, run_flags, service_name, wake_service_name, CommandKind,
+    CommandRequest, CommandResponse, EventKind, EventMsg, LoopStatsMsg, Name, RejectCode,
+    RunResultMsg, SchemaError, Service as Svc, SkillAck, SkillMessage, StatusMsg, TelemetryMsg,
+    ViaPointMsg, MAX_DIMS, MAX_VIA_POINTS,
 };
 use serde::Serialize;
 
@@ -481,11 +481,7 @@ fn write_skill(
         let k = out.n_weights();
         out.sigma_w_packed[mimic_shm_schema::packed_len(k)..].fill(0.0);
     }
-    out.placement_mode = match skill.placement.mode.as_str() {
-        "draw" => placement::DRAW,
-        "place" => placement::PLACE,
-        _ => placement::NONE,
-    };
+    out.placement_mode = skill.placement.mode.code();
     out.start_point = skill.placement.start_point.unwrap_or([0.0; 3]);
     Ok(())
 }

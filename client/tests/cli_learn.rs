@@ -105,9 +105,9 @@ fn synth_then_learn_recordings() {
     assert_eq!(v["output"], skill.display().to_string());
     let s = mimic_promp::skill::SkillFile::load(&skill).unwrap();
     assert_eq!(s.name, "seven");
-    assert_eq!(s.placement.mode, "draw");
+    assert_eq!(s.placement.mode, mimic_promp::skill::PlacementMode::Draw);
     assert_eq!(s.provenance.inputs.len(), 3);
-    assert_eq!(s.provenance.options["align"], "dtw");
+    assert_eq!(s.provenance.options["prepare"]["align"], "dtw");
     // The same seed writes the same files.
     let again = dir.path().join("again");
     assert!(mimic(&[

@@ -2,9 +2,10 @@
 
 use std::collections::BTreeMap;
 
+use mimic_promp::skill::PlacementMode;
 use mimic_promp::{Basis, ProMp, SymmetricMatrix};
 use mimic_shm_schema::{
-    packed_index, packed_len, placement, RejectCode, SchemaError, SkillMessage, MAX_LISTED_SKILLS,
+    packed_index, packed_len, RejectCode, SchemaError, SkillMessage, MAX_LISTED_SKILLS,
 };
 use nalgebra::{DMatrix, DVector, Quaternion, UnitQuaternion};
 
@@ -21,8 +22,8 @@ pub struct StoredSkill {
     pub duration_s: f64,
     /// Tool orientation the rotation dims are relative to.
     pub reference_orientation: UnitQuaternion<f64>,
-    /// Placement mode ([`placement`]).
-    pub placement_mode: u32,
+    /// How the skill was placed in the workspace.
+    pub placement_mode: PlacementMode,
     /// Start point subtracted during learning (pick-and-place).
     pub start_point: [f64; 3],
 }
@@ -65,11 +66,12 @@ impl StoredSkill {
             promp,
             duration_s: msg.duration_s,
             reference_orientation: UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
-            placement_mode: if msg.placement_mode <= placement::PLACE {
-                msg.placement_mode
-            } else {
-                placement::NONE
-            },
+            placement_mode: PlacementMode::from_code(msg.placement_mode).ok_or_else(|| {
+                SchemaError::Inconsistent(format!(
+                    "placement mode code {} is unknown (0 none, 1 draw, 2 place)",
+                    msg.placement_mode
+                ))
+            })?,
             start_point: msg.start_point,
         })
     }

@@ -16,8 +16,7 @@ use mimic_learn::align::{dtw_align, DtwOptions};
 use mimic_learn::camera::{hand_offset, DepthImage, DepthOptions};
 use mimic_learn::frame::TableFrame;
 use mimic_learn::hand::{tcp_pose, Handedness, N_KEYPOINTS};
-use mimic_learn::pipeline::{learn, prepare, Input, LearnOptions, PrepareOptions};
-use mimic_promp::FitOptions;
+use mimic_learn::pipeline::{learn_skill, Input, LearnConfig};
 use mimic_synth::{self as synth, SetKind, SynthOptions, Task};
 use nalgebra::DMatrix;
 use rayon::prelude::*;
@@ -126,18 +125,7 @@ fn sets() -> Sets {
 
 fn learn_set(dirs: &[PathBuf], out: &std::path::Path) {
     let inputs: Vec<Input> = dirs.iter().cloned().map(Input::Recording).collect();
-    let p = prepare(&inputs, &PrepareOptions::default()).expect("prepare");
-    let l = learn(
-        &p,
-        &LearnOptions {
-            name: "bench".into(),
-            fit: FitOptions::default(),
-            duration_s: None,
-            created_by: "bench".into(),
-            options: serde_json::Value::Null,
-        },
-    )
-    .expect("learn");
+    let l = learn_skill("bench", &inputs, &LearnConfig::default()).expect("learn");
     l.skill.save(out).expect("save");
 }
 

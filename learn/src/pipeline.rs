@@ -17,7 +17,7 @@ use crate::conv;
 use crate::error::LearnError;
 use crate::hand::Pose;
 use crate::io::{self, depth_path, GapReason, RawDemo, TableSpec};
-use crate::workspace::{self, Applied, Mode, PlaceOptions};
+use crate::workspace::{self, Applied, PlaceOptions, PlacementMode};
 
 /// Default idle-trimming threshold for recordings (m/s).
 pub const DEFAULT_TRIM_SPEED: f64 = 0.025;
@@ -57,9 +57,38 @@ pub enum Alignment {
     Dtw,
 }
 
+impl Alignment {
+    /// Every alignment (for listings and CLI choices).
+    pub const ALL: [Alignment; 2] = [Alignment::None, Alignment::Dtw];
+
+    /// The name used in files and on the command line.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Alignment::None => "none",
+            Alignment::Dtw => "dtw",
+        }
+    }
+}
+
+impl std::fmt::Display for Alignment {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl std::str::FromStr for Alignment {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Alignment, String> {
+        Alignment::ALL
+            .into_iter()
+            .find(|a| a.as_str() == s)
+            .ok_or_else(|| format!("{s:?}, expected one of none, dtw"))
+    }
+}
+
 /// Options of [`prepare`]. `None` fields take a per-format default (recordings are noisy video
 /// estimates; CSV inputs are taken as already clean and segmented).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PrepareOptions {
     /// Workspace placement.
     pub place: PlaceOptions,
@@ -125,6 +154,8 @@ pub struct DemoReport {
     pub dropped: usize,
     /// Duration after trimming (s).
     pub duration_s: f64,
+    /// Time stamps of the first and the last kept frame (s).
+    pub window_s: [f64; 2],
 }
 
 /// The demonstrations ready for `ProMp::fit`, and everything needed to interpret them.
@@ -247,6 +278,7 @@ pub fn clean(
         interpolated: filled.interpolated,
         dropped: frames - t.len(),
         duration_s: t[t.len() - 1] - t[0],
+        window_s: [t[0], t[t.len() - 1]],
     };
     Ok(CleanDemo {
         t,
@@ -371,12 +403,13 @@ pub fn prepare_clean(
         .map(|y| Demo::new(t.clone(), y))
         .collect::<Result<Vec<_>, _>>()?;
     let placement = Placement {
-        mode: applied.mode.as_str().to_string(),
+        mode: applied.mode,
         workspace: applied.workspace.map(|w| w.to_array()),
         scale: applied.scale * applied.spread_scale,
         translation: applied.translation.to_array(),
         start_subtracted: applied.start_subtracted,
-        start_point: (applied.mode == Mode::Place).then(|| applied.mean_start().to_array()),
+        start_point: (applied.mode == PlacementMode::Place)
+            .then(|| applied.mean_start().to_array()),
     };
     Ok(Prepared {
         demos,
@@ -389,24 +422,30 @@ pub fn prepare_clean(
     })
 }
 
-/// Options of [`learn`].
-#[derive(Debug, Clone, PartialEq)]
-pub struct LearnOptions {
-    /// Skill name.
-    pub name: String,
-    /// ProMP fit options.
+/// Everything that decides how demonstrations become a skill: the pipeline's options, the
+/// ProMP fit's and the execution duration. One value, one skill: every producer (`mimic learn`,
+/// the demos) learns through [`learn_skill`] with such a value, and the skill file records it in
+/// its provenance, so the same inputs and configuration give the same file, byte for byte.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct LearnConfig {
+    /// Reading, cleaning, placement and alignment.
+    pub prepare: PrepareOptions,
+    /// The ProMP fit.
     pub fit: FitOptions,
-    /// Execution duration (default: the demos' mean duration).
+    /// Execution duration, s (default: the demonstrations' mean duration).
     pub duration_s: Option<f64>,
-    /// Producer recorded in the provenance.
-    pub created_by: String,
-    /// Options recorded in the provenance.
-    pub options: serde_json::Value,
 }
 
-/// A learned skill.
+/// The producer recorded in every skill file's provenance.
+pub fn producer() -> String {
+    format!("mimic-learn {}", env!("CARGO_PKG_VERSION"))
+}
+
+/// A learned skill and what it was learned from.
 #[derive(Debug, Clone)]
 pub struct Learned {
+    /// The prepared demonstrations (robot frame, common phase grid).
+    pub prepared: Prepared,
     /// The ProMP.
     pub promp: ProMp,
     /// Its quality on the demonstrations.
@@ -415,11 +454,19 @@ pub struct Learned {
     pub skill: SkillFile,
 }
 
-/// Fits the ProMP, evaluates it and builds the skill file with provenance.
-pub fn learn(prepared: &Prepared, opts: &LearnOptions) -> Result<Learned, LearnError> {
-    let promp = ProMp::fit(&prepared.demos, &opts.fit)?;
-    let metrics = mimic_promp::metrics::evaluate(&promp, &prepared.demos, &opts.fit)?;
-    let duration_s = opts.duration_s.unwrap_or(prepared.duration_s);
+/// The one way demonstrations become a skill: reads and prepares `inputs` ([`prepare`]), fits
+/// the ProMP, evaluates it and builds the skill file named `name`, with the configuration as
+/// provenance.
+pub fn learn_skill(
+    name: &str,
+    inputs: &[Input],
+    config: &LearnConfig,
+) -> Result<Learned, LearnError> {
+    let prepared = prepare(inputs, &config.prepare)?;
+    let fit = &config.fit;
+    let promp = ProMp::fit(&prepared.demos, fit)?;
+    let metrics = mimic_promp::metrics::evaluate(&promp, &prepared.demos, fit)?;
+    let duration_s = config.duration_s.unwrap_or(prepared.duration_s);
     if !(duration_s.is_finite() && duration_s > 0.0) {
         return Err(LearnError::Option {
             name: "duration",
@@ -427,16 +474,19 @@ pub fn learn(prepared: &Prepared, opts: &LearnOptions) -> Result<Learned, LearnE
         });
     }
     let provenance = Provenance {
-        created_by: opts.created_by.clone(),
+        created_by: producer(),
         inputs: prepared.sources.clone(),
-        options: opts.options.clone(),
+        options: serde_json::to_value(config).map_err(|e| LearnError::Option {
+            name: "configuration",
+            message: format!("cannot be recorded: {e}"),
+        })?,
         n_demos: prepared.demos.len(),
         fit_error_m: metrics.fit_error_m,
         reproduction_error_m: metrics.reproduction_error_m,
         log_likelihood: metrics.log_likelihood,
     };
     let skill = SkillFile::from_promp(
-        &opts.name,
+        name,
         &promp,
         duration_s,
         &prepared.q_ref,
@@ -444,6 +494,7 @@ pub fn learn(prepared: &Prepared, opts: &LearnOptions) -> Result<Learned, LearnE
         provenance,
     );
     Ok(Learned {
+        prepared,
         promp,
         metrics,
         skill,

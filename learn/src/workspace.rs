@@ -13,6 +13,7 @@
 //! - None: points are left as they are.
 
 use glam::DVec3;
+pub use mimic_promp::skill::PlacementMode;
 use serde::{Deserialize, Serialize};
 
 /// Axis-aligned box in the robot frame.
@@ -39,6 +40,15 @@ impl Workspace {
         min: DVec3::new(0.25, -0.5, 0.0),
         max: DVec3::new(0.75, 0.2, 0.35),
     };
+
+    /// The default box of a placement mode: [`Workspace::PLACE`] for place mode, else
+    /// [`Workspace::DRAW`].
+    pub fn default_for(mode: PlacementMode) -> Workspace {
+        match mode {
+            PlacementMode::Place => Workspace::PLACE,
+            PlacementMode::Draw | PlacementMode::None => Workspace::DRAW,
+        }
+    }
 
     /// From `[x0, x1, y0, y1, z0, z1]`; each lower bound must be below its upper bound.
     pub fn from_array(a: [f64; 6]) -> Result<Workspace, String> {
@@ -73,34 +83,11 @@ impl Workspace {
     }
 }
 
-/// How demonstrations are placed.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Mode {
-    /// Scale about each start, centre in x–y, lowest point just above the floor.
-    Draw,
-    /// Subtract each demo's start; scale if needed; no translation.
-    Place,
-    /// Leave the points as they are.
-    None,
-}
-
-impl Mode {
-    /// The name used in files and on the command line.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Mode::Draw => "draw",
-            Mode::Place => "place",
-            Mode::None => "none",
-        }
-    }
-}
-
 /// Options of [`fit`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PlaceOptions {
     /// Placement mode.
-    pub mode: Mode,
+    pub mode: PlacementMode,
     /// Target box.
     pub workspace: Workspace,
     /// Height of the lowest point above `workspace.min.z` in draw mode (metres). Default 0.7 mm:
@@ -111,7 +98,7 @@ pub struct PlaceOptions {
 impl Default for PlaceOptions {
     fn default() -> Self {
         PlaceOptions {
-            mode: Mode::Draw,
+            mode: PlacementMode::Draw,
             workspace: Workspace::DRAW,
             z_clearance: 0.0007,
         }
@@ -122,7 +109,7 @@ impl Default for PlaceOptions {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Applied {
     /// Mode used.
-    pub mode: Mode,
+    pub mode: PlacementMode,
     /// Workspace used (draw and place).
     pub workspace: Option<Workspace>,
     /// Scale s (1 when the demos fit).
@@ -144,12 +131,12 @@ impl Applied {
     pub fn map(&self, demo: usize, p: DVec3) -> DVec3 {
         let x0 = self.starts.get(demo).copied().unwrap_or(DVec3::ZERO);
         match self.mode {
-            Mode::None => p,
-            Mode::Draw => {
+            PlacementMode::None => p,
+            PlacementMode::Draw => {
                 let q = self.scale * (p - x0) + x0;
                 self.spread_scale * (q - self.spread_centre) + self.spread_centre + self.translation
             }
-            Mode::Place => {
+            PlacementMode::Place => {
                 let q = self.scale * (p - x0);
                 self.spread_scale * (q - self.spread_centre) + self.spread_centre
             }
@@ -178,15 +165,15 @@ pub fn fit(demos: &mut [Vec<DVec3>], opts: &PlaceOptions) -> Result<Applied, Str
     let ws = opts.workspace;
     let mut applied = Applied {
         mode: opts.mode,
-        workspace: (opts.mode != Mode::None).then_some(ws),
+        workspace: (opts.mode != PlacementMode::None).then_some(ws),
         scale: 1.0,
         spread_scale: 1.0,
         spread_centre: DVec3::ZERO,
         translation: DVec3::ZERO,
         starts,
-        start_subtracted: opts.mode == Mode::Place,
+        start_subtracted: opts.mode == PlacementMode::Place,
     };
-    if opts.mode == Mode::None {
+    if opts.mode == PlacementMode::None {
         return Ok(applied);
     }
     if !(opts.z_clearance.is_finite() && opts.z_clearance >= 0.0)
@@ -198,7 +185,7 @@ pub fn fit(demos: &mut [Vec<DVec3>], opts: &PlaceOptions) -> Result<Applied, Str
             ws.max.z - ws.min.z
         ));
     }
-    if opts.mode == Mode::Place {
+    if opts.mode == PlacementMode::Place {
         for (d, x0) in demos.iter_mut().zip(&applied.starts) {
             d.iter_mut().for_each(|p| *p -= *x0);
         }
@@ -215,7 +202,7 @@ pub fn fit(demos: &mut [Vec<DVec3>], opts: &PlaceOptions) -> Result<Applied, Str
     applied.scale = s;
     if s < 1.0 {
         let origins: Vec<DVec3> = match opts.mode {
-            Mode::Place => vec![DVec3::ZERO; demos.len()],
+            PlacementMode::Place => vec![DVec3::ZERO; demos.len()],
             _ => applied.starts.clone(),
         };
         for (d, x0) in demos.iter_mut().zip(origins) {
@@ -234,7 +221,7 @@ pub fn fit(demos: &mut [Vec<DVec3>], opts: &PlaceOptions) -> Result<Applied, Str
             applied.spread_centre = c;
         }
     }
-    if opts.mode == Mode::Draw {
+    if opts.mode == PlacementMode::Draw {
         let Some((lo, hi)) = bounds(demos) else {
             return Ok(applied);
         };

@@ -3,7 +3,7 @@
 use glam::{DAffine3, DQuat, DVec3};
 use mimic_learn::align::{dtw_align, normalise_time, DtwOptions};
 use mimic_learn::frame::{FrameError, TableFrame};
-use mimic_learn::workspace::{fit, Mode, PlaceOptions, Workspace};
+use mimic_learn::workspace::{fit, PlaceOptions, PlacementMode, Workspace};
 use nalgebra::DMatrix;
 
 #[test]
@@ -84,7 +84,7 @@ fn scaling_keeps_starts_and_fits_the_box() {
     ];
     let orig = demos.clone();
     let opts = PlaceOptions {
-        mode: Mode::Draw,
+        mode: PlacementMode::Draw,
         workspace: ws,
         z_clearance: 0.0007,
     };
@@ -136,7 +136,7 @@ fn scale_is_one_when_demos_fit() {
     let a = fit(
         &mut demos,
         &PlaceOptions {
-            mode: Mode::Place,
+            mode: PlacementMode::Place,
             ..PlaceOptions::default()
         },
     )

@@ -1,22 +1,24 @@
 //! Whole pipeline: synthetic recordings and LASA → Demos → ProMP → skill file.
 
-use mimic_learn::pipeline::{learn, prepare, Alignment, Input, LearnOptions, PrepareOptions};
+use mimic_learn::pipeline::{
+    learn_skill, prepare, Alignment, Input, LearnConfig, Learned, PrepareOptions,
+};
 use mimic_learn::workspace::Workspace;
 use mimic_promp::skill::SkillFile;
 use mimic_promp::FitOptions;
 use mimic_synth::{self as synth, SetKind, SynthOptions};
 
-fn learn_opts(n: usize) -> LearnOptions {
-    LearnOptions {
-        name: "test".into(),
+/// Learns `inputs` with `prepare` options and `n` basis functions.
+fn learn(inputs: &[Input], prepare: &PrepareOptions, n: usize) -> Learned {
+    let config = LearnConfig {
+        prepare: prepare.clone(),
         fit: FitOptions {
             n_basis: n,
             ..FitOptions::default()
         },
         duration_s: None,
-        created_by: "mimic-learn tests".into(),
-        options: serde_json::json!({ "n_basis": n }),
-    }
+    };
+    learn_skill("test", inputs, &config).unwrap()
 }
 
 #[test]
@@ -53,8 +55,8 @@ fn synthetic_digit_set_learns_a_skill_inside_the_workspace() {
             "idle ends trimmed: {}",
             p.duration_s
         );
-        assert_eq!(p.placement.mode, "draw");
-        let l = learn(&p, &learn_opts(18)).unwrap();
+        assert_eq!(p.placement.mode, mimic_promp::skill::PlacementMode::Draw);
+        let l = learn(&inputs, &opts, 18);
         eprintln!("{align:?}: {:?}", l.metrics);
         // Demos differ in size (6–8 cm), slant and position (±2 cm): the mean is ~1–2 cm off each.
         assert!(l.metrics.reproduction_error_m < 0.03, "{:?}", l.metrics);
@@ -104,7 +106,7 @@ fn place_set_subtracts_starts() {
     .unwrap();
     let inputs: Vec<Input> = dirs.into_iter().map(Input::Recording).collect();
     let mut opts = PrepareOptions::default();
-    opts.place.mode = mimic_learn::workspace::Mode::Place;
+    opts.place.mode = mimic_promp::skill::PlacementMode::Place;
     opts.place.workspace = Workspace::from_array([0.2, 0.8, -0.6, 0.3, 0.0, 0.5]).unwrap();
     let p = prepare(&inputs, &opts).unwrap();
     assert!(p.placement.start_subtracted);
@@ -122,21 +124,23 @@ fn place_set_subtracts_starts() {
         let end = d.y.row(d.y.nrows() - 1);
         assert!(end[1] < -0.2, "end {end}");
     }
-    let l = learn(&p, &learn_opts(12)).unwrap();
+    let l = learn(&inputs, &opts, 12);
     assert!(l.metrics.reproduction_error_m < 0.05);
 }
 
 #[test]
 fn lasa_angle_learns() {
     let path = std::path::PathBuf::from(concat!(env!("MIMIC_DATA_DIR"), "/lasa/Angle.csv"));
-    let p = prepare(&[Input::Lasa(path)], &PrepareOptions::default()).unwrap();
+    let inputs = [Input::Lasa(path)];
+    let p = prepare(&inputs, &PrepareOptions::default()).unwrap();
     assert_eq!(p.demos.len(), 7);
     assert_eq!(p.demos[0].y.nrows(), 1000);
     assert_eq!(p.placement.scale, 1.0);
     // Tool straight down: the reference orientation is a half turn about x, rotation vectors zero.
     assert!((p.q_ref.i.abs() - 1.0).abs() < 1e-12);
     assert!(p.demos.iter().all(|d| d.y.columns(3, 3).amax() < 1e-12));
-    let l = learn(&p, &learn_opts(18)).unwrap();
+    let l = learn(&inputs, &PrepareOptions::default(), 18);
+    assert_eq!(l.prepared.demos.len(), p.demos.len());
     assert!(l.metrics.reproduction_error_m < 0.01, "{:?}", l.metrics);
 }
 

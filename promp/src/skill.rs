@@ -71,12 +71,74 @@ pub struct BasisSpec {
     pub width: f64,
 }
 
+/// How demonstrations were placed in the robot workspace (METHOD.md §3), and so how the skill is
+/// placed at run time. The one definition of the mode: skill files spell it `"draw"`, `"place"`
+/// or `"none"`; the wire carries [`PlacementMode::code`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PlacementMode {
+    /// Scaled about each start, centred in x–y, lowest point just above the box floor (drawing).
+    Draw,
+    /// Each demonstration's start subtracted (pick-and-place; shifted to the object at run time).
+    Place,
+    /// Coordinates kept as demonstrated.
+    #[default]
+    None,
+}
+
+impl PlacementMode {
+    /// Every mode, in the order of their codes' meaning (for listings and CLI choices).
+    pub const ALL: [PlacementMode; 3] = [
+        PlacementMode::Draw,
+        PlacementMode::Place,
+        PlacementMode::None,
+    ];
+
+    /// The name used in skill files and on the command line.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            PlacementMode::Draw => "draw",
+            PlacementMode::Place => "place",
+            PlacementMode::None => "none",
+        }
+    }
+
+    /// The mode's code in the skill message (`SkillMessage::placement_mode`).
+    pub fn code(self) -> u32 {
+        match self {
+            PlacementMode::None => 0,
+            PlacementMode::Draw => 1,
+            PlacementMode::Place => 2,
+        }
+    }
+
+    /// The mode of a wire code; `None` for an unknown code.
+    pub fn from_code(code: u32) -> Option<PlacementMode> {
+        PlacementMode::ALL.into_iter().find(|m| m.code() == code)
+    }
+}
+
+impl std::fmt::Display for PlacementMode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl std::str::FromStr for PlacementMode {
+    type Err = String;
+    fn from_str(s: &str) -> Result<PlacementMode, String> {
+        PlacementMode::ALL
+            .into_iter()
+            .find(|m| m.as_str() == s)
+            .ok_or_else(|| format!("{s:?}, expected \"draw\", \"place\" or \"none\""))
+    }
+}
+
 /// How the skill was placed in the robot workspace and how to place it at run time.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Placement {
-    /// `"draw"` (fitted into a workspace box), `"place"` (start subtracted; shift to the object at
-    /// run time) or `"none"`.
-    pub mode: String,
+    /// The placement mode.
+    pub mode: PlacementMode,
     /// Workspace box `[x0, x1, y0, y1, z0, z1]` in metres (robot frame), if used.
     pub workspace: Option<[f64; 6]>,
     /// Scale applied by workspace fitting (eq. 4), > 0.
@@ -92,7 +154,7 @@ pub struct Placement {
 impl Default for Placement {
     fn default() -> Self {
         Placement {
-            mode: "none".into(),
+            mode: PlacementMode::None,
             workspace: None,
             scale: 1.0,
             translation: [0.0; 3],
@@ -354,12 +416,6 @@ impl SkillFile {
             ));
         }
         let pl = &self.placement;
-        if !matches!(pl.mode.as_str(), "draw" | "place" | "none") {
-            return Err(invalid(
-                "placement.mode",
-                format!("{:?}, expected \"draw\", \"place\" or \"none\"", pl.mode),
-            ));
-        }
         if let Some(ws) = &pl.workspace {
             for (i, &v) in ws.iter().enumerate() {
                 check_finite(&format!("placement.workspace[{i}]"), v)?;

@@ -1,6 +1,8 @@
 //! Skill files: round trip and named validation errors.
 
-use mimic_promp::skill::{Placement, Provenance, SkillError, SkillFile, SKILL_FORMAT_VERSION};
+use mimic_promp::skill::{
+    Placement, PlacementMode, Provenance, SkillError, SkillFile, SKILL_FORMAT_VERSION,
+};
 use mimic_promp::{Demo, FitOptions, ProMp};
 use nalgebra::{DMatrix, UnitQuaternion};
 
@@ -21,7 +23,7 @@ fn skill() -> (ProMp, SkillFile) {
     let p = ProMp::fit(&demos, &opts).unwrap();
     let q = UnitQuaternion::from_euler_angles(3.1, 0.1, 0.4);
     let placement = Placement {
-        mode: "draw".into(),
+        mode: PlacementMode::Draw,
         workspace: Some([0.3, 0.6, -0.2, 0.2, 0.0, 0.3]),
         scale: 0.8,
         translation: [0.1, 0.0, 0.02],
@@ -127,9 +129,23 @@ fn each_malformed_field_is_named() {
     let mut s = good.clone();
     s.reference_orientation_wxyz = [1.0, 1.0, 0.0, 0.0];
     expect_invalid(&s, "reference_orientation_wxyz", "unit quaternion");
-    let mut s = good.clone();
-    s.placement.mode = "fly".into();
-    expect_invalid(&s, "placement.mode", "\"fly\"");
+    // An unknown placement mode is refused when the file is read, naming the value.
+    let text = good.to_json_string().unwrap();
+    assert!(text.contains("\"mode\": \"draw\""), "{text}");
+    let bad = text.replace("\"mode\": \"draw\"", "\"mode\": \"fly\"");
+    let e = SkillFile::from_json_str_named(&bad, "fly.json")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("fly.json") && e.contains("unknown variant `fly`"),
+        "{e}"
+    );
+    // Each mode's wire code decodes to the same mode; unknown codes are refused.
+    for m in PlacementMode::ALL {
+        assert_eq!(PlacementMode::from_code(m.code()), Some(m));
+        assert_eq!(m.as_str().parse::<PlacementMode>(), Ok(m));
+    }
+    assert_eq!(PlacementMode::from_code(3), None);
     let mut s = good.clone();
     s.placement.workspace = Some([0.3, 0.6, 0.2, -0.2, 0.0, 0.3]);
     expect_invalid(&s, "placement.workspace", "y range");

@@ -13,16 +13,6 @@ pub const PSD_REL_TOL: f64 = 1e-9;
 /// Relative tolerance of the symmetry check when packing a full matrix.
 pub const SYMMETRY_REL_TOL: f64 = 1e-9;
 
-/// Placement modes of a skill (how it was fitted into the workspace).
-pub mod placement {
-    /// No placement information.
-    pub const NONE: u32 = 0;
-    /// Drawing on the table (digits, LASA).
-    pub const DRAW: u32 = 1;
-    /// Pick-and-place: start point subtracted, shifted at run time.
-    pub const PLACE: u32 = 2;
-}
-
 /// A skill, as pushed to the daemon: one ProMP in task space.
 ///
 /// Weights are stacked per dimension (`mu_w[d * n_basis + i]`), like `mimic_promp::ProMp`.
@@ -43,7 +33,7 @@ pub struct SkillMessage {
     pub dims: u32,
     /// Basis functions per dimension (1..=64).
     pub n_basis: u32,
-    /// Placement mode, see [`placement`].
+    /// Placement mode code (0 none, 1 draw, 2 place; defined by `mimic_promp::skill::PlacementMode`).
     pub placement_mode: u32,
     /// Reserved; zero.
     pub reserved0: u32,
@@ -161,7 +151,7 @@ impl SkillMessage {
         }
         self.dims = dims as u32;
         self.n_basis = n_basis as u32;
-        self.placement_mode = placement::NONE;
+        self.placement_mode = 0;
         self.reserved0 = 0;
         self.start_point = [0.0; 3];
         self.reserved = [0; 512];

@@ -4,8 +4,8 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use mimic_learn::camera::DepthOptions;
-use mimic_learn::pipeline::{self, Alignment, Input, LearnOptions, PrepareOptions};
-use mimic_learn::workspace::{Mode, PlaceOptions, Workspace};
+use mimic_learn::pipeline::{self, Alignment, Input, LearnConfig, PrepareOptions};
+use mimic_learn::workspace::{PlaceOptions, PlacementMode, Workspace};
 use mimic_promp::{FitOptions, ProMp, MAX_BASIS};
 use serde::Serialize;
 
@@ -25,30 +25,25 @@ pub enum Format {
     Recording,
 }
 
-/// Temporal alignment flag.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum AlignArg {
-    /// Time normalisation only.
-    None,
-    /// Dynamic time warping against the demo of median duration.
-    Dtw,
-}
-
-/// Placement flag.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum ModeArg {
-    /// Fit into the workspace box, lowest point on the sheet (drawing skills).
-    Draw,
-    /// Subtract each demo's start (pick-and-place; shifted to the object at run time).
-    Place,
-    /// Keep the demonstrations' coordinates.
-    None,
+/// A clap parser for one of a library type's named values, so the command line offers exactly the
+/// names the library defines (`all` and `name`, e.g. `PlacementMode::ALL` and `as_str`).
+fn choice<T>(
+    all: &'static [T],
+    name: fn(T) -> &'static str,
+) -> impl clap::builder::TypedValueParser<Value = T>
+where
+    T: Copy + Send + Sync + 'static,
+{
+    use clap::builder::TypedValueParser;
+    let names: Vec<&'static str> = all.iter().map(|v| name(*v)).collect();
+    clap::builder::PossibleValuesParser::new(names).map(move |given: String| {
+        // PossibleValuesParser has already refused anything but a listed name.
+        *all.iter().find(|v| name(**v) == given).unwrap_or(&all[0])
+    })
 }
 
 /// Arguments of `mimic learn`.
-#[derive(Debug, clap::Args, Serialize)]
+#[derive(Debug, clap::Args)]
 #[command(
     long_about = "Learn a Probabilistic Movement Primitive (ProMP) over the 6-D tool pose (x, y, z \
 and a rotation vector relative to a reference orientation) from two or more demonstrations, and \
@@ -73,19 +68,20 @@ pub struct Args {
     #[arg(required = true, value_name = "FILE_OR_DIR")]
     pub inputs: Vec<PathBuf>,
     /// Basis functions per dimension, 1..=64 (paper: 18 for digits, 12 for placing).
-    #[arg(long, default_value_t = 18, value_name = "N")]
+    #[arg(long, default_value_t = FitOptions::default().n_basis, value_name = "N")]
     pub basis: usize,
     /// Basis width h of exp(−(z−c)²/(2h)) over the phase z ∈ [0, 1].
-    #[arg(long, default_value_t = 0.01)]
+    #[arg(long, default_value_t = FitOptions::default().width)]
     pub width: f64,
     /// Ridge factor λ of the per-demonstration weight fit (eq. 8).
-    #[arg(long, default_value_t = 1e-6, value_name = "L")]
+    #[arg(long, default_value_t = FitOptions::default().ridge_lambda, value_name = "L")]
     pub lambda: f64,
-    /// Temporal alignment of the demonstrations before learning.
-    #[arg(long, value_enum, default_value_t = AlignArg::None)]
-    pub align: AlignArg,
+    /// Temporal alignment of the demonstrations before learning: `none` (time normalisation
+    /// only) or `dtw` (dynamic time warping against the demonstration of median duration).
+    #[arg(long, default_value_t = PrepareOptions::default().align, value_parser = choice(&Alignment::ALL, Alignment::as_str))]
+    pub align: Alignment,
     /// DTW band half-width as a fraction of the trajectory length.
-    #[arg(long, default_value_t = 0.1, value_name = "FRACTION")]
+    #[arg(long, default_value_t = PrepareOptions::default().dtw_band, value_name = "FRACTION")]
     pub dtw_band: f64,
     /// Execution duration of the skill in seconds (default: the demos' mean duration).
     #[arg(long, value_name = "S")]
@@ -100,14 +96,17 @@ pub struct Args {
     /// x 0.40–0.60, y −0.12–0.12, z 0–0.10; with --mode place: x 0.25–0.75, y −0.5–0.2, z 0–0.35).
     #[arg(long, value_name = "x0,x1,y0,y1,z0,z1", allow_hyphen_values = true)]
     pub workspace: Option<String>,
-    /// Placement mode.
-    #[arg(long, value_enum, default_value_t = ModeArg::Draw)]
-    pub mode: ModeArg,
-    /// Draw mode: height of the lowest point above the workspace floor (default: sheet top + 0.5 mm).
-    #[arg(long, value_name = "M")]
-    pub z_clearance: Option<f64>,
+    /// Placement mode: `draw` (fit into the workspace box, lowest point on the sheet: drawing
+    /// skills), `place` (subtract each demonstration's start: pick-and-place, shifted to the object
+    /// at run time) or `none` (keep the demonstrations' coordinates).
+    #[arg(long, default_value_t = PlaceOptions::default().mode, value_parser = choice(&PlacementMode::ALL, PlacementMode::as_str))]
+    pub mode: PlacementMode,
+    /// Draw mode: height of the lowest point above the workspace floor, m (the sheet's top plus
+    /// half a millimetre, so the pen touches the paper).
+    #[arg(long, default_value_t = PlaceOptions::default().z_clearance, value_name = "M")]
+    pub z_clearance: f64,
     /// Longest gap (s) without a hand that is bridged by interpolation; longer gaps are an error.
-    #[arg(long, default_value_t = 0.25, value_name = "S")]
+    #[arg(long, default_value_t = PrepareOptions::default().max_gap_s, value_name = "S")]
     pub max_gap: f64,
     /// Trim idle start/end below this speed (m/s); 0 = off (default: 0.025 for recordings, off for CSV).
     #[arg(long, value_name = "M_PER_S")]
@@ -116,10 +115,10 @@ pub struct Args {
     #[arg(long, value_name = "FRAMES")]
     pub smooth: Option<f64>,
     /// Recordings: radius (pixels) of the depth median window at each reference keypoint (1 → 3×3).
-    #[arg(long, default_value_t = 1, value_name = "R")]
+    #[arg(long, default_value_t = DepthOptions::default().window_radius, value_name = "R")]
     pub depth_window: usize,
     /// Recordings: distance from the visible skin to the joint centre along the viewing ray (m).
-    #[arg(long, default_value_t = 0.010, value_name = "M")]
+    #[arg(long, default_value_t = DepthOptions::default().surface_to_joint_m, value_name = "M")]
     pub surface_offset: f64,
     /// Samples per demo on the common phase grid (default: the median demo length).
     #[arg(long, value_name = "N")]
@@ -213,12 +212,9 @@ fn skill_name(args: &Args) -> anyhow::Result<String> {
 pub fn prepare_options(args: &Args) -> anyhow::Result<PrepareOptions> {
     let workspace = match &args.workspace {
         Some(w) => parse_workspace(w)?,
-        None if args.mode == ModeArg::Place => Workspace::PLACE,
-        None => Workspace::DRAW,
+        None => Workspace::default_for(args.mode),
     };
-    // The pen tip must touch the sheet: sheet top plus half a millimetre above the table.
-    let default_clearance = mimic_sim::scene::SHEET_TOP_Z - mimic_sim::scene::TABLE_TOP_Z + 0.0005;
-    let z_clearance = args.z_clearance.unwrap_or(default_clearance);
+    let z_clearance = args.z_clearance;
     if !(z_clearance.is_finite()
         && z_clearance >= 0.0
         && z_clearance < workspace.max.z - workspace.min.z)
@@ -271,18 +267,11 @@ pub fn prepare_options(args: &Args) -> anyhow::Result<PrepareOptions> {
     };
     Ok(PrepareOptions {
         place: PlaceOptions {
-            mode: match args.mode {
-                ModeArg::Draw => Mode::Draw,
-                ModeArg::Place => Mode::Place,
-                ModeArg::None => Mode::None,
-            },
+            mode: args.mode,
             workspace,
             z_clearance,
         },
-        align: match args.align {
-            AlignArg::None => Alignment::None,
-            AlignArg::Dtw => Alignment::Dtw,
-        },
+        align: args.align,
         dtw_band: args.dtw_band,
         samples: args.samples,
         max_gap_s: args.max_gap,
@@ -336,21 +325,20 @@ pub fn run(args: &Args, global: &Global) -> anyhow::Result<()> {
             Format::Recording => Input::Recording(p.clone()),
         })
         .collect();
-    let prepared = pipeline::prepare(&inputs, &opts).context("preparing the demonstrations")?;
     let fit = FitOptions {
         n_basis: args.basis,
         width: args.width,
         ridge_lambda: args.lambda,
         ..FitOptions::default()
     };
-    let learn_opts = LearnOptions {
-        name: name.clone(),
+    let config = LearnConfig {
+        prepare: opts,
         fit,
         duration_s: args.duration,
-        created_by: format!("mimic learn {}", env!("CARGO_PKG_VERSION")),
-        options: serde_json::to_value(args).unwrap_or(serde_json::Value::Null),
     };
-    let learned = pipeline::learn(&prepared, &learn_opts).context("learning the ProMP")?;
+    let learned =
+        pipeline::learn_skill(&name, &inputs, &config).context("learning the demonstrations")?;
+    let prepared = &learned.prepared;
     learned
         .skill
         .save(&args.output)
@@ -450,4 +438,70 @@ pub fn run(args: &Args, global: &Global) -> anyhow::Result<()> {
         println!("  wrote {}", args.output.display());
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mimic_sim::scene;
+
+    #[test]
+    fn default_drawing_placement_puts_the_pen_on_the_sheet() {
+        // The learning library's drawing defaults must agree with the scene the robot draws in.
+        let d = PlaceOptions::default();
+        assert_eq!(d.mode, PlacementMode::Draw);
+        let pen_on_paper = scene::SHEET_TOP_Z - scene::TABLE_TOP_Z + 0.0005;
+        assert!(
+            (d.z_clearance - pen_on_paper).abs() < 1e-12,
+            "{}",
+            d.z_clearance
+        );
+        let w = Workspace::default_for(PlacementMode::Draw);
+        assert!((w.min.z - scene::TABLE_TOP_Z).abs() < 1e-12);
+        for (x, y) in [
+            (w.min.x, w.min.y),
+            (w.max.x, w.max.y),
+            (w.min.x, w.max.y),
+            (w.max.x, w.min.y),
+        ] {
+            assert!(
+                scene::on_sheet(x, y),
+                "drawing box corner ({x}, {y}) is off the sheet"
+            );
+        }
+    }
+
+    #[test]
+    fn command_line_defaults_are_the_library_defaults() {
+        use clap::Parser;
+        #[derive(clap::Parser)]
+        struct Cli {
+            #[command(flatten)]
+            args: Args,
+        }
+        let cli = Cli::parse_from(["mimic", "--format", "lasa", "a.csv", "-o", "a.json"]);
+        let opts = prepare_options(&cli.args).unwrap();
+        assert_eq!(opts, PrepareOptions::default());
+        let fit = FitOptions::default();
+        assert_eq!(
+            (cli.args.basis, cli.args.width, cli.args.lambda),
+            (fit.n_basis, fit.width, fit.ridge_lambda)
+        );
+        let cli = Cli::parse_from([
+            "mimic", "--format", "lasa", "a.csv", "-o", "a.json", "--mode", "place", "--align",
+            "dtw",
+        ]);
+        assert_eq!(
+            (cli.args.mode, cli.args.align),
+            (PlacementMode::Place, Alignment::Dtw)
+        );
+        assert_eq!(
+            prepare_options(&cli.args).unwrap().place.workspace,
+            Workspace::PLACE
+        );
+        assert!(Cli::try_parse_from([
+            "mimic", "--format", "lasa", "a.csv", "-o", "a.json", "--mode", "fly"
+        ])
+        .is_err());
+    }
 }

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Context;
-use mimic_learn::pipeline::{self, Input, LearnOptions, Learned, PrepareOptions, Prepared};
+use mimic_learn::pipeline::{self, Input, LearnConfig, Learned, Prepared};
 use mimic_promp::FitOptions;
 use mimic_synth::{self as synth, SynthOptions, Task};
 use nalgebra::DMatrix;
@@ -66,9 +66,7 @@ pub fn grid_offset(d: u8) -> [f64; 2] {
 pub struct LearnedSkill {
     /// Skill name.
     pub name: String,
-    /// The prepared demonstrations (robot frame, common grid).
-    pub prepared: Prepared,
-    /// ProMP, metrics and skill file.
+    /// Prepared demonstrations, ProMP, metrics and skill file.
     pub learned: Learned,
     /// Time-aligned mean of the ground-truth TCP path (T×3, robot frame), if known.
     pub truth: Option<DMatrix<f64>>,
@@ -80,7 +78,6 @@ impl LearnedSkill {
     /// Writes the skill file of `learned` to `path` and keeps everything together.
     pub fn save(
         name: String,
-        prepared: Prepared,
         learned: Learned,
         truth: Option<DMatrix<f64>>,
         path: PathBuf,
@@ -91,7 +88,6 @@ impl LearnedSkill {
             .with_context(|| format!("saving {}", path.display()))?;
         Ok(LearnedSkill {
             name,
-            prepared,
             learned,
             truth,
             path,
@@ -101,7 +97,7 @@ impl LearnedSkill {
     /// RMS 3-D distance of the ProMP mean to the ground truth on the demonstrations' grid.
     pub fn mean_to_truth(&self) -> Option<f64> {
         let truth = self.truth.as_ref()?;
-        let phases = self.prepared.demos.first()?.phases();
+        let phases = self.learned.prepared.demos.first()?.phases();
         let mean = self.learned.promp.mean_trajectory(&phases);
         let n = truth.nrows().min(mean.nrows());
         if n == 0 {
@@ -118,71 +114,53 @@ impl LearnedSkill {
     }
 }
 
-/// Cleans recordings, runs the set-level pipeline and fits the ProMP; with `truth`, also maps
-/// each recording's `ground_truth.csv` through the same cleaning window, placement and time
+/// Learns recordings through the pipeline (the same call as `mimic learn`); with `truth`, also
+/// maps each recording's `ground_truth.csv` through the same cleaning window, placement and time
 /// normalisation and averages it.
 pub fn learn_recordings(
     name: &str,
     dirs: &[PathBuf],
-    opts: &PrepareOptions,
-    fit: FitOptions,
-    created_by: &str,
+    config: &LearnConfig,
     truth: bool,
-) -> anyhow::Result<(Prepared, Learned, Option<DMatrix<f64>>)> {
-    let mut cleaned = Vec::with_capacity(dirs.len());
-    for dir in dirs {
-        for raw in pipeline::read_input(&Input::Recording(dir.clone()), opts)? {
-            // The pipeline's defaults for video recordings: smoothing 1.5 frames, idle cut at 1 cm/s.
-            cleaned.push(pipeline::clean(
-                raw,
-                opts.smooth_frames.unwrap_or(1.5),
-                opts.trim_speed.unwrap_or(0.01),
-                opts,
-            )?);
-        }
-    }
-    let windows: Vec<Vec<f64>> = cleaned.iter().map(|c| c.t.clone()).collect();
-    let prepared = pipeline::prepare_clean(cleaned, opts)?;
-    let lopts = LearnOptions {
-        name: name.to_string(),
-        fit,
-        duration_s: None,
-        created_by: created_by.to_string(),
-        options: serde_json::json!({ "n_basis": fit.n_basis, "width": fit.width, "demos": dirs.len() }),
-    };
-    let learned = pipeline::learn(&prepared, &lopts)?;
+) -> anyhow::Result<(Learned, Option<DMatrix<f64>>)> {
+    let inputs: Vec<Input> = dirs.iter().cloned().map(Input::Recording).collect();
+    let learned = pipeline::learn_skill(name, &inputs, config)?;
     let truth = if truth {
-        Some(truth_mean(dirs, &windows, &prepared)?)
+        Some(truth_mean(dirs, &learned.prepared)?)
     } else {
         None
     };
-    Ok((prepared, learned, truth))
+    Ok((learned, truth))
 }
 
 /// The ground-truth TCP path of each recording, cut to the frames the pipeline kept, mapped by
 /// the same placement, time-normalised onto the demonstrations' grid and averaged.
-fn truth_mean(
-    dirs: &[PathBuf],
-    windows: &[Vec<f64>],
-    prepared: &Prepared,
-) -> anyhow::Result<DMatrix<f64>> {
+fn truth_mean(dirs: &[PathBuf], prepared: &Prepared) -> anyhow::Result<DMatrix<f64>> {
     let n = prepared.demos.first().map_or(0, |d| d.len());
     let mut acc = DMatrix::zeros(n, 3);
-    for (i, (dir, t)) in dirs.iter().zip(windows).enumerate() {
+    for (i, (dir, report)) in dirs.iter().zip(&prepared.reports).enumerate() {
         let path = dir.join("ground_truth.csv");
         let gt = synth::read_ground_truth(&path)?;
-        let mut y = DMatrix::zeros(t.len(), 3);
-        for (r, &ti) in t.iter().enumerate() {
-            let k = gt.partition_point(|g| g.t < ti - 1e-9);
-            let g = gt.get(k).filter(|g| (g.t - ti).abs() < 1e-6).with_context(|| {
-                format!("{}: no ground-truth row at t = {ti} s (recording and ground truth disagree)", path.display())
-            })?;
+        let [t0, t1] = report.window_s;
+        let kept: Vec<_> = gt
+            .iter()
+            .filter(|g| g.t >= t0 - 1e-9 && g.t <= t1 + 1e-9)
+            .collect();
+        if kept.len() < 2 {
+            anyhow::bail!(
+                "{}: no ground-truth rows between {t0} and {t1} s (recording and ground truth disagree)",
+                path.display()
+            );
+        }
+        let t: Vec<f64> = kept.iter().map(|g| g.t).collect();
+        let mut y = DMatrix::zeros(kept.len(), 3);
+        for (r, g) in kept.iter().enumerate() {
             let p = prepared.applied.map(i, g.tcp.position);
             for c in 0..3 {
                 y[(r, c)] = p[c];
             }
         }
-        acc += mimic_learn::align::normalise_time(t, &y, n);
+        acc += mimic_learn::align::normalise_time(&t, &y, n);
     }
     Ok(acc / dirs.len().max(1) as f64)
 }
@@ -198,10 +176,17 @@ pub struct Execution {
     pub sim_per_wall: f64,
 }
 
-/// Pipeline options for the synthetic recordings: the defaults (the generator's longest gap, its
-/// 5-frame occlusion, is 0.2 s, within the default `max_gap_s`).
-pub fn recording_options() -> PrepareOptions {
-    PrepareOptions::default()
+/// Learning configuration of the synthetic recordings with `n_basis` basis functions: the
+/// pipeline's defaults (the generator's longest gap, its 5-frame occlusion, is 0.2 s, within the
+/// default `max_gap_s`), exactly what `mimic learn --format recording --basis N` uses.
+pub fn recording_config(n_basis: usize) -> LearnConfig {
+    LearnConfig {
+        fit: FitOptions {
+            n_basis,
+            ..FitOptions::default()
+        },
+        ..LearnConfig::default()
+    }
 }
 
 /// Everything `demo digits` reports (`report.json`, and `--json` on stdout).
@@ -315,27 +300,18 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
     mark("synthesise", &mut lap);
 
     progress.stage("learning: keypoints + depth → poses → robot frame → ProMP");
-    let fit = FitOptions {
-        n_basis: a.basis,
-        ..FitOptions::default()
-    };
+    let config = recording_config(a.basis);
+    let fit = config.fit;
     let skills: Vec<LearnedSkill> = a
         .digits
         .par_iter()
         .zip(&sets)
         .map(|(&d, dirs)| -> anyhow::Result<LearnedSkill> {
             let name = format!("digit_{d}");
-            let (prepared, learned, truth) = learn_recordings(
-                &name,
-                dirs,
-                &recording_options(),
-                fit,
-                "mimic demo digits",
-                true,
-            )
-            .with_context(|| format!("learning digit {d}"))?;
+            let (learned, truth) = learn_recordings(&name, dirs, &config, true)
+                .with_context(|| format!("learning digit {d}"))?;
             let path = skill_dir.join(format!("{name}.json"));
-            let skill = LearnedSkill::save(name, prepared, learned, truth, path)?;
+            let skill = LearnedSkill::save(name, learned, truth, path)?;
             progress.inc(1);
             Ok(skill)
         })
@@ -347,8 +323,10 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
     mark("learn", &mut lap);
 
     progress.stage("Figure 5 sweep over the number of basis functions");
-    let demo_sets: Vec<&[mimic_promp::Demo]> =
-        skills.iter().map(|s| s.prepared.demos.as_slice()).collect();
+    let demo_sets: Vec<&[mimic_promp::Demo]> = skills
+        .iter()
+        .map(|s| s.learned.prepared.demos.as_slice())
+        .collect();
     let sweep = report::sweep(&demo_sets, &counts, &fit)?;
     progress.inc(counts.len() as u64);
     mark("sweep", &mut lap);

@@ -21,6 +21,7 @@ pub fn panel(title: &str, s: &LearnedSkill) -> Panel {
     // Robot frame (x, y) → page (right, up) = (−y, x), in mm.
     let page = |x: f64, y: f64| [-y * 1e3, x * 1e3];
     let demos = s
+        .learned
         .prepared
         .demos
         .iter()

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Context;
-use mimic_learn::pipeline::{self, Input, LearnOptions, PrepareOptions};
+use mimic_learn::pipeline::{self, Input, LearnConfig};
 use mimic_promp::FitOptions;
 use serde::Serialize;
 
@@ -125,27 +125,20 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
     let progress = Progress::new(4, global.json);
 
     progress.stage(format!("learning {}", a.shape));
-    let fit = FitOptions {
-        n_basis: a.basis,
-        ..FitOptions::default()
-    };
-    let prepared = pipeline::prepare(&[Input::Lasa(csv.clone())], &PrepareOptions::default())
-        .with_context(|| format!("reading {}", csv.display()))?;
-    let name = format!("lasa_{}", a.shape);
-    let learned = pipeline::learn(
-        &prepared,
-        &LearnOptions {
-            name: name.clone(),
-            fit,
-            duration_s: None,
-            created_by: "mimic demo lasa".into(),
-            options: serde_json::json!({ "n_basis": a.basis, "shape": a.shape }),
+    let config = LearnConfig {
+        fit: FitOptions {
+            n_basis: a.basis,
+            ..FitOptions::default()
         },
-    )?;
+        ..LearnConfig::default()
+    };
+    let name = format!("lasa_{}", a.shape);
+    let learned = pipeline::learn_skill(&name, &[Input::Lasa(csv.clone())], &config)
+        .with_context(|| format!("learning {}", csv.display()))?;
     let path = out.join(format!("{name}.json"));
-    let s = LearnedSkill::save(name.clone(), prepared, learned, None, path)?;
+    let s = LearnedSkill::save(name.clone(), learned, None, path)?;
     progress.inc(1);
-    let sweep = report::sweep(&[s.prepared.demos.as_slice()], &counts, &fit)?;
+    let sweep = report::sweep(&[s.learned.prepared.demos.as_slice()], &counts, &config.fit)?;
     progress.inc(1);
 
     let mut row = DrawRow {
@@ -207,8 +200,8 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
         figures: figures.iter().map(|p| p.display().to_string()).collect(),
         skill: s.path.display().to_string(),
         sweep,
-        demos: s.prepared.demos.len(),
-        scale: s.prepared.placement.scale,
+        demos: s.learned.prepared.demos.len(),
+        scale: s.learned.prepared.placement.scale,
         wall_time_s: t0.elapsed().as_secs_f64(),
         ok,
     };

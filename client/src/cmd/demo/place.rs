@@ -11,8 +11,8 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use mimic_learn::workspace::{Mode, PlaceOptions, Workspace};
-use mimic_promp::{FitOptions, Observation, SymmetricMatrix};
+use mimic_learn::workspace::{PlaceOptions, PlacementMode, Workspace};
+use mimic_promp::{Observation, SymmetricMatrix};
 use mimic_shm_schema::TelemetryMsg;
 use mimic_synth::{self as synth, SynthOptions, Task};
 use nalgebra::{Quaternion, UnitQuaternion};
@@ -20,7 +20,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use super::daemon_guard::{DaemonGuard, DaemonKind};
-use super::digits::{learn_recordings, recording_options, LearnedSkill};
+use super::digits::{learn_recordings, recording_config, LearnedSkill};
 use super::draw::{self, Sample};
 use super::progress::Progress;
 use super::report;
@@ -227,18 +227,13 @@ pub fn learn_place(a: &Args, out: &Path, progress: &Progress) -> anyhow::Result<
             Ok(dir)
         })
         .collect::<anyhow::Result<_>>()?;
-    let mut opts = recording_options();
-    opts.place = PlaceOptions {
-        mode: Mode::Place,
+    let mut config = recording_config(a.basis);
+    config.prepare.place = PlaceOptions {
+        mode: PlacementMode::Place,
         workspace: PLACE_WORKSPACE,
         ..PlaceOptions::default()
     };
-    let fit = FitOptions {
-        n_basis: a.basis,
-        ..FitOptions::default()
-    };
-    let (prepared, mut learned, truth) =
-        learn_recordings("place", &dirs, &opts, fit, "mimic demo place", false)?;
+    let (mut learned, truth) = learn_recordings("place", &dirs, &config, false)?;
     if !a.keep_recordings {
         std::fs::remove_dir_all(&rec_dir)
             .with_context(|| format!("removing {}", rec_dir.display()))?;
@@ -248,13 +243,7 @@ pub fn learn_place(a: &Args, out: &Path, progress: &Progress) -> anyhow::Result<
     // becomes a top-down grasp and the demonstrated world-frame rotation relative to the start
     // is kept: R'(z) = R(z)·D with D = R(0)⁻¹·R_down.
     retarget_grasp(&mut learned, tool_down())?;
-    let skill = LearnedSkill::save(
-        "place".into(),
-        prepared,
-        learned,
-        truth,
-        out.join("place.json"),
-    )?;
+    let skill = LearnedSkill::save("place".into(), learned, truth, out.join("place.json"))?;
     progress.inc(1);
     Ok(skill)
 }
@@ -891,9 +880,9 @@ mod tests {
             .collect();
         let mut p = ProMp::fit(
             &demos,
-            &FitOptions {
+            &mimic_promp::FitOptions {
                 n_basis: 8,
-                ..FitOptions::default()
+                ..mimic_promp::FitOptions::default()
             },
         )
         .unwrap();
