@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# mimic's entry point.  ./x setup | demo | test | bench | help
+# mimic's entry point.  ./x setup | demo | test | fuzz | bench | help
 set -euo pipefail
 cd "$(dirname "$(readlink -f "$0")")"
 
@@ -48,6 +48,15 @@ tests() {
     cargo test --workspace --profile ci --locked
 }
 
+fuzz() {
+    packages
+    # The property tests of every decoder a user's bytes reach (skill JSON, recordings, pose and
+    # LASA CSVs, wire messages), with many more cases than `./x test` runs.
+    local cases="${FUZZ_CASES:-20000}"
+    log "fuzzing the decoders: ${cases} cases per property (FUZZ_CASES to change)"
+    PROPTEST_CASES="$cases" cargo test --workspace --profile ci --locked --test 'fuzz_*'
+}
+
 bench() {
     setup
     # Each benchmark prints its figures next to a baseline measured in the same run:
@@ -61,12 +70,14 @@ case "${1:-help}" in
     setup) setup ;;
     demo) demo ;;
     test) tests ;;
+    fuzz) fuzz ;;
     bench) bench ;;
     help | -h | --help)
         sed -n '2p' "$0"
         echo "  setup  install Debian packages (apt-get) and build everything"
         echo "  demo   setup, then the main job (the digits demo, headless)"
         echo "  test   install the Debian packages, then build and run the whole test suite"
+        echo "  fuzz   property tests of every decoder with many cases (FUZZ_CASES, default 20000)"
         echo "  bench  setup, then the benchmarks (figures as ratios against baselines)"
         ;;
     *) echo "unknown command '$1'; try ./x help" >&2; exit 2 ;;

@@ -53,6 +53,15 @@ pub enum SkillError {
         /// What is wrong.
         reason: String,
     },
+    /// A skill file's content failed validation ([`SkillError::Version`] or
+    /// [`SkillError::Invalid`]); names the file.
+    #[error("{origin}: {error}")]
+    InFile {
+        /// File name or `<string>`.
+        origin: String,
+        /// What is wrong.
+        error: Box<SkillError>,
+    },
 }
 
 fn invalid(field: impl Into<String>, reason: impl Into<String>) -> SkillError {
@@ -462,7 +471,10 @@ impl SkillFile {
             column: e.column(),
             message: e.to_string(),
         })?;
-        s.validate()?;
+        s.validate().map_err(|e| SkillError::InFile {
+            origin: origin.to_string(),
+            error: Box::new(e),
+        })?;
         Ok(s)
     }
 

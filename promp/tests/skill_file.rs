@@ -187,8 +187,14 @@ fn json_errors_name_file_line_and_field() {
         .unwrap_err()
         .to_string();
     assert!(msg.contains("nope.json"), "{msg}");
-    // Validation runs on load.
+    // Validation runs on load, and its errors name the file too.
     let bad = text.replacen("\"n\": 5", "\"n\": 0", 1);
     let msg = SkillFile::from_json_str(&bad).unwrap_err().to_string();
-    assert!(msg.starts_with("basis.n: 0 outside 1..=64"), "{msg}");
+    assert!(
+        msg.starts_with("<string>: basis.n: 0 outside 1..=64"),
+        "{msg}"
+    );
+    std::fs::write(&path, &bad).unwrap();
+    let msg = SkillFile::load(&path).unwrap_err().to_string();
+    assert!(msg.contains("broken.json: basis.n: 0 outside"), "{msg}");
 }
