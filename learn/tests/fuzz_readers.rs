@@ -7,7 +7,7 @@
 //! replaced, inserted or deleted. `./x test` runs the default number of cases; `./x fuzz` sets
 //! `PROPTEST_CASES` much higher.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::OnceLock;
 
 use mimic_learn::pipeline::{self, Input, PrepareOptions};
@@ -159,7 +159,7 @@ proptest! {
     }
 }
 
-fn check_csv(input: Input, path: &PathBuf) -> Result<(), TestCaseError> {
+fn check_csv(input: Input, path: &Path) -> Result<(), TestCaseError> {
     match pipeline::read_input(&input, &PrepareOptions::default()) {
         Ok(raw) => {
             prop_assert!(!raw.is_empty());
