@@ -223,6 +223,18 @@ impl Data {
         // SAFETY: as above.
         unsafe { slice(self.d().act, self.na) }
     }
+    /// The constraint solver's warm start (`qacc_warmstart`, `nv`): the accelerations of the
+    /// previous step, where the next solve begins.
+    pub fn qacc_warmstart(&self) -> &[f64] {
+        // SAFETY: as above.
+        unsafe { slice(self.d().qacc_warmstart, self.nv) }
+    }
+    /// Clears the solver's warm start, so the next step's solution does not depend on what the
+    /// simulation did before (a state put together by hand then steps as if it had always been).
+    pub fn clear_warmstart(&mut self) {
+        // SAFETY: as above; `self` is exclusively borrowed.
+        unsafe { mut_slice(self.d().qacc_warmstart, self.nv) }.fill(0.0);
+    }
     /// Simulated time in seconds.
     pub fn time(&self) -> f64 {
         self.d().time

@@ -80,6 +80,12 @@ pub enum SimError {
         /// Simulated time when detected.
         time: f64,
     },
+    /// A joint that must have a position range (the Panda's) is unlimited in the model.
+    #[error("joint `{joint}` has no position range in the model; the Panda's joints must be limited (range and limited=\"true\", or autolimits)")]
+    UnlimitedJoint {
+        /// The joint's name.
+        joint: &'static str,
+    },
     /// A caller-provided buffer has the wrong length.
     #[error("{what}: expected length {expected}, got {got}")]
     Size {

@@ -363,6 +363,24 @@ impl Model {
         limited.then(|| (range[2 * a.0], range[2 * a.0 + 1]))
     }
 
+    /// The actuator's gain parameters (`actuator_gainprm`, [`ffi::mjNGAIN`] values): for an
+    /// affine (`fixed` gain) actuator, `force = gainprm[0]·ctrl + biasprm[0] + biasprm[1]·length
+    /// + biasprm[2]·velocity`.
+    pub fn actuator_gainprm(&self, a: ActuatorId) -> &[f64] {
+        const N: usize = ffi::mjNGAIN as usize;
+        // SAFETY: actuator_gainprm has mjNGAIN*nu entries and lives as long as the model.
+        let all = unsafe { slice(self.m().actuator_gainprm, N * self.nu()) };
+        &all[N * a.0..N * (a.0 + 1)]
+    }
+    /// The actuator's bias parameters (`actuator_biasprm`, [`ffi::mjNBIAS`] values); see
+    /// [`Model::actuator_gainprm`].
+    pub fn actuator_biasprm(&self, a: ActuatorId) -> &[f64] {
+        const N: usize = ffi::mjNBIAS as usize;
+        // SAFETY: actuator_biasprm has mjNBIAS*nu entries and lives as long as the model.
+        let all = unsafe { slice(self.m().actuator_biasprm, N * self.nu()) };
+        &all[N * a.0..N * (a.0 + 1)]
+    }
+
     /// Index of the keyframe called `key`.
     pub fn key(&self, key: &str) -> Result<usize, SimError> {
         self.lookup(ffi::mjtObj__mjOBJ_KEY, "keyframe", key)

@@ -88,13 +88,14 @@ pub type Vector7 = nalgebra::SVector<f64, NJ>;
 /// A 6×7 Jacobian: rows 0..3 linear velocity, rows 3..6 angular velocity (world frame).
 pub type Matrix6x7 = nalgebra::SMatrix<f64, 6, NJ>;
 
-use crate::{ActuatorId, BodyId, Data, Model, SimError, SiteId};
+use crate::{kinematics, ActuatorId, BodyId, Data, Model, SimError, SiteId};
 use nalgebra::{UnitQuaternion, Vector3};
 
 /// The Panda's addresses inside one loaded model (any scene that includes `panda_robot.xml`),
-/// resolved once by name, plus scratch space for the TCP Jacobian. Everything per tick on it is
-/// allocation-free.
-#[derive(Debug, Clone)]
+/// resolved once by name, and its joint ranges. Immutable, like the `Model` it was read from:
+/// the mutable scratch a Jacobian needs is a separate [`JacobianScratch`]. Everything per tick
+/// on it is allocation-free.
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Arm {
     /// `qpos` index of joint1..joint7.
     pub qpos_adr: [usize; NJ],
@@ -112,26 +113,50 @@ pub struct Arm {
     pub tcp: SiteId,
     /// The `hand` body.
     pub hand: BodyId,
+    /// Lower position limit of joint1..joint7 in the model (rad).
+    pub q_min: [f64; NJ],
+    /// Upper position limit of joint1..joint7 in the model (rad).
+    pub q_max: [f64; NJ],
+}
+
+/// Scratch space for MuJoCo's 3×nv site Jacobians, sized for one model. Whoever computes
+/// Jacobians owns one; [`Arm`] itself stays immutable.
+#[derive(Debug, Clone)]
+pub struct JacobianScratch {
     jacp: Vec<f64>,
     jacr: Vec<f64>,
-    nv: usize,
+}
+
+impl JacobianScratch {
+    /// Allocates the two 3×nv buffers for model `m` (once; reused by every call).
+    pub fn new(m: &Model) -> JacobianScratch {
+        JacobianScratch {
+            jacp: vec![0.0; 3 * m.nv()],
+            jacr: vec![0.0; 3 * m.nv()],
+        }
+    }
 }
 
 impl Arm {
-    /// Resolves the Panda's joints, actuators, `tcp` and `hand` in `m`.
+    /// Resolves the Panda's joints, actuators, `tcp` and `hand` in `m`, and reads the joints'
+    /// position ranges (an unlimited arm joint is an error).
     pub fn new(m: &Model) -> Result<Arm, SimError> {
         let mut qpos_adr = [0; NJ];
         let mut dof_adr = [0; NJ];
         let mut actuator = [0; NJ];
+        let mut q_min = [0.0; NJ];
+        let mut q_max = [0.0; NJ];
         for i in 0..NJ {
             let j = m.joint(JOINT_NAMES[i])?;
             qpos_adr[i] = m.joint_qpos_adr(j);
             dof_adr[i] = m.joint_dof_adr(j);
             actuator[i] = m.actuator(ACTUATOR_NAMES[i])?.index();
+            (q_min[i], q_max[i]) = m.joint_range(j).ok_or(SimError::UnlimitedJoint {
+                joint: JOINT_NAMES[i],
+            })?;
         }
         let f1 = m.joint(FINGER_JOINT_NAMES[0])?;
         let f2 = m.joint(FINGER_JOINT_NAMES[1])?;
-        let nv = m.nv();
         Ok(Arm {
             qpos_adr,
             dof_adr,
@@ -141,9 +166,8 @@ impl Arm {
             gripper: m.actuator(GRIPPER_ACTUATOR)?,
             tcp: m.site(TCP_SITE)?,
             hand: m.body(HAND_BODY)?,
-            jacp: vec![0.0; 3 * nv],
-            jacr: vec![0.0; 3 * nv],
-            nv,
+            q_min,
+            q_max,
         })
     }
 
@@ -206,24 +230,35 @@ impl Arm {
     pub fn tcp_pose(&self, d: &Data) -> (Vector3<f64>, UnitQuaternion<f64>) {
         (d.site_pos(self.tcp), d.site_quat(self.tcp))
     }
-    /// The 6×7 TCP Jacobian w.r.t. the arm joints (rows: linear, angular; world frame). Needs
-    /// `kinematics` on the current `qpos`. No allocation (uses the scratch made in [`Arm::new`]).
-    pub fn tcp_jacobian(
-        &mut self,
+    /// Forward kinematics: the TCP pose at arm configuration `q`, computed in `d` (its arm
+    /// `qpos` is overwritten; use a scratch `Data`). No allocation.
+    pub fn tcp_pose_at(
+        &self,
         m: &Model,
         d: &mut Data,
+        q: &Vector7,
+    ) -> (Vector3<f64>, UnitQuaternion<f64>) {
+        self.set_q(d, q);
+        kinematics(m, d);
+        self.tcp_pose(d)
+    }
+    /// The 6×7 TCP Jacobian w.r.t. the arm joints (rows: linear, angular; world frame). Needs
+    /// `kinematics` on the current `qpos`. No allocation (`scratch` holds MuJoCo's 3×nv rows).
+    pub fn tcp_jacobian(
+        &self,
+        m: &Model,
+        d: &mut Data,
+        scratch: &mut JacobianScratch,
         out: &mut Matrix6x7,
     ) -> Result<(), SimError> {
-        if m.nv() != self.nv {
-            return Err(SimError::ModelMismatch);
-        }
-        d.site_jacobian(m, self.tcp, &mut self.jacp, &mut self.jacr)?;
-        let nv = self.nv;
+        let JacobianScratch { jacp, jacr } = scratch;
+        d.site_jacobian(m, self.tcp, jacp, jacr)?;
+        let nv = m.nv();
         for c in 0..NJ {
             let dof = self.dof_adr[c];
             for r in 0..3 {
-                out[(r, c)] = self.jacp[r * nv + dof];
-                out[(r + 3, c)] = self.jacr[r * nv + dof];
+                out[(r, c)] = jacp[r * nv + dof];
+                out[(r + 3, c)] = jacr[r * nv + dof];
             }
         }
         Ok(())

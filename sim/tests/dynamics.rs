@@ -1,6 +1,6 @@
 //! Stepping the real MuJoCo model: holding `home`, long runs without NaN, Jacobian vs FD.
 
-use mimic_sim::panda::{self, Arm, Matrix6x7};
+use mimic_sim::panda::{self, Arm, JacobianScratch, Matrix6x7};
 use mimic_sim::{forward, kinematics, scene_path, step, Data, Model};
 use rand::{Rng, SeedableRng};
 
@@ -81,7 +81,8 @@ fn ten_seconds_of_stepping_stay_finite_and_cubes_stay_put() {
 
 #[test]
 fn tcp_jacobian_matches_central_finite_differences() {
-    let (m, mut d, mut arm) = load("place");
+    let (m, mut d, arm) = load("place");
+    let mut scratch = JacobianScratch::new(&m);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
     let h = 1e-6;
     let mut worst = 0.0f64;
@@ -90,7 +91,8 @@ fn tcp_jacobian_matches_central_finite_differences() {
         arm.set_q(&mut d, &q0);
         kinematics(&m, &mut d);
         let mut jac = Matrix6x7::zeros();
-        arm.tcp_jacobian(&m, &mut d, &mut jac).expect("jacobian");
+        arm.tcp_jacobian(&m, &mut d, &mut scratch, &mut jac)
+            .expect("jacobian");
         for j in 0..panda::NJ {
             let mut qp = q0;
             qp[j] += h;
@@ -122,6 +124,7 @@ fn tcp_jacobian_matches_central_finite_differences() {
     let mut jac = Matrix6x7::zeros();
     arm.set_q(&mut d, &panda::Vector7::from(panda::HOME_Q));
     kinematics(&m, &mut d);
-    arm.tcp_jacobian(&m, &mut d, &mut jac).expect("jacobian");
+    arm.tcp_jacobian(&m, &mut d, &mut scratch, &mut jac)
+        .expect("jacobian");
     assert!(jac.norm() > 0.5);
 }

@@ -1,14 +1,14 @@
 //! The fingers really grasp a 4 cm cube by contact and friction and lift it off the table
 //! (scene_place, real MuJoCo contacts; the arm follows joint targets from a small IK solve).
 
-use mimic_sim::panda::{self, Arm, Matrix6x7, Vector7};
+use mimic_sim::panda::{self, Arm, JacobianScratch, Matrix6x7, Vector7};
 use mimic_sim::{forward, kinematics, scene_path, step, Data, Model};
 use nalgebra::{Matrix6, UnitQuaternion, Vector3, Vector6};
 
 /// Damped-least-squares IK for the TCP to (p, home orientation), on a scratch `Data`.
 fn ik(
     m: &Model,
-    arm: &mut Arm,
+    arm: &Arm,
     target: Vector3<f64>,
     rot: UnitQuaternion<f64>,
     q0: Vector7,
@@ -16,6 +16,7 @@ fn ik(
     let mut d = Data::new(m).expect("data");
     let mut q = q0;
     let mut jac = Matrix6x7::zeros();
+    let mut scratch = JacobianScratch::new(m);
     for _ in 0..200 {
         arm.set_q(&mut d, &q);
         kinematics(m, &mut d);
@@ -32,7 +33,8 @@ fn ik(
         if e.norm() < 1e-10 {
             break;
         }
-        arm.tcp_jacobian(m, &mut d, &mut jac).expect("jacobian");
+        arm.tcp_jacobian(m, &mut d, &mut scratch, &mut jac)
+            .expect("jacobian");
         let jjt = jac * jac.transpose() + Matrix6::identity() * 1e-6;
         let dq = jac.transpose() * jjt.cholesky().expect("spd").solve(&e);
         q += dq;
@@ -62,7 +64,7 @@ fn fingers_grasp_and_lift_a_cube() {
     let mut d = Data::new(&m).expect("data");
     d.reset_keyframe(&m, "home").expect("home");
     forward(&m, &mut d).expect("forward");
-    let mut arm = Arm::new(&m).expect("arm");
+    let arm = Arm::new(&m).expect("arm");
     let cube = m.body("cube0").expect("cube0");
     let c0 = d.body_pos(cube);
     let home = Vector7::from(panda::HOME_Q);
@@ -71,9 +73,9 @@ fn fingers_grasp_and_lift_a_cube() {
     let hand_y = d.body_quat(arm.hand) * Vector3::y();
     assert!(hand_y.y.abs() > 0.999, "finger axis {hand_y}");
 
-    let q_pre = ik(&m, &mut arm, Vector3::new(c0.x, c0.y, 0.12), rot, home);
-    let q_grasp = ik(&m, &mut arm, Vector3::new(c0.x, c0.y, 0.015), rot, q_pre);
-    let q_lift = ik(&m, &mut arm, Vector3::new(c0.x, c0.y, 0.15), rot, q_grasp);
+    let q_pre = ik(&m, &arm, Vector3::new(c0.x, c0.y, 0.12), rot, home);
+    let q_grasp = ik(&m, &arm, Vector3::new(c0.x, c0.y, 0.015), rot, q_pre);
+    let q_lift = ik(&m, &arm, Vector3::new(c0.x, c0.y, 0.15), rot, q_grasp);
 
     // (duration s, from, to, gripper opening)
     let phases = [

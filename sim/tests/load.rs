@@ -70,10 +70,84 @@ fn joint_and_actuator_ranges_match_the_datasheet_constants() {
             Some((0.0, panda::FINGER_MAX))
         );
     }
+    // The arm binding reads the same ranges from the model.
+    let arm = panda::Arm::new(&m).expect("arm");
+    assert_eq!((arm.q_min, arm.q_max), (panda::Q_MIN, panda::Q_MAX));
     assert!(panda::within_limits(&panda::HOME_Q));
     assert_eq!(
         m.actuator_ctrl_range(m.actuator(panda::GRIPPER_ACTUATOR).expect("gripper")),
         Some((0.0, panda::FINGER_MAX))
+    );
+}
+
+#[test]
+fn actuator_gains_and_biases_are_the_position_servos_of_the_model() {
+    // panda_robot.xml: force = kp·ctrl − kp·q − kv·q̇, i.e. gainprm = [kp], biasprm = [0, −kp, −kv].
+    let m = load("panda");
+    for i in 0..panda::NJ {
+        let a = m.actuator(panda::ACTUATOR_NAMES[i]).expect("actuator");
+        let (gain, bias) = (m.actuator_gainprm(a), m.actuator_biasprm(a));
+        assert_eq!(gain.len(), 10);
+        assert_eq!(bias.len(), 10);
+        assert_eq!(gain[0], panda::KP[i], "actuator{} kp", i + 1);
+        assert_eq!(
+            &bias[..3],
+            &[0.0, -panda::KP[i], -panda::KV[i]],
+            "actuator{}",
+            i + 1
+        );
+        assert!(gain[1..].iter().chain(&bias[3..]).all(|v| *v == 0.0));
+    }
+    // The gripper's own servo (on the finger tendon), read through the last actuator id.
+    let g = m.actuator(panda::GRIPPER_ACTUATOR).expect("gripper");
+    assert_eq!(g.index(), m.nu() - 1);
+    assert_eq!(m.actuator_gainprm(g)[0], 2000.0);
+    assert_eq!(&m.actuator_biasprm(g)[..3], &[0.0, -2000.0, -100.0]);
+}
+
+#[test]
+fn clearing_the_warm_start_makes_a_reassembled_state_step_like_a_fresh_one() {
+    // Two runs of the place scene (contacts, so the solver's warm start matters): one stepped
+    // from `home`, the other first driven elsewhere and then put back into `home` by hand.
+    let m = load("place");
+    let mut fresh = Data::new(&m).expect("data");
+    fresh.reset_keyframe(&m, panda::HOME_KEY).expect("home");
+    let mut used = Data::new(&m).expect("data");
+    used.reset_keyframe(&m, panda::HOME_KEY).expect("home");
+    let arm = panda::Arm::new(&m).expect("arm");
+    arm.set_ctrl(
+        &mut used,
+        &panda::Vector7::from([0.3, -0.5, 0.2, -2.0, 0.1, 1.8, 0.5]),
+    );
+    for _ in 0..300 {
+        mimic_sim::step(&m, &mut used).expect("step");
+    }
+    assert!(used.qacc_warmstart().iter().any(|v| *v != 0.0));
+    used.qpos_mut().copy_from_slice(fresh.qpos());
+    used.qvel_mut().copy_from_slice(fresh.qvel());
+    used.ctrl_mut().copy_from_slice(fresh.ctrl());
+    let step_both = |a: &mut Data, b: &mut Data| {
+        for _ in 0..50 {
+            mimic_sim::step(&m, a).expect("step");
+            mimic_sim::step(&m, b).expect("step");
+        }
+        a.qpos() == b.qpos()
+    };
+    // With the old warm start the solver starts elsewhere and lands on other bits …
+    let mut kept = Data::new(&m).expect("data");
+    kept.copy_from(&m, &used).expect("copy");
+    let mut reference = Data::new(&m).expect("data");
+    reference.copy_from(&m, &fresh).expect("copy");
+    assert!(
+        !step_both(&mut kept, &mut reference),
+        "the warm start had no effect"
+    );
+    // … cleared, the reassembled state steps exactly like the fresh one.
+    used.clear_warmstart();
+    assert!(used.qacc_warmstart().iter().all(|v| *v == 0.0));
+    assert!(
+        step_both(&mut used, &mut fresh),
+        "cleared state differs from a fresh one"
     );
 }
 

@@ -4,7 +4,7 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
-use mimic_sim::panda::{Arm, Matrix6x7, Vector7};
+use mimic_sim::panda::{Arm, JacobianScratch, Matrix6x7, Vector7};
 use mimic_sim::{forward, kinematics, scene_path, step, Data, Model};
 
 struct Counting;
@@ -41,12 +41,14 @@ fn per_tick_calls_do_not_allocate() {
     let mut d = Data::new(&m).expect("data");
     d.reset_keyframe(&m, "home").expect("home");
     forward(&m, &mut d).expect("forward");
-    let mut arm = Arm::new(&m).expect("arm");
+    let arm = Arm::new(&m).expect("arm");
+    let mut scratch = JacobianScratch::new(&m);
     let tcp = m.site("tcp").expect("tcp");
     let mut jacp = vec![0.0; 3 * m.nv()];
     let mut jacr = vec![0.0; 3 * m.nv()];
     let mut jac = Matrix6x7::zeros();
     let target = Vector7::from(mimic_sim::panda::HOME_Q);
+    let mut scratch_data = Data::new(&m).expect("data");
 
     let before = allocs();
     let mut sum = 0.0;
@@ -58,9 +60,18 @@ fn per_tick_calls_do_not_allocate() {
         step(&m, &mut d).expect("step");
         kinematics(&m, &mut d);
         d.site_jacobian(&m, tcp, &mut jacp, &mut jacr).expect("jac");
-        arm.tcp_jacobian(&m, &mut d, &mut jac).expect("jac");
+        arm.tcp_jacobian(&m, &mut d, &mut scratch, &mut jac)
+            .expect("jac");
         let (p, r) = arm.tcp_pose(&d);
-        sum += p.z + r.w + q[0] + jac[(0, 0)] + d.warnings().total() as f64 + d.contacts() as f64;
+        let (p_at, _) = arm.tcp_pose_at(&m, &mut scratch_data, &target);
+        d.clear_warmstart();
+        sum += p.z
+            + p_at.z
+            + r.w
+            + q[0]
+            + jac[(0, 0)]
+            + d.warnings().total() as f64
+            + d.contacts() as f64;
     }
     let after = allocs();
     assert!(sum.is_finite());
