@@ -23,8 +23,8 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use mimic_promp::skill::SkillFile;
 use mimic_shm_schema::{
-    daemon_node_name, exec_state, placement, qos, run_flags, service_name, wake_service_name,
-    CommandKind, CommandRequest, CommandResponse, EventKind, EventMsg, LoopStatsMsg, Name,
+    daemon_node_name, placement, qos, run_flags, service_name, wake_service_name, CommandKind,
+    CommandRequest, CommandResponse, EventKind, EventMsg, ExecState, LoopStatsMsg, Name,
     RejectCode, RunResultMsg, SchemaError, Service as Svc, SkillAck, SkillMessage, StatusMsg,
     TelemetryMsg, ViaPointMsg, MAX_DIMS, MAX_VIA_POINTS,
 };
@@ -338,7 +338,7 @@ impl Status {
     fn from_wire(r: &CommandResponse) -> Self {
         let s: &StatusMsg = &r.status;
         Status {
-            state: exec_state::name(s.state),
+            state: ExecState::name_of(s.state),
             clock: if s.realtime == 1 { "realtime" } else { "fast" },
             run_id: s.run_id,
             ticks: s.ticks,

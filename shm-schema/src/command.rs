@@ -1,8 +1,8 @@
 //! The commands service: run, move, gripper, stop, e-stop, status, skills, ik, window statistics.
 
 use crate::{
-    check_finite, Header, Name, RejectCode, SchemaError, Text, MAX_DIMS, MAX_LISTED_SKILLS,
-    MAX_VIA_POINTS, N_JOINTS,
+    check_finite, is_motion_duration, Header, Name, RejectCode, SchemaError, Text, MAX_DIMS,
+    MAX_LISTED_SKILLS, MAX_VIA_POINTS, N_JOINTS,
 };
 use iceoryx2::prelude::ZeroCopySend;
 
@@ -227,6 +227,23 @@ fn check_quat(field: &'static str, q: &[f64]) -> Result<(), SchemaError> {
     Ok(())
 }
 
+/// A requested duration: 0 (the daemon chooses) or a motion duration ([`is_motion_duration`]).
+fn check_explicit_duration(
+    field: &'static str,
+    value: f64,
+    default: &'static str,
+) -> Result<(), SchemaError> {
+    if value == 0.0 || is_motion_duration(value) {
+        Ok(())
+    } else {
+        Err(SchemaError::Duration {
+            field,
+            value,
+            default,
+        })
+    }
+}
+
 impl CommandRequest {
     /// A zeroed request of `kind`.
     pub fn new(seq: u64, kind: CommandKind) -> Self {
@@ -261,13 +278,11 @@ impl CommandRequest {
                 check_finite("run.duration_s", &[r.duration_s])?;
                 check_finite("run.speed", &[r.speed])?;
                 check_finite("run.offset", &r.offset)?;
-                if r.duration_s < 0.0 {
-                    return Err(SchemaError::OutOfRange {
-                        field: "run.duration_s",
-                        value: r.duration_s,
-                        expected: "> 0 (or 0 for the skill's own)",
-                    });
-                }
+                check_explicit_duration(
+                    "run.duration_s",
+                    r.duration_s,
+                    " (or 0 for the skill's own)",
+                )?;
                 if r.speed < 0.0 {
                     return Err(SchemaError::OutOfRange {
                         field: "run.speed",
@@ -306,13 +321,11 @@ impl CommandRequest {
                 if self.motion.has_orientation == 1 {
                     check_quat("move.pose", &self.motion.pose[3..])?;
                 }
-                if self.motion.duration_s < 0.0 {
-                    return Err(SchemaError::OutOfRange {
-                        field: "move.duration_s",
-                        value: self.motion.duration_s,
-                        expected: ">= 0",
-                    });
-                }
+                check_explicit_duration(
+                    "move.duration_s",
+                    self.motion.duration_s,
+                    " (or 0 to choose it from the distance)",
+                )?;
             }
             CommandKind::Gripper => {
                 check_finite("gripper_width_m", &[self.gripper_width_m])?;
@@ -335,49 +348,86 @@ impl CommandRequest {
     }
 }
 
-/// Executor states as reported in status and telemetry (`state` fields); the numbering is the
-/// daemon executor's.
-pub mod exec_state {
+/// What the daemon's executor is doing: published in every telemetry sample and in status
+/// (`state` fields, as [`ExecState::code`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash)]
+#[repr(u32)]
+pub enum ExecState {
     /// No motion commanded yet; holding the start configuration.
-    pub const IDLE: u32 = 0;
+    #[default]
+    Idle = 0,
     /// Jerk-limited joint move to a skill's start.
-    pub const APPROACHING: u32 = 1;
+    Approaching = 1,
     /// Waiting for the arm to come to rest before executing.
-    pub const SETTLING: u32 = 2;
+    Settling = 2,
     /// Following a skill (phase 0 → 1).
-    pub const EXECUTING: u32 = 3;
+    Executing = 3,
     /// Holding the end of a skill or move.
-    pub const HOLDING: u32 = 4;
-    /// Straight-line Cartesian move.
-    pub const LINEAR: u32 = 5;
+    Holding = 4,
+    /// Straight-line Cartesian move with minimum-jerk timing.
+    Linear = 5,
     /// Smooth deceleration after a stop.
-    pub const STOPPING: u32 = 6;
+    Stopping = 6,
     /// Fastest jerk-limited deceleration after an e-stop or fault.
-    pub const ESTOPPING: u32 = 7;
+    EStopping = 7,
     /// The control loop has ended.
-    pub const TERMINATED: u32 = 8;
+    Terminated = 8,
+}
 
-    /// A name for a state code.
-    pub fn name(state: u32) -> &'static str {
-        match state {
-            IDLE => "idle",
-            APPROACHING => "approaching",
-            SETTLING => "settling",
-            EXECUTING => "executing",
-            HOLDING => "holding",
-            LINEAR => "linear",
-            STOPPING => "stopping",
-            ESTOPPING => "estopping",
-            TERMINATED => "terminated",
-            _ => "unknown",
+impl ExecState {
+    /// Every state, in wire order.
+    pub const ALL: [ExecState; 9] = [
+        ExecState::Idle,
+        ExecState::Approaching,
+        ExecState::Settling,
+        ExecState::Executing,
+        ExecState::Holding,
+        ExecState::Linear,
+        ExecState::Stopping,
+        ExecState::EStopping,
+        ExecState::Terminated,
+    ];
+
+    /// The wire value.
+    pub const fn code(self) -> u32 {
+        self as u32
+    }
+
+    /// Decodes a wire value.
+    pub fn from_u32(v: u32) -> Option<Self> {
+        Self::ALL.get(v as usize).copied()
+    }
+
+    /// Lower-case name for logs and `--json` output.
+    pub fn name(self) -> &'static str {
+        match self {
+            ExecState::Idle => "idle",
+            ExecState::Approaching => "approaching",
+            ExecState::Settling => "settling",
+            ExecState::Executing => "executing",
+            ExecState::Holding => "holding",
+            ExecState::Linear => "linear",
+            ExecState::Stopping => "stopping",
+            ExecState::EStopping => "estopping",
+            ExecState::Terminated => "terminated",
         }
     }
 
+    /// The name of a wire value, `unknown` for a value no state has.
+    pub fn name_of(code: u32) -> &'static str {
+        Self::from_u32(code).map_or("unknown", Self::name)
+    }
+
+    /// The state called `name` (see [`ExecState::name`]).
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|s| s.name() == name)
+    }
+
     /// Whether the arm is moving under a command (not idle/holding/terminated).
-    pub fn is_busy(state: u32) -> bool {
-        matches!(
-            state,
-            APPROACHING | SETTLING | EXECUTING | LINEAR | STOPPING | ESTOPPING
+    pub fn is_busy(self) -> bool {
+        !matches!(
+            self,
+            ExecState::Idle | ExecState::Holding | ExecState::Terminated
         )
     }
 }
@@ -427,7 +477,7 @@ pub struct LoopStatsMsg {
 #[repr(C)]
 #[type_name("mimic::StatusMsg")]
 pub struct StatusMsg {
-    /// Executor state, see [`exec_state`].
+    /// Executor state, [`ExecState::code`].
     pub state: u32,
     /// 1 realtime clock, 0 fast.
     pub realtime: u32,
@@ -593,5 +643,47 @@ mod tests {
         m.validate().unwrap();
         m.motion.duration_s = f64::INFINITY;
         assert_eq!(m.validate().unwrap_err().code(), RejectCode::NotFinite);
+    }
+
+    #[test]
+    fn explicit_durations_are_motion_durations() {
+        let mut r = CommandRequest::new(4, CommandKind::Run);
+        r.run.skill = Name::new("angle").unwrap();
+        for (d, ok) in [
+            (0.0, true),
+            (crate::MIN_DURATION_S, true),
+            (crate::MAX_DURATION_S, true),
+            (0.01, false),
+            (-1.0, false),
+            (3601.0, false),
+        ] {
+            r.run.duration_s = d;
+            assert_eq!(r.validate().is_ok(), ok, "run {d}");
+            let mut m = CommandRequest::new(5, CommandKind::Move);
+            m.motion.pose = [0.5, 0.0, 0.3, 1.0, 0.0, 0.0, 0.0];
+            m.motion.duration_s = d;
+            assert_eq!(m.validate().is_ok(), ok, "move {d}");
+        }
+        r.run.duration_s = 0.01;
+        let e = r.validate().unwrap_err();
+        assert_eq!(e.code(), RejectCode::OutOfRange);
+        assert_eq!(
+            e.to_string(),
+            "run.duration_s = 0.01 s is out of range: a motion takes 0.05 s to 3600 s (or 0 for \
+             the skill's own)"
+        );
+    }
+
+    #[test]
+    fn exec_states_round_trip_through_their_codes_and_names() {
+        for (i, s) in ExecState::ALL.into_iter().enumerate() {
+            assert_eq!(s.code(), i as u32);
+            assert_eq!(ExecState::from_u32(s.code()), Some(s));
+            assert_eq!(ExecState::from_name(s.name()), Some(s));
+            assert_eq!(ExecState::name_of(s.code()), s.name());
+        }
+        assert_eq!(ExecState::from_u32(9), None);
+        assert_eq!(ExecState::name_of(9), "unknown");
+        assert!(ExecState::Settling.is_busy() && !ExecState::Holding.is_busy());
     }
 }

@@ -18,7 +18,7 @@ pub struct TelemetryMsg {
     pub run_id: u64,
     /// Phase of the executing skill in [0, 1] (0 otherwise).
     pub phase: f64,
-    /// Executor state, see [`crate::exec_state`].
+    /// Executor state, [`crate::ExecState::code`].
     pub state: u32,
     /// Reserved; zero.
     pub reserved0: u32,

@@ -57,6 +57,16 @@ pub const TEXT_CAP: usize = 256;
 pub const MAX_LISTED_SKILLS: usize = 64;
 /// Number of joints of the arm (Franka Emika Panda).
 pub const N_JOINTS: usize = 7;
+/// Shortest motion (run or move) the daemon executes, s.
+pub const MIN_DURATION_S: f64 = 0.05;
+/// Longest motion (run or move) the daemon executes, s (one hour).
+pub const MAX_DURATION_S: f64 = 3600.0;
+
+/// Whether `seconds` is a duration the daemon executes: finite, within
+/// [[`MIN_DURATION_S`], [`MAX_DURATION_S`]].
+pub fn is_motion_duration(seconds: f64) -> bool {
+    seconds.is_finite() && (MIN_DURATION_S..=MAX_DURATION_S).contains(&seconds)
+}
 
 /// The four services of one daemon instance.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -319,6 +329,16 @@ pub enum SchemaError {
         /// What is allowed.
         expected: &'static str,
     },
+    /// A motion duration outside [`MIN_DURATION_S`] ..= [`MAX_DURATION_S`].
+    #[error("{field} = {value} s is out of range: a motion takes {MIN_DURATION_S} s to {MAX_DURATION_S} s{default}")]
+    Duration {
+        /// Field name.
+        field: &'static str,
+        /// The value.
+        value: f64,
+        /// What 0 means for this field, if anything (e.g. " (or 0 for the skill's own)").
+        default: &'static str,
+    },
     /// Covariance not PSD.
     #[error("sigma_w is not positive semi-definite: {0}")]
     NotPsd(PsdError),
@@ -348,7 +368,7 @@ impl SchemaError {
             SchemaError::NotFinite { .. } => RejectCode::NotFinite,
             SchemaError::Capacity { .. } => RejectCode::Capacity,
             SchemaError::Inconsistent(_) => RejectCode::Inconsistent,
-            SchemaError::OutOfRange { .. } => RejectCode::OutOfRange,
+            SchemaError::OutOfRange { .. } | SchemaError::Duration { .. } => RejectCode::OutOfRange,
             SchemaError::NotPsd(_) => RejectCode::NotPsd,
             SchemaError::BadName { .. } | SchemaError::BadInstance(_) => RejectCode::BadName,
             SchemaError::UnknownCommand(_) => RejectCode::UnknownCommand,

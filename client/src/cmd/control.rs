@@ -5,7 +5,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use mimic_promp::skill::SkillFile;
-use mimic_shm_schema::exec_state;
+use mimic_shm_schema::ExecState;
 
 use crate::exit::{self, Exit};
 use crate::ipc::{ClientError, DaemonClient, RunRequest, Via, DEFAULT_VIA_SIGMA_M};
@@ -554,14 +554,14 @@ fn watch(a: &WatchArgs, global: &Global) -> anyhow::Result<()> {
                 .sqrt();
                 if global.json {
                     print_json(&serde_json::json!({
-                        "tick": s.tick, "sim_time": s.sim_time, "run_id": s.run_id, "state": exec_state::name(s.state),
+                        "tick": s.tick, "sim_time": s.sim_time, "run_id": s.run_id, "state": ExecState::name_of(s.state),
                         "phase": s.phase, "tcp": s.tcp_actual, "target": s.tcp_target, "tracking_error_m": err,
                         "gripper_width_m": s.gripper_width_m, "dropped": s.dropped,
                     }));
                 } else {
                     println!(
                         "tick {:>9}  {:<11} run {:>3} phase {:.3}  tcp {:+.4} {:+.4} {:+.4}  err {:.3} mm  grip {:.3}",
-                        s.tick, exec_state::name(s.state), s.run_id, s.phase, s.tcp_actual[0], s.tcp_actual[1], s.tcp_actual[2], err * 1e3, s.gripper_width_m
+                        s.tick, ExecState::name_of(s.state), s.run_id, s.phase, s.tcp_actual[0], s.tcp_actual[1], s.tcp_actual[2], err * 1e3, s.gripper_width_m
                     );
                 }
                 let _ = std::io::stdout().flush();
@@ -634,7 +634,7 @@ fn record(a: &RecordArgs, global: &Global) -> anyhow::Result<()> {
                 s.sim_time,
                 s.run_id,
                 s.phase,
-                exec_state::name(s.state)
+                ExecState::name_of(s.state)
             );
             for v in
                 s.q.iter()

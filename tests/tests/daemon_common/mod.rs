@@ -213,7 +213,7 @@ pub fn collect_executing(
     while Instant::now() < deadline {
         match stream.try_recv().expect("telemetry") {
             Some(s) => {
-                if s.run_id == run_id && s.state == mimic_shm_schema::exec_state::EXECUTING {
+                if s.run_id == run_id && s.state == mimic_shm_schema::ExecState::Executing.code() {
                     seen_exec = true;
                     out.push(s);
                 } else if seen_exec && s.run_id == run_id {

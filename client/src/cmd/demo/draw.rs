@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use mimic_promp::task_space::pose_from_task;
 use mimic_promp::ProMp;
-use mimic_shm_schema::{exec_state, RejectCode};
+use mimic_shm_schema::{ExecState, RejectCode};
 use nalgebra::UnitQuaternion;
 
 use crate::ipc::{daemon_alive, ClientError, DaemonClient, RunRequest, RunResult, TelemetryStream};
@@ -61,7 +61,7 @@ pub fn pose_at(p: &ProMp, q_ref: &UnitQuaternion<f64>, offset: [f64; 3], z: f64)
 /// Drains the telemetry buffer into `out` (samples of `run_id` while executing).
 fn drain(stream: &TelemetryStream, run_id: u64, out: &mut Vec<Sample>) -> Result<(), ClientError> {
     while let Some(t) = stream.try_recv()? {
-        if t.run_id == run_id && t.state == exec_state::EXECUTING {
+        if t.run_id == run_id && t.state == ExecState::Executing.code() {
             out.push(Sample {
                 tick: t.tick,
                 phase: t.phase,
