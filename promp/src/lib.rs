@@ -32,7 +32,9 @@ pub mod timing;
 pub use basis::Basis;
 pub use error::PrompError;
 pub use evaluator::Evaluator;
-pub use model::{fit_weights, Demo, FitOptions, NormalStream, Observation, ProMp, Sampler};
+pub use model::{
+    fit_weights, Demo, FitOptions, NormalStream, Observation, ProMp, PsdCheck, Sampler,
+};
 pub use symmetric::SymmetricMatrix;
 
 /// Maximum number of task dimensions (capacity of the IPC schema).

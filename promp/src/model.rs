@@ -202,6 +202,16 @@ pub struct ProMp {
     pub sigma_y: DMatrix<f64>,
 }
 
+/// Whether [`ProMp::from_symmetric`] factorises Σ_ω to check it is positive semi-definite.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PsdCheck {
+    /// Check it here (a Cholesky factorisation of the dense matrix; eigenvalues as fallback).
+    Here,
+    /// It was checked where it entered the process, with an equivalent tolerance (the daemon:
+    /// `mimic_shm_schema::SkillMessage::validate_with` on every received skill); not repeated.
+    AtTrustBoundary,
+}
+
 /// Ridge weights (eq. 8) of one demonstration under `basis`, stacked per dimension
 /// (length `dims * n`). `ΦᵀΦ + λI` is factorised once and solved for all dimensions together.
 pub fn fit_weights(
@@ -546,6 +556,30 @@ impl ProMp {
         };
         // Σ_ω's PSD check ran on the dense input above; storing its lower triangle keeps that.
         p.validate_checking_sigma_w(false)?;
+        symmetrise(&mut p.sigma_y);
+        Ok(p)
+    }
+
+    /// A ProMP from Σ_ω in its stored form (e.g. unpacked from a received message), checked
+    /// like [`ProMp::new`]: shapes, finiteness, Σ_y symmetric PSD. Σ_ω's positive
+    /// semi-definiteness is checked here or not according to `psd`: a matrix that crossed a trust
+    /// boundary is checked once, where it crossed.
+    pub fn from_symmetric(
+        basis: Basis,
+        dims: usize,
+        mu_w: DVector<f64>,
+        sigma_w: SymmetricMatrix,
+        sigma_y: DMatrix<f64>,
+        psd: PsdCheck,
+    ) -> Result<ProMp, PrompError> {
+        let mut p = ProMp {
+            dims,
+            basis,
+            mu_w,
+            sigma_w,
+            sigma_y,
+        };
+        p.validate_checking_sigma_w(psd == PsdCheck::Here)?;
         symmetrise(&mut p.sigma_y);
         Ok(p)
     }

@@ -195,6 +195,62 @@ fn model_parameters_are_checked() {
 }
 
 #[test]
+fn the_stored_form_is_checked_like_the_dense_one() {
+    use mimic_promp::{PsdCheck, SymmetricMatrix};
+    let b = Basis::new(3, 0.01).unwrap();
+    let build = |mu: DVector<f64>, sigma_w: SymmetricMatrix, psd| {
+        ProMp::from_symmetric(b, 2, mu, sigma_w, DMatrix::identity(2, 2), psd)
+    };
+    let eye = SymmetricMatrix::from_lower_fn(6, |i, j| if i == j { 1.0 } else { 0.0 });
+    let dense = ProMp::new(
+        b,
+        2,
+        DVector::zeros(6),
+        DMatrix::identity(6, 6),
+        DMatrix::identity(2, 2),
+    )
+    .unwrap();
+    assert_eq!(
+        build(DVector::zeros(6), eye.clone(), PsdCheck::Here).unwrap(),
+        dense
+    );
+    let r = build(DVector::zeros(5), eye.clone(), PsdCheck::AtTrustBoundary);
+    assert!(
+        matches!(r, Err(PrompError::Shape { what: "mu_w", .. })),
+        "{r:?}"
+    );
+    let mut nan = eye.clone();
+    nan.set(4, 1, f64::NAN);
+    let r = build(DVector::zeros(6), nan, PsdCheck::AtTrustBoundary);
+    assert!(
+        matches!(
+            r,
+            Err(PrompError::NonFiniteParameter {
+                what: "sigma_w",
+                ..
+            })
+        ),
+        "{r:?}"
+    );
+    // An indefinite Σ_ω: refused when checked here; accepted when the caller vouches for it
+    // (it checked at its trust boundary), which is what the argument is for.
+    let mut neg = eye;
+    neg.set(2, 2, -1.0);
+    let r = build(DVector::zeros(6), neg.clone(), PsdCheck::Here);
+    assert!(
+        matches!(
+            r,
+            Err(PrompError::NotPositiveDefinite {
+                what: "sigma_w",
+                ..
+            })
+        ),
+        "{r:?}"
+    );
+    assert!(build(DVector::zeros(6), neg, PsdCheck::AtTrustBoundary).is_ok());
+}
+
+#[test]
 fn observations_are_checked() {
     let p = ProMp::fit(
         &[demo(50, 2, 0.0), demo(50, 2, 1.0), demo(50, 2, 2.0)],
