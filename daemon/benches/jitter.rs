@@ -8,7 +8,8 @@
 use std::process::Command;
 use std::time::Duration;
 
-use mimic_daemon::rt::{spawn, Clock, RtCommand, RtConfig};
+use mimic_daemon::protocol::RtCommand;
+use mimic_daemon::rt::{spawn, Clock, RtConfig};
 use mimic_daemon::telemetry::{NullSink, TelemetrySink};
 use mimic_sim::scene_path;
 

@@ -11,12 +11,13 @@ use std::process::Command;
 
 use crossbeam::queue::ArrayQueue;
 use mimic_daemon::clock::now_ns;
-use mimic_daemon::executor::{Executor, ExecutorConfig, Outbox, TickInfo};
+use mimic_daemon::executor::{Executor, ExecutorConfig};
 use mimic_daemon::ik::{Ik, IkConfig};
-use mimic_daemon::rt::{RtCommand, RtEvent};
-use mimic_daemon::telemetry::{ExecState, TelemetrySample};
-use mimic_daemon::Vector7;
-use mimic_sim::{forward, panda, scene_path, step, Data, Model};
+use mimic_daemon::protocol::{Outbox, RtCommand, RtEvent, TickInfo};
+use mimic_daemon::telemetry::TelemetrySample;
+use mimic_shm_schema::ExecState;
+use mimic_sim::panda::{self, Arm, Vector7};
+use mimic_sim::{forward, scene_path, step, Data, Model};
 
 struct Summary {
     mean_us: f64,
@@ -85,8 +86,9 @@ fn main() {
 
     // The full tick, executing a LASA drawing (only executing ticks are timed).
     let (plan, _) = common::checked(common::lasa_plan(1, "Angle", 0.08, common::SHEET, 4.0));
-    let mut exec =
-        Executor::new(&m, &d, ExecutorConfig::default(), IkConfig::default()).expect("executor");
+    let arm = Arm::new(&m).expect("arm");
+    let mut exec = Executor::new(&m, &d, &arm, ExecutorConfig::default(), IkConfig::default())
+        .expect("executor");
     let events = ArrayQueue::<RtEvent>::new(64);
     let retired = ArrayQueue::new(64);
     let mut pending = [None, None, None, None];
@@ -107,7 +109,7 @@ fn main() {
     };
     for rep in 0..4 {
         let mut p = plan.clone();
-        p.run_id = rep + 1;
+        p.set_run_id(rep + 1);
         exec.command(RtCommand::Run(p), &info_at(tick), &mut out);
         loop {
             let info = info_at(tick);
@@ -133,8 +135,8 @@ fn main() {
     let mut eval_ns = Vec::with_capacity(4000);
     let mut ik_ns = Vec::with_capacity(4000);
     let mut fk_ns = Vec::with_capacity(4000);
-    let mut ik = Ik::new(&m, IkConfig::default()).expect("ik");
-    let mut q = p.q_start;
+    let mut ik = Ik::new(&m, &arm, IkConfig::default());
+    let mut q = *p.q_start();
     for k in 1..=4000 {
         let t = now_ns();
         let target = p.target_at(k as f64 / 4000.0);
@@ -144,10 +146,10 @@ fn main() {
         ik_ns.push(now_ns() - t);
         q = out.q;
         let t = now_ns();
-        std::hint::black_box(ik.fk(&m, &mut scratch, &q));
+        std::hint::black_box(arm.tcp_pose_at(&m, &mut scratch, &q));
         fk_ns.push(now_ns() - t);
     }
-    let _: Vector7<f64> = q;
+    let _: Vector7 = q;
 
     // Baseline B: MuJoCo's own benchmark on the same scene; like our blocks, the best of
     // several short runs.

@@ -4,6 +4,8 @@
 use mimic_promp::{Observation, ProMp};
 use mimic_shm_schema::{RejectCode, RunParams, ViaPointMsg, MAX_DIMS};
 
+use crate::plan::check_duration;
+use crate::refusal::Refusal;
 use crate::store::StoredSkill;
 
 /// The executable distribution of one run.
@@ -17,9 +19,6 @@ pub struct Prepared {
     pub duration_s: f64,
 }
 
-/// A reason to refuse a run.
-pub type Refusal = (RejectCode, String);
-
 fn observation(
     v: &ViaPointMsg,
     phase: f64,
@@ -31,7 +30,7 @@ fn observation(
     for d in 0..MAX_DIMS {
         if v.mask & (1 << d) != 0 {
             if d >= dims {
-                return Err((
+                return Err(Refusal::new(
                     RejectCode::Inconsistent,
                     format!("{what} observes dimension {d} but the skill has {dims} dims"),
                 ));
@@ -58,20 +57,15 @@ pub fn prepare(skill: &StoredSkill, run: &RunParams) -> Result<Prepared, Refusal
         let speed = if run.speed > 0.0 { run.speed } else { 1.0 };
         skill.duration_s / speed
     };
-    if !(duration_s.is_finite() && duration_s > 0.0 && duration_s <= 3600.0) {
-        return Err((
-            RejectCode::OutOfRange,
-            format!("duration {duration_s} s is outside (0, 3600]"),
-        ));
-    }
+    check_duration(duration_s).map_err(|e| Refusal::new(RejectCode::OutOfRange, e.to_string()))?;
     if let Some(d) = (dims..MAX_DIMS).find(|&d| run.offset[d] != 0.0) {
-        return Err((
+        return Err(Refusal::new(
             RejectCode::Inconsistent,
             format!("offset on dimension {d} but the skill has {dims} dims"),
         ));
     }
     let shifted = skill.promp.shifted(&run.offset[..dims]).map_err(|e| {
-        (
+        Refusal::new(
             RejectCode::Conditioning,
             format!("shifting the skill failed: {e}"),
         )
@@ -87,7 +81,7 @@ pub fn prepare(skill: &StoredSkill, run: &RunParams) -> Result<Prepared, Refusal
         obs.push(observation(&run.goal, 1.0, dims, "goal")?);
     }
     let promp = shifted.condition(&obs).map_err(|e| {
-        (
+        Refusal::new(
             RejectCode::Conditioning,
             format!("conditioning on {} observation(s) failed: {e}", obs.len()),
         )
@@ -98,7 +92,7 @@ pub fn prepare(skill: &StoredSkill, run: &RunParams) -> Result<Prepared, Refusal
         promp.mu_w.clone()
     };
     if let Some(i) = weights.iter().position(|w| !w.is_finite()) {
-        return Err((
+        return Err(Refusal::new(
             RejectCode::Conditioning,
             format!("weight {i} became non-finite after conditioning"),
         ));

@@ -4,12 +4,15 @@
 //! previous phase (like the loop). The first phase that fails names its limit: unreachable
 //! (residual above tolerance), a joint position limit (with the IK's margin), or a joint
 //! velocity limit at the requested duration (with the duration that would work).
+//!
+//! A plan that passes becomes a [`CheckedPlan`], which only [`check`] can make: it carries the
+//! start configuration the check found, so no unchecked plan can reach the executor.
 
-use crate::Vector7;
-use mimic_sim::{panda, Data, Model};
+use mimic_sim::panda::{self, Arm, Vector7};
+use mimic_sim::{Data, Model};
 
 use crate::ik::{Ik, IkConfig};
-use crate::plan::{Plan, PlanError};
+use crate::plan::{Plan, PlanError, TargetPose};
 
 /// Options of [`check`].
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -28,6 +31,21 @@ pub struct FeasibilityOptions {
     pub q_seed: Option<[f64; 7]>,
     /// IK tuning (the loop's, so both agree).
     pub ik: IkConfig,
+}
+
+impl FeasibilityOptions {
+    /// The options for the loop's IK tuning `ik` (so the dry run and the loop agree), with
+    /// `samples` phases (at least 2) instead of the default when given.
+    pub fn with_ik(ik: IkConfig, samples: Option<usize>) -> FeasibilityOptions {
+        let mut o = FeasibilityOptions {
+            ik,
+            ..FeasibilityOptions::default()
+        };
+        if let Some(n) = samples {
+            o.samples = n.max(2);
+        }
+        o
+    }
 }
 
 impl Default for FeasibilityOptions {
@@ -49,7 +67,7 @@ impl Default for FeasibilityOptions {
 pub struct FeasibilityReport {
     /// Phases checked.
     pub samples: usize,
-    /// Joint configuration at phase 0 (also written to `plan.q_start`).
+    /// Joint configuration at phase 0 (the [`CheckedPlan::q_start`]).
     pub q_start: [f64; 7],
     /// Joint configuration at phase 1.
     pub q_end: [f64; 7],
@@ -68,7 +86,7 @@ pub struct FeasibilityReport {
 }
 
 /// Which limit a plan violates.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub enum InfeasibleKind {
     /// The pose cannot be reached: IK residual above tolerance.
     Unreachable {
@@ -98,26 +116,11 @@ pub enum InfeasibleKind {
         min_duration_s: f64,
     },
     /// The plan failed its structural checks.
-    Invalid(PlanErrorKind),
-}
-
-/// Serializable summary of a [`PlanError`].
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub enum PlanErrorKind {
-    /// Unsupported task dimension count.
-    Dims(usize),
-    /// Evaluator without weights.
-    NotConfigured,
-    /// Evaluator dims differ from the plan's.
-    DimsMismatch,
-    /// Duration out of range.
-    Duration(f64),
-    /// NaN/Inf somewhere.
-    NonFinite,
+    Invalid(PlanError),
 }
 
 /// A plan that cannot run, with the first phase that fails.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Infeasible {
     /// Phase in [0, 1] of the first failure.
     pub phase: f64,
@@ -156,64 +159,79 @@ impl std::fmt::Display for Infeasible {
                 self.duration_s,
                 (min_duration_s * 10.0).ceil() / 10.0
             ),
-            InfeasibleKind::Invalid(k) => match k {
-                PlanErrorKind::Dims(d) => write!(f, "plan has {d} task dimensions; use 3 or 6"),
-                PlanErrorKind::NotConfigured => write!(f, "plan has no weights"),
-                PlanErrorKind::DimsMismatch => write!(f, "plan dims differ from its evaluator's"),
-                PlanErrorKind::Duration(d) => write!(
-                    f,
-                    "duration {d} s out of range ({} … {} s)",
-                    crate::plan::MIN_DURATION_S,
-                    crate::plan::MAX_DURATION_S
-                ),
-                PlanErrorKind::NonFinite => write!(f, "plan contains NaN or infinity"),
-            },
+            InfeasibleKind::Invalid(e) => write!(f, "{e}"),
         }
     }
 }
 
 impl std::error::Error for Infeasible {}
 
-impl From<&PlanError> for PlanErrorKind {
-    fn from(e: &PlanError) -> Self {
-        match e {
-            PlanError::Dims { dims } => PlanErrorKind::Dims(*dims),
-            PlanError::NotConfigured => PlanErrorKind::NotConfigured,
-            PlanError::DimsMismatch { .. } => PlanErrorKind::DimsMismatch,
-            PlanError::Duration { value, .. } => PlanErrorKind::Duration(*value),
-            PlanError::NonFinite { .. } => PlanErrorKind::NonFinite,
-        }
+/// A plan that passed [`check`], with the joint configuration its phase 0 needs. Only [`check`]
+/// makes one, so the executor never receives a plan whose start nobody checked.
+#[derive(Clone, Debug)]
+pub struct CheckedPlan {
+    plan: Plan,
+    q_start: Vector7,
+}
+
+impl CheckedPlan {
+    /// The plan.
+    pub fn plan(&self) -> &Plan {
+        &self.plan
+    }
+
+    /// Joint configuration at phase 0, as the check solved it.
+    pub fn q_start(&self) -> &Vector7 {
+        &self.q_start
+    }
+
+    /// The run id.
+    pub fn run_id(&self) -> u64 {
+        self.plan.run_id
+    }
+
+    /// Gives the same checked motion another run id (a repeat of it).
+    pub fn set_run_id(&mut self, run_id: u64) {
+        self.plan.run_id = run_id;
+    }
+
+    /// Target TCP pose at phase `z` ([`Plan::target_at`]; allocation-free).
+    pub fn target_at(&mut self, z: f64) -> TargetPose {
+        self.plan.target_at(z)
     }
 }
 
-/// Checks `plan` over `opts.samples` phases with the loop's IK; on success writes
-/// `plan.q_start` and returns what the plan needs. `d` is scratch data of model `m`.
+/// What [`check`] gives a feasible plan.
+#[derive(Clone, Debug)]
+pub struct Feasible {
+    /// The plan with its checked start, ready for the loop.
+    pub plan: CheckedPlan,
+    /// What the plan needs.
+    pub report: FeasibilityReport,
+}
+
+/// Checks `plan` over `opts.samples` phases with the loop's IK, for `arm` in model `m`; `d` is
+/// scratch data of `m`. A feasible plan comes back as a [`CheckedPlan`] with what it needs.
 pub fn check(
     m: &Model,
     d: &mut Data,
-    plan: &mut Plan,
+    arm: &Arm,
+    mut plan: Plan,
     opts: &FeasibilityOptions,
-) -> Result<FeasibilityReport, Infeasible> {
-    let invalid = |e: &PlanError, plan: &Plan| Infeasible {
-        phase: 0.0,
-        duration_s: plan.duration_s,
-        kind: InfeasibleKind::Invalid(e.into()),
-    };
-    // q_start is ours to fill; only the other fields are checked here.
-    plan.q_start = Vector7::zeros();
+) -> Result<Feasible, Infeasible> {
     if let Err(e) = plan.validate() {
-        return Err(invalid(&e, plan));
+        return Err(Infeasible {
+            phase: 0.0,
+            duration_s: plan.duration_s,
+            kind: InfeasibleKind::Invalid(e),
+        });
     }
-    let mut ik = Ik::new(m, opts.ik).map_err(|_| Infeasible {
-        phase: 0.0,
-        duration_s: plan.duration_s,
-        kind: InfeasibleKind::Invalid(PlanErrorKind::NotConfigured),
-    })?;
+    let mut ik = Ik::new(m, arm, opts.ik);
     let limits = *ik.limits();
     let margin = opts.ik.limit_margin_rad;
     let samples = opts.samples.max(2);
     let mut q = Vector7::from(opts.q_seed.unwrap_or(panda::HOME_Q));
-    let mut prev: Option<(f64, Vector7<f64>)> = None;
+    let mut prev: Option<(f64, Vector7)> = None;
     let mut rep = FeasibilityReport {
         samples,
         q_start: [0.0; 7],
@@ -302,6 +320,11 @@ pub fn check(
             },
         });
     }
-    plan.q_start = Vector7::from(rep.q_start);
-    Ok(rep)
+    Ok(Feasible {
+        plan: CheckedPlan {
+            plan,
+            q_start: Vector7::from(rep.q_start),
+        },
+        report: rep,
+    })
 }

@@ -7,12 +7,14 @@
 //! exact and converges to machine precision. Joint position limits (with a margin) are enforced
 //! by clamping each iterate; [`Ik::update`] also limits the step to Franka's joint velocities.
 
-use mimic_sim::{kinematics, panda, Data, Model, SiteId};
-use nalgebra::{Matrix6, Rotation3, UnitQuaternion, Vector3, Vector6};
-
-use crate::{Matrix6x7, Matrix7, Vector7};
+use mimic_sim::panda::{self, Arm, JacobianScratch, Matrix6x7, Vector7};
+use mimic_sim::{Data, Model};
+use nalgebra::{Matrix6, UnitQuaternion, Vector3, Vector6};
 
 use crate::limits::JointLimits;
+
+/// 7×7 joint-space matrix (the null-space projector).
+type Matrix7 = nalgebra::SMatrix<f64, 7, 7>;
 
 /// Tuning of the IK; see the module docs for the meaning of each term.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -91,7 +93,7 @@ pub enum IkStatus {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct IkOutput {
     /// Joint position solution (actuator targets), rad.
-    pub q: Vector7<f64>,
+    pub q: Vector7,
     /// ‖p* − p(q)‖, m.
     pub residual_pos_m: f64,
     /// Angle of R* R(q)ᵀ, rad.
@@ -104,54 +106,26 @@ pub struct IkOutput {
     pub status: IkStatus,
 }
 
-/// Why an [`Ik`] could not be built for a model.
-#[derive(Debug, thiserror::Error)]
-pub enum IkError {
-    /// A joint or the TCP site is missing, or a joint is not a 1-DOF joint.
-    #[error("model is not a Panda the IK can drive: {0}")]
-    Model(String),
-}
-
-/// The IK solver: configuration, joint addresses and preallocated Jacobian buffers.
+/// The IK solver: configuration, the arm binding and its limits, and the Jacobian's scratch.
 #[derive(Debug)]
 pub struct Ik {
     cfg: IkConfig,
+    arm: Arm,
     limits: JointLimits,
-    tcp: SiteId,
-    qpos_adr: [usize; 7],
-    dof_adr: [usize; 7],
-    jacp: Vec<f64>,
-    jacr: Vec<f64>,
-    nv: usize,
-    posture: Vector7<f64>,
+    jacobian: JacobianScratch,
+    posture: Vector7,
 }
 
 impl Ik {
-    /// Builds the solver for model `m` (allocates the 3×nv Jacobian buffers once).
-    pub fn new(m: &Model, cfg: IkConfig) -> Result<Ik, IkError> {
-        let tcp = m
-            .site(panda::TCP_SITE)
-            .map_err(|e| IkError::Model(e.to_string()))?;
-        let mut qpos_adr = [0; 7];
-        let mut dof_adr = [0; 7];
-        for (i, name) in panda::JOINT_NAMES.iter().enumerate() {
-            let j = m.joint(name).map_err(|e| IkError::Model(e.to_string()))?;
-            qpos_adr[i] = m.joint_qpos_adr(j);
-            dof_adr[i] = m.joint_dof_adr(j);
-        }
-        let limits = JointLimits::from_model(m).map_err(|e| IkError::Model(e.to_string()))?;
-        let nv = m.nv();
-        Ok(Ik {
+    /// Builds the solver for `arm` in model `m` (allocates the Jacobian's scratch once).
+    pub fn new(m: &Model, arm: &Arm, cfg: IkConfig) -> Ik {
+        Ik {
             cfg,
-            limits,
-            tcp,
-            qpos_adr,
-            dof_adr,
-            jacp: vec![0.0; 3 * nv],
-            jacr: vec![0.0; 3 * nv],
-            nv,
+            arm: *arm,
+            limits: JointLimits::of(arm),
+            jacobian: JacobianScratch::new(m),
             posture: Vector7::from(cfg.posture.unwrap_or(panda::HOME_Q)),
-        })
+        }
     }
 
     /// The configuration in use.
@@ -164,38 +138,9 @@ impl Ik {
         &self.limits
     }
 
-    /// The TCP site id.
-    pub fn tcp_site(&self) -> SiteId {
-        self.tcp
-    }
-
-    /// qpos addresses of joint1..joint7.
-    pub fn qpos_adr(&self) -> &[usize; 7] {
-        &self.qpos_adr
-    }
-
-    /// dof addresses of joint1..joint7.
-    pub fn dof_adr(&self) -> &[usize; 7] {
-        &self.dof_adr
-    }
-
-    /// Forward kinematics of the TCP at `q`, computed in the scratch `d`.
-    pub fn fk(
-        &self,
-        m: &Model,
-        d: &mut Data,
-        q: &Vector7<f64>,
-    ) -> (Vector3<f64>, UnitQuaternion<f64>) {
-        self.set_q(d, q);
-        kinematics(m, d);
-        (d.site_pos(self.tcp), quat_of(&d.site_rot(self.tcp)))
-    }
-
-    fn set_q(&self, d: &mut Data, q: &Vector7<f64>) {
-        let qpos = d.qpos_mut();
-        for i in 0..7 {
-            qpos[self.qpos_adr[i]] = q[i];
-        }
+    /// The arm it solves for.
+    pub fn arm(&self) -> &Arm {
+        &self.arm
     }
 
     /// One control tick: `iterations_per_tick` DLS iterations from `q_warm`, then the joint
@@ -206,7 +151,7 @@ impl Ik {
         d: &mut Data,
         target_pos: &Vector3<f64>,
         target_quat: &UnitQuaternion<f64>,
-        q_warm: &Vector7<f64>,
+        q_warm: &Vector7,
     ) -> IkOutput {
         let n = self.cfg.iterations_per_tick;
         let tol = (self.cfg.tick_tol_pos_m, self.cfg.tick_tol_rot_rad);
@@ -218,7 +163,7 @@ impl Ik {
             self.limits
                 .limit_velocity(q_warm, &mut out.q, self.cfg.dt, self.cfg.velocity_scale);
         if s < 1.0 {
-            let (p, r) = self.fk(m, d, &out.q);
+            let (p, r) = self.arm.tcp_pose_at(m, d, &out.q);
             let (ep, er) = residuals(target_pos, target_quat, &p, &r);
             out.residual_pos_m = ep;
             out.residual_rot_rad = er;
@@ -237,7 +182,7 @@ impl Ik {
         d: &mut Data,
         target_pos: &Vector3<f64>,
         target_quat: &UnitQuaternion<f64>,
-        q_warm: &Vector7<f64>,
+        q_warm: &Vector7,
         max_iters: u32,
     ) -> IkOutput {
         self.solve_with(m, d, target_pos, target_quat, q_warm, max_iters, true)
@@ -251,7 +196,7 @@ impl Ik {
         d: &mut Data,
         target_pos: &Vector3<f64>,
         target_quat: &UnitQuaternion<f64>,
-        q_warm: &Vector7<f64>,
+        q_warm: &Vector7,
         max_iters: u32,
     ) -> IkOutput {
         self.solve_with(m, d, target_pos, target_quat, q_warm, max_iters, false)
@@ -265,7 +210,7 @@ impl Ik {
         d: &mut Data,
         target_pos: &Vector3<f64>,
         target_quat: &UnitQuaternion<f64>,
-        q_warm: &Vector7<f64>,
+        q_warm: &Vector7,
         max_iters: u32,
         enforce_limits: bool,
     ) -> IkOutput {
@@ -300,7 +245,7 @@ impl Ik {
         d: &mut Data,
         target_pos: &Vector3<f64>,
         target_quat: &UnitQuaternion<f64>,
-        q_warm: &Vector7<f64>,
+        q_warm: &Vector7,
         max_iters: u32,
         posture_iters: u32,
         enforce_limits: bool,
@@ -327,10 +272,7 @@ impl Ik {
         let mut iters = 0;
         let mut w = 0.0;
         loop {
-            self.set_q(d, &q);
-            kinematics(m, d);
-            let p = d.site_pos(self.tcp);
-            let r = quat_of(&d.site_rot(self.tcp));
+            let (p, r) = self.arm.tcp_pose_at(m, d, &q);
             let ep = target_pos - p;
             let er = (target_quat * r.inverse()).scaled_axis();
             let (rp, rr) = (ep.norm(), er.norm());
@@ -357,8 +299,11 @@ impl Ik {
                     status,
                 };
             }
-            // The site was just placed by `kinematics`; the Jacobian needs exactly that.
-            if d.site_jacobian(m, self.tcp, &mut self.jacp, &mut self.jacr)
+            // The site was just placed by `tcp_pose_at`'s kinematics; the Jacobian needs that.
+            let mut j = Matrix6x7::zeros();
+            if self
+                .arm
+                .tcp_jacobian(m, d, &mut self.jacobian, &mut j)
                 .is_err()
             {
                 return IkOutput {
@@ -370,7 +315,6 @@ impl Ik {
                     status: IkStatus::NonFinite,
                 };
             }
-            let j = self.jacobian();
             let e = Vector6::new(ep.x, ep.y, ep.z, er.x, er.y, er.z);
             // Active set for the position limits: a joint whose step would cross its bound is
             // moved onto the bound and removed from the task, and the step is recomputed with
@@ -428,29 +372,16 @@ impl Ik {
         }
     }
 
-    /// The 6×7 task Jacobian of the arm joints, from the row-major 3×nv MuJoCo buffers.
-    fn jacobian(&self) -> Matrix6x7<f64> {
-        let mut j = Matrix6x7::zeros();
-        for c in 0..7 {
-            let a = self.dof_adr[c];
-            for r in 0..3 {
-                j[(r, c)] = self.jacp[r * self.nv + a];
-                j[(r + 3, c)] = self.jacr[r * self.nv + a];
-            }
-        }
-        j
-    }
-
     /// One damped-least-squares step with the null-space posture term over the `active`
     /// joints (inactive columns are zeroed); returns (dq, w).
     fn dls_step(
         &self,
-        j_full: &Matrix6x7<f64>,
+        j_full: &Matrix6x7,
         e: &Vector6<f64>,
-        q: &Vector7<f64>,
+        q: &Vector7,
         active: &[bool; 7],
         posture: bool,
-    ) -> (Vector7<f64>, f64) {
+    ) -> (Vector7, f64) {
         let mut j = *j_full;
         for (c, on) in active.iter().enumerate() {
             if !on {
@@ -484,7 +415,7 @@ impl Ik {
         }
         // N = I − J#J restricted to the active joints.
         let inv_j = chol.solve(&j);
-        let jpj: Matrix7<f64> = j.transpose() * inv_j;
+        let jpj: Matrix7 = j.transpose() * inv_j;
         let mut n = Matrix7::identity() - jpj;
         for (c, on) in active.iter().enumerate() {
             if !on {
@@ -517,9 +448,4 @@ pub fn residuals(
     r: &UnitQuaternion<f64>,
 ) -> (f64, f64) {
     ((target_pos - p).norm(), target_quat.angle_to(r))
-}
-
-/// A unit quaternion from a (numerically orthonormal) rotation matrix.
-pub fn quat_of(m: &nalgebra::Matrix3<f64>) -> UnitQuaternion<f64> {
-    UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(*m))
 }

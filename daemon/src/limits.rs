@@ -1,24 +1,21 @@
-//! Joint limits of the arm: position (from the model, with a safety margin), velocity,
-//! acceleration and jerk (Franka's published limits), and the per-tick limiter.
+//! Joint limits of the arm: position (from the model), velocity, acceleration and jerk
+//! (Franka's published limits), and the per-tick limiter.
 
-use crate::Vector7;
-use mimic_sim::{panda, Model};
-
-use crate::RtError;
+use mimic_sim::panda::{self, Arm, Vector7};
 
 /// Kinematic limits of the seven arm joints.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct JointLimits {
     /// Lower position limits from the model, rad.
-    pub q_min: Vector7<f64>,
+    pub q_min: Vector7,
     /// Upper position limits from the model, rad.
-    pub q_max: Vector7<f64>,
+    pub q_max: Vector7,
     /// Velocity limits, rad/s.
-    pub qd_max: Vector7<f64>,
+    pub qd_max: Vector7,
     /// Acceleration limits, rad/s².
-    pub qdd_max: Vector7<f64>,
+    pub qdd_max: Vector7,
     /// Jerk limits, rad/s³.
-    pub qddd_max: Vector7<f64>,
+    pub qddd_max: Vector7,
 }
 
 impl JointLimits {
@@ -33,25 +30,18 @@ impl JointLimits {
         }
     }
 
-    /// Position limits read from the model's joint ranges (velocity/acceleration/jerk from
-    /// Franka's data sheet). Errors when a joint is missing or has no range.
-    pub fn from_model(m: &Model) -> Result<JointLimits, RtError> {
-        let mut l = JointLimits::panda();
-        for (i, name) in panda::JOINT_NAMES.iter().enumerate() {
-            let j = m.joint(name).map_err(|e| RtError::Model(format!("{e}")))?;
-            let (lo, hi) = m.joint_range(j).ok_or_else(|| {
-                RtError::Model(format!(
-                    "joint `{name}` has no range in the model; the IK needs position limits"
-                ))
-            })?;
-            l.q_min[i] = lo;
-            l.q_max[i] = hi;
+    /// The arm's position limits as the model has them (read once by [`Arm::new`]), with
+    /// Franka's velocity, acceleration and jerk limits.
+    pub fn of(arm: &Arm) -> JointLimits {
+        JointLimits {
+            q_min: Vector7::from(arm.q_min),
+            q_max: Vector7::from(arm.q_max),
+            ..JointLimits::panda()
         }
-        Ok(l)
     }
 
     /// Clamps `q` into `[q_min + margin, q_max − margin]` in place; returns how many joints moved.
-    pub fn clamp_position(&self, q: &mut Vector7<f64>, margin: f64) -> u32 {
+    pub fn clamp_position(&self, q: &mut Vector7, margin: f64) -> u32 {
         let mut n = 0;
         for i in 0..7 {
             let lo = self.q_min[i] + margin;
@@ -66,11 +56,7 @@ impl JointLimits {
     }
 
     /// First joint outside `[q_min + margin, q_max − margin]`: (joint index, value, violated limit).
-    pub fn first_position_violation(
-        &self,
-        q: &Vector7<f64>,
-        margin: f64,
-    ) -> Option<(usize, f64, f64)> {
+    pub fn first_position_violation(&self, q: &Vector7, margin: f64) -> Option<(usize, f64, f64)> {
         (0..7).find_map(|i| {
             if q[i] < self.q_min[i] + margin {
                 Some((i, q[i], self.q_min[i] + margin))
@@ -84,13 +70,7 @@ impl JointLimits {
 
     /// Limits the step from `q_prev` to `q` so no joint exceeds `scale · qd_max` over `dt`,
     /// scaling the whole step uniformly (keeps the Cartesian direction). Returns the scale used.
-    pub fn limit_velocity(
-        &self,
-        q_prev: &Vector7<f64>,
-        q: &mut Vector7<f64>,
-        dt: f64,
-        scale: f64,
-    ) -> f64 {
+    pub fn limit_velocity(&self, q_prev: &Vector7, q: &mut Vector7, dt: f64, scale: f64) -> f64 {
         let mut s: f64 = 1.0;
         for i in 0..7 {
             let step = (q[i] - q_prev[i]).abs();

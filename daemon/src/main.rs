@@ -9,9 +9,10 @@ use anyhow::Context;
 use clap::Parser;
 use mimic_daemon::clock::setup_rt_thread;
 use mimic_daemon::config::{supervisor_priority, ClockArg, DaemonConfig, FileConfig, LogFormat};
+use mimic_daemon::feasibility::FeasibilityOptions;
 use mimic_daemon::rt::{self, Clock, RtConfig};
 use mimic_daemon::services::{scan_nodes, IpcTelemetrySink, ServiceError, Services};
-use mimic_daemon::supervisor::{feasibility_options, Supervisor, SupervisorConfig};
+use mimic_daemon::supervisor::{Supervisor, SupervisorConfig};
 use mimic_daemon::telemetry::TelemetrySink;
 
 /// Exit code: the daemon could not start because another one serves the instance, or bad usage.
@@ -241,7 +242,7 @@ fn run(cfg: &DaemonConfig) -> anyhow::Result<()> {
         } else {
             Clock::Fast
         },
-        feasibility: feasibility_options(ik_cfg, cfg.feasibility_samples),
+        feasibility: FeasibilityOptions::with_ik(ik_cfg, cfg.feasibility_samples),
     };
     let mut sup = Supervisor::new(sup_cfg, services, handle, &scene, dropped)?;
     let result = sup.run();

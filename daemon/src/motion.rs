@@ -4,7 +4,7 @@
 //! DOF), a new target via [`JointMotion::start_move`] / [`JointMotion::start_stop`], then one
 //! [`JointMotion::update`] per tick.
 
-use crate::Vector7;
+use mimic_sim::panda::Vector7;
 use rsruckig::prelude::*;
 
 use crate::limits::JointLimits;
@@ -13,11 +13,11 @@ use crate::limits::JointLimits;
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MotionStep {
     /// Position for this tick, rad.
-    pub q: Vector7<f64>,
+    pub q: Vector7,
     /// Velocity, rad/s.
-    pub qd: Vector7<f64>,
+    pub qd: Vector7,
     /// Acceleration, rad/s².
-    pub qdd: Vector7<f64>,
+    pub qdd: Vector7,
     /// True once the motion has reached its target state.
     pub finished: bool,
 }
@@ -51,13 +51,13 @@ impl std::fmt::Debug for JointMotion {
     }
 }
 
-fn set7(dst: &mut DataArrayOrVec<f64, 7>, v: &Vector7<f64>) {
+fn set7(dst: &mut DataArrayOrVec<f64, 7>, v: &Vector7) {
     for i in 0..7 {
         dst[i] = v[i];
     }
 }
 
-fn get7(src: &DataArrayOrVec<f64, 7>) -> Vector7<f64> {
+fn get7(src: &DataArrayOrVec<f64, 7>) -> Vector7 {
     Vector7::from_fn(|i, _| src[i])
 }
 
@@ -80,9 +80,9 @@ impl JointMotion {
 
     fn set_state_and_limits(
         &mut self,
-        q: &Vector7<f64>,
-        qd: &Vector7<f64>,
-        qdd: &Vector7<f64>,
+        q: &Vector7,
+        qd: &Vector7,
+        qdd: &Vector7,
         limits: &JointLimits,
         scale: f64,
     ) {
@@ -103,10 +103,10 @@ impl JointMotion {
     /// `scale` × the limits. The trajectory is computed on the first [`JointMotion::update`].
     pub fn start_move(
         &mut self,
-        q: &Vector7<f64>,
-        qd: &Vector7<f64>,
-        qdd: &Vector7<f64>,
-        target: &Vector7<f64>,
+        q: &Vector7,
+        qd: &Vector7,
+        qdd: &Vector7,
+        target: &Vector7,
         limits: &JointLimits,
         scale: f64,
     ) {
@@ -121,9 +121,9 @@ impl JointMotion {
     /// (velocity interface, each joint independently: the shortest stop).
     pub fn start_stop(
         &mut self,
-        q: &Vector7<f64>,
-        qd: &Vector7<f64>,
-        qdd: &Vector7<f64>,
+        q: &Vector7,
+        qd: &Vector7,
+        qdd: &Vector7,
         limits: &JointLimits,
         scale: f64,
     ) {

@@ -1,23 +1,33 @@
 //! What the real-time thread executes: a ProMP [`Plan`] or a straight-line [`LinearPlan`].
 //!
-//! Plans are built and checked (see [`crate::feasibility::check`]) by the supervisor, boxed,
-//! and handed to the loop through the command queue; the loop returns the boxes through
-//! [`crate::rt::RtHandle::retired`] so they are freed off the real-time thread.
+//! Plans are built by the supervisor; a ProMP plan reaches the loop only as the
+//! [`crate::feasibility::CheckedPlan`] its feasibility check produced. Boxed, they travel through
+//! the command queue, and the loop returns the boxes ([`crate::protocol::Retired`]) so they are
+//! freed off the real-time thread.
+//!
+//! The rules every plan obeys are defined here once: which task spaces the executor drives
+//! ([`is_executable_dims`]) and how long a motion may take ([`check_duration`]).
 
-use crate::Vector7;
 use mimic_promp::{task_space::pose_from_task, Evaluator};
+use mimic_shm_schema::{is_motion_duration, Name, MAX_DURATION_S, MIN_DURATION_S};
 use nalgebra::{UnitQuaternion, Vector3};
 
-/// Capacity of a skill name in bytes (UTF-8, NUL padded).
-pub const SKILL_NAME_LEN: usize = 64;
+/// The task spaces the executor drives, for messages: 3 dims (position; the orientation is the
+/// reference) or 6 (position and a rotation vector).
+pub const EXECUTABLE_DIMS: &str = "3 (x,y,z) or 6 (x,y,z,rx,ry,rz)";
+
+/// Whether the executor drives a task space of `dims` dimensions ([`EXECUTABLE_DIMS`]).
+pub fn is_executable_dims(dims: usize) -> bool {
+    dims == 3 || dims == 6
+}
 
 /// A ProMP motion: everything the loop needs, preallocated.
 #[derive(Clone, Debug)]
 pub struct Plan {
     /// Caller-chosen id, echoed in every event and telemetry sample of this motion.
     pub run_id: u64,
-    /// Skill name, UTF-8, NUL padded (see [`skill_name_bytes`]).
-    pub skill: [u8; SKILL_NAME_LEN],
+    /// Skill name.
+    pub skill: Name,
     /// Configured evaluator of the weights to execute (mean or a seeded sample).
     pub evaluator: Evaluator,
     /// Task dimensions: 3 (position; orientation = reference) or 6 (position + rotation vector).
@@ -26,8 +36,6 @@ pub struct Plan {
     pub duration_s: f64,
     /// Reference orientation R_ref of the task space (`R = R_ref · Exp(r)`).
     pub reference_orientation: UnitQuaternion<f64>,
-    /// Joint configuration at phase 0; filled by [`crate::feasibility::check`].
-    pub q_start: Vector7<f64>,
     /// Simulator only: put every loose object back at the scene's start when the executing phase
     /// begins (`run_flags::RESET_OBJECTS`), so repeated runs are bit-identical.
     pub reset_objects: bool,
@@ -58,10 +66,10 @@ pub struct TargetPose {
 }
 
 /// Why a plan cannot be executed at all (checked before feasibility).
-#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
 pub enum PlanError {
-    /// `dims` must be 3 or 6.
-    #[error("plan has {dims} task dimensions; the executor needs 3 (x,y,z) or 6 (x,y,z,rx,ry,rz)")]
+    /// `dims` must be executable ([`is_executable_dims`]).
+    #[error("plan has {dims} task dimensions; the executor needs {EXECUTABLE_DIMS}")]
     Dims {
         /// What the plan said.
         dims: usize,
@@ -87,7 +95,7 @@ pub enum PlanError {
         /// Largest allowed.
         max: f64,
     },
-    /// A non-finite number in the reference orientation, targets or start configuration.
+    /// A non-finite number in the reference orientation or the targets.
     #[error("plan field `{field}` contains NaN or infinity")]
     NonFinite {
         /// Which field.
@@ -95,33 +103,10 @@ pub enum PlanError {
     },
 }
 
-/// Shortest motion the executor accepts, s.
-pub const MIN_DURATION_S: f64 = 0.05;
-/// Longest motion the executor accepts, s (one hour).
-pub const MAX_DURATION_S: f64 = 3600.0;
-
-/// Encodes a skill name into the fixed NUL-padded field, truncating at a UTF-8 boundary.
-pub fn skill_name_bytes(name: &str) -> [u8; SKILL_NAME_LEN] {
-    let mut out = [0u8; SKILL_NAME_LEN];
-    let mut end = name.len().min(SKILL_NAME_LEN);
-    while !name.is_char_boundary(end) {
-        end -= 1;
-    }
-    out[..end].copy_from_slice(&name.as_bytes()[..end]);
-    out
-}
-
-/// Decodes a NUL-padded skill name (invalid UTF-8 is cut at the first bad byte).
-pub fn skill_name_str(bytes: &[u8; SKILL_NAME_LEN]) -> &str {
-    let end = bytes.iter().position(|b| *b == 0).unwrap_or(SKILL_NAME_LEN);
-    match std::str::from_utf8(&bytes[..end]) {
-        Ok(s) => s,
-        Err(e) => std::str::from_utf8(&bytes[..e.valid_up_to()]).unwrap_or(""),
-    }
-}
-
-fn check_duration(d: f64) -> Result<(), PlanError> {
-    if d.is_finite() && (MIN_DURATION_S..=MAX_DURATION_S).contains(&d) {
+/// Checks a motion duration against the limits every motion obeys
+/// ([`mimic_shm_schema::is_motion_duration`]).
+pub fn check_duration(d: f64) -> Result<(), PlanError> {
+    if is_motion_duration(d) {
         Ok(())
     } else {
         Err(PlanError::Duration {
@@ -133,7 +118,7 @@ fn check_duration(d: f64) -> Result<(), PlanError> {
 }
 
 impl Plan {
-    /// A plan for `evaluator` (q_start = 0 until the feasibility check fills it).
+    /// A plan for `evaluator` (the skill name is cut to the wire's [`Name`] capacity).
     pub fn new(
         run_id: u64,
         skill: &str,
@@ -143,24 +128,23 @@ impl Plan {
     ) -> Plan {
         Plan {
             run_id,
-            skill: skill_name_bytes(skill),
+            skill: Name::truncated(skill),
             dims: evaluator.dims(),
             evaluator,
             duration_s,
             reference_orientation,
-            q_start: Vector7::zeros(),
             reset_objects: false,
         }
     }
 
     /// The skill name as text.
     pub fn skill_name(&self) -> &str {
-        skill_name_str(&self.skill)
+        self.skill.as_str().unwrap_or_default()
     }
 
     /// Structural checks (dims, duration, finiteness); no kinematics.
     pub fn validate(&self) -> Result<(), PlanError> {
-        if self.dims != 3 && self.dims != 6 {
+        if !is_executable_dims(self.dims) {
             return Err(PlanError::Dims { dims: self.dims });
         }
         if !self.evaluator.is_configured() {
@@ -182,9 +166,6 @@ impl Plan {
             return Err(PlanError::NonFinite {
                 field: "reference_orientation",
             });
-        }
-        if !self.q_start.iter().all(|v| v.is_finite()) {
-            return Err(PlanError::NonFinite { field: "q_start" });
         }
         Ok(())
     }
@@ -226,11 +207,23 @@ mod tests {
     use super::*;
 
     #[test]
-    fn skill_names_round_trip_and_truncate() {
-        let b = skill_name_bytes("Angle");
-        assert_eq!(skill_name_str(&b), "Angle");
-        let long = "é".repeat(40); // 80 bytes
-        let b = skill_name_bytes(&long);
-        assert_eq!(skill_name_str(&b).len(), 64);
+    fn skill_names_are_cut_to_the_wire_capacity() {
+        let plan =
+            |name: &str| Plan::new(1, name, Evaluator::empty(), 1.0, UnitQuaternion::identity());
+        assert_eq!(plan("Angle").skill_name(), "Angle");
+        let long = "é".repeat(40); // 80 bytes; cut at a character boundary
+        assert_eq!(plan(&long).skill_name().len(), 62);
+    }
+
+    #[test]
+    fn durations_obey_the_wire_limits() {
+        for (d, ok) in [
+            (MIN_DURATION_S, true),
+            (MAX_DURATION_S, true),
+            (0.01, false),
+            (f64::NAN, false),
+        ] {
+            assert_eq!(check_duration(d).is_ok(), ok, "{d}");
+        }
     }
 }

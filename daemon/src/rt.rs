@@ -4,7 +4,7 @@
 //! histograms, the telemetry sink) is allocated before the first tick; afterwards the loop
 //! neither allocates nor frees, takes no locks and does no blocking I/O. Commands arrive on a
 //! lock-free [`ArrayQueue`], events leave on another; consumed plan boxes go back through
-//! [`RtHandle::retired`] so the supervisor frees them.
+//! [`RtHandle::retired`] so the supervisor frees them (the messages: [`crate::protocol`]).
 //!
 //! # Timing and the overrun policy
 //! Tick k has the absolute deadline `t0 + k·period` on CLOCK_MONOTONIC; the thread sleeps with
@@ -27,14 +27,16 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 
 use crossbeam::queue::ArrayQueue;
-use mimic_sim::{forward, panda, Data, Model};
+use mimic_shm_schema::ExecState;
+use mimic_sim::panda::{self, Arm};
+use mimic_sim::{forward, Data, Model};
 
 use crate::clock::{gettid, now_ns, setup_rt_thread, sleep_until, RtSetupReport};
-use crate::executor::{Executor, ExecutorConfig, Outbox, TickInfo};
+use crate::executor::{Executor, ExecutorConfig};
 use crate::ik::IkConfig;
-use crate::plan::{skill_name_str, LinearPlan, Plan, SKILL_NAME_LEN};
+use crate::protocol::{Outbox, Retired, RtCommand, RtEvent, TickInfo};
 use crate::stats::{Counters, LoopStats, SharedStats};
-use crate::telemetry::{ExecState, TelemetrySample, TelemetrySink};
+use crate::telemetry::{TelemetrySample, TelemetrySink};
 
 /// How the loop paces itself.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -99,204 +101,6 @@ impl RtConfig {
             executor: ExecutorConfig::default(),
         }
     }
-}
-
-/// A command to the loop.
-#[derive(Debug)]
-pub enum RtCommand {
-    /// Approach `plan.q_start`, then execute the ProMP (accepted when idle or holding).
-    Run(Box<Plan>),
-    /// Straight Cartesian line from the current commanded pose (accepted when idle or holding).
-    Linear(Box<LinearPlan>),
-    /// Set the gripper opening, m (0 … 0.08).
-    Gripper {
-        /// Opening between the fingers, m.
-        width_m: f64,
-    },
-    /// Smooth jerk-limited stop to rest; the run is abandoned.
-    Stop,
-    /// Fastest jerk-limited stop (full limits); the run is abandoned.
-    EStop,
-    /// Start a new statistics window (`mimic jitter`).
-    ResetWindow,
-    /// End the loop.
-    Shutdown,
-}
-
-/// A consumed box returned to the supervisor, to be dropped off the real-time thread.
-#[derive(Debug)]
-pub enum Retired {
-    /// A finished, stopped or rejected plan.
-    Plan(Box<Plan>),
-    /// A finished, stopped or rejected linear move.
-    Linear(Box<LinearPlan>),
-}
-
-/// Why the loop stopped a motion on its own.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub enum FaultReason {
-    /// The IK residual stayed above the fault threshold.
-    IkDiverged {
-        /// Position residual, m.
-        residual_pos_m: f64,
-        /// Orientation residual, rad.
-        residual_rot_rad: f64,
-    },
-    /// NaN or infinity in a target, the IK or the simulated state.
-    NonFinite,
-    /// MuJoCo reported an error or an instability warning (it may have reset the state).
-    Simulator,
-    /// The arm did not come to rest at the plan's start.
-    SettleTimeout {
-        /// Joint error when giving up, rad.
-        error_rad: f64,
-    },
-    /// Ruckig could not compute a motion.
-    Motion,
-}
-
-impl std::fmt::Display for FaultReason {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            FaultReason::IkDiverged { residual_pos_m, residual_rot_rad } => write!(
-                f,
-                "IK diverged (residual {:.1} mm, {:.3} rad): the target left the reachable workspace",
-                residual_pos_m * 1e3,
-                residual_rot_rad
-            ),
-            FaultReason::NonFinite => write!(f, "NaN or infinity in the target or the simulated state"),
-            FaultReason::Simulator => write!(f, "MuJoCo reported an instability; the state was reset"),
-            FaultReason::SettleTimeout { error_rad } => {
-                write!(f, "arm did not settle at the start pose (error {error_rad:.4} rad): blocked or in contact?")
-            }
-            FaultReason::Motion => write!(f, "the jerk-limited motion generator refused the move"),
-        }
-    }
-}
-
-/// Why the loop refused a command.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-pub enum RejectReason {
-    /// A motion is in progress; stop it first or wait.
-    Busy,
-    /// The plan failed its structural checks (`Plan::validate`) or its `q_start` lies outside
-    /// the joint limits (was the feasibility check run?).
-    InvalidPlan,
-    /// The model has no gripper actuator.
-    NoGripper,
-    /// Gripper width outside 0 … 0.08 m.
-    InvalidGripperWidth,
-}
-
-/// Summary of a completed run (ProMP or linear).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct RunResult {
-    /// The run's id.
-    pub run_id: u64,
-    /// Skill name (NUL padded); `linear` for linear moves.
-    pub skill: [u8; SKILL_NAME_LEN],
-    /// True for a linear move.
-    pub linear: bool,
-    /// Executed (tracked) ticks.
-    pub ticks: u64,
-    /// Tracked duration, s.
-    pub duration_s: f64,
-    /// Approach and settling time before executing, s.
-    pub approach_s: f64,
-    /// RMS of the TCP position error (actual vs target), m.
-    pub tracking_rms_m: f64,
-    /// Largest TCP position error, m.
-    pub tracking_max_m: f64,
-    /// RMS of the TCP orientation error, rad.
-    pub orientation_rms_rad: f64,
-    /// Largest TCP orientation error, rad.
-    pub orientation_max_rad: f64,
-    /// Largest IK position residual, m.
-    pub ik_residual_max_m: f64,
-    /// Loop overruns during the run.
-    pub overruns: u64,
-    /// Largest joint correction of the canonical start state, rad (see `executor`).
-    pub start_correction_rad: f64,
-    /// Final measured TCP pose `[x, y, z, qw, qx, qy, qz]`.
-    pub final_tcp: [f64; 7],
-    /// blake3 of the deterministic telemetry fields of the tracked phase.
-    pub telemetry_hash: [u8; 32],
-}
-
-impl RunResult {
-    /// The skill name as text.
-    pub fn skill_name(&self) -> &str {
-        skill_name_str(&self.skill)
-    }
-
-    /// The telemetry hash as 64 lower-case hex digits (for logs and `--json`; allocates).
-    pub fn hash_hex(&self) -> String {
-        self.telemetry_hash
-            .iter()
-            .map(|b| format!("{b:02x}"))
-            .collect()
-    }
-}
-
-/// Something the loop reports.
-// Events are plain Copy values in a preallocated queue; boxing the large `Finished` variant
-// would allocate on the real-time thread.
-#[allow(clippy::large_enum_variant)]
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum RtEvent {
-    /// A run or linear move was accepted and its motion began.
-    Started {
-        /// Run id.
-        run_id: u64,
-        /// Loop tick.
-        tick: u64,
-    },
-    /// The approach finished and the ProMP phase started.
-    Executing {
-        /// Run id.
-        run_id: u64,
-        /// Canonical-state correction, rad.
-        start_correction_rad: f64,
-    },
-    /// The run completed.
-    Finished(RunResult),
-    /// The loop stopped the run on its own (it keeps running and holds the arm).
-    Faulted {
-        /// Run id.
-        run_id: u64,
-        /// Why.
-        reason: FaultReason,
-    },
-    /// A Stop/EStop brought the arm to rest (or it already was).
-    Stopped {
-        /// Run id of the abandoned motion.
-        run_id: u64,
-        /// True for an emergency stop.
-        estop: bool,
-    },
-    /// A command was refused.
-    Rejected {
-        /// Run id of the refused plan (0 for non-motion commands).
-        run_id: u64,
-        /// Why.
-        reason: RejectReason,
-    },
-    /// A gripper command was accepted.
-    GripperCommanded {
-        /// New target opening, m.
-        width_m: f64,
-    },
-    /// The loop fell behind (reported at most once per second).
-    Overrun {
-        /// Loop tick of the latest overrun.
-        tick: u64,
-        /// Overruns since the previous `Overrun` event.
-        overruns: u64,
-        /// Periods skipped since the previous `Overrun` event.
-        skipped: u64,
-        /// Largest lateness in that interval, ns.
-        max_late_ns: u64,
-    },
 }
 
 /// Errors starting the loop.
@@ -483,17 +287,18 @@ fn init(
     cfg: &RtConfig,
     make_sink: Box<dyn FnOnce() -> Box<dyn TelemetrySink> + Send>,
 ) -> Result<(RtSetupReport, LoopState), RtError> {
-    let m = Model::from_xml(&cfg.scene).map_err(|e| RtError::Model(e.to_string()))?;
-    let mut d = Data::new(&m).map_err(|e| RtError::Model(e.to_string()))?;
-    let scratch = Data::new(&m).map_err(|e| RtError::Model(e.to_string()))?;
+    let model_err = |e: &dyn std::fmt::Display| RtError::Model(e.to_string());
+    let m = Model::from_xml(&cfg.scene).map_err(|e| model_err(&e))?;
+    let mut d = Data::new(&m).map_err(|e| model_err(&e))?;
+    let mut scratch = Data::new(&m).map_err(|e| model_err(&e))?;
     if let Some(k) = &cfg.start_keyframe {
-        d.reset_keyframe(&m, k)
-            .map_err(|e| RtError::Model(e.to_string()))?;
+        d.reset_keyframe(&m, k).map_err(|e| model_err(&e))?;
     }
-    forward(&m, &mut d).map_err(|e| RtError::Model(e.to_string()))?;
-    let mut scratch = scratch;
+    forward(&m, &mut d).map_err(|e| model_err(&e))?;
     scratch.qpos_mut().copy_from_slice(d.qpos());
-    let exec = Executor::new(&m, &d, cfg.executor, cfg.ik)?;
+    // The robot is bound once; the executor (and its IK and limits) share this binding.
+    let arm = Arm::new(&m).map_err(|e| model_err(&e))?;
+    let exec = Executor::new(&m, &d, &arm, cfg.executor, cfg.ik).map_err(|e| model_err(&e))?;
     let stats = LoopStats::new().map_err(|e| RtError::Config(format!("histograms: {e:?}")))?;
     let sink = make_sink();
     // RT settings last: mlockall then also locks what was just allocated.

@@ -17,6 +17,7 @@ use mimic_shm_schema::{
 };
 
 use crate::telemetry::{TelemetrySample, TelemetrySink};
+use crate::wire::telemetry_to_wire;
 
 /// The iceoryx2 service flavour: inter-process, shared memory.
 pub type Ipc = ipc::Service;
@@ -337,44 +338,6 @@ impl IpcTelemetrySink {
     }
 }
 
-/// Copies an RT sample into the wire message (no allocation).
-pub fn to_wire(s: &TelemetrySample, dropped: u64, out: &mut TelemetryMsg) {
-    out.header = Header::new(s.tick);
-    out.tick = s.tick;
-    out.sim_time = s.sim_time;
-    out.run_id = s.run_id;
-    out.phase = s.phase;
-    out.state = crate::supervisor::wire_state(s.state);
-    out.reserved0 = 0;
-    out.q = s.q;
-    out.qd = s.qd;
-    out.q_cmd = s.q_cmd;
-    out.tcp_target = s.tcp_target;
-    out.tcp_actual = s.tcp_actual;
-    out.ik_residual_pos_m = s.ik_residual_pos;
-    out.ik_residual_rot_rad = s.ik_residual_rot;
-    out.gripper_width_m = s.gripper_width;
-    out.wakeup_lateness_ns = s.wakeup_lateness_ns;
-    out.compute_ns = s.compute_ns;
-    out.dropped = dropped;
-    out.object_pos = s.object_pos;
-    out.stamp_ns = monotonic_ns();
-    out.reserved = [0; 32];
-}
-
-/// CLOCK_MONOTONIC in nanoseconds (vDSO call: no syscall, no allocation).
-pub fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: valid pointer to a timespec.
-    unsafe {
-        libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts);
-    }
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-}
-
 impl TelemetrySink for IpcTelemetrySink {
     fn publish(&mut self, sample: &TelemetrySample) {
         let Some(publisher) = &self.publisher else {
@@ -384,7 +347,7 @@ impl TelemetrySink for IpcTelemetrySink {
             Ok(mut slot) => {
                 // SAFETY: TelemetryMsg is plain data; zero is a valid value, then every field is set.
                 let msg = unsafe { mimic_shm_schema::zero_in_place(slot.payload_mut()) };
-                to_wire(sample, self.dropped, msg);
+                telemetry_to_wire(sample, self.dropped, msg);
                 // SAFETY: the payload was fully initialised above.
                 let slot = unsafe { slot.assume_init() };
                 if slot.send().is_err() {

@@ -5,11 +5,11 @@
 //! snapshot into [`SharedStats`] under a sequence lock, so readers (`mimic status`,
 //! `mimic jitter`) never block the loop and never see a torn snapshot.
 
-use std::sync::atomic::{AtomicI32, AtomicU64, AtomicU8, Ordering};
+use std::sync::atomic::{AtomicI32, AtomicU32, AtomicU64, Ordering};
 
 use hdrhistogram::Histogram;
 
-use crate::telemetry::ExecState;
+use mimic_shm_schema::ExecState;
 
 /// Largest value a histogram tracks, ns (1 s); larger values are recorded as 1 s.
 pub const HIST_MAX_NS: u64 = 1_000_000_000;
@@ -89,24 +89,16 @@ pub struct StatsSnapshot {
     pub rt_tid: i32,
 }
 
+/// The state by its name ([`ExecState::name`]).
 mod state_serde {
-    use crate::telemetry::ExecState;
+    use mimic_shm_schema::ExecState;
     pub fn serialize<S: serde::Serializer>(s: &ExecState, ser: S) -> Result<S::Ok, S::Error> {
         ser.serialize_str(s.name())
     }
     pub fn deserialize<'de, D: serde::Deserializer<'de>>(de: D) -> Result<ExecState, D::Error> {
         let s = <String as serde::Deserialize>::deserialize(de)?;
-        Ok(match s.as_str() {
-            "idle" => ExecState::Idle,
-            "approaching" => ExecState::Approaching,
-            "settling" => ExecState::Settling,
-            "executing" => ExecState::Executing,
-            "holding" => ExecState::Holding,
-            "linear" => ExecState::Linear,
-            "stopping" => ExecState::Stopping,
-            "estopping" => ExecState::EStopping,
-            _ => ExecState::Terminated,
-        })
+        ExecState::from_name(&s)
+            .ok_or_else(|| serde::de::Error::custom(format!("unknown executor state {s:?}")))
     }
 }
 
@@ -145,7 +137,7 @@ impl AtomicPercentiles {
 #[derive(Default)]
 pub struct SharedStats {
     seq: AtomicU64,
-    state: AtomicU8,
+    state: AtomicU32,
     run_id: AtomicU64,
     ticks_executed: AtomicU64,
     ticks_skipped: AtomicU64,
@@ -192,7 +184,9 @@ impl SharedStats {
 
     fn read_fields(&self) -> StatsSnapshot {
         StatsSnapshot {
-            state: ExecState::from_u8(self.state.load(Ordering::Relaxed)),
+            // Only the loop writes it, always a valid state.
+            state: ExecState::from_u32(self.state.load(Ordering::Relaxed))
+                .unwrap_or(ExecState::Terminated),
             run_id: self.run_id.load(Ordering::Relaxed),
             ticks_executed: self.ticks_executed.load(Ordering::Relaxed),
             ticks_skipped: self.ticks_skipped.load(Ordering::Relaxed),
@@ -337,7 +331,7 @@ impl LoopStats {
     /// Writes counters and the cached percentiles into `shared`.
     pub fn publish(&self, c: &Counters, shared: &SharedStats) {
         shared.begin();
-        shared.state.store(c.state as u8, Ordering::Relaxed);
+        shared.state.store(c.state.code(), Ordering::Relaxed);
         shared.run_id.store(c.run_id, Ordering::Relaxed);
         shared
             .ticks_executed

@@ -1,12 +1,28 @@
 //! The supervisor's skill store: validated skills by name; a re-push replaces.
+//!
+//! A received skill is checked once, here, at the daemon's trust boundary: the schema's
+//! validation (which includes Σ_ω's PSD check, a Cholesky of the packed triangle) and the
+//! executor's task-space rule; the ProMp is then built by its checked constructor, which does
+//! not factorise Σ_ω again.
 
 use std::collections::BTreeMap;
 
-use mimic_promp::{Basis, ProMp, SymmetricMatrix};
+use mimic_promp::{Basis, ProMp, PsdCheck, SymmetricMatrix};
 use mimic_shm_schema::{
-    packed_index, packed_len, placement, RejectCode, SchemaError, SkillMessage, MAX_LISTED_SKILLS,
+    packed_index, packed_len, placement, RejectCode, SkillMessage, MAX_LISTED_SKILLS,
 };
-use nalgebra::{DMatrix, DVector, Quaternion, UnitQuaternion};
+use nalgebra::{DMatrix, DVector, UnitQuaternion};
+
+use crate::plan::{is_executable_dims, EXECUTABLE_DIMS};
+use crate::pose::quat_from_wxyz;
+use crate::refusal::Refusal;
+
+// A stored skill becomes a `mimic_promp::ProMp`, so the wire's capacities must be the library's.
+// The schema depends on nothing of ours, so this is the first place both are visible.
+const _: () = assert!(
+    mimic_promp::MAX_DIMS == mimic_shm_schema::MAX_DIMS
+        && mimic_promp::MAX_BASIS == mimic_shm_schema::MAX_BASIS
+);
 
 /// One stored skill: the ProMP and what the executor needs to run it.
 #[derive(Debug, Clone)]
@@ -33,7 +49,7 @@ impl StoredSkill {
     pub fn from_message_with(
         msg: &SkillMessage,
         scratch: &mut Vec<f64>,
-    ) -> Result<StoredSkill, SchemaError> {
+    ) -> Result<StoredSkill, Refusal> {
         msg.validate_with(scratch)?;
         let dims = msg.dims as usize;
         let n = msg.n_basis as usize;
@@ -42,29 +58,34 @@ impl StoredSkill {
             .iter()
             .map(|d| d.to_string_lossy())
             .collect();
-        // The executor drives the TCP: the first three dims must be a position.
-        if dims < 3 {
-            return Err(SchemaError::Inconsistent(format!(
-                "skill has {dims} dims; the executor needs at least x, y, z"
-            )));
+        if !is_executable_dims(dims) {
+            return Err(Refusal::new(
+                RejectCode::Unsupported,
+                format!(
+                    "skill has {dims} dims ({}); the executor drives {EXECUTABLE_DIMS}",
+                    dim_names.join(",")
+                ),
+            ));
         }
-        let promp = ProMp {
-            dims,
-            basis: Basis {
-                n,
-                width: msg.width,
-            },
-            mu_w: DVector::from_column_slice(&msg.mu_w[..k]),
-            sigma_w: unpack_symmetric(k, &msg.sigma_w_packed[..packed_len(k)]),
-            sigma_y: DMatrix::from_fn(dims, dims, |i, j| msg.sigma_y[i * dims + j]),
+        let inconsistent = |e: mimic_promp::PrompError| {
+            Refusal::new(RejectCode::Inconsistent, format!("skill parameters: {e}"))
         };
-        let [w, x, y, z] = msg.reference_orientation_wxyz;
+        let promp = ProMp::from_symmetric(
+            Basis::new(n, msg.width).map_err(inconsistent)?,
+            dims,
+            DVector::from_column_slice(&msg.mu_w[..k]),
+            unpack_symmetric(k, &msg.sigma_w_packed[..packed_len(k)]),
+            DMatrix::from_fn(dims, dims, |i, j| msg.sigma_y[i * dims + j]),
+            // validate_with above factorised Σ_ω.
+            PsdCheck::AtTrustBoundary,
+        )
+        .map_err(inconsistent)?;
         Ok(StoredSkill {
             name: msg.name.to_string_lossy(),
             dim_names,
             promp,
             duration_s: msg.duration_s,
-            reference_orientation: UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
+            reference_orientation: quat_from_wxyz(&msg.reference_orientation_wxyz),
             placement_mode: if msg.placement_mode <= placement::PLACE {
                 msg.placement_mode
             } else {
@@ -94,9 +115,9 @@ impl SkillStore {
     }
 
     /// Inserts or replaces; returns whether an existing skill was replaced.
-    pub fn insert(&mut self, skill: StoredSkill) -> Result<bool, (RejectCode, String)> {
+    pub fn insert(&mut self, skill: StoredSkill) -> Result<bool, Refusal> {
         if !self.skills.contains_key(&skill.name) && self.skills.len() >= MAX_LISTED_SKILLS {
-            return Err((
+            return Err(Refusal::new(
                 RejectCode::StoreFull,
                 format!("the daemon already stores {MAX_LISTED_SKILLS} skills; re-push under an existing name or restart mimicd"),
             ));
@@ -107,6 +128,24 @@ impl SkillStore {
     /// Looks up a skill.
     pub fn get(&self, name: &str) -> Option<&StoredSkill> {
         self.skills.get(name)
+    }
+
+    /// Looks up a skill a request names; refuses with the names that are stored.
+    pub fn lookup(&self, name: &str) -> Result<&StoredSkill, Refusal> {
+        self.get(name).ok_or_else(|| {
+            let known: Vec<&str> = self.names().collect();
+            Refusal::new(
+                RejectCode::UnknownSkill,
+                format!(
+                    "no skill named {name:?} is stored (known: {}); push it first with `mimic push`",
+                    if known.is_empty() {
+                        "none".to_string()
+                    } else {
+                        known.join(", ")
+                    }
+                ),
+            )
+        })
     }
 
     /// Names in sorted order.

@@ -8,45 +8,44 @@
 //!     retired plans     → dropped here, never on the RT thread
 //! ```
 //! Nothing a client sends can crash it: every message is validated by the schema first, every
-//! later failure becomes a rejection with a [`RejectCode`] and a sentence.
+//! later failure becomes a [`Refusal`] (a [`mimic_shm_schema::RejectCode`] and a sentence).
+//! Turning requests into plans is [`crate::planning`]'s job, status answers [`crate::status`]'s,
+//! the wire messages [`crate::wire`]'s; this module serves and keeps the books (run ids, the
+//! active motion, the skill of each run).
 
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use crate::Vector7;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::{CallbackProgression, SignalHandlingMode, WaitSetBuilder};
 use iceoryx2::waitset::WaitSetRunResult;
-use mimic_promp::Evaluator;
 use mimic_shm_schema::{
-    run_flags, CommandKind, CommandRequest, CommandResponse, EventKind, EventMsg, LoopStatsMsg,
-    Name, Percentiles, RejectCode, RunResultMsg, SkillAck, SkillMessage, StatusMsg, TelemetryMsg,
-    Text, MAX_LISTED_SKILLS,
+    CommandKind, CommandRequest, CommandResponse, EventKind, EventMsg, ExecState, Name, RejectCode,
+    SkillAck, SkillMessage, TelemetryMsg, Text, PACKED_COV_LEN,
 };
-use mimic_sim::{Data, Model};
-use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
 use crate::condition;
-use crate::feasibility::{self, FeasibilityOptions};
-use crate::ik::{Ik, IkConfig, IkStatus};
-use crate::plan::{LinearPlan, Plan};
-use crate::rt::{Clock, RtCommand, RtEvent, RtHandle, RunResult};
+use crate::feasibility::FeasibilityOptions;
+use crate::planning::Planner;
+use crate::protocol::{RtCommand, RtEvent, LINEAR_MOVE_NAME};
+use crate::refusal::Refusal;
+use crate::rt::{Clock, RtHandle};
 use crate::services::{Ipc, Services, WakeListener};
-use crate::stats::{StatsSnapshot, TimingStats};
+use crate::status::{fill_status, StatusInputs, Window};
 use crate::store::{SkillStore, StoredSkill};
-use crate::telemetry::ExecState;
+use crate::wire;
 
 /// Longest wait of the supervisor loop: a client's wake-up notification ends the wait at once,
 /// so this only paces the periodic work (reclaiming plans, forwarding RT events) and bounds the
 /// latency of a request whose notification was lost.
 pub const CYCLE: Duration = Duration::from_millis(1);
 
-/// The wire code of an executor state (the schema uses the executor's numbering).
-pub fn wire_state(s: u8) -> u32 {
-    u32::from(s)
-}
+/// Skill requests served per pass (a flood of pushes cannot starve the command server).
+const SKILLS_PER_PASS: usize = 4;
+/// Command requests served per pass.
+const COMMANDS_PER_PASS: usize = 8;
 
 /// Settings of the supervisor.
 #[derive(Debug, Clone)]
@@ -59,19 +58,12 @@ pub struct SupervisorConfig {
     pub feasibility: FeasibilityOptions,
 }
 
-struct Window {
-    start: Instant,
-    base: StatsSnapshot,
-}
-
 /// The supervisor's state.
 pub struct Supervisor {
     cfg: SupervisorConfig,
     svc: Services,
     rt: RtHandle,
-    m: Model,
-    d: Data,
-    ik: Ik,
+    planner: Planner,
     store: SkillStore,
     next_run_id: u64,
     run_skills: HashMap<u64, Name>,
@@ -87,69 +79,6 @@ pub struct Supervisor {
     psd_scratch: Vec<f64>,
 }
 
-fn percentiles_us(p: &crate::stats::Percentiles) -> Percentiles {
-    Percentiles {
-        p50: p.p50_ns as f64 / 1e3,
-        p99: p.p99_ns as f64 / 1e3,
-        p999: p.p999_ns as f64 / 1e3,
-        max: p.max_ns as f64 / 1e3,
-    }
-}
-
-fn loop_stats(
-    t: &TimingStats,
-    executed: u64,
-    skipped: u64,
-    elapsed: u64,
-    overruns: u64,
-    dropped: u64,
-    window_s: f64,
-) -> LoopStatsMsg {
-    LoopStatsMsg {
-        wakeup_latency_us: percentiles_us(&t.wakeup_lateness),
-        compute_us: percentiles_us(&t.compute),
-        period_us: percentiles_us(&t.period),
-        executed,
-        skipped,
-        elapsed,
-        overruns,
-        telemetry_dropped: dropped,
-        window_s,
-    }
-}
-
-/// Resident set size of this process in bytes (0 if unknown).
-pub fn rss_bytes() -> u64 {
-    let page = 4096;
-    std::fs::read_to_string("/proc/self/statm")
-        .ok()
-        .and_then(|s| {
-            s.split_whitespace()
-                .nth(1)
-                .and_then(|v| v.parse::<u64>().ok())
-        })
-        .map_or(0, |pages| pages * page)
-}
-
-fn result_to_wire(r: &RunResult) -> RunResultMsg {
-    RunResultMsg {
-        ticks: r.ticks,
-        duration_s: r.duration_s,
-        tracking_rms_m: r.tracking_rms_m,
-        tracking_max_m: r.tracking_max_m,
-        orientation_rms_rad: r.orientation_rms_rad,
-        overruns: r.overruns,
-        final_tcp: r.final_tcp,
-        telemetry_hash: r.telemetry_hash,
-        hash_len: 32,
-        reserved0: 0,
-        start_correction_rad: r.start_correction_rad,
-        reserved: [0; 32],
-    }
-}
-
-type Refusal = (RejectCode, String);
-
 impl Supervisor {
     /// Builds the supervisor around running services and RT thread. `scene` is the model the
     /// RT thread loaded; the supervisor loads its own copy for dry runs and IK queries.
@@ -160,12 +89,7 @@ impl Supervisor {
         scene: &std::path::Path,
         telemetry_dropped: Arc<AtomicU64>,
     ) -> anyhow::Result<Supervisor> {
-        use anyhow::Context;
-        let m = Model::from_xml(scene)
-            .with_context(|| format!("loading {} for the feasibility check", scene.display()))?;
-        let d = Data::new(&m).context("allocating MuJoCo data for the feasibility check")?;
-        let ik =
-            Ik::new(&m, cfg.feasibility.ik).context("building the IK for the feasibility check")?;
+        let planner = Planner::new(scene, cfg.feasibility)?;
         let telemetry = svc
             .telemetry_factory
             .subscriber_builder()
@@ -173,27 +97,22 @@ impl Supervisor {
             .create()
             .map_err(|e| tracing::warn!("no telemetry subscription for status: {e:?}"))
             .ok();
-        let base = rt.stats.snapshot();
+        let window = Window::starting_at(rt.stats.snapshot());
         Ok(Supervisor {
             cfg,
             svc,
             rt,
-            m,
-            d,
-            ik,
+            planner,
             store: SkillStore::new(),
             next_run_id: 1,
             run_skills: HashMap::new(),
             telemetry,
             last_sample: None,
             telemetry_dropped,
-            window: Window {
-                start: Instant::now(),
-                base,
-            },
+            window,
             last_cleanup: Instant::now(),
             active_run: None,
-            psd_scratch: vec![0.0; mimic_shm_schema::PACKED_COV_LEN],
+            psd_scratch: vec![0.0; PACKED_COV_LEN],
         })
     }
 
@@ -276,36 +195,13 @@ impl Supervisor {
         more_skills || more_commands
     }
 
-    fn drain_telemetry(&mut self) {
-        if let Some(sub) = &self.telemetry {
-            while let Ok(Some(s)) = sub.receive() {
-                self.last_sample = Some(*s);
-            }
-        }
-    }
-
-    fn stop_arm(&mut self, timeout: Duration) {
-        let _ = self.rt.send(RtCommand::Stop);
-        let deadline = Instant::now() + timeout;
-        while Instant::now() < deadline {
-            self.forward_events();
-            self.rt.reclaim();
-            let s = self.rt.stats.snapshot();
-            if matches!(
-                s.state,
-                ExecState::Idle | ExecState::Holding | ExecState::Terminated
-            ) {
-                tracing::info!(state = s.state.name(), "arm at rest");
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(2));
-        }
-        tracing::warn!("the arm did not come to rest within {timeout:?}");
+    /// Hands the RT handle back (for an orderly shutdown).
+    pub fn into_parts(self) -> (Services, RtHandle) {
+        (self.svc, self.rt)
     }
 
     fn serve_skills(&mut self) -> bool {
-        // Bounded: a flood of requests cannot starve the command server.
-        for _ in 0..4 {
+        for _ in 0..SKILLS_PER_PASS {
             let req = match self.svc.skills.receive() {
                 Ok(Some(r)) => r,
                 Ok(None) => return false,
@@ -314,9 +210,7 @@ impl Supervisor {
                     return false;
                 }
             };
-            let msg: &SkillMessage = req.payload();
-            let seq = msg.header.seq;
-            let ack = self.handle_skill(msg, seq);
+            let ack = self.handle_skill(req.payload());
             if req.send_copy(ack).is_err() {
                 tracing::warn!("could not answer a skill push (client gone)");
             }
@@ -324,47 +218,8 @@ impl Supervisor {
         true
     }
 
-    fn handle_skill(&mut self, msg: &SkillMessage, seq: u64) -> SkillAck {
-        let name = if msg.name.as_str().is_ok() {
-            msg.name
-        } else {
-            Name::empty()
-        };
-        let n = self.store.len();
-        let skill = match StoredSkill::from_message_with(msg, &mut self.psd_scratch) {
-            Ok(s) => s,
-            Err(e) => {
-                tracing::warn!(skill = %msg.name.to_string_lossy(), "skill rejected: {e}");
-                self.publish_rejected(0, name, e.code(), &e.to_string());
-                return SkillAck::reject(seq, name, e.code(), &e.to_string(), n);
-            }
-        };
-        if skill.promp.dims != 3 && skill.promp.dims != 6 {
-            let why = format!(
-                "skill has {} dims ({}); the executor drives 3 (x,y,z) or 6 (x,y,z,rx,ry,rz)",
-                skill.promp.dims,
-                skill.dim_names.join(",")
-            );
-            return SkillAck::reject(seq, name, RejectCode::Unsupported, &why, n);
-        }
-        let summary = format!(
-            "stored {} ({} dims x {} basis, {:.2} s)",
-            skill.name, skill.promp.dims, skill.promp.basis.n, skill.duration_s
-        );
-        let sname = skill.name.clone();
-        match self.store.insert(skill) {
-            Ok(replaced) => {
-                tracing::info!(skill = %sname, replaced, "skill stored");
-                let ev = EventMsg::new(0, EventKind::SkillStored, 0, name, &summary);
-                self.svc.publish_event(ev);
-                SkillAck::accept(seq, name, replaced, self.store.len(), &summary)
-            }
-            Err((code, why)) => SkillAck::reject(seq, name, code, &why, n),
-        }
-    }
-
     fn serve_commands(&mut self) -> bool {
-        for _ in 0..8 {
+        for _ in 0..COMMANDS_PER_PASS {
             let req = match self.svc.commands.receive() {
                 Ok(Some(r)) => r,
                 Ok(None) => return false,
@@ -382,250 +237,169 @@ impl Supervisor {
         true
     }
 
+    /// Handles one skill push: validated, stored (a re-push replaces), acknowledged.
+    fn handle_skill(&mut self, msg: &SkillMessage) -> SkillAck {
+        let seq = msg.header.seq;
+        let name = if msg.name.as_str().is_ok() {
+            msg.name
+        } else {
+            Name::empty()
+        };
+        match self.store_skill(msg) {
+            Ok((replaced, summary)) => {
+                tracing::info!(skill = %msg.name.to_string_lossy(), replaced, "skill stored");
+                let ev = EventMsg::new(0, EventKind::SkillStored, 0, name, &summary);
+                self.svc.publish_event(ev);
+                SkillAck::accept(seq, name, replaced, self.store.len(), &summary)
+            }
+            Err(refusal) => {
+                tracing::warn!(skill = %msg.name.to_string_lossy(), "skill rejected: {refusal}");
+                self.svc
+                    .publish_event(wire::rejected_event(0, name, &refusal));
+                SkillAck::reject(seq, name, refusal.code, &refusal.why, self.store.len())
+            }
+        }
+    }
+
+    /// Stores a pushed skill; returns whether it replaced one, and a summary.
+    fn store_skill(&mut self, msg: &SkillMessage) -> Result<(bool, String), Refusal> {
+        let skill = StoredSkill::from_message_with(msg, &mut self.psd_scratch)?;
+        let summary = format!(
+            "stored {} ({} dims x {} basis, {:.2} s)",
+            skill.name, skill.promp.dims, skill.promp.basis.n, skill.duration_s
+        );
+        Ok((self.store.insert(skill)?, summary))
+    }
+
     /// Handles one command request (validated here; never panics on bad input).
     pub fn handle_command(&mut self, msg: &CommandRequest) -> CommandResponse {
-        let seq = msg.header.seq;
-        let resp = CommandResponse::for_request(seq, msg.kind);
+        let resp = CommandResponse::for_request(msg.header.seq, msg.kind);
         let kind = match msg.validate() {
             Ok(k) => k,
             Err(e) => {
                 tracing::warn!("command rejected: {e}");
-                return resp.reject(e.code(), &e.to_string());
+                return wire::reject(resp, &e.into());
             }
         };
         let mut resp = resp;
         resp.accepted = 1;
+        match self.command(kind, msg, &mut resp) {
+            Ok(()) => resp,
+            Err(refusal) => wire::reject(resp, &refusal),
+        }
+    }
+
+    /// Carries out a validated command, filling `resp`.
+    fn command(
+        &mut self,
+        kind: CommandKind,
+        msg: &CommandRequest,
+        resp: &mut CommandResponse,
+    ) -> Result<(), Refusal> {
         match kind {
-            CommandKind::Run => match self.start_run(msg) {
-                Ok((run_id, duration_s, detail)) => {
-                    resp.run_id = run_id;
-                    resp.duration_s = duration_s;
-                    resp.detail = Text::truncated(&detail);
-                    resp
-                }
-                Err((code, why, phase)) => {
-                    let name = msg.run.skill;
-                    self.publish_rejected(0, name, code, &why);
-                    let mut r = resp.reject(code, &why);
-                    r.infeasible_phase = phase;
-                    r
-                }
-            },
-            CommandKind::Move => match self.start_move(msg) {
-                Ok((run_id, duration_s)) => {
-                    resp.run_id = run_id;
-                    resp.duration_s = duration_s;
-                    resp.detail = Text::truncated(&format!(
-                        "moving in a straight line for {duration_s:.2} s"
-                    ));
-                    resp
-                }
-                Err((code, why)) => resp.reject(code, &why),
-            },
-            CommandKind::Gripper => match self.rt.send(RtCommand::Gripper {
-                width_m: msg.gripper_width_m,
-            }) {
-                Ok(()) => {
-                    resp.detail =
-                        Text::truncated(&format!("gripper to {:.4} m", msg.gripper_width_m));
-                    resp
-                }
-                Err(_) => resp.reject(
-                    RejectCode::Busy,
-                    "the real-time command queue is full; retry",
-                ),
-            },
+            CommandKind::Run => {
+                let (run_id, duration_s, detail) = self.start_run(msg).inspect_err(|r| {
+                    self.svc
+                        .publish_event(wire::rejected_event(0, msg.run.skill, r))
+                })?;
+                resp.run_id = run_id;
+                resp.duration_s = duration_s;
+                resp.detail = Text::truncated(&detail);
+            }
+            CommandKind::Move => {
+                let (run_id, duration_s) = self.start_move(msg)?;
+                resp.run_id = run_id;
+                resp.duration_s = duration_s;
+                resp.detail =
+                    Text::truncated(&format!("moving in a straight line for {duration_s:.2} s"));
+            }
+            CommandKind::Gripper => {
+                let width_m = msg.gripper_width_m;
+                self.send(RtCommand::Gripper { width_m })?;
+                resp.detail = Text::truncated(&format!("gripper to {width_m:.4} m"));
+            }
             CommandKind::Stop | CommandKind::EStop => {
-                let cmd = if kind == CommandKind::Stop {
+                self.send(if kind == CommandKind::Stop {
                     RtCommand::Stop
                 } else {
                     RtCommand::EStop
-                };
-                match self.rt.send(cmd) {
-                    Ok(()) => {
-                        resp.run_id = self.rt.stats.snapshot().run_id;
-                        resp
-                    }
-                    Err(_) => resp.reject(
-                        RejectCode::Busy,
-                        "the real-time command queue is full; retry",
-                    ),
-                }
+                })?;
+                resp.run_id = self.rt.stats.snapshot().run_id;
             }
-            CommandKind::Status | CommandKind::Skills => {
-                self.fill_status(&mut resp);
-                resp
+            CommandKind::Status | CommandKind::Skills | CommandKind::Window => {
+                let stats = self.rt.stats.snapshot();
+                fill_status(
+                    resp,
+                    &StatusInputs {
+                        stats: &stats,
+                        window: &self.window,
+                        clock: self.cfg.clock,
+                        telemetry_dropped: self.telemetry_dropped.load(Ordering::Relaxed),
+                        store: &self.store,
+                        last_sample: self.last_sample.as_ref(),
+                    },
+                );
             }
-            CommandKind::Window => {
-                self.fill_status(&mut resp);
-                resp
+            CommandKind::ResetWindow => {
+                self.send(RtCommand::ResetWindow)?;
+                self.window = Window::starting_at(self.rt.stats.snapshot());
             }
-            CommandKind::ResetWindow => match self.rt.send(RtCommand::ResetWindow) {
-                Ok(()) => {
-                    self.window = Window {
-                        start: Instant::now(),
-                        base: self.rt.stats.snapshot(),
-                    };
-                    resp
-                }
-                Err(_) => resp.reject(
-                    RejectCode::Busy,
-                    "the real-time command queue is full; retry",
-                ),
-            },
             CommandKind::Ik => {
-                self.solve_ik(msg, &mut resp);
-                resp
+                let (result, refusal) = self.planner.solve_ik(&msg.ik, self.last_sample.as_ref());
+                resp.ik = result;
+                if let Some(r) = refusal {
+                    return Err(r);
+                }
             }
-            CommandKind::Ping => resp,
+            CommandKind::Ping => {}
         }
+        Ok(())
     }
 
-    fn fill_status(&mut self, resp: &mut CommandResponse) {
+    /// Hands a command to the RT thread.
+    fn send(&self, cmd: RtCommand) -> Result<(), Refusal> {
+        self.rt.send(cmd).map_err(|_| Refusal::queue_full())
+    }
+
+    /// Refuses a motion while another one runs or the arm is braking.
+    fn check_idle(&self) -> Result<(), Refusal> {
         let s = self.rt.stats.snapshot();
-        let dropped = self.telemetry_dropped.load(Ordering::Relaxed);
-        let b = &self.window.base;
-        let mut st = StatusMsg {
-            state: wire_state(s.state as u8),
-            realtime: u32::from(self.cfg.clock == Clock::Realtime),
-            run_id: s.run_id,
-            ticks: s.ticks_executed,
-            sim_time: s.sim_time,
-            q: [0.0; 7],
-            tcp: [0.0; 7],
-            gripper_width_m: 0.0,
-            total: loop_stats(
-                &s.cumulative,
-                s.ticks_executed,
-                s.ticks_skipped,
-                s.periods_elapsed,
-                s.overruns,
-                dropped,
-                0.0,
-            ),
-            window: loop_stats(
-                &s.window,
-                s.ticks_executed - b.ticks_executed.min(s.ticks_executed),
-                s.ticks_skipped - b.ticks_skipped.min(s.ticks_skipped),
-                s.periods_elapsed - b.periods_elapsed.min(s.periods_elapsed),
-                s.overruns - b.overruns.min(s.overruns),
-                dropped,
-                self.window.start.elapsed().as_secs_f64(),
-            ),
-            pid: std::process::id(),
-            n_skills: self.store.len() as u32,
-            rss_bytes: rss_bytes(),
-            reserved: [0; 64],
-        };
-        if let Some(t) = &self.last_sample {
-            st.q = t.q;
-            st.tcp = t.tcp_actual;
-            st.gripper_width_m = t.gripper_width_m;
-        }
-        resp.status = st;
-        let mut n = 0;
-        for (slot, name) in resp.skills.iter_mut().zip(self.store.names()) {
-            *slot = Name::truncated(name);
-            n += 1;
-        }
-        resp.n_skills = n.min(MAX_LISTED_SKILLS) as u32;
-    }
-
-    fn busy(&self) -> Option<String> {
-        if let Some(run_id) = self.active_run {
-            let s = self.rt.stats.snapshot();
-            return Some(format!(
+        let why = if let Some(run_id) = self.active_run {
+            format!(
                 "the arm is busy with run {run_id} ({}); wait for it to finish or `mimic stop`",
                 s.state.name()
-            ));
-        }
-        let s = self.rt.stats.snapshot();
-        matches!(s.state, ExecState::Stopping | ExecState::EStopping)
-            .then(|| format!("the arm is {}; wait until it is at rest", s.state.name()))
+            )
+        } else if matches!(s.state, ExecState::Stopping | ExecState::EStopping) {
+            format!("the arm is {}; wait until it is at rest", s.state.name())
+        } else {
+            return Ok(());
+        };
+        Err(Refusal::new(RejectCode::Busy, why))
     }
 
-    fn end_run(&mut self, run_id: u64) {
-        if self.active_run == Some(run_id) {
-            self.active_run = None;
-        }
-        self.run_skills.remove(&run_id);
-    }
-
-    fn start_run(
-        &mut self,
-        msg: &CommandRequest,
-    ) -> Result<(u64, f64, String), (RejectCode, String, f64)> {
-        let no_phase = |(c, s): Refusal| (c, s, -1.0);
-        let name = msg
-            .run
-            .skill
-            .as_str()
-            .map_err(|e| (RejectCode::BadName, e.to_string(), -1.0))?;
-        let skill = self.store.get(name).ok_or_else(|| {
-            let known: Vec<&str> = self.store.names().collect();
-            (
-                RejectCode::UnknownSkill,
-                format!(
-                    "no skill named {name:?} is stored (known: {}); push it first with `mimic push`",
-                    if known.is_empty() { "none".to_string() } else { known.join(", ") }
-                ),
-                -1.0,
-            )
-        })?;
-        let prepared = condition::prepare(skill, &msg.run).map_err(no_phase)?;
-        if let Some(why) = self.busy() {
-            return Err((RejectCode::Busy, why, -1.0));
-        }
-        let mut evaluator = Evaluator::empty();
-        evaluator
-            .configure(
-                &prepared.promp.basis,
-                prepared.promp.dims,
-                &prepared.weights,
-            )
-            .map_err(|e| {
-                (
-                    RejectCode::Conditioning,
-                    format!("loading the weights failed: {e}"),
-                    -1.0,
-                )
-            })?;
-        let run_id = self.next_run_id;
-        let mut plan = Box::new(Plan::new(
-            run_id,
-            name,
-            evaluator,
-            prepared.duration_s,
-            skill.reference_orientation,
-        ));
-        plan.reset_objects = msg.run.flags & run_flags::RESET_OBJECTS != 0;
-        let report = feasibility::check(&self.m, &mut self.d, &mut plan, &self.cfg.feasibility)
-            .map_err(|inf| (RejectCode::Infeasible, inf.to_string(), inf.phase))?;
-        let duration_s = plan.duration_s;
-        let plan_resets_objects = plan.reset_objects;
-        let skill_name = msg.run.skill;
-        self.rt.send(RtCommand::Run(plan)).map_err(|_| {
-            (
-                RejectCode::Busy,
-                "the real-time command queue is full; retry".to_string(),
-                -1.0,
-            )
-        })?;
+    /// Sends a motion and books it as the active run of `skill`.
+    fn dispatch(&mut self, cmd: RtCommand, run_id: u64, skill: Name) -> Result<(), Refusal> {
+        self.send(cmd)?;
         self.next_run_id += 1;
         self.active_run = Some(run_id);
-        self.run_skills.insert(run_id, skill_name);
-        let mut what = if msg.run.sample == 1 {
-            format!("sample seed {}", msg.run.seed)
-        } else {
-            "mean".to_string()
-        };
-        if plan_resets_objects {
-            what.push_str(", objects reset");
-        }
-        let detail = format!(
-            "run {run_id}: {name} for {duration_s:.2} s ({what}), peak joint speed {:.0}% of limit",
-            report.peak_velocity_ratio * 100.0
-        );
+        self.run_skills.insert(run_id, skill);
+        Ok(())
+    }
+
+    fn start_run(&mut self, msg: &CommandRequest) -> Result<(u64, f64, String), Refusal> {
+        let skill_name = msg.run.skill;
+        let name = skill_name
+            .as_str()
+            .map_err(|e| Refusal::new(RejectCode::BadName, e.to_string()))?;
+        let skill = self.store.lookup(name)?;
+        let prepared = condition::prepare(skill, &msg.run)?;
+        self.check_idle()?;
+        let run_id = self.next_run_id;
+        let run = self
+            .planner
+            .plan_run(run_id, name, skill, &prepared, &msg.run)?;
+        let (duration_s, detail) = (run.duration_s, run.detail);
+        self.dispatch(RtCommand::Run(run.plan), run_id, skill_name)?;
         tracing::info!(run_id, skill = name, duration_s, "run accepted");
         let ev = EventMsg::new(0, EventKind::Accepted, run_id, skill_name, &detail);
         self.svc.publish_event(ev);
@@ -633,75 +407,14 @@ impl Supervisor {
     }
 
     fn start_move(&mut self, msg: &CommandRequest) -> Result<(u64, f64), Refusal> {
-        if let Some(why) = self.busy() {
-            return Err((RejectCode::Busy, why));
-        }
-        let p = &msg.motion.pose;
-        let target_pos = Vector3::new(p[0], p[1], p[2]);
-        let current = self
-            .last_sample
-            .map(|s| s.tcp_target)
-            .filter(|t| t.iter().all(|v| v.is_finite()) && t[3..].iter().any(|v| *v != 0.0));
-        let target_quat = if msg.motion.has_orientation == 1 {
-            UnitQuaternion::from_quaternion(Quaternion::new(p[3], p[4], p[5], p[6]))
-        } else if let Some(c) = current {
-            UnitQuaternion::from_quaternion(Quaternion::new(c[3], c[4], c[5], c[6]))
-        } else {
-            return Err((
-                RejectCode::Busy,
-                "no telemetry yet to keep the current orientation; give qw,qx,qy,qz".into(),
-            ));
-        };
-        // Reachability of the goal with the loop's IK (the line itself is followed by the loop).
-        let seed = self
-            .last_sample
-            .map_or(Vector7::from(mimic_sim::panda::HOME_Q), |s| {
-                Vector7::from(s.q)
-            });
-        let out = self
-            .ik
-            .solve(&self.m, &mut self.d, &target_pos, &target_quat, &seed, 300);
-        if out.residual_pos_m > 1e-3
-            || out.residual_rot_rad > 1e-2
-            || out.status == IkStatus::NonFinite
-        {
-            return Err((
-                RejectCode::Infeasible,
-                format!(
-                    "target pose out of reach (IK residual {:.1} mm, {:.3} rad)",
-                    out.residual_pos_m * 1e3,
-                    out.residual_rot_rad
-                ),
-            ));
-        }
-        let duration_s = if msg.motion.duration_s > 0.0 {
-            msg.motion.duration_s
-        } else {
-            // 10 cm/s, at least half a second.
-            let dist = current.map_or(0.3, |c| {
-                (Vector3::new(c[0], c[1], c[2]) - target_pos).norm()
-            });
-            (dist / 0.1).max(0.5)
-        };
+        self.check_idle()?;
         let run_id = self.next_run_id;
-        let plan = Box::new(LinearPlan {
-            run_id,
-            target_pos,
-            target_quat,
-            duration_s,
-        });
-        plan.validate()
-            .map_err(|e| (RejectCode::OutOfRange, e.to_string()))?;
-        self.rt.send(RtCommand::Linear(plan)).map_err(|_| {
-            (
-                RejectCode::Busy,
-                "the real-time command queue is full; retry".to_string(),
-            )
-        })?;
-        self.next_run_id += 1;
-        self.active_run = Some(run_id);
-        let name = Name::truncated("linear");
-        self.run_skills.insert(run_id, name);
+        let plan = self
+            .planner
+            .plan_move(run_id, &msg.motion, self.last_sample.as_ref())?;
+        let duration_s = plan.duration_s;
+        let name = Name::truncated(LINEAR_MOVE_NAME);
+        self.dispatch(RtCommand::Linear(plan), run_id, name)?;
         self.svc.publish_event(EventMsg::new(
             0,
             EventKind::Accepted,
@@ -712,164 +425,101 @@ impl Supervisor {
         Ok((run_id, duration_s))
     }
 
-    fn solve_ik(&mut self, msg: &CommandRequest, resp: &mut CommandResponse) {
-        let p = &msg.ik.pose;
-        let pos = Vector3::new(p[0], p[1], p[2]);
-        let quat = UnitQuaternion::from_quaternion(Quaternion::new(p[3], p[4], p[5], p[6]));
-        let seed = if msg.ik.has_seed == 1 {
-            Vector7::from(msg.ik.seed_q)
-        } else {
-            self.last_sample
-                .map_or(Vector7::from(mimic_sim::panda::HOME_Q), |s| {
-                    Vector7::from(s.q)
-                })
-        };
-        let iters = if msg.ik.max_iters == 0 {
-            500
-        } else {
-            msg.ik.max_iters.min(10_000)
-        };
-        let out = self
-            .ik
-            .solve(&self.m, &mut self.d, &pos, &quat, &seed, iters);
-        resp.ik.q = out.q.into();
-        resp.ik.residual_pos_m = out.residual_pos_m;
-        resp.ik.residual_rot_rad = out.residual_rot_rad;
-        resp.ik.iterations = out.iterations;
-        let converged = out.residual_pos_m <= 1e-6 && out.residual_rot_rad <= 1e-5;
-        resp.ik.converged = u32::from(converged);
-        if !converged {
-            resp.accepted = 0;
-            resp.code = RejectCode::IkFailed as u32;
-            resp.detail = Text::truncated(&format!(
-                "IK did not converge ({:?}): residual {:.3} mm, {:.4} rad",
-                out.status,
-                out.residual_pos_m * 1e3,
-                out.residual_rot_rad
-            ));
+    fn end_run(&mut self, run_id: u64) {
+        if self.active_run == Some(run_id) {
+            self.active_run = None;
         }
-    }
-
-    fn publish_rejected(&mut self, run_id: u64, name: Name, code: RejectCode, why: &str) {
-        let mut ev = EventMsg::new(0, EventKind::Rejected, run_id, name, why);
-        ev.code = code as u32;
-        self.svc.publish_event(ev);
+        self.run_skills.remove(&run_id);
     }
 
     fn skill_of(&self, run_id: u64) -> Name {
         self.run_skills.get(&run_id).copied().unwrap_or_default()
     }
 
-    fn forward_events(&mut self) {
-        while let Some(ev) = self.rt.poll_event() {
-            match ev {
-                RtEvent::Started { run_id, tick } => {
-                    let mut e = EventMsg::new(
-                        0,
-                        EventKind::Started,
-                        run_id,
-                        self.skill_of(run_id),
-                        "motion started",
-                    );
-                    e.tick = tick;
-                    self.svc.publish_event(e);
-                }
-                RtEvent::Executing {
-                    run_id,
-                    start_correction_rad,
-                } => {
-                    tracing::debug!(run_id, start_correction_rad, "executing");
-                }
-                RtEvent::Finished(r) => {
-                    let name = Name::truncated(r.skill_name());
-                    let mut e = EventMsg::new(
-                        0,
-                        EventKind::Finished,
-                        r.run_id,
-                        name,
-                        &format!(
-                            "tracking rms {:.3} mm, max {:.3} mm",
-                            r.tracking_rms_m * 1e3,
-                            r.tracking_max_m * 1e3
-                        ),
-                    );
-                    e.result = result_to_wire(&r);
-                    tracing::info!(run_id = r.run_id, rms_mm = r.tracking_rms_m * 1e3, max_mm = r.tracking_max_m * 1e3, hash = %r.hash_hex(), "run finished");
-                    self.end_run(r.run_id);
-                    self.svc.publish_event(e);
-                }
-                RtEvent::Faulted { run_id, reason } => {
-                    tracing::warn!(run_id, "fault: {reason}");
-                    let e = EventMsg::new(
-                        0,
-                        EventKind::Fault,
-                        run_id,
-                        self.skill_of(run_id),
-                        &reason.to_string(),
-                    );
-                    // A fault ends whatever motion was running.
-                    self.active_run = None;
-                    self.end_run(run_id);
-                    self.svc.publish_event(e);
-                }
-                RtEvent::Stopped { run_id, estop } => {
-                    let what = if estop {
-                        "emergency stop: arm at rest"
-                    } else {
-                        "stopped: arm at rest"
-                    };
-                    tracing::info!(run_id, estop, "stopped");
-                    let e =
-                        EventMsg::new(0, EventKind::Stopped, run_id, self.skill_of(run_id), what);
-                    // A stop ends whatever motion was running.
-                    self.active_run = None;
-                    self.end_run(run_id);
-                    self.svc.publish_event(e);
-                }
-                RtEvent::Rejected { run_id, reason } => {
-                    let why = format!("the real-time loop refused the command: {reason:?}");
-                    tracing::warn!(run_id, "{why}");
-                    let mut e =
-                        EventMsg::new(0, EventKind::Rejected, run_id, self.skill_of(run_id), &why);
-                    e.code = RejectCode::Busy as u32;
-                    self.end_run(run_id);
-                    self.svc.publish_event(e);
-                }
-                RtEvent::GripperCommanded { width_m } => {
-                    tracing::info!(width_m, "gripper commanded")
-                }
-                RtEvent::Overrun {
-                    tick,
-                    overruns,
-                    skipped,
-                    max_late_ns,
-                } => {
-                    tracing::warn!(
-                        tick,
-                        overruns,
-                        skipped,
-                        max_late_us = max_late_ns / 1000,
-                        "control loop fell behind"
-                    );
-                }
+    fn drain_telemetry(&mut self) {
+        if let Some(sub) = &self.telemetry {
+            while let Ok(Some(s)) = sub.receive() {
+                self.last_sample = Some(*s);
             }
         }
     }
 
-    /// Hands the RT handle back (for an orderly shutdown).
-    pub fn into_parts(self) -> (Services, RtHandle) {
-        (self.svc, self.rt)
+    fn stop_arm(&mut self, timeout: Duration) {
+        let _ = self.rt.send(RtCommand::Stop);
+        let deadline = Instant::now() + timeout;
+        while Instant::now() < deadline {
+            self.forward_events();
+            self.rt.reclaim();
+            let s = self.rt.stats.snapshot();
+            if !s.state.is_busy() {
+                tracing::info!(state = s.state.name(), "arm at rest");
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        tracing::warn!("the arm did not come to rest within {timeout:?}");
+    }
+
+    /// Publishes the loop's events to clients and keeps the books of the runs they end.
+    fn forward_events(&mut self) {
+        while let Some(ev) = self.rt.poll_event() {
+            log_event(&ev);
+            let (run_id, ends_run) = match ev {
+                RtEvent::Started { run_id, .. } => (run_id, false),
+                RtEvent::Finished(r) => (r.run_id, true),
+                RtEvent::Rejected { run_id, .. } => (run_id, true),
+                RtEvent::Faulted { run_id, .. } | RtEvent::Stopped { run_id, .. } => {
+                    // A fault or a stop ends whatever motion was running.
+                    self.active_run = None;
+                    (run_id, true)
+                }
+                RtEvent::Executing { .. }
+                | RtEvent::GripperCommanded { .. }
+                | RtEvent::Overrun { .. } => continue,
+            };
+            let msg = wire::event_msg(&ev, self.skill_of(run_id));
+            if ends_run {
+                self.end_run(run_id);
+            }
+            if let Some(msg) = msg {
+                self.svc.publish_event(msg);
+            }
+        }
     }
 }
 
-/// Feasibility options for a scene (the loop's IK tuning, optional sample count).
-pub fn feasibility_options(ik: IkConfig, samples: Option<usize>) -> FeasibilityOptions {
-    let mut o = FeasibilityOptions {
-        ik,
-        ..FeasibilityOptions::default()
-    };
-    if let Some(n) = samples {
-        o.samples = n.max(2);
+/// The daemon's log line of a loop event.
+fn log_event(ev: &RtEvent) {
+    match *ev {
+        RtEvent::Started { .. } => {}
+        RtEvent::Executing {
+            run_id,
+            start_correction_rad,
+        } => tracing::debug!(run_id, start_correction_rad, "executing"),
+        RtEvent::Finished(r) => tracing::info!(
+            run_id = r.run_id,
+            rms_mm = r.tracking_rms_m * 1e3,
+            max_mm = r.tracking_max_m * 1e3,
+            hash = %r.hash_hex(),
+            "run finished"
+        ),
+        RtEvent::Faulted { run_id, reason } => tracing::warn!(run_id, "fault: {reason}"),
+        RtEvent::Stopped { run_id, estop } => tracing::info!(run_id, estop, "stopped"),
+        RtEvent::Rejected { run_id, reason } => {
+            tracing::warn!(run_id, "the real-time loop refused the command: {reason:?}")
+        }
+        RtEvent::GripperCommanded { width_m } => tracing::info!(width_m, "gripper commanded"),
+        RtEvent::Overrun {
+            tick,
+            overruns,
+            skipped,
+            max_late_ns,
+        } => tracing::warn!(
+            tick,
+            overruns,
+            skipped,
+            max_late_us = max_late_ns / 1000,
+            "control loop fell behind"
+        ),
     }
-    o
 }

@@ -8,27 +8,28 @@ use mimic_daemon::plan::Plan;
 use mimic_promp::{Basis, Evaluator};
 
 #[test]
-fn feasible_plan_fills_q_start_matching_phase_zero() {
-    let mut plan = lasa_plan(1, "Angle", 0.08, SHEET, 4.0);
-    let (m, mut d) = digits_model();
-    let rep = check(&m, &mut d, &mut plan, &FeasibilityOptions::default()).expect("feasible");
+fn a_feasible_plan_comes_back_checked_with_the_start_of_phase_zero() {
+    let plan = lasa_plan(1, "Angle", 0.08, SHEET, 4.0);
+    let (m, mut d, arm) = digits_model();
+    let ok = check(&m, &mut d, &arm, plan, &FeasibilityOptions::default()).expect("feasible");
+    let (mut plan, rep) = (ok.plan, ok.report);
     assert_eq!(rep.samples, 200);
     assert!(rep.max_residual_pos_m < 1e-6, "{}", rep.max_residual_pos_m);
     assert!(rep.peak_velocity_ratio > 0.0 && rep.peak_velocity_ratio < 1.0);
     assert!((rep.min_duration_s - 4.0 * rep.peak_velocity_ratio).abs() < 1e-9);
-    assert_eq!(plan.q_start.as_slice(), &rep.q_start);
+    assert_eq!(plan.q_start().as_slice(), &rep.q_start);
     // q_start really puts the TCP at the plan's phase-0 target.
-    let ik = mimic_daemon::ik::Ik::new(&m, Default::default()).expect("ik");
-    let (p, r) = ik.fk(&m, &mut d, &plan.q_start);
+    let q_start = *plan.q_start();
+    let (p, r) = arm.tcp_pose_at(&m, &mut d, &q_start);
     let t = plan.target_at(0.0);
     assert!((p - t.pos).norm() < 1e-6 && r.angle_to(&t.quat) < 1e-6);
 }
 
 #[test]
 fn too_fast_plan_names_joint_phase_and_a_duration_that_works() {
-    let mut plan = lasa_plan(2, "Angle", 0.08, SHEET, 0.06);
-    let (m, mut d) = digits_model();
-    let err = check(&m, &mut d, &mut plan, &FeasibilityOptions::default()).expect_err("too fast");
+    let plan = lasa_plan(2, "Angle", 0.08, SHEET, 0.06);
+    let (m, mut d, arm) = digits_model();
+    let err = check(&m, &mut d, &arm, plan, &FeasibilityOptions::default()).expect_err("too fast");
     let msg = err.to_string();
     eprintln!("{msg}");
     let InfeasibleKind::Velocity {
@@ -49,16 +50,16 @@ fn too_fast_plan_names_joint_phase_and_a_duration_that_works() {
     assert!(msg.contains(&format!("joint{}", joint + 1)));
     assert!((0.0..=1.0).contains(&err.phase));
     // The suggested duration passes.
-    let mut slower = lasa_plan(2, "Angle", 0.08, SHEET, min_duration_s * 1.02);
-    check(&m, &mut d, &mut slower, &FeasibilityOptions::default())
+    let slower = lasa_plan(2, "Angle", 0.08, SHEET, min_duration_s * 1.02);
+    check(&m, &mut d, &arm, slower, &FeasibilityOptions::default())
         .expect("suggested duration works");
 }
 
 #[test]
 fn out_of_reach_plan_is_unreachable_at_phase_zero() {
-    let mut plan = lasa_plan(3, "Angle", 0.08, (1.4, 0.0), 4.0);
-    let (m, mut d) = digits_model();
-    let err = check(&m, &mut d, &mut plan, &FeasibilityOptions::default()).expect_err("too far");
+    let plan = lasa_plan(3, "Angle", 0.08, (1.4, 0.0), 4.0);
+    let (m, mut d, arm) = digits_model();
+    let err = check(&m, &mut d, &arm, plan, &FeasibilityOptions::default()).expect_err("too far");
     eprintln!("{err}");
     assert!(matches!(err.kind, InfeasibleKind::Unreachable { residual_m, .. } if residual_m > 0.3));
     assert_eq!(err.phase, 0.0);
@@ -79,10 +80,10 @@ fn rotation_beyond_joint7_is_a_joint_limit() {
     }
     let mut ev = Evaluator::empty();
     ev.configure(&basis, 6, &w).expect("configure");
-    let mut plan = Plan::new(4, "twist", ev, 20.0, tool_down());
-    let (m, mut d) = digits_model();
+    let plan = Plan::new(4, "twist", ev, 20.0, tool_down());
+    let (m, mut d, arm) = digits_model();
     let err =
-        check(&m, &mut d, &mut plan, &FeasibilityOptions::default()).expect_err("joint7 limit");
+        check(&m, &mut d, &arm, plan, &FeasibilityOptions::default()).expect_err("joint7 limit");
     eprintln!("{err}");
     match err.kind {
         InfeasibleKind::JointLimit {
@@ -101,10 +102,10 @@ fn rotation_beyond_joint7_is_a_joint_limit() {
 
 #[test]
 fn malformed_plan_is_refused_with_a_reason() {
-    let mut plan = lasa_plan(5, "Angle", 0.08, SHEET, f64::NAN);
-    let (m, mut d) = digits_model();
+    let plan = lasa_plan(5, "Angle", 0.08, SHEET, f64::NAN);
+    let (m, mut d, arm) = digits_model();
     let err =
-        check(&m, &mut d, &mut plan, &FeasibilityOptions::default()).expect_err("nan duration");
+        check(&m, &mut d, &arm, plan, &FeasibilityOptions::default()).expect_err("nan duration");
     assert!(matches!(err.kind, InfeasibleKind::Invalid(_)));
     assert!(err.to_string().contains("duration"));
 }

@@ -2,8 +2,8 @@
 
 use mimic_daemon::ik::{Ik, IkConfig, IkStatus};
 use mimic_daemon::limits::JointLimits;
-use mimic_daemon::Vector7;
-use mimic_sim::{panda, scene_path, Data, Model};
+use mimic_sim::panda::{self, Arm, Vector7};
+use mimic_sim::{scene_path, Data, Model};
 use nalgebra::{UnitQuaternion, Vector3};
 
 /// SplitMix64: a tiny seeded generator so the test needs no extra crates.
@@ -24,20 +24,22 @@ impl Rng {
 fn setup() -> (Model, Data, Ik) {
     let m = Model::from_xml(scene_path("panda").expect("scene")).expect("model");
     let d = Data::new(&m).expect("data");
-    let ik = Ik::new(&m, IkConfig::default()).expect("ik");
+    let arm = Arm::new(&m).expect("arm");
+    let ik = Ik::new(&m, &arm, IkConfig::default());
     (m, d, ik)
 }
 
 #[test]
 fn random_reachable_poses_converge_to_micrometres() {
     let (m, mut d, mut ik) = setup();
-    let limits = JointLimits::from_model(&m).expect("limits");
+    let limits = JointLimits::of(ik.arm());
+    assert_eq!(limits, *ik.limits());
     let mut rng = Rng(7);
     let mut worst = (0.0f64, 0.0f64);
     for trial in 0..100 {
         let q_true =
             Vector7::from_fn(|i, _| rng.range(limits.q_min[i] + 0.15, limits.q_max[i] - 0.15));
-        let (p, r) = ik.fk(&m, &mut d, &q_true);
+        let (p, r) = ik.arm().tcp_pose_at(&m, &mut d, &q_true);
         // Warm start near the answer, as the loop and the feasibility check do.
         let mut warm = q_true + Vector7::from_fn(|_, _| rng.range(-0.2, 0.2));
         limits.clamp_position(&mut warm, 0.05);
@@ -60,7 +62,7 @@ fn random_reachable_poses_converge_to_micrometres() {
             out.status
         );
         // The reported residual is the truth: recompute it independently.
-        let (p2, r2) = ik.fk(&m, &mut d, &out.q);
+        let (p2, r2) = ik.arm().tcp_pose_at(&m, &mut d, &out.q);
         assert!((p2 - p).norm() <= 1e-6 && r2.angle_to(&r) <= 1e-6);
         assert!(
             limits.first_position_violation(&out.q, 0.0).is_none(),
@@ -83,7 +85,7 @@ fn joint_limits_hold_for_targets_beyond_them() {
     // A pose that needs joint4 beyond its upper limit (−0.0698): an almost straight elbow.
     let mut q = Vector7::from(panda::HOME_Q);
     q[3] = 0.3;
-    let (p, r) = ik.fk(&m, &mut d, &q);
+    let (p, r) = ik.arm().tcp_pose_at(&m, &mut d, &q);
     let out = ik.solve(&m, &mut d, &p, &r, &Vector7::from(panda::HOME_Q), 300);
     assert!(out.q.iter().all(|v| v.is_finite()));
     assert!(
@@ -110,7 +112,7 @@ fn near_singular_and_unreachable_targets_stay_bounded() {
     // Wrist singularity: joint6 = 0 aligns the axes of joints 5 and 7.
     let mut q = Vector7::from(panda::HOME_Q);
     q[5] = 0.0;
-    let (p, r) = ik.fk(&m, &mut d, &q);
+    let (p, r) = ik.arm().tcp_pose_at(&m, &mut d, &q);
     // A target 1 mm and 0.02 rad away, partly along the lost direction: an undamped pseudo-
     // inverse would answer with huge joint steps; the damped solve must stay near `q`.
     let target_r = UnitQuaternion::from_scaled_axis(Vector3::new(0.02, 0.0, 0.0)) * r;
@@ -132,7 +134,7 @@ fn near_singular_and_unreachable_targets_stay_bounded() {
         one_shot.q - q
     );
     assert!(one_shot.manipulability < ik.config().manipulability_threshold);
-    let (p_end, r_end) = ik.fk(&m, &mut d, &warm);
+    let (p_end, r_end) = ik.arm().tcp_pose_at(&m, &mut d, &warm);
     assert!(
         (p_end - target_p).norm() < 1e-3,
         "position error {}",

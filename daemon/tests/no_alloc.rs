@@ -13,7 +13,8 @@ use std::time::Duration;
 
 use common::*;
 use mimic_daemon::plan::LinearPlan;
-use mimic_daemon::rt::{Clock, RtCommand, RtEvent};
+use mimic_daemon::protocol::{RtCommand, RtEvent};
+use mimic_daemon::rt::Clock;
 
 static RT_TID: AtomicI32 = AtomicI32::new(-1);
 static RT_ALLOCS: AtomicU64 = AtomicU64::new(0);
@@ -101,7 +102,7 @@ fn rt_thread_does_not_allocate_after_start() {
         matches!(e, RtEvent::Stopped { .. })
     });
     let mut p3 = plan;
-    p3.run_id = 3;
+    p3.set_run_id(3);
     h.send(RtCommand::Run(p3)).expect("queue");
     wait_for(&h, Duration::from_secs(60), |e| {
         matches!(e, RtEvent::Executing { .. })

@@ -8,11 +8,16 @@ use std::time::{Duration, Instant};
 
 use common::*;
 use mimic_daemon::clock::now_ns;
-use mimic_daemon::rt::{spawn, Clock, RtCommand, RtConfig, RtEvent, RunResult};
-use mimic_daemon::telemetry::{ExecState, TelemetrySample, TelemetrySink};
+use mimic_daemon::protocol::{RtCommand, RtEvent, RunResult};
+use mimic_daemon::rt::{spawn, Clock, RtConfig};
+use mimic_daemon::telemetry::{TelemetrySample, TelemetrySink};
+use mimic_shm_schema::ExecState;
 use mimic_sim::{panda, scene_path};
 
-fn run_to_end(h: &mimic_daemon::rt::RtHandle, plan: Box<mimic_daemon::plan::Plan>) -> RunResult {
+fn run_to_end(
+    h: &mimic_daemon::rt::RtHandle,
+    plan: Box<mimic_daemon::feasibility::CheckedPlan>,
+) -> RunResult {
     h.send(RtCommand::Run(plan)).expect("queue");
     match wait_for(h, Duration::from_secs(60), |e| {
         matches!(e, RtEvent::Finished(_))
@@ -31,7 +36,7 @@ fn same_plan_gives_identical_telemetry_in_both_clocks() {
     // Let the arm idle for a while: history must not leak into the next run.
     std::thread::sleep(Duration::from_millis(50));
     let mut again = plan.clone();
-    again.run_id = 2;
+    again.set_run_id(2);
     let b = run_to_end(&fast, again);
     fast.shutdown().expect("shutdown");
 
@@ -56,7 +61,7 @@ fn same_plan_gives_identical_telemetry_in_both_clocks() {
 
     // The hash is sensitive: a slightly different duration changes it.
     let (mut slower, _) = checked(lasa_plan(3, "CShape", 0.06, SHEET, 1.501));
-    slower.run_id = 3;
+    slower.set_run_id(3);
     let (fast, _) = start(Clock::Fast, 1);
     let d = run_to_end(&fast, slower);
     fast.shutdown().expect("shutdown");
@@ -162,11 +167,11 @@ fn stop_mid_run(estop: bool) -> (usize, TelemetrySample) {
         ExecState::EStopping
     } else {
         ExecState::Stopping
-    } as u8;
+    };
     let n_brake = samples.iter().filter(|s| s.state == braking).count();
     assert!(samples
         .iter()
-        .all(|s| s.state != ExecState::Executing as u8 || s.phase < 0.9));
+        .all(|s| s.state != ExecState::Executing || s.phase < 0.9));
     for w in samples.windows(2) {
         // Commanded joint speeds stay within Franka's limits through the whole stop.
         for i in 0..7 {
@@ -176,7 +181,7 @@ fn stop_mid_run(estop: bool) -> (usize, TelemetrySample) {
         assert!(within_limits(&w[1].q));
     }
     let last = *samples.last().expect("samples");
-    assert_eq!(last.state, ExecState::Holding as u8);
+    assert_eq!(last.state, ExecState::Holding);
     assert!(
         last.qd.iter().all(|v| v.abs() < 1e-3),
         "not at rest: {:?}",
@@ -211,7 +216,7 @@ fn busy_loop_rejects_a_second_run_and_stop_when_idle_is_acknowledged() {
     );
     h.send(RtCommand::Run(plan.clone())).expect("queue");
     let mut second = plan;
-    second.run_id = 22;
+    second.set_run_id(22);
     h.send(RtCommand::Run(second)).expect("queue");
     let ev = wait_for(&h, Duration::from_secs(10), |e| {
         matches!(e, RtEvent::Rejected { .. })
@@ -235,7 +240,7 @@ fn busy_loop_rejects_a_second_run_and_stop_when_idle_is_acknowledged() {
 #[test]
 fn unreachable_linear_target_faults_and_the_loop_keeps_running() {
     use mimic_daemon::plan::LinearPlan;
-    use mimic_daemon::rt::FaultReason;
+    use mimic_daemon::protocol::FaultReason;
     let (h, tel) = start(Clock::Fast, 100_000);
     let far = LinearPlan {
         run_id: 9,
@@ -279,9 +284,7 @@ fn unreachable_linear_target_faults_and_the_loop_keeps_running() {
     assert_eq!(r.run_id, 10);
     h.shutdown().expect("shutdown");
     let samples = drain(&tel);
-    assert!(samples
-        .iter()
-        .any(|s| s.state == ExecState::EStopping as u8));
+    assert!(samples.iter().any(|s| s.state == ExecState::EStopping));
     assert!(samples
         .iter()
         .all(|s| within_limits(&s.q) && s.q.iter().all(|v| v.is_finite())));
@@ -311,7 +314,7 @@ fn stop_during_a_fast_approach_brakes_within_the_limits() {
     let s = drain(&tel);
     let stopping: Vec<_> = s
         .iter()
-        .filter(|x| x.state == ExecState::Stopping as u8)
+        .filter(|x| x.state == ExecState::Stopping)
         .collect();
     assert!(!stopping.is_empty());
     // The arm was moving when the stop began (so this really tests braking) …
@@ -323,7 +326,7 @@ fn stop_during_a_fast_approach_brakes_within_the_limits() {
     );
     // … and braking respects half of Franka's acceleration limits (the Stop profile).
     for w in s.windows(3) {
-        if w[1].state != ExecState::Stopping as u8 {
+        if w[1].state != ExecState::Stopping {
             continue;
         }
         for i in 0..7 {
@@ -335,7 +338,7 @@ fn stop_during_a_fast_approach_brakes_within_the_limits() {
         }
     }
     let last = s.last().expect("samples");
-    assert_eq!(last.state, ExecState::Holding as u8);
+    assert_eq!(last.state, ExecState::Holding);
     assert!(last.qd.iter().all(|v| v.abs() < 1e-3));
     assert!(within_limits(&last.q));
 }

@@ -5,8 +5,9 @@ mod common;
 use std::time::Duration;
 
 use common::*;
-use mimic_daemon::rt::{Clock, RtCommand, RtEvent};
-use mimic_daemon::telemetry::ExecState;
+use mimic_daemon::protocol::{RtCommand, RtEvent};
+use mimic_daemon::rt::Clock;
+use mimic_shm_schema::ExecState;
 
 #[test]
 fn lasa_angle_tracks_within_a_millimetre() {
@@ -40,7 +41,7 @@ fn lasa_angle_tracks_within_a_millimetre() {
     let samples = drain(&tel);
     let exec: Vec<_> = samples
         .iter()
-        .filter(|s| s.state == ExecState::Executing as u8)
+        .filter(|s| s.state == ExecState::Executing)
         .collect();
     assert_eq!(exec.len() as u64, r.ticks);
     assert!(exec
@@ -93,7 +94,7 @@ fn linear_move_is_straight_and_gripper_reaches_its_width() {
     let samples = drain(&tel);
     let line: Vec<_> = samples
         .iter()
-        .filter(|s| s.state == ExecState::Linear as u8)
+        .filter(|s| s.state == ExecState::Linear)
         .collect();
     let p0 = nalgebra::Vector3::new(
         line[0].tcp_target[0],

@@ -101,8 +101,8 @@ pub struct Arm {
     pub qpos_adr: [usize; NJ],
     /// `qvel`/`qfrc_*` index of joint1..joint7.
     pub dof_adr: [usize; NJ],
-    /// `ctrl` index of actuator1..actuator7.
-    pub actuator: [usize; NJ],
+    /// actuator1..actuator7 (position servos of the arm joints).
+    pub actuator: [ActuatorId; NJ],
     /// `qpos` index of finger_joint1 and finger_joint2.
     pub finger_qpos_adr: [usize; 2],
     /// `qvel`/`qfrc_*` index of finger_joint1 and finger_joint2.
@@ -143,14 +143,14 @@ impl Arm {
     pub fn new(m: &Model) -> Result<Arm, SimError> {
         let mut qpos_adr = [0; NJ];
         let mut dof_adr = [0; NJ];
-        let mut actuator = [0; NJ];
+        let mut actuator = [ActuatorId(0); NJ];
         let mut q_min = [0.0; NJ];
         let mut q_max = [0.0; NJ];
         for i in 0..NJ {
             let j = m.joint(JOINT_NAMES[i])?;
             qpos_adr[i] = m.joint_qpos_adr(j);
             dof_adr[i] = m.joint_dof_adr(j);
-            actuator[i] = m.actuator(ACTUATOR_NAMES[i])?.index();
+            actuator[i] = m.actuator(ACTUATOR_NAMES[i])?;
             (q_min[i], q_max[i]) = m.joint_range(j).ok_or(SimError::UnlimitedJoint {
                 joint: JOINT_NAMES[i],
             })?;
@@ -192,7 +192,7 @@ impl Arm {
     pub fn set_ctrl(&self, d: &mut Data, q_target: &Vector7) {
         let ctrl = d.ctrl_mut();
         for i in 0..NJ {
-            ctrl[self.actuator[i]] = q_target[i];
+            ctrl[self.actuator[i].index()] = q_target[i];
         }
     }
     /// Sets the gripper target: opening of each finger in m, clamped to 0..[`FINGER_MAX`].

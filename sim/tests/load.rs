@@ -33,7 +33,7 @@ fn all_scenes_load_with_the_panda_and_home() {
         for i in 0..panda::NJ {
             assert!((q[i] - panda::HOME_Q[i]).abs() < 1e-15, "{name}: home q{i}");
             assert!(
-                (d.ctrl()[arm.actuator[i]] - panda::HOME_Q[i]).abs() < 1e-15,
+                (d.ctrl()[arm.actuator[i].index()] - panda::HOME_Q[i]).abs() < 1e-15,
                 "{name}: home ctrl{i}"
             );
         }

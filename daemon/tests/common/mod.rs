@@ -5,12 +5,14 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use crossbeam::queue::ArrayQueue;
-use mimic_daemon::feasibility::{check, FeasibilityOptions, FeasibilityReport};
+use mimic_daemon::feasibility::{check, CheckedPlan, FeasibilityOptions, FeasibilityReport};
 use mimic_daemon::plan::Plan;
-use mimic_daemon::rt::{spawn, Clock, RtConfig, RtEvent, RtHandle};
+use mimic_daemon::protocol::RtEvent;
+use mimic_daemon::rt::{spawn, Clock, RtConfig, RtHandle};
 use mimic_daemon::telemetry::{TelemetrySample, TelemetrySink};
 use mimic_promp::{fit_weights, Basis, Demo, Evaluator};
-use mimic_sim::{panda, scene_path, Data, Model};
+use mimic_sim::panda::{self, Arm};
+use mimic_sim::{scene_path, Data, Model};
 use nalgebra::{DMatrix, UnitQuaternion, Vector3};
 
 /// Path of a bundled LASA shape (`data/lasa`).
@@ -78,19 +80,20 @@ pub fn lasa_plan(
     Plan::new(run_id, shape, ev, duration_s, tool_down())
 }
 
-/// Loads the digits scene for off-loop checks.
-pub fn digits_model() -> (Model, Data) {
+/// Loads the digits scene and binds its arm, for off-loop checks.
+pub fn digits_model() -> (Model, Data, Arm) {
     let m = Model::from_xml(scene_path("digits").expect("scene")).expect("model");
     let d = Data::new(&m).expect("data");
-    (m, d)
+    let arm = Arm::new(&m).expect("arm");
+    (m, d, arm)
 }
 
-/// Feasibility-checks `plan` (fills `q_start`).
-pub fn checked(mut plan: Plan) -> (Box<Plan>, FeasibilityReport) {
-    let (m, mut d) = digits_model();
-    let rep = check(&m, &mut d, &mut plan, &FeasibilityOptions::default())
+/// Feasibility-checks `plan` (panics when it is infeasible).
+pub fn checked(plan: Plan) -> (Box<CheckedPlan>, FeasibilityReport) {
+    let (m, mut d, arm) = digits_model();
+    let ok = check(&m, &mut d, &arm, plan, &FeasibilityOptions::default())
         .unwrap_or_else(|e| panic!("{e}"));
-    (Box::new(plan), rep)
+    (Box::new(ok.plan), ok.report)
 }
 
 /// A sink that pushes every sample into a lock-free queue (drops when full; never allocates).

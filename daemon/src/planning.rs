@@ -1,0 +1,238 @@
+//! Turns requests into what the real-time loop executes, on the supervisor's own copy of the
+//! model: a stored skill conditioned for a run ([`crate::condition`]) → a feasibility-checked
+//! plan; a move request → a straight line whose goal the IK reaches; an IK query → its answer.
+
+use std::path::Path;
+
+use anyhow::Context;
+use mimic_promp::Evaluator;
+use mimic_shm_schema::{run_flags, IkParams, IkResultMsg, MoveParams, RejectCode, TelemetryMsg};
+use mimic_sim::panda::{self, Arm, Vector7};
+use mimic_sim::{Data, Model};
+
+use crate::condition::Prepared;
+use crate::feasibility::{self, CheckedPlan, FeasibilityOptions};
+use crate::ik::{Ik, IkStatus};
+use crate::plan::{LinearPlan, Plan};
+use crate::pose::from_pose7;
+use crate::refusal::Refusal;
+use crate::store::StoredSkill;
+
+/// IK iterations of the reachability check of a move's goal.
+const MOVE_REACH_ITERS: u32 = 300;
+/// Largest IK residual at which a move's goal counts as reachable: m, rad.
+const MOVE_REACH_TOL: (f64, f64) = (1e-3, 1e-2);
+/// TCP speed of a move given no duration, m/s; it takes at least [`MOVE_MIN_DURATION_S`].
+const MOVE_SPEED_M_S: f64 = 0.1;
+/// Shortest move given no duration, s.
+const MOVE_MIN_DURATION_S: f64 = 0.5;
+/// Distance assumed for a move's default duration when no telemetry shows the TCP yet, m.
+const MOVE_UNKNOWN_DISTANCE_M: f64 = 0.3;
+/// IK iterations of a query that names none, and the most it may name.
+const IK_QUERY_ITERS: (u32, u32) = (500, 10_000);
+/// Residual at which an IK query counts as converged: m, rad.
+const IK_QUERY_TOL: (f64, f64) = (1e-6, 1e-5);
+
+/// A run ready for the loop.
+#[derive(Debug)]
+pub struct PlannedRun {
+    /// The checked plan.
+    pub plan: Box<CheckedPlan>,
+    /// Its duration, s.
+    pub duration_s: f64,
+    /// What the client is told about it.
+    pub detail: String,
+}
+
+/// The supervisor's model, arm binding and IK for planning and queries.
+pub struct Planner {
+    m: Model,
+    d: Data,
+    arm: Arm,
+    ik: Ik,
+    opts: FeasibilityOptions,
+}
+
+impl Planner {
+    /// Loads `scene` (the model the RT thread runs) for dry runs and IK queries.
+    pub fn new(scene: &Path, opts: FeasibilityOptions) -> anyhow::Result<Planner> {
+        let m = Model::from_xml(scene)
+            .with_context(|| format!("loading {} for the feasibility check", scene.display()))?;
+        let d = Data::new(&m).context("allocating MuJoCo data for the feasibility check")?;
+        let arm = Arm::new(&m).context("binding the Panda for the feasibility check")?;
+        let ik = Ik::new(&m, &arm, opts.ik);
+        Ok(Planner {
+            m,
+            d,
+            arm,
+            ik,
+            opts,
+        })
+    }
+
+    /// Run `run_id` of the skill `name` with the distribution `prepared` for this request
+    /// (`flags` and `sample`/`seed` as in the request's `RunParams`), checked over its whole
+    /// motion.
+    pub fn plan_run(
+        &mut self,
+        run_id: u64,
+        name: &str,
+        skill: &StoredSkill,
+        prepared: &Prepared,
+        run: &mimic_shm_schema::RunParams,
+    ) -> Result<PlannedRun, Refusal> {
+        let mut evaluator = Evaluator::empty();
+        evaluator
+            .configure(
+                &prepared.promp.basis,
+                prepared.promp.dims,
+                &prepared.weights,
+            )
+            .map_err(|e| {
+                Refusal::new(
+                    RejectCode::Conditioning,
+                    format!("loading the weights failed: {e}"),
+                )
+            })?;
+        let mut plan = Plan::new(
+            run_id,
+            name,
+            evaluator,
+            prepared.duration_s,
+            skill.reference_orientation,
+        );
+        plan.reset_objects = run.flags & run_flags::RESET_OBJECTS != 0;
+        let feasible = feasibility::check(&self.m, &mut self.d, &self.arm, plan, &self.opts)?;
+        let duration_s = feasible.plan.plan().duration_s;
+        let mut what = if run.sample == 1 {
+            format!("sample seed {}", run.seed)
+        } else {
+            "mean".to_string()
+        };
+        if feasible.plan.plan().reset_objects {
+            what.push_str(", objects reset");
+        }
+        let detail = format!(
+            "run {run_id}: {name} for {duration_s:.2} s ({what}), peak joint speed {:.0}% of limit",
+            feasible.report.peak_velocity_ratio * 100.0
+        );
+        Ok(PlannedRun {
+            plan: Box::new(feasible.plan),
+            duration_s,
+            detail,
+        })
+    }
+
+    /// Move `run_id`: a straight line to `motion`'s goal, from the commanded pose of the last
+    /// telemetry sample `last` (which also gives the orientation when the request has none).
+    pub fn plan_move(
+        &mut self,
+        run_id: u64,
+        motion: &MoveParams,
+        last: Option<&TelemetryMsg>,
+    ) -> Result<Box<LinearPlan>, Refusal> {
+        let (target_pos, given_quat) = from_pose7(&motion.pose);
+        let current = last
+            .map(|s| s.tcp_target)
+            .filter(|t| t.iter().all(|v| v.is_finite()) && t[3..].iter().any(|v| *v != 0.0))
+            .map(|t| from_pose7(&t));
+        let target_quat = if motion.has_orientation == 1 {
+            given_quat
+        } else if let Some((_, quat)) = current {
+            quat
+        } else {
+            return Err(Refusal::new(
+                RejectCode::Busy,
+                "no telemetry yet to keep the current orientation; give qw,qx,qy,qz",
+            ));
+        };
+        // Reachability of the goal with the loop's IK (the line itself is followed by the loop).
+        let out = self.ik.solve(
+            &self.m,
+            &mut self.d,
+            &target_pos,
+            &target_quat,
+            &current_q(last),
+            MOVE_REACH_ITERS,
+        );
+        if out.residual_pos_m > MOVE_REACH_TOL.0
+            || out.residual_rot_rad > MOVE_REACH_TOL.1
+            || out.status == IkStatus::NonFinite
+        {
+            return Err(Refusal::new(
+                RejectCode::Infeasible,
+                format!(
+                    "target pose out of reach (IK residual {:.1} mm, {:.3} rad)",
+                    out.residual_pos_m * 1e3,
+                    out.residual_rot_rad
+                ),
+            ));
+        }
+        let duration_s = if motion.duration_s > 0.0 {
+            motion.duration_s
+        } else {
+            let dist = current.map_or(MOVE_UNKNOWN_DISTANCE_M, |(pos, _)| {
+                (pos - target_pos).norm()
+            });
+            (dist / MOVE_SPEED_M_S).max(MOVE_MIN_DURATION_S)
+        };
+        let plan = Box::new(LinearPlan {
+            run_id,
+            target_pos,
+            target_quat,
+            duration_s,
+        });
+        plan.validate()
+            .map_err(|e| Refusal::new(RejectCode::OutOfRange, e.to_string()))?;
+        Ok(plan)
+    }
+
+    /// Solves an IK query (seeded by the request or by the last telemetry sample `last`): the
+    /// answer, and why it is refused when the IK did not converge.
+    pub fn solve_ik(
+        &mut self,
+        req: &IkParams,
+        last: Option<&TelemetryMsg>,
+    ) -> (IkResultMsg, Option<Refusal>) {
+        let (pos, quat) = from_pose7(&req.pose);
+        let seed = if req.has_seed == 1 {
+            Vector7::from(req.seed_q)
+        } else {
+            current_q(last)
+        };
+        let iters = if req.max_iters == 0 {
+            IK_QUERY_ITERS.0
+        } else {
+            req.max_iters.min(IK_QUERY_ITERS.1)
+        };
+        let out = self
+            .ik
+            .solve(&self.m, &mut self.d, &pos, &quat, &seed, iters);
+        let converged =
+            out.residual_pos_m <= IK_QUERY_TOL.0 && out.residual_rot_rad <= IK_QUERY_TOL.1;
+        let result = IkResultMsg {
+            q: out.q.into(),
+            residual_pos_m: out.residual_pos_m,
+            residual_rot_rad: out.residual_rot_rad,
+            converged: u32::from(converged),
+            iterations: out.iterations,
+        };
+        let refusal = (!converged).then(|| {
+            Refusal::new(
+                RejectCode::IkFailed,
+                format!(
+                    "IK did not converge ({:?}): residual {:.3} mm, {:.4} rad",
+                    out.status,
+                    out.residual_pos_m * 1e3,
+                    out.residual_rot_rad
+                ),
+            )
+        });
+        (result, refusal)
+    }
+}
+
+/// The arm's joints in the last telemetry sample, or `home` before the first.
+fn current_q(last: Option<&TelemetryMsg>) -> Vector7 {
+    last.map_or(Vector7::from(panda::HOME_Q), |s| Vector7::from(s.q))
+}
