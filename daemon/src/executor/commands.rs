@@ -17,6 +17,17 @@ impl Executor {
         !matches!(self.motion, Motion::Idle | Motion::Holding)
     }
 
+    /// Why a new motion is refused, if it is: one is in progress, or it is not `valid`.
+    fn refusal(&self, valid: impl FnOnce(&Self) -> bool) -> Option<RejectReason> {
+        if self.busy() {
+            Some(RejectReason::Busy)
+        } else if !valid(self) {
+            Some(RejectReason::InvalidPlan)
+        } else {
+            None
+        }
+    }
+
     /// The loop's last line of defence behind the feasibility check: a structurally valid plan
     /// whose start is finite and inside the joint limits.
     fn executable(&self, plan: &CheckedPlan) -> bool {
@@ -32,14 +43,7 @@ impl Executor {
         info: &TickInfo,
         out: &mut Outbox<'_>,
     ) {
-        let refused = if self.busy() {
-            Some(RejectReason::Busy)
-        } else if !self.executable(&plan) {
-            Some(RejectReason::InvalidPlan)
-        } else {
-            None
-        };
-        if let Some(reason) = refused {
+        if let Some(reason) = self.refusal(|e| e.executable(&plan)) {
             out.emit(RtEvent::Rejected {
                 run_id: plan.run_id(),
                 reason,
@@ -75,14 +79,7 @@ impl Executor {
         info: &TickInfo,
         out: &mut Outbox<'_>,
     ) {
-        let refused = if self.busy() {
-            Some(RejectReason::Busy)
-        } else if plan.validate().is_err() {
-            Some(RejectReason::InvalidPlan)
-        } else {
-            None
-        };
-        if let Some(reason) = refused {
+        if let Some(reason) = self.refusal(|_| plan.validate().is_ok()) {
             out.emit(RtEvent::Rejected {
                 run_id: plan.run_id,
                 reason,
