@@ -23,10 +23,10 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use mimic_promp::skill::SkillFile;
 use mimic_shm_schema::{
-    daemon_node_name, qos, run_flags, service_name, wake_service_name, CommandKind,
-    CommandRequest, CommandResponse, EventKind, EventMsg, ExecState, LoopStatsMsg, Name,
-    RejectCode, RunResultMsg, SchemaError, Service as Svc, SkillAck, SkillMessage, StatusMsg,
-    TelemetryMsg, ViaPointMsg, MAX_DIMS, MAX_VIA_POINTS,
+    daemon_node_name, qos, run_flags, service_name, wake_service_name, CommandKind, CommandRequest,
+    CommandResponse, EventKind, EventMsg, ExecState, LoopStatsMsg, Name, RejectCode, RunResultMsg,
+    SchemaError, Service as Svc, SkillAck, SkillMessage, StatusMsg, TelemetryMsg, ViaPointMsg,
+    MAX_DIMS, MAX_VIA_POINTS,
 };
 use serde::Serialize;
 

@@ -9,9 +9,7 @@ use std::collections::BTreeMap;
 
 use mimic_promp::skill::PlacementMode;
 use mimic_promp::{Basis, ProMp, PsdCheck, SymmetricMatrix};
-use mimic_shm_schema::{
-    packed_index, packed_len, RejectCode, SkillMessage, MAX_LISTED_SKILLS,
-};
+use mimic_shm_schema::{packed_index, packed_len, RejectCode, SkillMessage, MAX_LISTED_SKILLS};
 use nalgebra::{DMatrix, DVector, UnitQuaternion};
 
 use crate::plan::{is_executable_dims, EXECUTABLE_DIMS};
