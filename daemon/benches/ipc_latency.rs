@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
 use iceoryx2::prelude::*;
-use mimic_daemon::clock::now_ns as monotonic_ns;
+use mimic_daemon::rt::clock::now_ns as monotonic_ns;
 use mimic_shm_schema::{
     qos, service_name, wake_service_name, CommandKind, CommandRequest, CommandResponse, Header,
     Service as Svc, SkillAck, SkillMessage, TelemetryMsg,

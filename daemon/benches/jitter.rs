@@ -9,8 +9,8 @@ use std::process::Command;
 use std::time::Duration;
 
 use mimic_daemon::protocol::RtCommand;
+use mimic_daemon::rt::telemetry::{NullSink, TelemetrySink};
 use mimic_daemon::rt::{spawn, Clock, RtConfig};
-use mimic_daemon::telemetry::{NullSink, TelemetrySink};
 use mimic_sim::scene_path;
 
 const LOOPS: u64 = 5000;

@@ -10,11 +10,11 @@ mod common;
 use std::process::Command;
 
 use crossbeam::queue::ArrayQueue;
-use mimic_daemon::clock::now_ns;
-use mimic_daemon::executor::{Executor, ExecutorConfig};
 use mimic_daemon::ik::{Ik, IkConfig};
 use mimic_daemon::protocol::{Outbox, RtCommand, RtEvent, TickInfo};
-use mimic_daemon::telemetry::TelemetrySample;
+use mimic_daemon::rt::clock::now_ns;
+use mimic_daemon::rt::executor::{Executor, ExecutorConfig};
+use mimic_daemon::rt::telemetry::TelemetrySample;
 use mimic_shm_schema::ExecState;
 use mimic_sim::panda::{self, Arm, Vector7};
 use mimic_sim::{forward, scene_path, step, Data, Model};

@@ -1,45 +1,36 @@
 //! The mimicd control daemon as a library: the real-time loop, its pipeline stages, and the
 //! supervisor that serves clients.
 //!
-//! Real-time side, per tick: [`executor`] (state machine; target pose from the [`plan`]) →
-//! [`ik`] (damped least squares within the [`limits`]) → [`actuation`] (servo targets) →
-//! `mj_step` → [`telemetry`] sample, recorded by the [`recorder`] while a motion is tracked →
-//! [`stats`]. [`rt`] owns the thread and the [`clock`]; [`motion`] wraps Ruckig; [`objects`]
-//! binds the scene's loose bodies; [`protocol`] is what the thread and the supervisor exchange.
+//! The folders are the two sides; the files beside them are what both sides share.
 //!
-//! Supervisor side: [`supervisor`] serves the iceoryx2 [`services`]; pushed skills go to the
-//! [`store`]; [`planning`] turns a request into a plan ([`condition`] on via points and goals,
-//! then the [`feasibility`] dry run of the same IK over the whole motion); [`status`] answers
-//! status queries; [`wire`] builds the schema's messages; a [`refusal`] says why a request is
-//! refused. [`pose`] is the 7-value pose layout both sides use.
+//! - [`rt`], the real-time side, one thread at 1 kHz, per tick: [`rt::executor`] (state machine;
+//!   target pose from the [`plan`]) → [`ik`] (damped least squares within the [`limits`]) →
+//!   [`rt::actuation`] (servo targets) → `mj_step` → [`rt::telemetry`] sample, recorded by the
+//!   [`rt::recorder`] while a motion is tracked → [`rt::stats`]. [`rt`] owns the thread and the
+//!   [`rt::clock`]; [`rt::motion`] wraps Ruckig; [`rt::objects`] binds the scene's loose bodies.
+//! - [`supervisor`], the non-real-time side: serves the iceoryx2 [`supervisor::services`]; pushed
+//!   skills go to the [`supervisor::store`]; [`supervisor::planning`] turns a request into a plan
+//!   ([`supervisor::condition`] on via points and goals, then the [`feasibility`] dry run of the
+//!   same IK over the whole motion); [`supervisor::status`] answers status queries;
+//!   [`supervisor::wire`] builds the schema's messages; a [`supervisor::refusal`] says why a
+//!   request is refused.
+//! - Shared: [`protocol`] is what the thread and the supervisor exchange; a [`plan`] is what the
+//!   thread executes, and only [`feasibility`] makes one executable; [`ik`] and [`limits`] serve
+//!   the loop and the dry run alike; [`pose`] is the 7-value pose layout; [`config`] the daemon's
+//!   configuration file.
 //!
 //! The robot is bound once per model: [`mimic_sim::panda::Arm`] (addresses and joint ranges),
 //! shared by the IK, the limits, the executor and the feasibility check. Joint-space vectors are
 //! [`mimic_sim::panda::Vector7`].
 
-pub mod actuation;
-pub mod clock;
-pub mod condition;
 pub mod config;
-pub mod executor;
 pub mod feasibility;
 pub mod ik;
 pub mod limits;
-pub mod motion;
-pub mod objects;
 pub mod plan;
-pub mod planning;
 pub mod pose;
 pub mod protocol;
-pub mod recorder;
-pub mod refusal;
 pub mod rt;
-pub mod services;
-pub mod stats;
-pub mod status;
-pub mod store;
 pub mod supervisor;
-pub mod telemetry;
-pub mod wire;
 
 pub use rt::RtError;

@@ -7,13 +7,13 @@ use std::sync::Arc;
 
 use anyhow::Context;
 use clap::Parser;
-use mimic_daemon::clock::setup_rt_thread;
 use mimic_daemon::config::{supervisor_priority, ClockArg, DaemonConfig, FileConfig, LogFormat};
 use mimic_daemon::feasibility::FeasibilityOptions;
+use mimic_daemon::rt::clock::setup_rt_thread;
+use mimic_daemon::rt::telemetry::TelemetrySink;
 use mimic_daemon::rt::{self, Clock, RtConfig};
-use mimic_daemon::services::{scan_nodes, IpcTelemetrySink, ServiceError, Services};
+use mimic_daemon::supervisor::services::{scan_nodes, IpcTelemetrySink, ServiceError, Services};
 use mimic_daemon::supervisor::{Supervisor, SupervisorConfig};
-use mimic_daemon::telemetry::TelemetrySink;
 
 /// Exit code: the daemon could not start because another one serves the instance, or bad usage.
 const EXIT_UNAVAILABLE: u8 = 2;

@@ -11,8 +11,8 @@ use std::time::{Duration, Instant};
 
 use common::{drain, QueueSink};
 use crossbeam::queue::ArrayQueue;
+use mimic_daemon::rt::telemetry::{TelemetrySample, TelemetrySink};
 use mimic_daemon::rt::{spawn, Clock, RtConfig};
-use mimic_daemon::telemetry::{TelemetrySample, TelemetrySink};
 use mimic_sim::scene::{CUBE_SIZE, TABLE_TOP_Z};
 
 /// Standard gravity, m/s².

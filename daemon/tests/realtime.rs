@@ -7,10 +7,10 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use common::*;
-use mimic_daemon::clock::now_ns;
 use mimic_daemon::protocol::{RtCommand, RtEvent, RunResult};
+use mimic_daemon::rt::clock::now_ns;
+use mimic_daemon::rt::telemetry::{TelemetrySample, TelemetrySink};
 use mimic_daemon::rt::{spawn, Clock, RtConfig};
-use mimic_daemon::telemetry::{TelemetrySample, TelemetrySink};
 use mimic_shm_schema::ExecState;
 use mimic_sim::{panda, scene_path};
 

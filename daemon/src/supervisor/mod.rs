@@ -9,9 +9,17 @@
 //! ```
 //! Nothing a client sends can crash it: every message is validated by the schema first, every
 //! later failure becomes a [`Refusal`] (a [`mimic_shm_schema::RejectCode`] and a sentence).
-//! Turning requests into plans is [`crate::planning`]'s job, status answers [`crate::status`]'s,
-//! the wire messages [`crate::wire`]'s; this module serves and keeps the books (run ids, the
+//! Turning requests into plans is [`crate::supervisor::planning`]'s job, status answers [`crate::supervisor::status`]'s,
+//! the wire messages [`crate::supervisor::wire`]'s; this module serves and keeps the books (run ids, the
 //! active motion, the skill of each run).
+
+pub mod condition;
+pub mod planning;
+pub mod refusal;
+pub mod services;
+pub mod status;
+pub mod store;
+pub mod wire;
 
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -26,16 +34,14 @@ use mimic_shm_schema::{
     SkillAck, SkillMessage, TelemetryMsg, Text, PACKED_COV_LEN,
 };
 
-use crate::condition;
 use crate::feasibility::FeasibilityOptions;
-use crate::planning::Planner;
 use crate::protocol::{RtCommand, RtEvent, LINEAR_MOVE_NAME};
-use crate::refusal::Refusal;
 use crate::rt::{Clock, RtHandle};
-use crate::services::{Ipc, Services, WakeListener};
-use crate::status::{fill_status, StatusInputs, Window};
-use crate::store::{SkillStore, StoredSkill};
-use crate::wire;
+use crate::supervisor::planning::Planner;
+use crate::supervisor::refusal::Refusal;
+use crate::supervisor::services::{Ipc, Services, WakeListener};
+use crate::supervisor::status::{fill_status, StatusInputs, Window};
+use crate::supervisor::store::{SkillStore, StoredSkill};
 
 /// Longest wait of the supervisor loop: a client's wake-up notification ends the wait at once,
 /// so this only paces the periodic work (reclaiming plans, forwarding RT events) and bounds the

@@ -21,6 +21,15 @@
 //! [`Clock::Fast`] never sleeps (free-running, for tests and batch runs) and produces the
 //! same simulation, tick by tick, as [`Clock::Realtime`].
 
+pub mod actuation;
+pub mod clock;
+pub mod executor;
+pub mod motion;
+pub mod objects;
+pub mod recorder;
+pub mod stats;
+pub mod telemetry;
+
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -31,12 +40,12 @@ use mimic_shm_schema::ExecState;
 use mimic_sim::panda::{self, Arm};
 use mimic_sim::{forward, Data, Model};
 
-use crate::clock::{gettid, now_ns, setup_rt_thread, sleep_until, RtSetupReport};
-use crate::executor::{Executor, ExecutorConfig};
 use crate::ik::IkConfig;
 use crate::protocol::{Outbox, Retired, RtCommand, RtEvent, TickInfo};
-use crate::stats::{Counters, LoopStats, SharedStats};
-use crate::telemetry::{TelemetrySample, TelemetrySink};
+use crate::rt::clock::{gettid, now_ns, setup_rt_thread, sleep_until, RtSetupReport};
+use crate::rt::executor::{Executor, ExecutorConfig};
+use crate::rt::stats::{Counters, LoopStats, SharedStats};
+use crate::rt::telemetry::{TelemetrySample, TelemetrySink};
 
 /// How the loop paces itself.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]

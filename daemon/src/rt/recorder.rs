@@ -5,7 +5,7 @@
 use mimic_shm_schema::Name;
 
 use crate::protocol::RunResult;
-use crate::telemetry::TelemetrySample;
+use crate::rt::telemetry::TelemetrySample;
 
 /// Running sums and maxima of the tracking errors.
 #[derive(Clone, Copy, Debug, Default)]

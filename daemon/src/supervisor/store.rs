@@ -14,7 +14,7 @@ use nalgebra::{DMatrix, DVector, UnitQuaternion};
 
 use crate::plan::{is_executable_dims, EXECUTABLE_DIMS};
 use crate::pose::quat_from_wxyz;
-use crate::refusal::Refusal;
+use crate::supervisor::refusal::Refusal;
 
 // A stored skill becomes a `mimic_promp::ProMp`, so the wire's capacities must be the library's.
 // The schema depends on nothing of ours, so this is the first place both are visible.

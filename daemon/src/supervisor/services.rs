@@ -16,8 +16,8 @@ use mimic_shm_schema::{
     EventMsg, Header, Service as Svc, SkillAck, SkillMessage, TelemetryMsg,
 };
 
-use crate::telemetry::{TelemetrySample, TelemetrySink};
-use crate::wire::telemetry_to_wire;
+use crate::rt::telemetry::{TelemetrySample, TelemetrySink};
+use crate::supervisor::wire::telemetry_to_wire;
 
 /// The iceoryx2 service flavour: inter-process, shared memory.
 pub type Ipc = ipc::Service;

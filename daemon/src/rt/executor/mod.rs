@@ -11,7 +11,7 @@
 //! dispatches to one small function per state (`states`); commands change the state
 //! (`commands`). Per tick: target pose → IK (DLS, warm start from
 //! the last command) → actuator position targets (+ velocity feed-forward through the servo's
-//! damping term, [`crate::actuation`], and the arm's gravity/Coriolis compensation through
+//! damping term, [`crate::rt::actuation`], and the arm's gravity/Coriolis compensation through
 //! `qfrc_applied`, [`Arm::compensate_gravity`]) → `mj_step` → measured TCP → one
 //! [`TelemetrySample`], recorded by the [`Recorder`] while a motion is tracked. No allocation, no
 //! locks, no blocking.
@@ -34,15 +34,15 @@ use mimic_sim::panda::{Arm, Vector7};
 use mimic_sim::{step, Data, Model};
 use nalgebra::{UnitQuaternion, Vector3};
 
-use crate::actuation::{Actuation, ActuationError};
 use crate::ik::{residuals, Ik, IkConfig};
 use crate::limits::JointLimits;
-use crate::motion::JointMotion;
-use crate::objects::LooseObjects;
 use crate::pose::pose7;
 use crate::protocol::{FaultReason, Outbox, RtCommand, RtEvent, TickInfo};
-use crate::recorder::Recorder;
-use crate::telemetry::TelemetrySample;
+use crate::rt::actuation::{Actuation, ActuationError};
+use crate::rt::motion::JointMotion;
+use crate::rt::objects::LooseObjects;
+use crate::rt::recorder::Recorder;
+use crate::rt::telemetry::TelemetrySample;
 
 mod commands;
 mod states;

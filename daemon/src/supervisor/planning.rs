@@ -1,5 +1,5 @@
 //! Turns requests into what the real-time loop executes, on the supervisor's own copy of the
-//! model: a stored skill conditioned for a run ([`crate::condition`]) → a feasibility-checked
+//! model: a stored skill conditioned for a run ([`crate::supervisor::condition`]) → a feasibility-checked
 //! plan; a move request → a straight line whose goal the IK reaches; an IK query → its answer.
 
 use std::path::Path;
@@ -10,13 +10,13 @@ use mimic_shm_schema::{run_flags, IkParams, IkResultMsg, MoveParams, RejectCode,
 use mimic_sim::panda::{self, Arm, Vector7};
 use mimic_sim::{Data, Model};
 
-use crate::condition::Prepared;
 use crate::feasibility::{self, CheckedPlan, FeasibilityOptions};
 use crate::ik::{Ik, IkStatus};
 use crate::plan::{LinearPlan, Plan};
 use crate::pose::from_pose7;
-use crate::refusal::Refusal;
-use crate::store::StoredSkill;
+use crate::supervisor::condition::Prepared;
+use crate::supervisor::refusal::Refusal;
+use crate::supervisor::store::StoredSkill;
 
 /// IK iterations of the reachability check of a move's goal.
 const MOVE_REACH_ITERS: u32 = 300;

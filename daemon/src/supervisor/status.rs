@@ -6,10 +6,10 @@ use std::time::Instant;
 
 use mimic_shm_schema::{CommandResponse, Name, StatusMsg, TelemetryMsg, MAX_LISTED_SKILLS};
 
+use crate::rt::stats::StatsSnapshot;
 use crate::rt::Clock;
-use crate::stats::StatsSnapshot;
-use crate::store::SkillStore;
-use crate::wire::loop_stats;
+use crate::supervisor::store::SkillStore;
+use crate::supervisor::wire::loop_stats;
 
 /// A statistics window: when it began and the loop's counters then.
 #[derive(Debug, Clone, Copy)]

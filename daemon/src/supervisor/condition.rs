@@ -5,8 +5,8 @@ use mimic_promp::{Observation, ProMp};
 use mimic_shm_schema::{RejectCode, RunParams, ViaPointMsg, MAX_DIMS};
 
 use crate::plan::check_duration;
-use crate::refusal::Refusal;
-use crate::store::StoredSkill;
+use crate::supervisor::refusal::Refusal;
+use crate::supervisor::store::StoredSkill;
 
 /// The executable distribution of one run.
 #[derive(Debug, Clone)]

@@ -6,11 +6,11 @@ use mimic_shm_schema::{
     RunResultMsg, TelemetryMsg,
 };
 
-use crate::clock::now_ns;
 use crate::protocol::{RtEvent, RunResult};
-use crate::refusal::Refusal;
-use crate::stats::{self, TimingStats};
-use crate::telemetry::TelemetrySample;
+use crate::rt::clock::now_ns;
+use crate::rt::stats::{self, TimingStats};
+use crate::rt::telemetry::TelemetrySample;
+use crate::supervisor::refusal::Refusal;
 
 /// Copies an RT sample into the wire message (no allocation: it runs on the RT thread).
 pub fn telemetry_to_wire(s: &TelemetrySample, dropped: u64, out: &mut TelemetryMsg) {
