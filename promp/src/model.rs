@@ -1,6 +1,6 @@
 //! Demonstrations, fitting (eq. 8), the marginal (eq. 7), conditioning (eqs. 10–12), sampling.
 
-use nalgebra::{Cholesky, DMatrix, DVector, Dyn, SymmetricEigen};
+use nalgebra::{Cholesky, DMatrix, DVector, Dyn, SymmetricEigen, UnitQuaternion};
 use rand::RngCore;
 use rand_chacha::rand_core::SeedableRng;
 use rand_chacha::ChaCha20Rng;
@@ -1010,6 +1010,89 @@ impl ProMp {
         }
         Ok(p)
     }
+
+    /// The same ProMP for the orientations `R(z)·d`: every orientation of a 6-D skill
+    /// (`[x, y, z, rx, ry, rz]`, [`task_space`](crate::task_space): `R = R_ref·Exp(r)`)
+    /// right-multiplied by the constant rotation `d`, i.e. the same motion of a tool frame turned
+    /// by `d`. Exact, because `R·d = (R_ref·d)·Exp(d⁻¹ r)`: the rotation-vector dimensions are
+    /// rotated by `d⁻¹`, a linear map `T` of the weights applied to μ_ω (`T μ_ω`), Σ_ω
+    /// (`T Σ_ω Tᵀ`) and Σ_y alike. The result is relative to the reference orientation
+    /// `R_ref·d`, which the caller stores with it (e.g. in the skill file); positions are
+    /// untouched.
+    pub fn with_tool_rotation(&self, d: &UnitQuaternion<f64>) -> Result<ProMp, PrompError> {
+        if self.dims != 6 {
+            return Err(PrompError::Shape {
+                what: "dims",
+                got: self.dims.to_string(),
+                expected: "6 (x, y, z, rx, ry, rz)".into(),
+            });
+        }
+        let m = d.inverse().to_rotation_matrix().into_inner();
+        let n = self.basis.n;
+        let mut t = DMatrix::<f64>::identity(6 * n, 6 * n);
+        for a in 0..3 {
+            for b in 0..3 {
+                for i in 0..n {
+                    t[((3 + a) * n + i, (3 + b) * n + i)] = m[(a, b)];
+                }
+            }
+        }
+        let mut ty = DMatrix::<f64>::identity(6, 6);
+        ty.view_mut((3, 3), (3, 3)).copy_from(&m);
+        let sigma_w = &t * self.sigma_w.to_dense() * t.transpose();
+        let sigma_y = &ty * &self.sigma_y * ty.transpose();
+        Ok(ProMp {
+            dims: self.dims,
+            basis: self.basis,
+            mu_w: &t * &self.mu_w,
+            // Symmetric to the last bit (T Σ Tᵀ is not, in floating point).
+            sigma_w: SymmetricMatrix::from_lower(&symmetrised(sigma_w))?,
+            sigma_y: symmetrised(sigma_y),
+        })
+    }
+
+    /// The same ProMP with no covariance between the dimensions `0..split` and `split..dims`
+    /// (in Σ_ω and Σ_y): conditioning one group (e.g. the position) then leaves the other's
+    /// mean and spread as they were. Means are untouched.
+    pub fn without_cross_covariance(&self, split: usize) -> Result<ProMp, PrompError> {
+        if split > self.dims {
+            return Err(PrompError::Shape {
+                what: "split",
+                got: split.to_string(),
+                expected: format!("at most dims = {}", self.dims),
+            });
+        }
+        let n = self.basis.n;
+        let mut sigma_w = self.sigma_w.to_dense();
+        let k = self.dims * n;
+        for r in 0..k {
+            for c in 0..k {
+                if (r < split * n) != (c < split * n) {
+                    sigma_w[(r, c)] = 0.0;
+                }
+            }
+        }
+        let mut sigma_y = self.sigma_y.clone();
+        for r in 0..self.dims {
+            for c in 0..self.dims {
+                if (r < split) != (c < split) {
+                    sigma_y[(r, c)] = 0.0;
+                }
+            }
+        }
+        Ok(ProMp {
+            dims: self.dims,
+            basis: self.basis,
+            mu_w: self.mu_w.clone(),
+            sigma_w: SymmetricMatrix::from_lower(&sigma_w)?,
+            sigma_y,
+        })
+    }
+}
+
+/// `(m + mᵀ) / 2`: exactly symmetric.
+fn symmetrised(m: DMatrix<f64>) -> DMatrix<f64> {
+    (&m + m.transpose()) * 0.5
 }
 
 /// Cholesky factor of the symmetric m×m column-major `a` (only its lower triangle is read), in

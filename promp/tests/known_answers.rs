@@ -1,7 +1,8 @@
 //! Known-answer tests on small synthetic data.
 
+use mimic_promp::task_space::{pose_from_task, task_from_pose};
 use mimic_promp::{Basis, Demo, Evaluator, FitOptions, Observation, ProMp, MAX_DIMS};
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DVector, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -321,6 +322,107 @@ fn shifted_adds_a_constant_exactly() {
     assert_eq!(s.sigma_w, p.sigma_w);
     assert!(p.shifted(&[0.0; 4]).is_err());
     assert!(p.shifted(&[f64::NAN]).is_err());
+}
+
+/// A 6-D ProMP of three demonstrations turning about world z by up to 0.3 rad from a tilted
+/// start `q_ref` while moving along x.
+fn turning_promp(q_ref: &UnitQuaternion<f64>) -> ProMp {
+    let demos: Vec<Demo> = (0..3)
+        .map(|k| {
+            let y = DMatrix::from_fn(50, 6, |r, c| {
+                let s = r as f64 / 49.0;
+                let rot =
+                    UnitQuaternion::from_euler_angles(0.0, 0.0, 0.3 * s + 0.01 * k as f64) * q_ref;
+                task_from_pose(&Vector3::new(s, 0.01 * k as f64, 0.0), &rot, q_ref)[c]
+            });
+            Demo::uniform(y).unwrap()
+        })
+        .collect();
+    ProMp::fit(&demos, &opts(8, 1e-6)).unwrap()
+}
+
+#[test]
+fn tool_rotation_turns_every_orientation_and_keeps_the_relative_rotation() {
+    let q_ref = UnitQuaternion::from_euler_angles(0.4, -0.3, 1.0);
+    let p = turning_promp(&q_ref);
+    let pose =
+        |p: &ProMp, q: &UnitQuaternion<f64>, z: f64| pose_from_task(p.mean_at(z).as_slice(), q);
+    // Turn the tool so the mean starts pointing straight down.
+    let down = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
+    let d = pose(&p, &q_ref, 0.0).1.inverse() * down;
+    let r = p.with_tool_rotation(&d).unwrap();
+    let q_new = q_ref * d;
+    assert!(pose(&r, &q_new, 0.0).1.angle_to(&down) < 1e-9);
+    let m = d.inverse().to_rotation_matrix().into_inner();
+    for z in [0.0, 0.3, 0.7, 1.0] {
+        // Every orientation is right-multiplied by d: R'(z) = R(z)·d …
+        let (before, after) = (pose(&p, &q_ref, z), pose(&r, &q_new, z));
+        assert!((before.1 * d).angle_to(&after.1) < 1e-9, "phase {z}");
+        // … so the rotation relative to the start (in the world frame) is kept,
+        let rel_before = before.1 * pose(&p, &q_ref, 0.0).1.inverse();
+        let rel_after = after.1 * pose(&r, &q_new, 0.0).1.inverse();
+        assert!(rel_before.angle_to(&rel_after) < 1e-9, "phase {z}");
+        // positions are untouched,
+        assert!((before.0 - after.0).norm() < 1e-12);
+        // and the rotation-vector spread turns with the vectors: Σ' = M Σ Mᵀ, M = d⁻¹.
+        let (c, c2) = (p.cov_at(z), r.cov_at(z));
+        let rot = m * c.view((3, 3), (3, 3)) * m.transpose();
+        assert!(
+            (c2.view((3, 3), (3, 3)) - rot).abs().max() < 1e-12,
+            "phase {z}"
+        );
+        assert!(
+            (c2.view((0, 3), (3, 3)) - c.view((0, 3), (3, 3)) * m.transpose())
+                .abs()
+                .max()
+                < 1e-12
+        );
+        assert_eq!(c2.view((0, 0), (3, 3)), c.view((0, 0), (3, 3)));
+    }
+    let three_d = random_promp(1).0;
+    assert!(three_d.with_tool_rotation(&d).is_err());
+}
+
+#[test]
+fn without_cross_covariance_keeps_the_rotation_when_the_position_is_conditioned() {
+    let q_ref = UnitQuaternion::from_euler_angles(0.4, -0.3, 1.0);
+    let p = turning_promp(&q_ref);
+    let goal = Observation::position(1.0, &[0, 1, 2], &[1.05, 0.03, 0.01], 1e-8);
+    // With the demonstrated coupling the goal turns the tool; without it, it does not.
+    let coupled = p.condition(std::slice::from_ref(&goal)).unwrap();
+    let d = p.without_cross_covariance(3).unwrap();
+    let decoupled = d.condition(std::slice::from_ref(&goal)).unwrap();
+    let rotation = |p: &ProMp, z: f64| p.mean_at(z).rows(3, 3).into_owned();
+    let turned = (0..=10)
+        .map(|k| (rotation(&coupled, k as f64 / 10.0) - rotation(&p, k as f64 / 10.0)).norm())
+        .fold(0.0, f64::max);
+    assert!(
+        turned > 1e-6,
+        "the demonstrations couple position and rotation ({turned})"
+    );
+    for k in 0..=10 {
+        let z = k as f64 / 10.0;
+        assert!(
+            (rotation(&decoupled, z) - rotation(&p, z)).norm() < 1e-12,
+            "phase {z}"
+        );
+        let (c, c2) = (p.cov_at(z), d.cov_at(z));
+        assert_eq!(c2.view((0, 3), (3, 3)).abs().max(), 0.0);
+        assert!(
+            (c2.view((0, 0), (3, 3)) - c.view((0, 0), (3, 3)))
+                .abs()
+                .max()
+                < 1e-15
+        );
+        assert!(
+            (c2.view((3, 3), (3, 3)) - c.view((3, 3), (3, 3)))
+                .abs()
+                .max()
+                < 1e-15
+        );
+    }
+    assert_eq!(d.mu_w, p.mu_w);
+    assert!(p.without_cross_covariance(7).is_err());
 }
 
 #[test]
