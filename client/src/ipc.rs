@@ -28,6 +28,7 @@ use mimic_shm_schema::{
     SchemaError, Service as Svc, SkillAck, SkillMessage, StatusMsg, TelemetryMsg, ViaPointMsg,
     MAX_DIMS, MAX_VIA_POINTS,
 };
+use nalgebra::{Quaternion, UnitQuaternion};
 use serde::Serialize;
 
 /// iceoryx2 inter-process services.
@@ -103,6 +104,24 @@ pub fn daemon_alive(instance: &str) -> bool {
         CallbackProgression::Continue
     });
     alive
+}
+
+/// A TCP pose in the wire layout `[x, y, z, qw, qx, qy, qz]` (m; unit quaternion) of
+/// [`RunResult::final_tcp`], [`Status::tcp`], the telemetry's poses and the `move` and `ik`
+/// requests.
+pub fn pose_to_wire(position: [f64; 3], rotation: &UnitQuaternion<f64>) -> [f64; 7] {
+    let [x, y, z] = position;
+    [x, y, z, rotation.w, rotation.i, rotation.j, rotation.k]
+}
+
+/// Position and orientation of a pose in the wire layout (see [`pose_to_wire`]); the
+/// quaternion is normalised.
+pub fn pose_from_wire(pose: &[f64; 7]) -> ([f64; 3], UnitQuaternion<f64>) {
+    let [x, y, z, w, i, j, k] = *pose;
+    (
+        [x, y, z],
+        UnitQuaternion::from_quaternion(Quaternion::new(w, i, j, k)),
+    )
 }
 
 /// A via point or goal: TCP position at a phase with a standard deviation.
@@ -199,6 +218,16 @@ pub struct RunAck {
     pub duration_s: f64,
     /// The daemon's summary.
     pub detail: String,
+}
+
+impl RunAck {
+    fn from_response(r: &CommandResponse) -> Self {
+        RunAck {
+            run_id: r.run_id,
+            duration_s: r.duration_s,
+            detail: r.detail.to_string_lossy(),
+        }
+    }
 }
 
 /// The outcome of a finished run (the `run --wait` output).
@@ -372,9 +401,32 @@ pub struct IkAnswer {
 /// A telemetry stream (one sample per daemon tick; samples beyond the buffer are lost).
 pub struct TelemetryStream {
     sub: Subscriber<Ipc, TelemetryMsg, ()>,
+    instance: String,
 }
 
+/// How long [`TelemetryStream::latest`] waits for a sample when none is buffered.
+pub const LATEST_TIMEOUT: Duration = Duration::from_secs(1);
+
 impl TelemetryStream {
+    /// The newest sample: drains the buffer and keeps its last sample, or, when nothing is
+    /// buffered, waits up to [`LATEST_TIMEOUT`] for the next one.
+    pub fn latest(&self) -> Result<TelemetryMsg, ClientError> {
+        let mut last = None;
+        while let Some(t) = self.try_recv()? {
+            last = Some(t);
+        }
+        match last {
+            Some(t) => Ok(t),
+            None => self
+                .recv_timeout(LATEST_TIMEOUT)?
+                .ok_or_else(|| ClientError::Timeout {
+                    instance: self.instance.clone(),
+                    what: "telemetry",
+                    timeout: LATEST_TIMEOUT,
+                }),
+        }
+    }
+
     /// The next buffered sample, if any (never blocks).
     pub fn try_recv(&self) -> Result<Option<TelemetryMsg>, ClientError> {
         match self.sub.receive().map_err(ipc("telemetry receive"))? {
@@ -742,12 +794,7 @@ impl DaemonClient {
     /// Starts a run (after the daemon's feasibility check).
     pub fn run(&mut self, req: &RunRequest) -> Result<RunAck, ClientError> {
         let wire = req.to_wire(0)?;
-        let r = self.command(wire)?;
-        Ok(RunAck {
-            run_id: r.run_id,
-            duration_s: r.duration_s,
-            detail: r.detail.to_string_lossy(),
-        })
+        self.command(wire).map(|r| RunAck::from_response(&r))
     }
 
     /// Starts a straight-line move to `pose` (x,y,z[,qw,qx,qy,qz]); `duration_s` 0 = automatic.
@@ -768,12 +815,7 @@ impl DaemonClient {
         }
         r.motion.duration_s = duration_s;
         r.validate()?;
-        let resp = self.command(r)?;
-        Ok(RunAck {
-            run_id: resp.run_id,
-            duration_s: resp.duration_s,
-            detail: resp.detail.to_string_lossy(),
-        })
+        self.command(r).map(|resp| RunAck::from_response(&resp))
     }
 
     /// Sets the gripper opening (m).
@@ -781,12 +823,7 @@ impl DaemonClient {
         let mut r = CommandRequest::new(0, CommandKind::Gripper);
         r.gripper_width_m = width_m;
         r.validate()?;
-        let resp = self.command(r)?;
-        Ok(RunAck {
-            run_id: resp.run_id,
-            duration_s: resp.duration_s,
-            detail: resp.detail.to_string_lossy(),
-        })
+        self.command(r).map(|resp| RunAck::from_response(&resp))
     }
 
     /// Smooth stop.
@@ -864,7 +901,10 @@ impl DaemonClient {
             .buffer_size(buffer.clamp(1, qos::TELEMETRY_BUFFER))
             .create()
             .map_err(ipc("telemetry subscriber"))?;
-        Ok(TelemetryStream { sub })
+        Ok(TelemetryStream {
+            sub,
+            instance: self.instance.clone(),
+        })
     }
 
     /// The next event, if any (never blocks). Events are buffered from the moment of `connect`.
