@@ -9,7 +9,7 @@ mod demo_common;
 use std::time::Duration;
 
 use daemon_common::{collect_executing, lasa_skill};
-use mimic_client::cmd::demo::place::{carry_cube, latest};
+use mimic_client::cmd::demo::place::carry_cube;
 use mimic_client::ipc::{DaemonClient, RunRequest, TelemetryStream};
 use mimic_shm_schema::{qos, CommandKind, CommandRequest, Name, RejectCode};
 
@@ -53,7 +53,7 @@ fn reset_objects_restores_a_carried_cube_and_repeats_the_run_bit_for_bit() {
         .expect("telemetry");
     let (skill, _) = lasa_skill("Angle", "angle", 0.08, 2.0);
     c.push(&skill).expect("push");
-    let home = latest(&stream).expect("telemetry").object_pos;
+    let home = stream.latest().expect("telemetry").object_pos;
 
     let (hash_a, cube_a) = run(&mut c, &stream, true);
     assert!(
@@ -64,7 +64,7 @@ fn reset_objects_restores_a_carried_cube_and_repeats_the_run_bit_for_bit() {
     // Carry the cube 10 cm away with a real grasp; it must really have moved.
     let away = [home[0] + 0.1, home[1] + 0.05, home[2]];
     carry_cube(&mut c, &stream, away).expect("carrying the cube away");
-    let moved = latest(&stream).expect("telemetry").object_pos;
+    let moved = stream.latest().expect("telemetry").object_pos;
     assert!(
         distance(moved, home) > 0.05,
         "the cube did not move: {moved:?} vs {home:?}"

@@ -6,17 +6,15 @@
 //!   it along the ProMP conditioned on new targets, release (Figure 6).
 //! - `mimic demo lasa`: a LASA handwriting shape (real human demonstrations) drawn on the sheet.
 //!
+//! Each experiment is one module and holds only its own experiment; what they share (learning,
+//! ground truth, the daemon, motions, drawing on the sheet, reports, figures) is in [`common`].
 //! Each demo talks to the mimicd serving `--instance`; when none does, it starts a private
-//! headless one (fast clock) and stops it at the end ([`daemon_guard`]).
+//! headless one (fast clock) and stops it at the end ([`common::daemon_guard`]).
 
-pub mod daemon_guard;
+pub mod common;
 pub mod digits;
-pub mod draw;
-pub mod figures;
 pub mod lasa;
 pub mod place;
-pub mod progress;
-pub mod report;
 
 use crate::Global;
 

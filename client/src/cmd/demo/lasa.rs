@@ -5,14 +5,15 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Context;
-use mimic_learn::pipeline::{self, Input, LearnConfig};
-use mimic_promp::FitOptions;
+use mimic_learn::pipeline::Input;
 use serde::Serialize;
 
-use super::daemon_guard::{DaemonGuard, DaemonKind};
-use super::digits::{draw_one, pen_down_offset, LearnedSkill};
-use super::progress::Progress;
-use super::report::{self, DrawRow, SweepPoint};
+use super::common::daemon_guard::{DaemonGuard, DaemonReport};
+use super::common::paper_figures;
+use super::common::progress::Progress;
+use super::common::report::{self, DrawRow, SweepPoint};
+use super::common::sheet;
+use super::common::skill;
 use crate::exit::{Exit, FAILURE, UNAVAILABLE};
 use crate::Global;
 
@@ -47,12 +48,9 @@ pub struct Args {
 pub struct LasaReport {
     /// The shape (one row; LASA has no ground truth beyond the demonstrations).
     pub shapes: Vec<DrawRow>,
-    /// `"private"` or `"existing"` (absent with `--no-run`).
-    pub daemon: Option<DaemonKind>,
-    /// Instance used.
-    pub instance: Option<String>,
-    /// Exit code of the private daemon after SIGTERM.
-    pub daemon_exit_code: Option<i32>,
+    /// The daemon that drew it (none with `--no-run`).
+    #[serde(flatten)]
+    pub daemon: DaemonReport,
     /// Figure files.
     pub figures: Vec<String>,
     /// Skill file.
@@ -125,47 +123,25 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
     let progress = Progress::new(4, global.json);
 
     progress.stage(format!("learning {}", a.shape));
-    let config = LearnConfig {
-        fit: FitOptions {
-            n_basis: a.basis,
-            ..FitOptions::default()
-        },
-        ..LearnConfig::default()
-    };
+    let config = skill::learn_config(a.basis);
     let name = format!("lasa_{}", a.shape);
-    let learned = pipeline::learn_skill(&name, &[Input::Lasa(csv.clone())], &config)
-        .with_context(|| format!("learning {}", csv.display()))?;
-    let path = out.join(format!("{name}.json"));
-    let s = LearnedSkill::save(name.clone(), learned, None, path)?;
+    let s = skill::learn(
+        &name,
+        &[Input::Lasa(csv.clone())],
+        &config,
+        skill::skill_path(&out, &name),
+    )
+    .with_context(|| format!("learning {}", csv.display()))?;
     progress.inc(1);
     let sweep = report::sweep(&[s.learned.prepared.demos.as_slice()], &counts, &config.fit)?;
     progress.inc(1);
 
-    let mut row = DrawRow {
-        digit: None,
-        skill: name,
-        ok: false,
-        failures: Vec::new(),
-        tracking_rms_m: None,
-        tracking_max_m: None,
-        drawn_to_mean_rms_m: None,
-        mean_to_truth_rms_m: None,
-        duration_s: None,
-        overruns: None,
-        drawn_samples: 0,
-        telemetry_missed: 0,
-        offset_m: [0.0, 0.0, pen_down_offset(&s)],
-        reproduction_error_m: s.learned.metrics.reproduction_error_m,
-        log_likelihood_per_sample: s.learned.metrics.log_likelihood_per_sample,
-        telemetry_hash: None,
-    };
-    let (mut daemon, mut instance, mut daemon_exit_code, mut executed) =
-        (None, None, None, Vec::new());
+    let mut row = DrawRow::new(&s, None, [0.0, 0.0, sheet::pen_down_offset(&s)]);
+    let (mut daemon, mut executed) = (DaemonReport::default(), Vec::new());
     if !a.no_run {
         progress.stage("drawing on the sheet");
         let mut guard = DaemonGuard::acquire(&global.instance, "digits", &out)?;
-        daemon = Some(guard.kind);
-        instance = Some(guard.instance.clone());
+        progress.println(guard.announcement(&global.instance));
         let res = (|| -> anyhow::Result<_> {
             guard
                 .client
@@ -174,20 +150,20 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
             let stream = guard
                 .client
                 .subscribe_telemetry(mimic_shm_schema::qos::TELEMETRY_BUFFER)?;
-            super::digits::require_drawing_scene(&stream)?;
+            sheet::require_drawing_scene(&stream)?;
             let off = row.offset_m;
-            draw_one(&mut guard.client, &stream, &s, off, &mut row)
+            sheet::draw_one(&mut guard.client, &stream, &s, off, &mut row)
         })();
-        let stop = guard.shutdown();
+        let used = guard.finish();
         executed = res?;
-        daemon_exit_code = stop?;
+        daemon = used?;
     }
     progress.inc(1);
     row.judge(!a.no_run);
     let rows = vec![row];
     progress.stage("figures");
     let figures =
-        super::figures::digits(&out, std::slice::from_ref(&s), &rows, &[executed], &sweep)?;
+        paper_figures::drawing_figures(&out, std::slice::from_ref(&s), &rows, &[executed], &sweep)?;
     progress.inc(1);
     progress.finish();
 
@@ -195,8 +171,6 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
     let rep = LasaReport {
         shapes: rows,
         daemon,
-        instance,
-        daemon_exit_code,
         figures: figures.iter().map(|p| p.display().to_string()).collect(),
         skill: s.path.display().to_string(),
         sweep,
@@ -215,16 +189,7 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
                 "mimic demo lasa: {} ({} demonstrations, scale {:.3}, {} basis functions)",
                 a.shape, rep.demos, rep.scale, a.basis
             );
-            if let (Some(k), Some(i)) = (rep.daemon, &rep.instance) {
-                println!(
-                    "daemon: {} mimicd {i:?}",
-                    if k == DaemonKind::Private {
-                        "private headless"
-                    } else {
-                        "existing"
-                    }
-                );
-            }
+            println!("{}", rep.daemon.describe());
             print!("{}", report::draw_table(&rep.shapes));
             println!("figures: {}", rep.figures.join(", "));
             println!("report: {}", out.join("report.json").display());

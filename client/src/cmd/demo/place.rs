@@ -2,31 +2,36 @@
 //!
 //! Ten synthetic placing demonstrations (keypoints + depth) → the pipeline in place mode (start
 //! subtracted) → a 12-basis ProMP. In `scene_place`, per target: straight line above the cube and
-//! down, close the gripper (a real contact grasp: friction between the finger pads and the cube,
-//! no weld), execute the ProMP shifted to the cube and conditioned at its end (phase 1) on the
-//! target, open, retreat; then measure where the cube came to rest. Between targets the cube is
-//! carried back to the table centre with straight-line moves.
+//! down, close the gripper (a real contact grasp: the cube has its weight and is held by friction
+//! between the finger pads and its faces, no weld), execute the ProMP shifted to the cube and
+//! conditioned at its start (phase 0) on the grasp and at its end (phase 1) on the target, open,
+//! and measure from the telemetry's object position (the simulator's state) whether the cube
+//! rests on the table half a second later; retreat, and measure where it ended. Between targets
+//! the cube is carried back to the table centre with straight-line moves.
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
+use mimic_learn::pipeline;
 use mimic_learn::workspace::{PlaceOptions, PlacementMode, Workspace};
-use mimic_promp::{Observation, SymmetricMatrix};
+use mimic_promp::task_space::pose_from_task;
+use mimic_promp::Observation;
 use mimic_shm_schema::TelemetryMsg;
-use mimic_synth::{self as synth, SynthOptions, Task};
+use mimic_sim::scene::{CUBE_SIZE, TABLE_TOP_Z};
+use mimic_synth::SetKind;
 use nalgebra::{Quaternion, UnitQuaternion};
-use rayon::prelude::*;
 use serde::Serialize;
 
-use super::daemon_guard::{DaemonGuard, DaemonKind};
-use super::digits::{learn_recordings, recording_config, LearnedSkill};
-use super::draw::{self, Sample};
-use super::progress::Progress;
-use super::report;
+use super::common::daemon_guard::{DaemonGuard, DaemonReport};
+use super::common::motion::{self, Sample};
+use super::common::progress::Progress;
+use super::common::recordings;
+use super::common::report;
+use super::common::skill::{self, LearnedSkill};
 use crate::exit::{Exit, FAILURE, REJECTED, UNAVAILABLE};
 use crate::ipc::{
-    ClientError, DaemonClient, RunRequest, TelemetryStream, Via, DEFAULT_VIA_SIGMA_M,
+    pose_to_wire, ClientError, DaemonClient, RunRequest, TelemetryStream, Via, DEFAULT_VIA_SIGMA_M,
 };
 use crate::Global;
 
@@ -74,6 +79,31 @@ pub const RELEASE_HEIGHT_M: f64 = 0.003;
 pub const HOVER_M: f64 = 0.10;
 /// Gripper opening when open (m).
 pub const OPEN_M: f64 = 0.08;
+/// Gripper opening commanded to hold a cube: 4 mm less than its width. The fingers stop at
+/// its faces and the gripper's position servo (about 1 N per finger per mm the opening stays
+/// above the command) presses each pad with about 2 N: friction (μ 1.5) holds up to about 6 N
+/// against the cube's 0.5 N weight. A full squeeze (command 0, about 18 N a finger) would sink
+/// the soft pads 1.5 mm into the cube; the daemon's start-of-run reset puts the fingers at
+/// their commanded opening, so the command stays close to the held opening.
+pub const GRIP_COMMAND_M: f64 = CUBE_SIZE - 0.004;
+/// A held opening below this means the fingers closed on nothing: missed (m).
+pub const MISSED_BELOW_M: f64 = GRIP_COMMAND_M + 0.001;
+/// Standard deviation of the start observation (m): the run starts where the cube is held.
+/// Conditioning on the target alone moves the start too (the demonstrations' start and end
+/// covary through the overlapping basis functions), by up to a millimetre: the approach would
+/// lift the grasped cube off the table and hang its weight on the arm while the daemon waits
+/// for the arm to settle at the start.
+pub const START_SIGMA_M: f64 = 1e-5;
+/// Height of a cube's centre resting on the table (m).
+pub const CUBE_REST_Z: f64 = TABLE_TOP_Z + CUBE_SIZE / 2.0;
+/// Simulated time after the release at which the cube must rest on the table (s).
+pub const REST_AFTER_S: f64 = 0.5;
+/// Largest distance of the cube's centre from [`CUBE_REST_Z`] that counts as resting (m).
+pub const REST_Z_TOL_M: f64 = 1e-3;
+/// Speed below which the cube counts as still (m/s).
+pub const REST_SPEED_M_S: f64 = 1e-3;
+/// Simulated time over which the cube's speed is measured (s).
+pub const SPEED_WINDOW_S: f64 = 0.05;
 
 /// Tool pointing straight down, fingers closing along the world y axis.
 pub fn tool_down() -> UnitQuaternion<f64> {
@@ -141,11 +171,13 @@ pub struct TargetRow {
     pub target: [f64; 2],
     /// Cube position before the grasp (m).
     pub object_start: [f64; 3],
-    /// Where the cube came to rest (m).
+    /// Where the cube ended, after the gripper retreated (m).
     pub object_final: Option<[f64; 3]>,
     /// x–y distance between the final cube position and the target (m).
     pub placement_error_m: Option<f64>,
-    /// Placed within 2 cm.
+    /// The cube [`REST_AFTER_S`] after the release.
+    pub rest: Option<Rest>,
+    /// Placed within 2 cm and resting on the table after the release.
     pub ok: bool,
     /// RMS TCP tracking error while executing the ProMP (m).
     pub tracking_rms_m: Option<f64>,
@@ -157,9 +189,58 @@ pub struct TargetRow {
     pub overruns: Option<u64>,
     /// Gripper opening with the cube held (m; 0.04 = the cube's width).
     pub grip_width_m: Option<f64>,
+    /// Smallest gripper opening while executing (m): below the held opening only if the fingers
+    /// were moved into the cube.
+    pub grip_min_m: Option<f64>,
+    /// How far the cube slid down between the fingers while carried (m): the change of its
+    /// height above the TCP from the first to the last executing sample.
+    pub slip_m: Option<f64>,
     /// Why it failed.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
+}
+
+/// A cube's track: (simulated time s, centre m) per telemetry sample, in time order.
+pub type Track = Vec<(f64, [f64; 3])>;
+
+/// The cube after a release, from the telemetry's object position (the simulator's state).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Rest {
+    /// Simulated time after the release (s; [`REST_AFTER_S`] or the first sample after it).
+    pub after_s: f64,
+    /// Cube centre then (m).
+    pub position: [f64; 3],
+    /// Height of its centre above [`CUBE_REST_Z`] (m, signed).
+    pub height_above_rest_m: f64,
+    /// Its speed over the [`SPEED_WINDOW_S`] before (m/s).
+    pub speed_m_s: f64,
+    /// On the table and still: |height| ≤ [`REST_Z_TOL_M`] and speed < [`REST_SPEED_M_S`].
+    pub resting: bool,
+}
+
+/// Judges a cube's track — (simulated time, centre) in time order — after a release at
+/// `t_release`: where it is [`REST_AFTER_S`] later and how fast it moved over the
+/// [`SPEED_WINDOW_S`] before. `None` when the track does not cover that window.
+pub fn judge_rest(track: &[(f64, [f64; 3])], t_release: f64) -> Option<Rest> {
+    let end = track
+        .iter()
+        .position(|(t, _)| *t >= t_release + REST_AFTER_S)?;
+    let (t1, p1) = track[end];
+    let (t0, p0) = *track[..end]
+        .iter()
+        .rev()
+        .find(|(t, _)| *t <= t1 - SPEED_WINDOW_S)?;
+    let moved =
+        ((p1[0] - p0[0]).powi(2) + (p1[1] - p0[1]).powi(2) + (p1[2] - p0[2]).powi(2)).sqrt();
+    let speed_m_s = moved / (t1 - t0);
+    let height_above_rest_m = p1[2] - CUBE_REST_Z;
+    Some(Rest {
+        after_s: t1 - t_release,
+        position: p1,
+        height_above_rest_m,
+        speed_m_s,
+        resting: height_above_rest_m.abs() <= REST_Z_TOL_M && speed_m_s < REST_SPEED_M_S,
+    })
 }
 
 /// The start-shift probe.
@@ -181,12 +262,9 @@ pub struct PlaceReport {
     /// The start-shift probe, if requested.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub start_shift: Option<ShiftProbe>,
-    /// `"private"` or `"existing"`.
-    pub daemon: DaemonKind,
-    /// Instance used.
-    pub instance: String,
-    /// Exit code of the private daemon after SIGTERM.
-    pub daemon_exit_code: Option<i32>,
+    /// The daemon that executed.
+    #[serde(flatten)]
+    pub daemon: DaemonReport,
     /// How the cube is held.
     pub grasp: &'static str,
     /// Figure files.
@@ -201,7 +279,7 @@ pub struct PlaceReport {
     pub basis: usize,
     /// Total wall time (s).
     pub wall_time_s: f64,
-    /// Every placement succeeded (and the start-shift probe, if any, was refused).
+    /// Every placement succeeded (with a start-shift probe: the probe was answered).
     pub ok: bool,
 }
 
@@ -209,210 +287,130 @@ pub struct PlaceReport {
 /// demonstrated hand orientation at the start mapped onto a top-down gripper grasp.
 pub fn learn_place(a: &Args, out: &Path, progress: &Progress) -> anyhow::Result<LearnedSkill> {
     let rec_dir = out.join("recordings");
-    let dirs: Vec<PathBuf> = (0..a.demos)
-        .into_par_iter()
-        .map(|i| -> anyhow::Result<PathBuf> {
-            let dir = rec_dir.join(format!("demo_{i:02}"));
-            if dir.exists() {
-                std::fs::remove_dir_all(&dir)
-                    .with_context(|| format!("clearing {}", dir.display()))?;
-            }
-            let opts = SynthOptions {
-                seed: a.seed,
-                ..SynthOptions::default()
-            };
-            synth::write_recording(&synth::generate(Task::Place, i, &opts), &dir)
-                .with_context(|| format!("writing the synthetic recording {}", dir.display()))?;
-            progress.inc(1);
-            Ok(dir)
-        })
-        .collect::<anyhow::Result<_>>()?;
-    let mut config = recording_config(a.basis);
+    let dirs = recordings::write_set(SetKind::Place, a.demos, a.seed, &rec_dir, progress)?;
+    let mut config = skill::learn_config(a.basis);
     config.prepare.place = PlaceOptions {
         mode: PlacementMode::Place,
         workspace: PLACE_WORKSPACE,
         ..PlaceOptions::default()
     };
-    let (mut learned, truth) = learn_recordings("place", &dirs, &config, false)?;
+    let mut learned = pipeline::learn_skill("place", &skill::recording_inputs(&dirs), &config)
+        .context("learning place")?;
     if !a.keep_recordings {
-        std::fs::remove_dir_all(&rec_dir)
-            .with_context(|| format!("removing {}", rec_dir.display()))?;
+        recordings::remove(&rec_dir)?;
     }
     // The human grasps from a low angle with the thumb on top; a parallel gripper cannot take a
     // cube off the table that way. Grasping is given (as in the paper): the start orientation
     // becomes a top-down grasp and the demonstrated world-frame rotation relative to the start
-    // is kept: R'(z) = R(z)·D with D = R(0)⁻¹·R_down.
-    retarget_grasp(&mut learned, tool_down())?;
-    let skill = LearnedSkill::save("place".into(), learned, truth, out.join("place.json"))?;
+    // is kept.
+    retarget_grasp(&mut learned, &tool_down())?;
+    let s = LearnedSkill::save(learned, skill::skill_path(out, "place"))?;
     progress.inc(1);
-    Ok(skill)
+    Ok(s)
 }
 
-/// Right-multiplies every orientation of a 6-D skill by the constant D = R(0)⁻¹·R_down, so its
-/// mean starts at `down` and keeps the demonstrated rotation relative to the start (in the world
-/// frame). With `R = R_ref·Exp(r)`: `R·D = (R_ref·D)·Exp(D⁻¹ r)`, so the reference becomes R_ref·D
-/// and the rotation-vector dimensions are rotated by D⁻¹ — a linear map of the weights, applied
-/// to μ_ω, Σ_ω and Σ_y exactly.
+/// Turns the tool of a 6-D skill so its mean starts at the orientation `down`, keeping the
+/// demonstrated rotation relative to the start (in the world frame): every orientation is
+/// right-multiplied by D = R(0)⁻¹·R_down ([`ProMp::with_tool_rotation`]). Orientation is then
+/// decoupled from position: conditioning the end position on a new target must not turn the
+/// tool through position–rotation covariances estimated from only ~10 demonstrations.
+///
+/// [`ProMp::with_tool_rotation`]: mimic_promp::ProMp::with_tool_rotation
 pub fn retarget_grasp(
-    learned: &mut mimic_learn::pipeline::Learned,
-    down: UnitQuaternion<f64>,
+    learned: &mut pipeline::Learned,
+    down: &UnitQuaternion<f64>,
 ) -> anyhow::Result<()> {
     let q_ref = learned.skill.reference_orientation();
-    let q_new = retarget_promp(&mut learned.promp, &q_ref, down)?;
     let p = &learned.promp;
+    let (_, r0) = pose_from_task(p.mean_at(0.0).as_slice(), &q_ref);
+    let d = r0.inverse() * down;
+    let promp = p
+        .with_tool_rotation(&d)
+        .and_then(|p| p.without_cross_covariance(3))
+        .context("the placing skill")?;
     let skill = mimic_promp::skill::SkillFile::from_promp(
         &learned.skill.name,
-        p,
+        &promp,
         learned.skill.duration_s,
-        &q_new,
+        &(q_ref * d),
         learned.skill.placement.clone(),
         learned.skill.provenance.clone(),
     );
     skill.validate().context("the retargeted placing skill")?;
+    learned.promp = promp;
     learned.skill = skill;
     Ok(())
 }
 
-/// [`retarget_grasp`] on a ProMP with reference `q_ref`; returns the new reference orientation.
-pub fn retarget_promp(
-    p: &mut mimic_promp::ProMp,
-    q_ref: &UnitQuaternion<f64>,
-    down: UnitQuaternion<f64>,
-) -> anyhow::Result<UnitQuaternion<f64>> {
-    if p.dims != 6 {
-        anyhow::bail!(
-            "the placing skill has {} dims; expected 6 (x, y, z, rx, ry, rz)",
-            p.dims
-        );
-    }
-    let q_ref = *q_ref;
-    let start = draw::start_pose(p, &q_ref, [0.0; 3]);
-    let r0 =
-        UnitQuaternion::from_quaternion(Quaternion::new(start[3], start[4], start[5], start[6]));
-    let d = r0.inverse() * down;
-    let m = d.inverse().to_rotation_matrix().into_inner();
-    let n = p.basis.n;
-    let mut t = nalgebra::DMatrix::<f64>::identity(6 * n, 6 * n);
-    for a in 0..3 {
-        for b in 0..3 {
-            for i in 0..n {
-                t[((3 + a) * n + i, (3 + b) * n + i)] = m[(a, b)];
-            }
-        }
-    }
-    p.mu_w = &t * &p.mu_w;
-    let mut sigma_w = &t * p.sigma_w.to_dense() * t.transpose();
-    let mut ty = nalgebra::DMatrix::<f64>::identity(6, 6);
-    ty.view_mut((3, 3), (3, 3)).copy_from(&m);
-    p.sigma_y = &ty * &p.sigma_y * ty.transpose();
-    // Orientation is not coupled to where the object goes: conditioning the end position on a
-    // new target must not turn the tool through spurious position–rotation covariances (estimated
-    // from only ~10 demonstrations).
-    for r in 0..6 * n {
-        for c in 0..6 * n {
-            if (r < 3 * n) != (c < 3 * n) {
-                sigma_w[(r, c)] = 0.0;
-            }
-        }
-    }
-    for r in 0..6 {
-        for c in 0..6 {
-            if (r < 3) != (c < 3) {
-                p.sigma_y[(r, c)] = 0.0;
-            }
-        }
-    }
-    // Symmetric to the last bit, as the skill file's validation requires (the stored Σ_ω keeps
-    // the lower triangle of the average).
-    for mat in [&mut sigma_w, &mut p.sigma_y] {
-        let s = (&*mat + mat.transpose()) * 0.5;
-        *mat = s;
-    }
-    p.sigma_w = SymmetricMatrix::from_lower(&sigma_w)?;
-    Ok(q_ref * d)
+/// The TCP position that grasps a cube centred at `cube`.
+fn grasp_point(cube: [f64; 3]) -> [f64; 3] {
+    [cube[0], cube[1], cube[2] - GRASP_BELOW_CENTRE_M]
 }
 
-/// The newest telemetry sample (drains the buffer; waits up to 1 s for one).
-pub fn latest(stream: &TelemetryStream) -> anyhow::Result<TelemetryMsg> {
-    let mut last = None;
-    while let Some(t) = stream.try_recv()? {
-        last = Some(t);
-    }
-    match last {
-        Some(t) => Ok(t),
-        None => stream
-            .recv_timeout(Duration::from_secs(1))?
-            .context("mimicd publishes no telemetry"),
-    }
-}
-
-/// Waits until the fingers stop moving (opening unchanged by 0.05 mm over 0.1 s of simulated time).
-fn wait_gripper(stream: &TelemetryStream) -> anyhow::Result<f64> {
-    let deadline = Instant::now() + Duration::from_secs(20);
-    let mut anchor = latest(stream)?;
-    loop {
-        let t = latest(stream)?;
-        if (t.gripper_width_m - anchor.gripper_width_m).abs() > 5e-5 {
-            anchor = t;
-        } else if t.sim_time - anchor.sim_time >= 0.1 {
-            return Ok(t.gripper_width_m);
-        }
-        if Instant::now() >= deadline {
-            anyhow::bail!("the gripper did not come to rest within 20 s");
-        }
-        std::thread::sleep(Duration::from_millis(2));
-    }
-}
-
-/// Waits `seconds` of simulated time (the cube settling after release).
-fn wait_sim(stream: &TelemetryStream, seconds: f64) -> anyhow::Result<TelemetryMsg> {
-    let t0 = latest(stream)?.sim_time;
-    let deadline = Instant::now() + Duration::from_secs(20);
-    loop {
-        let t = latest(stream)?;
-        if t.sim_time - t0 >= seconds || Instant::now() >= deadline {
-            return Ok(t);
-        }
-        std::thread::sleep(Duration::from_millis(2));
-    }
-}
-
-fn gripper(client: &mut DaemonClient, stream: &TelemetryStream, width: f64) -> anyhow::Result<f64> {
-    draw::send_when_ready(|| client.gripper(width))
-        .with_context(|| format!("gripper to {width} m"))?;
-    wait_gripper(stream)
-}
-
-fn pose(p: [f64; 3], q: &UnitQuaternion<f64>) -> [f64; 7] {
-    [p[0], p[1], p[2], q.w, q.i, q.j, q.k]
-}
-
-/// Straight line above `at` (TCP position), down to it, close: returns the held opening.
+/// Straight line above `at` (TCP position), down to it, close on the cube: returns the held
+/// opening.
 fn grasp(
     client: &mut DaemonClient,
     stream: &TelemetryStream,
     at: [f64; 3],
     q: &UnitQuaternion<f64>,
 ) -> anyhow::Result<f64> {
-    gripper(client, stream, OPEN_M)?;
-    draw::move_to(client, &pose([at[0], at[1], at[2] + HOVER_M], q))?;
-    draw::move_to(client, &pose(at, q))?;
-    gripper(client, stream, 0.0)
+    motion::gripper(client, stream, OPEN_M)?;
+    motion::move_to(client, &pose_to_wire([at[0], at[1], at[2] + HOVER_M], q))?;
+    motion::move_to(client, &pose_to_wire(at, q))?;
+    motion::gripper(client, stream, GRIP_COMMAND_M)
 }
 
-/// Open, then straight up.
-fn release(
+/// The newest telemetry samples' object positions, (simulated time, position), from now until
+/// the simulated time `until`; also returns the last sample.
+fn track_object(stream: &TelemetryStream, until: f64) -> anyhow::Result<(Track, TelemetryMsg)> {
+    let deadline = Instant::now() + motion::MOTION_TIMEOUT;
+    let mut last = stream.latest()?;
+    let mut track = vec![(last.sim_time, last.object_pos)];
+    while last.sim_time < until {
+        if Instant::now() >= deadline {
+            anyhow::bail!("mimicd's simulated time did not reach {until:.3} s");
+        }
+        match stream.try_recv()? {
+            Some(t) => {
+                track.push((t.sim_time, t.object_pos));
+                last = t;
+            }
+            None => std::thread::sleep(Duration::from_millis(1)),
+        }
+    }
+    Ok((track, last))
+}
+
+/// Opens the gripper and watches the cube for [`REST_AFTER_S`]: returns the release time and
+/// the cube's track.
+fn release(client: &mut DaemonClient, stream: &TelemetryStream) -> anyhow::Result<(f64, Track)> {
+    let t_release = stream.latest()?.sim_time;
+    motion::send_when_ready(|| client.gripper(OPEN_M)).context("opening the gripper")?;
+    let (track, last) = track_object(stream, t_release + REST_AFTER_S)?;
+    if last.gripper_width_m < CUBE_SIZE + 0.01 {
+        anyhow::bail!(
+            "the gripper opened only to {:.1} mm within {REST_AFTER_S} s of the release",
+            last.gripper_width_m * 1e3
+        );
+    }
+    Ok((t_release, track))
+}
+
+/// Straight up from where the TCP is; the cube's position 0.3 s later.
+fn retreat(
     client: &mut DaemonClient,
     stream: &TelemetryStream,
     q: &UnitQuaternion<f64>,
-) -> anyhow::Result<()> {
-    gripper(client, stream, OPEN_M)?;
-    let p = latest(stream)?.tcp_actual;
-    draw::move_to(client, &pose([p[0], p[1], p[2] + HOVER_M], q))?;
-    Ok(())
+) -> anyhow::Result<[f64; 3]> {
+    let p = stream.latest()?.tcp_actual;
+    motion::move_to(client, &pose_to_wire([p[0], p[1], p[2] + HOVER_M], q))?;
+    let now = stream.latest()?.sim_time;
+    Ok(track_object(stream, now + 0.3)?.1.object_pos)
 }
 
-/// The run request that places the cube held at `grasp_at` on `target`.
+/// The run request that places the cube held at `grasp_at` on `target`: the ProMP shifted to
+/// the grasp, its start observed there and its end on the target, released just above the table.
 pub fn place_request(
     s: &LearnedSkill,
     grasp_at: [f64; 3],
@@ -421,40 +419,47 @@ pub fn place_request(
     speed: f64,
 ) -> RunRequest {
     let m0 = s.learned.promp.mean_at(0.0);
-    let offset = [
-        grasp_at[0] - m0[0] + shift[0],
-        grasp_at[1] - m0[1] + shift[1],
-        grasp_at[2] - m0[2],
-    ];
-    let goal_z = mimic_sim::scene::CUBE_SIZE / 2.0 + RELEASE_HEIGHT_M - GRASP_BELOW_CENTRE_M;
+    let start = [grasp_at[0] + shift[0], grasp_at[1] + shift[1], grasp_at[2]];
+    let offset = [start[0] - m0[0], start[1] - m0[1], start[2] - m0[2]];
+    let goal_z = CUBE_REST_Z + RELEASE_HEIGHT_M - GRASP_BELOW_CENTRE_M;
     RunRequest {
         offset: Some(offset),
+        via: vec![Via {
+            phase: 0.0,
+            xyz: start,
+            sigma_m: START_SIGMA_M,
+        }],
         goal: Some(Via {
             phase: 1.0,
             xyz: [target[0] + shift[0], target[1] + shift[1], goal_z],
             sigma_m: DEFAULT_VIA_SIGMA_M,
         }),
         speed: Some(speed),
-        ..RunRequest::new(&s.name)
+        ..RunRequest::new(s.name())
     }
 }
 
-/// The conditioned mean the daemon will execute for `req` (for Figure 6), positions in metres.
+/// The conditioned mean the daemon will execute for `req` (for Figure 6), positions in metres:
+/// shifted by the offset, conditioned on the via points and the goal together, as mimicd does.
 pub fn conditioned_mean(s: &LearnedSkill, req: &RunRequest) -> anyhow::Result<Vec<[f64; 3]>> {
-    let off = req.offset.unwrap_or([0.0; 3]);
-    let mut p = s.learned.promp.shifted(&off)?;
-    if let Some(g) = req.goal {
-        p = p.condition(&[Observation::position(
-            1.0,
-            &[0, 1, 2],
-            &g.xyz,
-            g.sigma_m * g.sigma_m,
-        )])?;
+    let mut p = s.learned.promp.shifted(&req.offset.unwrap_or([0.0; 3]))?;
+    let vias = req.via.iter().map(|v| (v.phase, v));
+    let goal = req.goal.iter().map(|g| (1.0, g));
+    let obs: Vec<Observation> = vias
+        .chain(goal)
+        .map(|(phase, v)| Observation::position(phase, &[0, 1, 2], &v.xyz, v.sigma_m * v.sigma_m))
+        .collect();
+    if !obs.is_empty() {
+        p = p.condition(&obs)?;
     }
-    let m = p.mean_trajectory(&draw::phases(300));
-    Ok((0..m.nrows())
-        .map(|r| [m[(r, 0)], m[(r, 1)], m[(r, 2)]])
-        .collect())
+    Ok(skill::mean_positions(&p, 300, [0.0; 3]))
+}
+
+/// How far the cube slid down between the fingers over a run: its height above the TCP at the
+/// first executing sample minus that at the last.
+fn slip(samples: &[Sample]) -> Option<f64> {
+    let held = |s: &Sample| s.object[2] - s.tcp[2];
+    Some(held(samples.first()?) - held(samples.last()?))
 }
 
 fn place_one(
@@ -466,28 +471,36 @@ fn place_one(
     row: &mut TargetRow,
 ) -> anyhow::Result<Vec<Sample>> {
     let q = tool_down();
-    let obj = latest(stream)?.object_pos;
+    let obj = stream.latest()?.object_pos;
     row.object_start = obj;
-    let at = [obj[0], obj[1], obj[2] - GRASP_BELOW_CENTRE_M];
-    row.grip_width_m = Some(grasp(client, stream, at, &q)?);
-    if row.grip_width_m.is_some_and(|w| w < 0.03) {
+    let at = grasp_point(obj);
+    let held = grasp(client, stream, at, &q)?;
+    row.grip_width_m = Some(held);
+    if held < MISSED_BELOW_M {
         anyhow::bail!(
             "the gripper closed to {:.1} mm: it missed the cube",
-            row.grip_width_m.unwrap_or(0.0) * 1e3
+            held * 1e3
         );
     }
     let req = place_request(s, at, target, [0.0; 2], speed);
-    let ex = draw::run_skill(client, stream, &req)?;
+    let ex = motion::run_skill(client, stream, &req)?;
     row.tracking_rms_m = Some(ex.result.tracking_rms_m);
     row.tracking_max_m = Some(ex.result.tracking_max_m);
     row.duration_s = Some(ex.result.duration_s);
     row.overruns = Some(ex.result.overruns);
-    release(client, stream, &q)?;
-    let fin = wait_sim(stream, 0.3)?.object_pos;
+    row.grip_min_m = ex
+        .samples
+        .iter()
+        .map(|x| x.gripper_width_m)
+        .reduce(f64::min);
+    row.slip_m = slip(&ex.samples);
+    let (t_release, track) = release(client, stream)?;
+    row.rest = judge_rest(&track, t_release);
+    let fin = retreat(client, stream, &q)?;
     row.object_final = Some(fin);
     let err = ((fin[0] - target[0]).powi(2) + (fin[1] - target[1]).powi(2)).sqrt();
     row.placement_error_m = Some(err);
-    row.ok = err <= PLACE_OK_M;
+    row.ok = err <= PLACE_OK_M && row.rest.is_some_and(|r| r.resting);
     Ok(ex.samples)
 }
 
@@ -499,20 +512,17 @@ pub fn carry_cube(
     to: [f64; 3],
 ) -> anyhow::Result<()> {
     let q = tool_down();
-    let obj = latest(stream)?.object_pos;
-    grasp(
+    grasp(client, stream, grasp_point(stream.latest()?.object_pos), &q)?;
+    let at = grasp_point(to);
+    let p = stream.latest()?.tcp_actual;
+    motion::move_to(client, &pose_to_wire([p[0], p[1], p[2] + HOVER_M], &q))?;
+    motion::move_to(client, &pose_to_wire([at[0], at[1], at[2] + HOVER_M], &q))?;
+    motion::move_to(
         client,
-        stream,
-        [obj[0], obj[1], obj[2] - GRASP_BELOW_CENTRE_M],
-        &q,
+        &pose_to_wire([at[0], at[1], at[2] + RELEASE_HEIGHT_M], &q),
     )?;
-    let at = [to[0], to[1], to[2] - GRASP_BELOW_CENTRE_M];
-    let p = latest(stream)?.tcp_actual;
-    draw::move_to(client, &pose([p[0], p[1], p[2] + HOVER_M], &q))?;
-    draw::move_to(client, &pose([at[0], at[1], at[2] + HOVER_M], &q))?;
-    draw::move_to(client, &pose([at[0], at[1], at[2] + RELEASE_HEIGHT_M], &q))?;
-    release(client, stream, &q)?;
-    wait_sim(stream, 0.3)?;
+    release(client, stream)?;
+    retreat(client, stream, &q)?;
     Ok(())
 }
 
@@ -544,15 +554,7 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
 
     progress.stage("connecting to mimicd");
     let mut guard = DaemonGuard::acquire(&global.instance, "place", &a.out)?;
-    progress.println(match guard.kind {
-        DaemonKind::Existing => format!("using the mimicd serving instance {:?}", guard.instance),
-        DaemonKind::Private => format!(
-            "no mimicd served {:?}: started a private headless one ({:?}, fast clock)",
-            global.instance, guard.instance
-        ),
-    });
-    let kind = guard.kind;
-    let instance = guard.instance.clone();
+    progress.println(guard.announcement(&global.instance));
     let mut rows = Vec::new();
     let mut paths = Vec::new();
     let res = execute(
@@ -567,68 +569,13 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
         &mut rows,
         &mut paths,
     );
-    let stop = guard.shutdown();
+    let used = guard.finish();
     let probe = res?;
-    let daemon_exit_code = stop?;
+    let daemon = used?;
     progress.inc(1);
 
     progress.stage("figures");
-    let mut figures = Vec::new();
-    let means: Vec<Vec<[f64; 3]>> = rows
-        .iter()
-        .map(|r| {
-            let at = [
-                r.object_start[0],
-                r.object_start[1],
-                r.object_start[2] - GRASP_BELOW_CENTRE_M,
-            ];
-            conditioned_mean(&s, &place_request(&s, at, r.target, [0.0; 2], a.speed))
-        })
-        .collect::<anyhow::Result<_>>()?;
-    if !means.is_empty() {
-        let tg: Vec<[f64; 3]> = rows
-            .iter()
-            .map(|r| [r.target[0], r.target[1], 0.0])
-            .collect();
-        let at = rows.first().map_or([0.5, 0.0, 0.012], |r| {
-            [
-                r.object_start[0],
-                r.object_start[1],
-                r.object_start[2] - GRASP_BELOW_CENTRE_M,
-            ]
-        });
-        let m0 = s.learned.promp.mean_at(0.0);
-        let original = conditioned_mean(
-            &s,
-            &RunRequest {
-                offset: Some([at[0] - m0[0], at[1] - m0[1], at[2] - m0[2]]),
-                ..RunRequest::new("place")
-            },
-        )?;
-        let table = [
-            mimic_sim::scene::TABLE_X_MIN,
-            mimic_sim::scene::TABLE_X_MIN + mimic_sim::scene::TABLE_SIZE_X,
-            -mimic_sim::scene::TABLE_SIZE_Y / 2.0,
-            mimic_sim::scene::TABLE_SIZE_Y / 2.0,
-        ];
-        for ext in ["png", "svg"] {
-            let p = a.out.join(format!("fig6_targets.{ext}"));
-            crate::figures::targets_plot(&p, table, &means, &tg, Some(&original))
-                .with_context(|| format!("drawing {}", p.display()))?;
-            figures.push(p.display().to_string());
-        }
-        for (i, (r, ex)) in rows.iter().zip(&paths).enumerate() {
-            if ex.is_empty() {
-                continue;
-            }
-            let exec: Vec<[f64; 3]> = ex.iter().map(|x| x.tcp).collect();
-            let p = a.out.join(format!("executed_target_{i}.png"));
-            crate::figures::paths_overlay(&p, &exec, &means[i])
-                .with_context(|| format!("drawing {}", p.display()))?;
-            figures.push(p.display().to_string());
-            let _ = r;
-        }
-    }
+    let figures = figure_6(&a.out, &s, &rows, &paths, a.speed)?;
     progress.inc(1);
     progress.finish();
 
@@ -641,9 +588,7 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
     let rep = PlaceReport {
         targets: rows,
         start_shift: probe,
-        daemon: kind,
-        instance,
-        daemon_exit_code,
+        daemon,
         grasp: "contact (friction between the finger pads and the cube; no weld)",
         figures,
         skill: s.path.display().to_string(),
@@ -653,7 +598,7 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
         wall_time_s: t0.elapsed().as_secs_f64(),
         ok,
     };
-    super::report::write_json(&a.out.join("report.json"), &rep)?;
+    report::write_json(&a.out.join("report.json"), &rep)?;
     let failure = match &rep.start_shift {
         Some(p) if p.rejected => Some((
             REJECTED,
@@ -672,7 +617,65 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
         }
         None => None,
     };
-    super::report::emit(global, &rep, || print_human(&rep, &a.out), failure)
+    report::emit(global, &rep, || print_human(&rep, &a.out), failure)
+}
+
+/// Figure 6 (the conditioned means to every target over the table, with the unconditioned
+/// mean) and each executed path over its mean; returns the files written.
+fn figure_6(
+    out: &Path,
+    s: &LearnedSkill,
+    rows: &[TargetRow],
+    paths: &[Vec<Sample>],
+    speed: f64,
+) -> anyhow::Result<Vec<String>> {
+    let mut figures = Vec::new();
+    let Some(first) = rows.first() else {
+        return Ok(figures);
+    };
+    let means: Vec<Vec<[f64; 3]>> = rows
+        .iter()
+        .map(|r| {
+            let req = place_request(s, grasp_point(r.object_start), r.target, [0.0; 2], speed);
+            conditioned_mean(s, &req)
+        })
+        .collect::<anyhow::Result<_>>()?;
+    let tg: Vec<[f64; 3]> = rows
+        .iter()
+        .map(|r| [r.target[0], r.target[1], 0.0])
+        .collect();
+    let at = grasp_point(first.object_start);
+    let m0 = s.learned.promp.mean_at(0.0);
+    let original = conditioned_mean(
+        s,
+        &RunRequest {
+            offset: Some([at[0] - m0[0], at[1] - m0[1], at[2] - m0[2]]),
+            ..RunRequest::new(s.name())
+        },
+    )?;
+    let table = [
+        mimic_sim::scene::TABLE_X_MIN,
+        mimic_sim::scene::TABLE_X_MIN + mimic_sim::scene::TABLE_SIZE_X,
+        -mimic_sim::scene::TABLE_SIZE_Y / 2.0,
+        mimic_sim::scene::TABLE_SIZE_Y / 2.0,
+    ];
+    for ext in ["png", "svg"] {
+        let p = out.join(format!("fig6_targets.{ext}"));
+        crate::figures::targets_plot(&p, table, &means, &tg, Some(&original))
+            .with_context(|| format!("drawing {}", p.display()))?;
+        figures.push(p.display().to_string());
+    }
+    for (i, (ex, mean)) in paths.iter().zip(&means).enumerate() {
+        if ex.is_empty() {
+            continue;
+        }
+        let exec: Vec<[f64; 3]> = ex.iter().map(|x| x.tcp).collect();
+        let p = out.join(format!("executed_target_{i}.png"));
+        crate::figures::paths_overlay(&p, &exec, mean)
+            .with_context(|| format!("drawing {}", p.display()))?;
+        figures.push(p.display().to_string());
+    }
+    Ok(figures)
 }
 
 /// What to do on the daemon.
@@ -702,7 +705,7 @@ fn execute(
         .push(&s.learned.skill)
         .with_context(|| format!("pushing {}", s.path.display()))?;
     let stream = client.subscribe_telemetry(mimic_shm_schema::qos::TELEMETRY_BUFFER)?;
-    let home = latest(&stream)?.object_pos;
+    let home = stream.latest()?.object_pos;
     if home == [0.0; 3] {
         anyhow::bail!("mimicd reports no object position: is it running scene_place (`mimicd --scene place`)?");
     }
@@ -710,9 +713,8 @@ fn execute(
         progress.stage(format!(
             "feasibility probe with the start shifted by {sh:?} m"
         ));
-        let at = [home[0], home[1], home[2] - GRASP_BELOW_CENTRE_M];
-        let req = place_request(s, at, targets[0], sh, speed);
-        return match draw::send_when_ready(|| client.run(&req)) {
+        let req = place_request(s, grasp_point(home), targets[0], sh, speed);
+        return match motion::send_when_ready(|| client.run(&req)) {
             Err(ClientError::Rejected { code, detail }) => Ok(Some(ShiftProbe {
                 shift: sh,
                 rejected: true,
@@ -721,8 +723,7 @@ fn execute(
             Err(e) => Err(e).context("probing the shifted start"),
             Ok(ack) => {
                 // Feasible: let it run (without the cube) so the arm ends at rest.
-                let r = draw::wait_collect(client, None, ack.run_id, draw::MOTION_TIMEOUT)?;
-                let _ = r;
+                motion::wait_collect(client, None, ack.run_id, motion::MOTION_TIMEOUT)?;
                 Ok(Some(ShiftProbe {
                     shift: sh,
                     rejected: false,
@@ -744,12 +745,15 @@ fn execute(
             object_start: [0.0; 3],
             object_final: None,
             placement_error_m: None,
+            rest: None,
             ok: false,
             tracking_rms_m: None,
             tracking_max_m: None,
             duration_s: None,
             overruns: None,
             grip_width_m: None,
+            grip_min_m: None,
+            slip_m: None,
             error: None,
         };
         match place_one(client, &stream, s, t, speed, &mut row) {
@@ -774,15 +778,7 @@ fn print_human(rep: &PlaceReport, out: &Path) {
         "mimic demo place: {} demonstrations, {} basis functions, grasp: {}",
         rep.demos, rep.basis, rep.grasp
     );
-    match rep.daemon {
-        DaemonKind::Private => println!(
-            "daemon: private headless mimicd {:?} (fast clock), stopped with exit code {}",
-            rep.instance,
-            rep.daemon_exit_code
-                .map_or_else(|| "?".into(), |c| c.to_string())
-        ),
-        DaemonKind::Existing => println!("daemon: existing mimicd {:?}", rep.instance),
-    }
+    println!("{}", rep.daemon.describe());
     if let Some(p) = &rep.start_shift {
         println!(
             "start shifted by ({:.3}, {:.3}) m: {} — {}",
@@ -798,22 +794,42 @@ fn print_human(rep: &PlaceReport, out: &Path) {
     }
     if !rep.targets.is_empty() {
         println!(
-            "{:>16} {:>4} {:>12} {:>10} {:>10} {:>8} {:>9}",
-            "target x,y m", "ok", "place err", "track rms", "track max", "time s", "grip mm"
+            "{:>16} {:>4} {:>10} {:>6} {:>8} {:>9} {:>10} {:>10} {:>8} {:>8} {:>8}",
+            "target x,y m",
+            "ok",
+            "place err",
+            "rests",
+            "z-rest",
+            "speed",
+            "track rms",
+            "track max",
+            "time s",
+            "grip",
+            "slip"
+        );
+        println!(
+            "{:>16} {:>4} {:>10} {:>6} {:>8} {:>9} {:>10} {:>10} {:>8} {:>8} {:>8}",
+            "", "", "mm", "", "mm", "mm/s", "mm", "mm", "", "mm", "mm"
         );
         for r in &rep.targets {
+            let rest = |f: fn(&Rest) -> String| r.rest.as_ref().map_or_else(|| "-".into(), f);
             println!(
-                "{:>16} {:>4} {:>12} {:>10} {:>10} {:>8} {:>9}",
+                "{:>16} {:>4} {:>10} {:>6} {:>8} {:>9} {:>10} {:>10} {:>8} {:>8} {:>8}",
                 format!("{:.3},{:.3}", r.target[0], r.target[1]),
                 if r.ok { "yes" } else { "NO" },
                 r.placement_error_m
-                    .map_or_else(|| "-".into(), |e| format!("{:.1} mm", e * 1e3)),
-                super::report::mm(r.tracking_rms_m),
-                super::report::mm(r.tracking_max_m),
+                    .map_or_else(|| "-".into(), |e| format!("{:.1}", e * 1e3)),
+                rest(|x| if x.resting { "yes" } else { "NO" }.into()),
+                rest(|x| format!("{:+.2}", x.height_above_rest_m * 1e3)),
+                rest(|x| format!("{:.3}", x.speed_m_s * 1e3)),
+                report::mm(r.tracking_rms_m),
+                report::mm(r.tracking_max_m),
                 r.duration_s
                     .map_or_else(|| "-".into(), |d| format!("{d:.2}")),
                 r.grip_width_m
                     .map_or_else(|| "-".into(), |w| format!("{:.1}", w * 1e3)),
+                r.slip_m
+                    .map_or_else(|| "-".into(), |v| format!("{:.2}", v * 1e3)),
             );
             if let Some(e) = &r.error {
                 println!("    error: {e}");
@@ -856,50 +872,85 @@ mod tests {
         }
     }
 
-    #[test]
-    fn retargeting_starts_down_and_keeps_the_relative_rotation() {
-        use mimic_promp::{Demo, ProMp};
-        // Three demos turning about world z by up to 0.3 rad from a tilted start.
-        let q_ref = UnitQuaternion::from_euler_angles(0.4, -0.3, 1.0);
-        let demos: Vec<Demo> = (0..3)
+    /// A cube track at 1 kHz from a release at t = 1 s: `z(t)` for its centre height.
+    fn track(z: impl Fn(f64) -> f64) -> Track {
+        (0..=700)
             .map(|k| {
-                let y = nalgebra::DMatrix::from_fn(50, 6, |r, c| {
-                    let s = r as f64 / 49.0;
-                    let rot =
-                        UnitQuaternion::from_euler_angles(0.0, 0.0, 0.3 * s + 0.01 * k as f64)
-                            * q_ref;
-                    let v = mimic_promp::task_space::task_from_pose(
-                        &nalgebra::Vector3::new(s, 0.0, 0.0),
-                        &rot,
-                        &q_ref,
-                    );
-                    v[c]
-                });
-                Demo::uniform(y).unwrap()
+                let t = 1.0 + k as f64 * 1e-3;
+                (t, [0.5, -0.3, z(t)])
             })
-            .collect();
-        let mut p = ProMp::fit(
-            &demos,
-            &mimic_promp::FitOptions {
-                n_basis: 8,
-                ..mimic_promp::FitOptions::default()
-            },
-        )
-        .unwrap();
-        let before = p.clone();
-        let q_new = retarget_promp(&mut p, &q_ref, tool_down()).unwrap();
-        let pose = |p: &mimic_promp::ProMp, q: &UnitQuaternion<f64>, z: f64| {
-            let w = draw::pose_at(p, q, [0.0; 3], z);
-            UnitQuaternion::from_quaternion(Quaternion::new(w[3], w[4], w[5], w[6]))
+            .collect()
+    }
+
+    #[test]
+    fn a_cube_on_the_table_rests_and_a_floating_or_falling_one_does_not() {
+        // Resting (with the 0.2 mm soft-contact sink MuJoCo shows).
+        let r = judge_rest(&track(|_| CUBE_REST_Z - 2e-4), 1.0).unwrap();
+        assert!(r.resting, "{r:?}");
+        assert!((r.after_s - REST_AFTER_S).abs() < 1e-9);
+        assert!(r.speed_m_s < 1e-12);
+        // A weightless cube stays where the gripper let go: 3 mm above the table, still.
+        let r = judge_rest(&track(|_| CUBE_REST_Z + RELEASE_HEIGHT_M), 1.0).unwrap();
+        assert!(
+            !r.resting,
+            "a floating cube must not count as resting: {r:?}"
+        );
+        assert!((r.height_above_rest_m - RELEASE_HEIGHT_M).abs() < 1e-12);
+        // At the right height but still sliding at 2 mm/s.
+        let r = judge_rest(&track(|t| CUBE_REST_Z + 2e-3 * (t - 1.0) - 1e-3), 1.0).unwrap();
+        assert!(!r.resting, "{r:?}");
+        assert!((r.speed_m_s - 2e-3).abs() < 1e-9, "{r:?}");
+        // A track that ends before the judging time cannot be judged.
+        assert!(judge_rest(&track(|_| CUBE_REST_Z)[..400], 1.0).is_none());
+    }
+
+    #[test]
+    fn the_placing_request_starts_at_the_grasp_and_ends_above_the_target() {
+        let out = tempfile_dir("place-request");
+        let args = Args {
+            targets: None,
+            demos: 10,
+            basis: 12,
+            seed: 1,
+            out: out.clone(),
+            start_shift: None,
+            speed: 0.5,
+            keep_recordings: false,
         };
-        assert!(pose(&p, &q_new, 0.0).angle_to(&tool_down()) < 1e-9);
-        for z in [0.3, 0.7, 1.0] {
-            let rel_before = pose(&before, &q_ref, z) * pose(&before, &q_ref, 0.0).inverse();
-            let rel_after = pose(&p, &q_new, z) * pose(&p, &q_new, 0.0).inverse();
-            assert!(rel_before.angle_to(&rel_after) < 1e-9, "phase {z}");
-            // Positions are untouched.
-            assert!((before.mean_at(z).rows(0, 3) - p.mean_at(z).rows(0, 3)).norm() < 1e-12);
-        }
+        let s = learn_place(&args, &out, &Progress::new(10, true)).unwrap();
+        let at = grasp_point(mimic_sim::scene::CUBE_POSITIONS[0]);
+        let req = place_request(&s, at, [0.55, -0.25], [0.0; 2], 0.5);
+        let mean = conditioned_mean(&s, &req).unwrap();
+        let dist =
+            |a: [f64; 3], b: [f64; 3]| (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt();
+        // The grasped cube is not moved before the run: the start stays within 10 µm.
+        assert!(
+            dist(mean[0], at) < 1e-5,
+            "start {:?} vs grasp {at:?}",
+            mean[0]
+        );
+        let end = mean[mean.len() - 1];
+        let goal_z = CUBE_REST_Z + RELEASE_HEIGHT_M - GRASP_BELOW_CENTRE_M;
+        assert!(dist(end, [0.55, -0.25, goal_z]) < 1e-3, "end {end:?}");
+        // Without the start observation the goal drags the start along.
+        let goal_only = RunRequest {
+            via: Vec::new(),
+            ..req
+        };
+        let m = conditioned_mean(&s, &goal_only).unwrap();
+        assert!(dist(m[0], at) > 1e-4, "start {:?} vs grasp {at:?}", m[0]);
+        // The retargeted skill starts pointing down.
+        let q_ref = s.learned.skill.reference_orientation();
+        let (_, q0) =
+            crate::ipc::pose_from_wire(&motion::start_pose(&s.learned.promp, &q_ref, [0.0; 3]));
+        assert!(q0.angle_to(&tool_down()) < 1e-9);
+        let _ = std::fs::remove_dir_all(&out);
+    }
+
+    fn tempfile_dir(tag: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("mimic-{tag}-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        d
     }
 
     #[test]

@@ -1,5 +1,5 @@
-//! Executing skills on mimicd and capturing what happened: straight-line moves, runs with their
-//! telemetry, and the drawn path (the TCP path while the pen tip touches the sheet).
+//! Executing on mimicd and capturing what happened: straight-line moves, gripper commands and
+//! skill runs with their executing-phase telemetry.
 
 use std::time::{Duration, Instant};
 
@@ -9,7 +9,9 @@ use mimic_promp::ProMp;
 use mimic_shm_schema::{ExecState, RejectCode};
 use nalgebra::UnitQuaternion;
 
-use crate::ipc::{daemon_alive, ClientError, DaemonClient, RunRequest, RunResult, TelemetryStream};
+use crate::ipc::{
+    daemon_alive, pose_to_wire, ClientError, DaemonClient, RunRequest, RunResult, TelemetryStream,
+};
 
 /// How long any single motion may take in wall time before the demo gives up.
 pub const MOTION_TIMEOUT: Duration = Duration::from_secs(120);
@@ -25,6 +27,10 @@ pub struct Sample {
     pub tcp: [f64; 3],
     /// Target TCP position (m).
     pub target: [f64; 3],
+    /// Position of the scene's object (m; zeros when the scene has none).
+    pub object: [f64; 3],
+    /// Gripper opening (m).
+    pub gripper_width_m: f64,
 }
 
 /// A run and its executing-phase telemetry.
@@ -38,24 +44,18 @@ pub struct Executed {
     pub missed: u64,
 }
 
-/// Start pose (x, y, z, qw, qx, qy, qz) of a ProMP's mean at phase 0, shifted by `offset`.
+/// Start pose (wire layout, [`pose_to_wire`]) of a ProMP's mean at phase 0, shifted by `offset`.
 pub fn start_pose(p: &ProMp, q_ref: &UnitQuaternion<f64>, offset: [f64; 3]) -> [f64; 7] {
     pose_at(p, q_ref, offset, 0.0)
 }
 
-/// Pose of a ProMP's mean at phase `z`, shifted by `offset`.
+/// Pose (wire layout) of a ProMP's mean at phase `z`, shifted by `offset`.
 pub fn pose_at(p: &ProMp, q_ref: &UnitQuaternion<f64>, offset: [f64; 3], z: f64) -> [f64; 7] {
-    let y = p.mean_at(z);
-    let (pos, q) = pose_from_task(y.as_slice(), q_ref);
-    [
-        pos.x + offset[0],
-        pos.y + offset[1],
-        pos.z + offset[2],
-        q.w,
-        q.i,
-        q.j,
-        q.k,
-    ]
+    let (pos, q) = pose_from_task(p.mean_at(z).as_slice(), q_ref);
+    pose_to_wire(
+        [pos.x + offset[0], pos.y + offset[1], pos.z + offset[2]],
+        &q,
+    )
 }
 
 /// Drains the telemetry buffer into `out` (samples of `run_id` while executing).
@@ -67,6 +67,8 @@ fn drain(stream: &TelemetryStream, run_id: u64, out: &mut Vec<Sample>) -> Result
                 phase: t.phase,
                 tcp: [t.tcp_actual[0], t.tcp_actual[1], t.tcp_actual[2]],
                 target: [t.tcp_target[0], t.tcp_target[1], t.tcp_target[2]],
+                object: t.object_pos,
+                gripper_width_m: t.gripper_width_m,
             });
         }
     }
@@ -167,81 +169,31 @@ pub fn run_skill(
     })
 }
 
-/// The drawn path: actual TCP positions (x, y) while the tip is within `tol` of the surface `z0`.
-pub fn drawn_path(samples: &[Sample], z0: f64, tol: f64) -> Vec<[f64; 2]> {
-    samples
-        .iter()
-        .filter(|s| (s.tcp[2] - z0).abs() <= tol)
-        .map(|s| [s.tcp[0], s.tcp[1]])
-        .collect()
+/// Sets the gripper opening to `width` (m) and waits until the fingers stop moving (at the
+/// width, or stalled on an object); returns the opening they stopped at.
+pub fn gripper(
+    client: &mut DaemonClient,
+    stream: &TelemetryStream,
+    width: f64,
+) -> anyhow::Result<f64> {
+    send_when_ready(|| client.gripper(width)).with_context(|| format!("gripper to {width} m"))?;
+    wait_gripper(stream)
 }
 
-/// Distance from `p` to the polyline `line` (segments between consecutive points).
-pub fn point_to_polyline(p: [f64; 2], line: &[[f64; 2]]) -> f64 {
-    if line.len() == 1 {
-        return ((p[0] - line[0][0]).powi(2) + (p[1] - line[0][1]).powi(2)).sqrt();
-    }
-    let mut best = f64::INFINITY;
-    for w in line.windows(2) {
-        let (a, b) = (w[0], w[1]);
-        let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
-        let len2 = dx * dx + dy * dy;
-        let s = if len2 > 0.0 {
-            (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / len2).clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
-        let (cx, cy) = (a[0] + s * dx - p[0], a[1] + s * dy - p[1]);
-        best = best.min(cx * cx + cy * cy);
-    }
-    best.sqrt()
-}
-
-/// RMS over the points of `path` of their distance to the polyline `line`; `None` if either is empty.
-pub fn rms_to_polyline(path: &[[f64; 2]], line: &[[f64; 2]]) -> Option<f64> {
-    if path.is_empty() || line.is_empty() {
-        return None;
-    }
-    let s: f64 = path
-        .iter()
-        .map(|p| point_to_polyline(*p, line).powi(2))
-        .sum();
-    Some((s / path.len() as f64).sqrt())
-}
-
-/// Evenly spaced phases on [0, 1].
-pub fn phases(n: usize) -> Vec<f64> {
-    (0..n).map(|i| i as f64 / (n.max(2) - 1) as f64).collect()
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn polyline_distance_known_answers() {
-        let line = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]];
-        assert!((point_to_polyline([0.5, 0.2], &line) - 0.2).abs() < 1e-12);
-        assert!((point_to_polyline([1.3, 0.5], &line) - 0.3).abs() < 1e-12);
-        assert!((point_to_polyline([-3.0, 4.0], &line) - 5.0).abs() < 1e-12);
-        let rms = rms_to_polyline(&[[0.5, 0.1], [0.5, -0.3]], &line).unwrap();
-        assert!((rms - (0.05f64).sqrt()).abs() < 1e-12);
-        assert!(rms_to_polyline(&[], &line).is_none());
-    }
-
-    #[test]
-    fn drawn_path_keeps_only_touching_samples() {
-        let s = |z: f64| Sample {
-            tick: 0,
-            phase: 0.0,
-            tcp: [0.5, 0.0, z],
-            target: [0.5, 0.0, z],
-        };
-        let path = drawn_path(
-            &[s(0.0002), s(0.0011), s(0.0013), s(-0.0007)],
-            0.0002,
-            0.001,
-        );
-        assert_eq!(path.len(), 3);
+/// Waits until the fingers stop moving: opening unchanged by 0.05 mm over 0.1 s of simulated time.
+fn wait_gripper(stream: &TelemetryStream) -> anyhow::Result<f64> {
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let mut anchor = stream.latest()?;
+    loop {
+        let t = stream.latest()?;
+        if (t.gripper_width_m - anchor.gripper_width_m).abs() > 5e-5 {
+            anchor = t;
+        } else if t.sim_time - anchor.sim_time >= 0.1 {
+            return Ok(t.gripper_width_m);
+        }
+        if Instant::now() >= deadline {
+            anyhow::bail!("the gripper did not come to rest within 20 s");
+        }
+        std::thread::sleep(Duration::from_millis(2));
     }
 }

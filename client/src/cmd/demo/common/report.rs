@@ -8,12 +8,19 @@ use mimic_promp::{metrics, Demo, FitOptions, ProMp};
 use rayon::prelude::*;
 use serde::Serialize;
 
-use super::draw::Executed;
+use super::motion::Executed;
+use super::skill::LearnedSkill;
 
 /// Acceptance threshold on the tracking RMS (m).
 pub const TRACKING_OK_M: f64 = 1e-3;
-/// Acceptance threshold on the distance of the ProMP mean to the ground truth (m).
+/// Acceptance threshold on the distance of the ProMP mean to the ground truth under the
+/// pipeline's own timing (m): a check of the pose estimation, not of the shape.
 pub const TRUTH_OK_M: f64 = 3e-3;
+/// Acceptance threshold on the path-length ratio of the mean to the true paths (the learned
+/// skill keeps the demonstrated size).
+pub const SHAPE_LENGTH_RATIO_OK: f64 = 0.95;
+/// Acceptance threshold on the shape RMS of the mean to the true paths' template (m).
+pub const SHAPE_RMS_OK_M: f64 = 1.5e-3;
 
 /// One drawn skill (a digit or a LASA shape), as printed and in `report.json`.
 #[derive(Debug, Clone, Serialize)]
@@ -34,9 +41,18 @@ pub struct DrawRow {
     pub tracking_max_m: Option<f64>,
     /// RMS distance of the drawn path to the (shifted) ProMP mean on the sheet (m).
     pub drawn_to_mean_rms_m: Option<f64>,
-    /// RMS 3-D distance of the ProMP mean to the generator's ground-truth TCP path (the pinch
-    /// point the pipeline estimates), cut, placed and time-normalised like the demonstrations and
-    /// averaged over them (m); absent without ground truth.
+    /// Length of the ProMP mean's x–y path over the average length of the generator's true TCP
+    /// paths (whole recordings, placed like the demonstrations, no timing): 1 = the
+    /// demonstrated size; absent without ground truth.
+    pub path_length_ratio: Option<f64>,
+    /// RMS distance of the mean's x–y path to the true paths' average shape, all resampled by
+    /// arc length and centred (m); absent without ground truth.
+    pub shape_rms_m: Option<f64>,
+    /// RMS 3-D distance of the ProMP mean to the true TCP path pushed through the pipeline's
+    /// own cleaning window, placement and time normalisation and averaged (m). It checks the
+    /// pose estimation (depth, camera and table frame): the same timing shrinks both, so it is
+    /// blind to the size and shape the averaging loses — not evidence of shape. Absent without
+    /// ground truth.
     pub mean_to_truth_rms_m: Option<f64>,
     /// Executed duration (s, simulated).
     pub duration_s: Option<f64>,
@@ -58,7 +74,31 @@ pub struct DrawRow {
 }
 
 impl DrawRow {
-    /// Fills the execution fields from a run and decides `ok`.
+    /// The row of skill `s`, to be drawn at `offset_m`, before anything ran or was judged.
+    pub fn new(s: &LearnedSkill, digit: Option<u8>, offset_m: [f64; 3]) -> DrawRow {
+        DrawRow {
+            digit,
+            skill: s.name().to_string(),
+            ok: false,
+            failures: Vec::new(),
+            tracking_rms_m: None,
+            tracking_max_m: None,
+            drawn_to_mean_rms_m: None,
+            path_length_ratio: None,
+            shape_rms_m: None,
+            mean_to_truth_rms_m: None,
+            duration_s: None,
+            overruns: None,
+            drawn_samples: 0,
+            telemetry_missed: 0,
+            offset_m,
+            reproduction_error_m: s.learned.metrics.reproduction_error_m,
+            log_likelihood_per_sample: s.learned.metrics.log_likelihood_per_sample,
+            telemetry_hash: None,
+        }
+    }
+
+    /// Fills the execution fields from a run.
     pub fn set_executed(&mut self, ex: &Executed) {
         self.tracking_rms_m = Some(ex.result.tracking_rms_m);
         self.tracking_max_m = Some(ex.result.tracking_max_m);
@@ -68,8 +108,10 @@ impl DrawRow {
         self.telemetry_hash = Some(ex.result.telemetry_hash.clone());
     }
 
-    /// Applies the acceptance checks (tracking RMS ≤ 1 mm; mean to truth ≤ 3 mm when known;
-    /// something was drawn when the skill ran).
+    /// Applies the acceptance checks and decides `ok`: when the skill ran, tracking RMS ≤
+    /// [`TRACKING_OK_M`] and something was drawn; when the ground truth is known, path-length
+    /// ratio ≥ [`SHAPE_LENGTH_RATIO_OK`], shape RMS ≤ [`SHAPE_RMS_OK_M`] and mean to truth ≤
+    /// [`TRUTH_OK_M`].
     pub fn judge(&mut self, executed: bool) {
         self.failures.clear();
         if executed {
@@ -85,6 +127,22 @@ impl DrawRow {
             if self.drawn_samples == 0 {
                 self.failures
                     .push("nothing was drawn (the tip never touched the sheet)".into());
+            }
+        }
+        if let Some(r) = self.path_length_ratio {
+            if r.is_nan() || r < SHAPE_LENGTH_RATIO_OK {
+                self.failures.push(format!(
+                    "path-length ratio {r:.3} < {SHAPE_LENGTH_RATIO_OK} (the mean is smaller than the demonstrations)"
+                ));
+            }
+        }
+        if let Some(e) = self.shape_rms_m {
+            if e.is_nan() || e > SHAPE_RMS_OK_M {
+                self.failures.push(format!(
+                    "shape RMS {:.2} mm > {:.1} mm",
+                    e * 1e3,
+                    SHAPE_RMS_OK_M * 1e3
+                ));
             }
         }
         if let Some(m) = self.mean_to_truth_rms_m {
@@ -108,29 +166,35 @@ pub fn mm(v: Option<f64>) -> String {
 /// The human table of drawn skills.
 pub fn draw_table(rows: &[DrawRow]) -> String {
     let mut s = format!(
-        "{:<12} {:>4} {:>10} {:>10} {:>12} {:>12} {:>8} {:>8} {:>7}\n",
+        "{:<12} {:>4} {:>10} {:>10} {:>12} {:>7} {:>7} {:>12} {:>8} {:>8} {:>7}\n",
         "skill",
         "ok",
         "track rms",
         "track max",
         "drawn-mean",
+        "length",
+        "shape",
         "mean-truth",
         "time s",
         "overrun",
         "drawn"
     );
     s.push_str(&format!(
-        "{:<12} {:>4} {:>10} {:>10} {:>12} {:>12} {:>8} {:>8} {:>7}\n",
-        "", "", "mm", "mm", "rms mm", "rms mm", "", "", "samples"
+        "{:<12} {:>4} {:>10} {:>10} {:>12} {:>7} {:>7} {:>12} {:>8} {:>8} {:>7}\n",
+        "", "", "mm", "mm", "rms mm", "ratio", "rms mm", "same timing", "", "", "samples"
     ));
     for r in rows {
         s.push_str(&format!(
-            "{:<12} {:>4} {:>10} {:>10} {:>12} {:>12} {:>8} {:>8} {:>7}\n",
+            "{:<12} {:>4} {:>10} {:>10} {:>12} {:>7} {:>7} {:>12} {:>8} {:>8} {:>7}\n",
             r.skill,
             if r.ok { "yes" } else { "NO" },
             mm(r.tracking_rms_m),
             mm(r.tracking_max_m),
             mm(r.drawn_to_mean_rms_m),
+            r.path_length_ratio
+                .map_or_else(|| "-".into(), |v| format!("{v:.3}")),
+            r.shape_rms_m
+                .map_or_else(|| "-".into(), |v| format!("{:.2}", v * 1e3)),
             mm(r.mean_to_truth_rms_m),
             r.duration_s
                 .map_or_else(|| "-".into(), |d| format!("{d:.2}")),

@@ -19,6 +19,33 @@ pub enum DaemonKind {
     Private,
 }
 
+/// Which daemon a demo drove, as its report says (flattened into the report's fields).
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct DaemonReport {
+    /// `"private"` or `"existing"` (absent when nothing ran, e.g. with `--no-run`).
+    pub daemon: Option<DaemonKind>,
+    /// Instance used.
+    pub instance: Option<String>,
+    /// Exit code of the private daemon after SIGTERM.
+    pub daemon_exit_code: Option<i32>,
+}
+
+impl DaemonReport {
+    /// The human summary's line about the daemon.
+    pub fn describe(&self) -> String {
+        let instance = self.instance.as_deref().unwrap_or("?");
+        match self.daemon {
+            Some(DaemonKind::Private) => format!(
+                "daemon: private headless mimicd {instance:?} (fast clock), stopped with exit code {}",
+                self.daemon_exit_code
+                    .map_or_else(|| "?".into(), |c| c.to_string())
+            ),
+            Some(DaemonKind::Existing) => format!("daemon: existing mimicd {instance:?}"),
+            None => "daemon: not used (--no-run)".into(),
+        }
+    }
+}
+
 /// A connection to the demo's daemon; a private daemon is stopped by [`DaemonGuard::shutdown`]
 /// (or, as a last resort, killed on drop).
 pub struct DaemonGuard {
@@ -131,6 +158,31 @@ impl DaemonGuard {
                 }
             }
         }
+    }
+
+    /// The line that tells the user which daemon the demo uses (`requested`: the instance of
+    /// `--instance`).
+    pub fn announcement(&self, requested: &str) -> String {
+        match self.kind {
+            DaemonKind::Existing => {
+                format!("using the mimicd serving instance {:?}", self.instance)
+            }
+            DaemonKind::Private => format!(
+                "no mimicd served {requested:?}: started a private headless one ({:?}, fast clock)",
+                self.instance
+            ),
+        }
+    }
+
+    /// [`shutdown`](Self::shutdown), and what the report says about the daemon.
+    pub fn finish(self) -> anyhow::Result<DaemonReport> {
+        let (kind, instance) = (self.kind, self.instance.clone());
+        let daemon_exit_code = self.shutdown()?;
+        Ok(DaemonReport {
+            daemon: Some(kind),
+            instance: Some(instance),
+            daemon_exit_code,
+        })
     }
 
     /// Stops a private daemon with SIGTERM and checks that it exits with status 0 (an existing

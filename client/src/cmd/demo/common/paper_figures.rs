@@ -1,4 +1,6 @@
-//! The demos' figures, drawn with `crate::figures` from the demos' data.
+//! The paper's figures of the drawing experiments (Figures 4, 5 and 7, and each executed path
+//! over its mean), assembled from an experiment's data and drawn with the plotting library
+//! `crate::figures`.
 
 use std::path::{Path, PathBuf};
 
@@ -6,9 +8,9 @@ use anyhow::Context;
 use mimic_promp::task_space::pose_from_task;
 use nalgebra::{UnitQuaternion, Vector3};
 
-use super::digits::LearnedSkill;
-use super::draw::{self, Sample};
+use super::motion::Sample;
 use super::report::{DrawRow, SweepPoint};
+use super::skill::{mean_positions, phases, LearnedSkill};
 use crate::figures::{self as fig, Panel, SweepRow};
 
 /// Phases at which means and bands are drawn.
@@ -31,7 +33,7 @@ pub fn panel(title: &str, s: &LearnedSkill) -> Panel {
                 .collect()
         })
         .collect();
-    let ph = draw::phases(PLOT_SAMPLES);
+    let ph = phases(PLOT_SAMPLES);
     let mean = s.learned.promp.mean_trajectory(&ph);
     let std = s.learned.promp.std_trajectory(&ph);
     Panel {
@@ -76,7 +78,7 @@ pub fn sweep(path: &Path, sweep: &[SweepPoint]) -> anyhow::Result<()> {
 /// Figure 7: the mean pose trajectory of `s` with its tool axes.
 pub fn pose_axes(path: &Path, s: &LearnedSkill) -> anyhow::Result<()> {
     let q_ref = s.learned.skill.reference_orientation();
-    let ph = draw::phases(PLOT_SAMPLES);
+    let ph = phases(PLOT_SAMPLES);
     let mean = s.learned.promp.mean_trajectory(&ph);
     let (mut pos, mut rot): (Vec<Vector3<f64>>, Vec<UnitQuaternion<f64>>) =
         (Vec::new(), Vec::new());
@@ -96,24 +98,14 @@ pub fn overlay(
     samples: &[Sample],
     offset: [f64; 3],
 ) -> anyhow::Result<()> {
-    let ph = draw::phases(PLOT_SAMPLES);
-    let mean = s.learned.promp.mean_trajectory(&ph);
-    let mean: Vec<[f64; 3]> = (0..mean.nrows())
-        .map(|r| {
-            [
-                mean[(r, 0)] + offset[0],
-                mean[(r, 1)] + offset[1],
-                mean[(r, 2)] + offset[2],
-            ]
-        })
-        .collect();
+    let mean = mean_positions(&s.learned.promp, PLOT_SAMPLES, offset);
     let executed: Vec<[f64; 3]> = samples.iter().map(|s| s.tcp).collect();
     fig::paths_overlay(path, &executed, &mean)
         .with_context(|| format!("drawing {}", path.display()))
 }
 
-/// Writes the digits figures into `out`; returns the files written.
-pub fn digits(
+/// Writes the figures of drawn skills (digits, LASA shapes) into `out`; returns the files written.
+pub fn drawing_figures(
     out: &Path,
     skills: &[LearnedSkill],
     rows: &[DrawRow],
