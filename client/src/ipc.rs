@@ -1012,3 +1012,21 @@ fn poll_pause(sent: Instant) {
         std::thread::sleep(Duration::from_micros(20));
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_wire_pose_layout_round_trips() {
+        let q = UnitQuaternion::from_euler_angles(0.3, -0.2, 1.1);
+        let w = pose_to_wire([0.5, -0.1, 0.2], &q);
+        assert_eq!(w, [0.5, -0.1, 0.2, q.w, q.i, q.j, q.k]);
+        let (p, q2) = pose_from_wire(&w);
+        assert_eq!(p, [0.5, -0.1, 0.2]);
+        assert!(q2.angle_to(&q) < 1e-15);
+        // The quaternion is normalised.
+        let (_, q3) = pose_from_wire(&[0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0]);
+        assert_eq!(q3, UnitQuaternion::identity());
+    }
+}

@@ -300,7 +300,7 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
     report::emit(global, &rep, || print_human(&rep, &a.out), failure)
 }
 
-/// Pushes every skill and draws them one after another, pen lifted in between.
+/// Draws every skill one after another, pen lifted in between.
 fn draw_all(
     guard: &mut DaemonGuard,
     skills: &[LearnedSkill],
@@ -309,11 +309,6 @@ fn draw_all(
     progress: &Progress,
 ) -> anyhow::Result<()> {
     let client = &mut guard.client;
-    for s in skills {
-        client
-            .push(&s.learned.skill)
-            .with_context(|| format!("pushing {}", s.path.display()))?;
-    }
     let stream = client.subscribe_telemetry(mimic_shm_schema::qos::TELEMETRY_BUFFER)?;
     sheet::require_drawing_scene(&stream)?;
     for (i, s) in skills.iter().enumerate() {

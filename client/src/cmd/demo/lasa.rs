@@ -143,10 +143,6 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
         let mut guard = DaemonGuard::acquire(&global.instance, "digits", &out)?;
         progress.println(guard.announcement(&global.instance));
         let res = (|| -> anyhow::Result<_> {
-            guard
-                .client
-                .push(&s.learned.skill)
-                .with_context(|| format!("pushing {}", s.path.display()))?;
             let stream = guard
                 .client
                 .subscribe_telemetry(mimic_shm_schema::qos::TELEMETRY_BUFFER)?;

@@ -20,11 +20,11 @@ use mimic_promp::Observation;
 use mimic_shm_schema::TelemetryMsg;
 use mimic_sim::scene::{CUBE_SIZE, TABLE_TOP_Z};
 use mimic_synth::SetKind;
-use nalgebra::{Quaternion, UnitQuaternion};
+use nalgebra::UnitQuaternion;
 use serde::Serialize;
 
 use super::common::daemon_guard::{DaemonGuard, DaemonReport};
-use super::common::motion::{self, Sample};
+use super::common::motion::{self, tool_down, Sample};
 use super::common::progress::Progress;
 use super::common::recordings;
 use super::common::report;
@@ -104,11 +104,6 @@ pub const REST_Z_TOL_M: f64 = 1e-3;
 pub const REST_SPEED_M_S: f64 = 1e-3;
 /// Simulated time over which the cube's speed is measured (s).
 pub const SPEED_WINDOW_S: f64 = 0.05;
-
-/// Tool pointing straight down, fingers closing along the world y axis.
-pub fn tool_down() -> UnitQuaternion<f64> {
-    UnitQuaternion::from_quaternion(Quaternion::new(0.0, 1.0, 0.0, 0.0))
-}
 
 /// The workspace box of the placing demonstrations (the whole reachable table front).
 pub const PLACE_WORKSPACE: Workspace = Workspace {
@@ -328,17 +323,8 @@ pub fn retarget_grasp(
         .with_tool_rotation(&d)
         .and_then(|p| p.without_cross_covariance(3))
         .context("the placing skill")?;
-    let skill = mimic_promp::skill::SkillFile::from_promp(
-        &learned.skill.name,
-        &promp,
-        learned.skill.duration_s,
-        &(q_ref * d),
-        learned.skill.placement.clone(),
-        learned.skill.provenance.clone(),
-    );
-    skill.validate().context("the retargeted placing skill")?;
+    learned.skill = skill::rebuilt(&learned.skill, &promp, &(q_ref * d))?;
     learned.promp = promp;
-    learned.skill = skill;
     Ok(())
 }
 
@@ -951,11 +937,5 @@ mod tests {
         let d = std::env::temp_dir().join(format!("mimic-{tag}-{}", std::process::id()));
         std::fs::create_dir_all(&d).unwrap();
         d
-    }
-
-    #[test]
-    fn tool_down_points_the_tool_at_the_table() {
-        let z = tool_down() * nalgebra::Vector3::z();
-        assert!((z - nalgebra::Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-12);
     }
 }

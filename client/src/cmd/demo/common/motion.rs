@@ -10,7 +10,8 @@ use mimic_shm_schema::{ExecState, RejectCode};
 use nalgebra::UnitQuaternion;
 
 use crate::ipc::{
-    daemon_alive, pose_to_wire, ClientError, DaemonClient, RunRequest, RunResult, TelemetryStream,
+    daemon_alive, pose_to_wire, ClientError, DaemonClient, RunAck, RunRequest, RunResult,
+    TelemetryStream,
 };
 
 /// How long any single motion may take in wall time before the demo gives up.
@@ -42,6 +43,12 @@ pub struct Executed {
     pub samples: Vec<Sample>,
     /// Executing ticks whose sample the client did not receive (buffer overrun).
     pub missed: u64,
+}
+
+/// The tool pointing straight down, fingers closing along the world y axis: the arm's home
+/// orientation in both scenes.
+pub fn tool_down() -> UnitQuaternion<f64> {
+    UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(0.0, 1.0, 0.0, 0.0))
 }
 
 /// Start pose (wire layout, [`pose_to_wire`]) of a ProMP's mean at phase 0, shifted by `offset`.
@@ -158,8 +165,18 @@ pub fn run_skill(
 ) -> anyhow::Result<Executed> {
     let ack = send_when_ready(|| client.run(req))
         .with_context(|| format!("running skill {}", req.skill))?;
+    collect(client, stream, &ack, &req.skill)
+}
+
+/// Waits for the accepted run `ack` of skill `skill` and collects its executing telemetry.
+pub fn collect(
+    client: &mut DaemonClient,
+    stream: &TelemetryStream,
+    ack: &RunAck,
+    skill: &str,
+) -> anyhow::Result<Executed> {
     let (result, samples) = wait_collect(client, Some(stream), ack.run_id, MOTION_TIMEOUT)
-        .with_context(|| format!("running skill {}", req.skill))?;
+        .with_context(|| format!("running skill {skill}"))?;
     let expected = result.ticks;
     let missed = expected.saturating_sub(samples.len() as u64);
     Ok(Executed {
@@ -195,5 +212,16 @@ fn wait_gripper(stream: &TelemetryStream) -> anyhow::Result<f64> {
             anyhow::bail!("the gripper did not come to rest within 20 s");
         }
         std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tool_down_points_the_tool_at_the_table() {
+        let z = tool_down() * nalgebra::Vector3::z();
+        assert!((z - nalgebra::Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-12);
     }
 }

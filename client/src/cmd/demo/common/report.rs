@@ -64,6 +64,9 @@ pub struct DrawRow {
     pub telemetry_missed: u64,
     /// Where the skill was drawn: the run's offset (x, y, z) (m).
     pub offset_m: [f64; 3],
+    /// Turn of the pen about its own axis relative to the demonstrated hand (rad): the robot
+    /// holds the pen closest to its home orientation (absent when nothing was drawn).
+    pub pen_turn_rad: Option<f64>,
     /// Reproduction error of the mean on the demonstrations (m).
     pub reproduction_error_m: f64,
     /// Log-likelihood per sample of the demonstrations.
@@ -92,6 +95,7 @@ impl DrawRow {
             drawn_samples: 0,
             telemetry_missed: 0,
             offset_m,
+            pen_turn_rad: None,
             reproduction_error_m: s.learned.metrics.reproduction_error_m,
             log_likelihood_per_sample: s.learned.metrics.log_likelihood_per_sample,
             telemetry_hash: None,
@@ -353,6 +357,50 @@ pub fn write_json(path: &Path, value: &impl Serialize) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn row(ratio: Option<f64>, shape: Option<f64>) -> DrawRow {
+        DrawRow {
+            digit: Some(3),
+            skill: "digit_3".into(),
+            ok: false,
+            failures: Vec::new(),
+            tracking_rms_m: None,
+            tracking_max_m: None,
+            drawn_to_mean_rms_m: None,
+            path_length_ratio: ratio,
+            shape_rms_m: shape,
+            mean_to_truth_rms_m: Some(1e-3),
+            duration_s: None,
+            overruns: None,
+            drawn_samples: 0,
+            telemetry_missed: 0,
+            offset_m: [0.0; 3],
+            pen_turn_rad: None,
+            reproduction_error_m: 0.0,
+            log_likelihood_per_sample: 0.0,
+            telemetry_hash: None,
+        }
+    }
+
+    #[test]
+    fn a_mean_that_lost_size_or_shape_fails_and_one_that_kept_them_passes() {
+        let mut r = row(Some(0.97), Some(1.2e-3));
+        r.judge(false);
+        assert!(r.ok, "{:?}", r.failures);
+        let mut r = row(Some(0.87), Some(1.2e-3));
+        r.judge(false);
+        assert!(!r.ok && r.failures[0].contains("path-length ratio 0.870"));
+        let mut r = row(Some(0.97), Some(3.6e-3));
+        r.judge(false);
+        assert!(!r.ok && r.failures[0].contains("shape RMS 3.60 mm"));
+        let mut r = row(Some(f64::NAN), Some(1e-3));
+        r.judge(false);
+        assert!(!r.ok, "a ratio that could not be measured must not pass");
+        // Without ground truth (LASA) there is nothing to judge the shape against.
+        let mut r = row(None, None);
+        r.judge(false);
+        assert!(r.ok);
+    }
 
     #[test]
     fn sweep_ranges_parse_and_reject() {

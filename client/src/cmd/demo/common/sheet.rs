@@ -1,19 +1,123 @@
 //! Drawing a learned skill on the A4 sheet of the drawing scene and measuring what was drawn:
 //! the drawn path is the actual TCP path while the pen tip touches the sheet.
 
+use anyhow::Context;
+use mimic_promp::skill::SkillFile;
+use mimic_promp::ProMp;
+use mimic_shm_schema::RejectCode;
 use mimic_sim::scene::{PEN_CONTACT_TOL, SHEET_TOP_Z};
+use nalgebra::{UnitQuaternion, Vector3};
 
 use super::motion::{self, Sample};
 use super::report::DrawRow;
-use super::skill::{mean_positions, LearnedSkill};
-use crate::exit::{Exit, UNAVAILABLE};
-use crate::ipc::{DaemonClient, RunRequest, TelemetryStream};
+use super::skill::{self, mean_positions, LearnedSkill};
+use crate::exit::{Exit, REJECTED, UNAVAILABLE};
+use crate::ipc::{ClientError, DaemonClient, RunAck, RunRequest, TelemetryStream};
 
 /// Height the pen is lifted before and after a drawing (m).
 pub const LIFT_M: f64 = 0.05;
 
 /// Phases of the mean the drawn path is compared with.
 const MEAN_PHASES: usize = 2000;
+
+/// Step between the pen turns tried (rad): 15°.
+pub const PEN_TURN_STEP_RAD: f64 = std::f64::consts::PI / 12.0;
+
+/// A skill as the robot draws it: the pen turned about its own axis.
+///
+/// The tool's z axis is the pen and the TCP lies on it, so turning every orientation about it by
+/// a constant angle draws exactly the same line: the demonstrator's wrist does not decide that
+/// angle for the robot. It matters to the arm: the synthetic hands hold the pen tilted about 30°
+/// forward and turned by almost half a turn from the arm's home orientation, where joint 7 or
+/// joint 6 can run out of range. The robot holds the pen at the angle nearest the demonstrated
+/// one that mimicd's feasibility check accepts for the whole motion ([`start_held`]).
+pub struct PenHeld {
+    /// The skill file pushed to the daemon (same name as the learned skill).
+    pub skill: SkillFile,
+    /// Its ProMP (positions identical to the learned one).
+    pub promp: ProMp,
+    /// The turn about the pen axis relative to the learned skill (rad).
+    pub turn_rad: f64,
+}
+
+impl PenHeld {
+    /// `s` with the pen turned by `turn_rad` about its axis: every orientation right-multiplied
+    /// by Rz(turn) ([`ProMp::with_tool_rotation`]; a position-only skill turns its reference).
+    pub fn new(s: &LearnedSkill, turn_rad: f64) -> anyhow::Result<PenHeld> {
+        let (p, q_ref) = (&s.learned.promp, s.learned.skill.reference_orientation());
+        let d = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), turn_rad);
+        let promp = if p.dims == 6 {
+            p.with_tool_rotation(&d)?
+        } else {
+            p.clone()
+        };
+        Ok(PenHeld {
+            skill: skill::rebuilt(&s.learned.skill, &promp, &(q_ref * d))?,
+            promp,
+            turn_rad,
+        })
+    }
+
+    /// The skill's name.
+    pub fn name(&self) -> &str {
+        &self.skill.name
+    }
+}
+
+/// The pen turns tried, nearest the demonstrated first: 0, +15°, −15°, +30°, … half a turn.
+pub fn pen_turns() -> impl Iterator<Item = f64> {
+    let n = (std::f64::consts::PI / PEN_TURN_STEP_RAD).round() as i32;
+    (0..=n).flat_map(move |k| {
+        let a = f64::from(k) * PEN_TURN_STEP_RAD;
+        // Zero and half a turn have no second sign.
+        let signs: &[f64] = if k == 0 || k == n {
+            &[1.0]
+        } else {
+            &[1.0, -1.0]
+        };
+        signs.iter().map(move |s| s * a)
+    })
+}
+
+/// Pushes `s` with the first pen turn ([`pen_turns`]) whose run at `offset` mimicd accepts and
+/// starts that run: the pushed skill and the accepted run. The feasibility check refuses before
+/// any motion; when it refuses every turn, the error carries its reason for the demonstrated one.
+pub fn start_held(
+    client: &mut DaemonClient,
+    s: &LearnedSkill,
+    offset: [f64; 3],
+) -> anyhow::Result<(PenHeld, RunAck)> {
+    let mut first_refusal = None;
+    for turn in pen_turns() {
+        let pen = PenHeld::new(s, turn)?;
+        client
+            .push(&pen.skill)
+            .with_context(|| format!("pushing {} (learned in {})", pen.name(), s.path.display()))?;
+        let req = RunRequest {
+            offset: Some(offset),
+            ..RunRequest::new(pen.name())
+        };
+        match motion::send_when_ready(|| client.run(&req)) {
+            Ok(ack) => return Ok((pen, ack)),
+            Err(ClientError::Rejected {
+                code: RejectCode::Infeasible,
+                detail,
+            }) => {
+                first_refusal.get_or_insert(detail);
+            }
+            Err(e) => return Err(e).with_context(|| format!("running skill {}", pen.name())),
+        }
+    }
+    Err(Exit::new(
+        REJECTED,
+        format!(
+            "{}: infeasible however the pen is turned about its axis: {}",
+            s.name(),
+            first_refusal.unwrap_or_default()
+        ),
+    )
+    .into())
+}
 
 /// z offset that puts the mean's tip on the sheet surface: the workspace fit leaves the lowest
 /// demonstrated point 0.7 mm above the box floor, and the mean of several demonstrations drawn
@@ -41,8 +145,10 @@ pub fn require_drawing_scene(stream: &TelemetryStream) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Lift → above the start → run → lift: draws skill `s` at `off` and fills `row` with what the
-/// run measured; returns the executing-phase samples.
+/// Lift → above the start → run → lift: draws skill `s` at `off` (the pen held as
+/// [`start_held`] finds) and fills `row` with what the run measured; returns the
+/// executing-phase samples. The moves between drawings change only the position: the run's
+/// joint-space approach turns the wrist, so no straight-line move has to.
 pub fn draw_one(
     client: &mut DaemonClient,
     stream: &TelemetryStream,
@@ -51,14 +157,13 @@ pub fn draw_one(
     row: &mut DrawRow,
 ) -> anyhow::Result<Vec<Sample>> {
     let q_ref = s.learned.skill.reference_orientation();
-    let mut above = motion::start_pose(&s.learned.promp, &q_ref, off);
-    above[2] += LIFT_M;
-    motion::move_to(client, &above)?;
-    let req = RunRequest {
-        offset: Some(off),
-        ..RunRequest::new(s.name())
-    };
-    let ex = motion::run_skill(client, stream, &req)?;
+    let start = motion::start_pose(&s.learned.promp, &q_ref, off);
+    let here = stream.latest()?.tcp_actual;
+    motion::move_to(client, &[here[0], here[1], here[2].max(start[2] + LIFT_M)])?;
+    motion::move_to(client, &[start[0], start[1], start[2] + LIFT_M])?;
+    let (pen, ack) = start_held(client, s, off)?;
+    row.pen_turn_rad = Some(pen.turn_rad);
+    let ex = motion::collect(client, stream, &ack, pen.name())?;
     row.set_executed(&ex);
     let drawn = drawn_path(&ex.samples, SHEET_TOP_Z, PEN_CONTACT_TOL);
     row.drawn_samples = drawn.len();
@@ -67,9 +172,8 @@ pub fn draw_one(
         .map(|p| [p[0], p[1]])
         .collect();
     row.drawn_to_mean_rms_m = rms_to_polyline(&drawn, &mean);
-    let mut lifted = ex.result.final_tcp;
-    lifted[2] += LIFT_M;
-    motion::move_to(client, &lifted)?;
+    let end = ex.result.final_tcp;
+    motion::move_to(client, &[end[0], end[1], end[2] + LIFT_M])?;
     Ok(ex.samples)
 }
 
@@ -128,6 +232,49 @@ mod tests {
         let rms = rms_to_polyline(&[[0.5, 0.1], [0.5, -0.3]], &line).unwrap();
         assert!((rms - (0.05f64).sqrt()).abs() < 1e-12);
         assert!(rms_to_polyline(&[], &line).is_none());
+    }
+
+    #[test]
+    fn pen_turns_start_at_the_demonstrated_one_and_cover_the_circle_once() {
+        let t: Vec<f64> = pen_turns().collect();
+        assert_eq!(t[..3], [0.0, PEN_TURN_STEP_RAD, -PEN_TURN_STEP_RAD]);
+        assert_eq!(t.len(), 24);
+        assert!((t[23] - std::f64::consts::PI).abs() < 1e-12);
+        // Nearest first.
+        assert!(t.windows(2).all(|w| w[0].abs() <= w[1].abs() + 1e-12));
+    }
+
+    #[test]
+    fn turning_the_pen_keeps_every_position_and_turns_every_orientation_about_the_pen() {
+        use mimic_learn::pipeline::Input;
+        let csv = std::path::PathBuf::from(concat!(env!("MIMIC_DATA_DIR"), "/lasa/Angle.csv"));
+        let out = std::env::temp_dir().join(format!("mimic-pen-{}", std::process::id()));
+        std::fs::create_dir_all(&out).unwrap();
+        let s = skill::learn(
+            "angle",
+            &[Input::Lasa(csv)],
+            &skill::learn_config(12),
+            out.join("angle.json"),
+        )
+        .unwrap();
+        let pen = PenHeld::new(&s, 0.7).unwrap();
+        assert_eq!(pen.name(), "angle");
+        let (q0, q1) = (
+            s.learned.skill.reference_orientation(),
+            pen.skill.reference_orientation(),
+        );
+        let turn = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.7);
+        for z in [0.0, 0.4, 1.0] {
+            let a = motion::pose_at(&s.learned.promp, &q0, [0.0; 3], z);
+            let b = motion::pose_at(&pen.promp, &q1, [0.0; 3], z);
+            assert_eq!(a[..3], b[..3], "phase {z}: the pen tip draws the same line");
+            let (_, ra) = crate::ipc::pose_from_wire(&a);
+            let (_, rb) = crate::ipc::pose_from_wire(&b);
+            assert!((ra * turn).angle_to(&rb) < 1e-9, "phase {z}");
+            // The pen (tool z) points the same way.
+            assert!(((ra * Vector3::z()) - (rb * Vector3::z())).norm() < 1e-9);
+        }
+        let _ = std::fs::remove_dir_all(&out);
     }
 
     #[test]

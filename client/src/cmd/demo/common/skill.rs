@@ -6,7 +6,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use mimic_learn::pipeline::{self, Input, LearnConfig, Learned};
+use mimic_promp::skill::SkillFile;
 use mimic_promp::{FitOptions, ProMp};
+use nalgebra::UnitQuaternion;
 
 /// A learned skill and the file it was saved to.
 pub struct LearnedSkill {
@@ -30,6 +32,26 @@ impl LearnedSkill {
     pub fn name(&self) -> &str {
         &self.learned.skill.name
     }
+}
+
+/// A skill file like `skill` (name, duration, placement, provenance) for another ProMP `promp`
+/// relative to the reference orientation `q_ref`, validated.
+pub fn rebuilt(
+    skill: &SkillFile,
+    promp: &ProMp,
+    q_ref: &UnitQuaternion<f64>,
+) -> anyhow::Result<SkillFile> {
+    let out = SkillFile::from_promp(
+        &skill.name,
+        promp,
+        skill.duration_s,
+        q_ref,
+        skill.placement.clone(),
+        skill.provenance.clone(),
+    );
+    out.validate()
+        .with_context(|| format!("the rebuilt skill {}", skill.name))?;
+    Ok(out)
 }
 
 /// The learning configuration of `mimic learn --basis N` with no other flag: the library's
