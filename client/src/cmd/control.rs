@@ -488,16 +488,7 @@ fn status(global: &Global) -> anyhow::Result<()> {
         "tcp        {:.4} {:.4} {:.4}  quat {:.4} {:.4} {:.4} {:.4}",
         s.tcp[0], s.tcp[1], s.tcp[2], s.tcp[3], s.tcp[4], s.tcp[5], s.tcp[6]
     );
-    for (name, p) in [
-        ("wakeup", &l.wakeup_latency_us),
-        ("compute", &l.compute_us),
-        ("period", &l.period_us),
-    ] {
-        println!(
-            "{name:<10} p50 {:.1} µs  p99 {:.1} µs  p99.9 {:.1} µs  max {:.1} µs",
-            p.p50, p.p99, p.p999, p.max
-        );
-    }
+    print_percentiles(l, 10);
     println!(
         "skills     {}",
         if s.skills.is_empty() {
@@ -507,6 +498,21 @@ fn status(global: &Global) -> anyhow::Result<()> {
         }
     );
     Ok(())
+}
+
+/// One line per loop figure (wake-up, compute, period): p50, p99, p99.9 and max, the names
+/// padded to `width`.
+fn print_percentiles(l: &crate::ipc::LoopStats, width: usize) {
+    for (name, p) in [
+        ("wakeup", &l.wakeup_latency_us),
+        ("compute", &l.compute_us),
+        ("period", &l.period_us),
+    ] {
+        println!(
+            "{name:<width$} p50 {:.1} µs  p99 {:.1} µs  p99.9 {:.1} µs  max {:.1} µs",
+            p.p50, p.p99, p.p999, p.max
+        );
+    }
 }
 
 fn skills(global: &Global) -> anyhow::Result<()> {
@@ -726,16 +732,7 @@ fn jitter(a: &JitterArgs, global: &Global) -> anyhow::Result<()> {
             "window {:.2} s: {} ticks executed, {} skipped, {} periods, {} overruns",
             w.window_s, w.ticks, w.skipped, w.elapsed, w.overruns
         );
-        for (name, p) in [
-            ("wakeup", &w.wakeup_latency_us),
-            ("compute", &w.compute_us),
-            ("period", &w.period_us),
-        ] {
-            println!(
-                "{name:<8} p50 {:.1} µs  p99 {:.1} µs  p99.9 {:.1} µs  max {:.1} µs",
-                p.p50, p.p99, p.p999, p.max
-            );
-        }
+        print_percentiles(&w, 8);
     }
     Ok(())
 }
