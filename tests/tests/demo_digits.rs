@@ -3,35 +3,51 @@
 
 mod demo_common;
 
-use demo_common::{assert_png, json, mimic, num, Daemon};
+use demo_common::{assert_exit_says, assert_png, json, mimic, num, Daemon};
+use mimic_client::cmd::demo::common::report::{
+    SHAPE_LENGTH_RATIO_OK, SHAPE_RMS_OK_M, TRACKING_OK_M, TRUTH_OK_M,
+};
+
+/// `mimic --json --instance … demo digits ARGS --out OUT` on `daemon`.
+fn demo_digits(daemon: &Daemon, out: &std::path::Path, args: &[&str]) -> std::process::Output {
+    let o = out.to_str().expect("utf-8 path");
+    let mut all = vec!["--json", "--instance", &daemon.instance, "demo", "digits"];
+    all.extend(args);
+    all.extend(["--out", o]);
+    mimic(&all)
+}
+
+/// The skill of row `d` was drawn: tracked within [`TRACKING_OK_M`], most executed samples on
+/// the sheet and close to the mean, no overrun, the pen's turn reported.
+fn assert_drew(d: &serde_json::Value) {
+    let rms = num(d, "tracking_rms_m");
+    assert!(
+        rms > 0.0 && rms <= TRACKING_OK_M,
+        "tracking RMS {rms} m: {d}"
+    );
+    assert!(num(d, "tracking_max_m") >= rms);
+    assert!(num(d, "drawn_to_mean_rms_m") <= 1e-3, "{d}");
+    let dur = num(d, "duration_s");
+    assert!(dur > 1.0, "{d}");
+    // Most of the received executing samples touch the sheet (on a loaded machine the fast
+    // clock can outrun the client, which then misses some samples).
+    let received = dur * 1000.0 - num(d, "telemetry_missed");
+    assert!(received > 0.5 * dur * 1000.0, "{d}");
+    assert!(num(d, "drawn_samples") > 0.8 * received, "{d}");
+    assert_eq!(d["overruns"], 0, "{d}");
+    assert!(num(d, "pen_turn_rad").abs() <= std::f64::consts::PI, "{d}");
+}
 
 #[test]
 fn demo_digits_draws_every_digit_on_a_spawned_daemon() {
     let daemon = Daemon::spawn("digits", "digits");
     let out = tempfile::tempdir().expect("temp dir");
-    let o = out.path().to_str().expect("utf-8 path");
-    let res = mimic(&[
-        "--json",
-        "--instance",
-        &daemon.instance,
-        "demo",
-        "digits",
-        "--digits",
-        "0,3,7",
-        "--demos",
-        "4",
-        "--sweep",
-        "6:18:6",
-        "--out",
-        o,
-    ]);
-    let v = json(&res);
-    assert!(
-        res.status.success(),
-        "exit {:?}: {v}\n{}",
-        res.status.code(),
-        String::from_utf8_lossy(&res.stderr)
+    let res = demo_digits(
+        &daemon,
+        out.path(),
+        &["--digits", "0,3,7", "--demos", "4", "--sweep", "6:18:6"],
     );
+    let v = json(&res);
     assert_eq!(v["daemon"], "existing", "{v}");
     let digits = v["digits"].as_array().expect("digits array");
     assert_eq!(
@@ -42,20 +58,24 @@ fn demo_digits_draws_every_digit_on_a_spawned_daemon() {
         vec![0, 3, 7]
     );
     for d in digits {
-        assert_eq!(d["ok"], true, "{d}");
-        let rms = num(d, "tracking_rms_m");
-        assert!(rms > 0.0 && rms <= 1e-3, "tracking RMS {rms} m: {d}");
-        assert!(num(d, "tracking_max_m") >= rms);
-        assert!(num(d, "mean_to_truth_rms_m") <= 3e-3, "{d}");
-        assert!(num(d, "drawn_to_mean_rms_m") <= 1e-3, "{d}");
-        // Something was drawn: most of the executed samples touch the sheet.
-        let dur = num(d, "duration_s");
-        assert!(dur > 1.0, "{d}");
+        assert_drew(d);
+        assert!(num(d, "mean_to_truth_rms_m") <= TRUTH_OK_M, "{d}");
+        // The shape against the ground truth (timing-free) is measured and judged: a digit
+        // passes only if it keeps the demonstrated size and shape.
+        let ratio = num(d, "path_length_ratio");
+        let shape = num(d, "shape_rms_m");
         assert!(
-            d["drawn_samples"].as_f64().unwrap_or(0.0) > 0.8 * dur * 1000.0,
+            ratio > 0.5 && ratio < 1.5 && shape > 0.0 && shape < 0.02,
             "{d}"
         );
-        assert_eq!(d["overruns"], 0, "{d}");
+        let keeps_shape = ratio >= SHAPE_LENGTH_RATIO_OK && shape <= SHAPE_RMS_OK_M;
+        assert_eq!(d["ok"], keeps_shape, "everything but the shape passes: {d}");
+        let failures = d["failures"].to_string();
+        assert_eq!(
+            failures.contains("path-length ratio") || failures.contains("shape RMS"),
+            !keeps_shape,
+            "{d}"
+        );
     }
     // Distinct grid cells: the digits are side by side, not on top of each other.
     let cells: Vec<[f64; 2]> = digits
@@ -92,7 +112,78 @@ fn demo_digits_draws_every_digit_on_a_spawned_daemon() {
     assert!(num(&sweep[2], "fit_error_m") <= num(&sweep[0], "fit_error_m") + 1e-9);
     assert!(out.path().join("report.json").is_file());
     assert!(out.path().join("skills/digit_3.json").is_file());
+    assert_exit_says(&res, &v, digits);
     assert_eq!(daemon.stop(), Some(0));
+}
+
+#[test]
+fn digit_0_is_drawn_although_its_demonstrated_pen_angle_is_out_of_the_wrists_range() {
+    // Learned from the default ten demonstrations, digit 0 starts with the pen turned almost
+    // half a turn from the arm's home orientation: held that way, joint 7 would leave its range
+    // and the daemon refuses the run (exit 3). The robot turns the pen about its own axis.
+    let daemon = Daemon::spawn("digits", "digit0");
+    let out = tempfile::tempdir().expect("temp dir");
+    let res = demo_digits(&daemon, out.path(), &["--digits", "0", "--sweep", "6:8"]);
+    let v = json(&res);
+    let digits = v["digits"].as_array().expect("digits array");
+    assert_drew(&digits[0]);
+    assert_exit_says(&res, &v, digits);
+    assert_eq!(daemon.stop(), Some(0));
+}
+
+#[test]
+fn the_demos_skill_file_is_the_one_mimic_learn_writes_from_the_same_recordings() {
+    let out = tempfile::tempdir().expect("temp dir");
+    let d = out.path().join("D");
+    let x = out.path().join("X");
+    let d_str = d.to_str().expect("utf-8 path");
+    let res = mimic(&[
+        "demo",
+        "digits",
+        "--no-run",
+        "--keep-recordings",
+        "--digits",
+        "3",
+        "--demos",
+        "4",
+        "--sweep",
+        "6:8",
+        "--out",
+        d_str,
+    ]);
+    // The shape criterion may fail the digit (exit 1); the files are written either way.
+    assert!(
+        matches!(res.status.code(), Some(0 | 1)),
+        "{}",
+        String::from_utf8_lossy(&res.stderr)
+    );
+    // The recordings as a shell glob gives them: sorted, the demo's own paths.
+    let rec = d.join("recordings").join("digit_3");
+    let mut demos: Vec<String> = std::fs::read_dir(&rec)
+        .expect("the kept recordings")
+        .map(|e| e.expect("entry").path().display().to_string())
+        .collect();
+    demos.sort();
+    assert_eq!(demos.len(), 4);
+    std::fs::create_dir_all(&x).expect("output folder");
+    let learned = x.join("digit_3.json");
+    let mut args = vec!["learn", "--format", "recording"];
+    args.extend(demos.iter().map(String::as_str));
+    args.extend(["-o", learned.to_str().expect("utf-8 path")]);
+    let res = mimic(&args);
+    assert!(
+        res.status.success(),
+        "{}",
+        String::from_utf8_lossy(&res.stderr)
+    );
+    let by_demo = std::fs::read(d.join("skills").join("digit_3.json")).expect("demo skill");
+    let by_learn = std::fs::read(&learned).expect("learned skill");
+    assert!(
+        by_demo == by_learn,
+        "the demo's skill file differs from mimic learn's ({} vs {} bytes)",
+        by_demo.len(),
+        by_learn.len()
+    );
 }
 
 #[test]

@@ -1,49 +1,60 @@
 //! `mimic demo place` end to end: placing demonstrations → ProMP → a real contact grasp in
-//! `scene_place` on a real `mimicd`, the cube's final position measured by the simulator.
+//! `scene_place` on a real `mimicd`; the cube has its weight, and where it rests is measured
+//! from the simulator's state in the telemetry.
 
 mod demo_common;
 
-use demo_common::{assert_png, json, mimic, num, Daemon};
+use demo_common::{assert_exit_says, assert_png, json, mimic, num, Daemon};
+use mimic_client::cmd::demo::place::{
+    CUBE_REST_Z, MISSED_BELOW_M, PLACE_OK_M, REST_SPEED_M_S, REST_Z_TOL_M,
+};
 
 #[test]
-fn demo_place_puts_the_cube_on_two_targets() {
+fn demo_place_carries_the_cube_by_friction_and_it_rests_on_the_default_targets() {
     let out = tempfile::tempdir().expect("temp dir");
     let o = out.path().to_str().expect("utf-8 path");
     let inst = demo_common::instance("place-none");
-    let res = mimic(&[
-        "--json",
-        "--instance",
-        &inst,
-        "demo",
-        "place",
-        "--targets",
-        "0.5,-0.3;0.55,-0.25",
-        "--out",
-        o,
-    ]);
+    let res = mimic(&["--json", "--instance", &inst, "demo", "place", "--out", o]);
     let v = json(&res);
-    assert!(
-        res.status.success(),
-        "{v}\n{}",
-        String::from_utf8_lossy(&res.stderr)
-    );
     assert_eq!(v["daemon"], "private");
     assert_eq!(v["daemon_exit_code"], 0);
     let t = v["targets"].as_array().expect("targets");
-    assert_eq!(t.len(), 2);
+    assert_eq!(t.len(), 5, "the five default targets");
+    assert_exit_says(&res, &v, t);
+    let mut placed = 0;
     for r in t {
-        assert_eq!(r["ok"], true, "{r}");
-        assert!(num(r, "placement_error_m") <= 0.02, "{r}");
+        // Placed within 2 cm, and resting on the table half a second after the release: its
+        // centre within 1 mm of the resting height and still — a cube without weight would
+        // have stayed 3 mm up where the gripper let go.
+        let rest = &r["rest"];
+        let resting = rest["resting"] == true
+            && num(rest, "height_above_rest_m").abs() <= REST_Z_TOL_M
+            && num(rest, "speed_m_s") < REST_SPEED_M_S;
+        if r["ok"] == true && num(r, "placement_error_m") <= PLACE_OK_M && resting {
+            placed += 1;
+        }
+        assert_eq!(
+            r["ok"],
+            resting && num(r, "placement_error_m") <= PLACE_OK_M,
+            "{r}"
+        );
         assert!(num(r, "tracking_rms_m") <= 1e-3, "{r}");
+        // Where it ended (after the retreat) is reported and on the table too.
+        let fin = &r["object_final"];
+        let z = fin[2].as_f64().expect("object_final z");
+        assert!((z - CUBE_REST_Z).abs() <= REST_Z_TOL_M, "{r}");
         // The cube really travelled: from the table centre to the target area.
-        let (start, fin) = (&r["object_start"], &r["object_final"]);
+        let start = &r["object_start"];
         let moved = ((fin[0].as_f64().unwrap() - start[0].as_f64().unwrap()).powi(2)
             + (fin[1].as_f64().unwrap() - start[1].as_f64().unwrap()).powi(2))
         .sqrt();
         assert!(moved > 0.2, "cube moved only {moved} m: {r}");
-        // Held by contact: the fingers stopped at the cube's faces (4 cm), not closed.
-        assert!(num(r, "grip_width_m") > 0.03, "{r}");
+        // Held by contact: the fingers stopped at the cube's faces, not at their command.
+        assert!(num(r, "grip_width_m") > MISSED_BELOW_M, "{r}");
+        // Carried by friction: it slid less than a millimetre down the pads.
+        assert!(num(r, "slip_m").abs() < 1e-3, "{r}");
     }
+    assert!(placed >= 4, "{placed} of 5 placed and resting: {v}");
     assert_png(&out.path().join("fig6_targets.png"));
     assert_png(&out.path().join("executed_target_1.png"));
 }

@@ -160,3 +160,16 @@ pub fn num(v: &serde_json::Value, key: &str) -> f64 {
         .as_f64()
         .unwrap_or_else(|| panic!("{key} missing or not a number in {v}"))
 }
+
+/// The report's `ok` and the exit code say whether every row passed its acceptance check:
+/// exit 0 when all did, 1 (a failed check) otherwise.
+pub fn assert_exit_says(out: &Output, report: &serde_json::Value, rows: &[serde_json::Value]) {
+    let all_ok = rows.iter().all(|r| r["ok"] == true);
+    assert_eq!(report["ok"], all_ok, "{report}");
+    assert_eq!(
+        out.status.code(),
+        Some(if all_ok { 0 } else { 1 }),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
