@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 use mimic_client::ipc::DaemonClient;
 use mimic_promp::skill::{Placement, Provenance, SkillFile};
 use mimic_promp::{Demo, FitOptions, ProMp};
-use nalgebra::{DMatrix, UnitQuaternion};
+use nalgebra::DMatrix;
 
 /// Directory of the binaries built with this test (`target/<profile>`).
 pub fn bin_dir() -> PathBuf {
@@ -144,10 +144,8 @@ impl Drop for Daemon {
     }
 }
 
-/// Tool pointing down (rotation of π about x).
-pub fn tool_down() -> UnitQuaternion<f64> {
-    UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(0.0, 1.0, 0.0, 0.0))
-}
+/// Tool pointing down (rotation of π about x), as the demos hold it.
+pub use mimic_client::cmd::demo::common::motion::tool_down;
 
 /// Height of the drawing above the table (just above the sheet surface).
 pub const DRAW_Z: f64 = 0.0007;
