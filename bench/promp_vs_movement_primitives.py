@@ -2,9 +2,9 @@
 """Side-by-side timing of mimic-promp (Rust) and the PyPI package movement_primitives.
 
 Both run in this one invocation on identical data (10 demonstrations x 1000 samples x 6 dims,
-written to a temporary CSV) with identical basis counts, basis centres (mimic's midpoints,
-set on every movement_primitives ProMP), basis width (movement_primitives' own
-h = -1 / (8 n^2 ln 0.7)), ridge factor and via points:
+written to a temporary CSV) with identical basis counts, basis centres (evenly spaced from 0
+to 1 on both sides: movement_primitives' default, checked below), basis width
+(movement_primitives' own h = -1 / (8 n^2 ln 0.7)), ridge factor and via points:
 
   fit          per-demo ridge weights (movement_primitives: ProMP.weights) + mean/covariance
                (np.mean, np.cov with N-1, ProMP.from_weight_distribution);
@@ -157,30 +157,26 @@ def main():
         rust = RustServer([exe, data, "--serve", "--n-basis", str(n), "--width", repr(h),
                            "--lambda", repr(lmbda)])
 
-    # mimic's basis centres: midpoints of n equal intervals, (i + 1/2) / n. movement_primitives
-    # keeps them in `centers` (its default is linspace(0, 1, n)); every ProMP it creates,
-    # including the one condition_position returns, gets ours before it is used.
-    centres = (np.arange(n) + 0.5) / n
-
-    def ours(p):
-        p.centers = centres
-        return p
+    # mimic's basis centres, i / (n - 1), are movement_primitives' default linspace(0, 1, n);
+    # the comparison is only meaningful while that holds.
+    if not np.allclose(ProMP(dims, n).centers, np.linspace(0.0, 1.0, n), rtol=0.0, atol=1e-15):
+        sys.exit("movement_primitives' basis centres are not linspace(0, 1, n); the comparison assumes they are")
 
     def fit():
-        p = ours(ProMP(dims, n))
+        p = ProMP(dims, n)
         w = np.array([p.weights(t.copy(), y, lmbda) for y in demos])
         p.from_weight_distribution(w.mean(axis=0), np.cov(w, rowvar=False))
         return p
 
     def condition3(p):
-        c = ours(p.condition_position(goal, ycov, t=0.2))
-        c = ours(c.condition_position(goal, ycov, t=0.6))
-        return ours(c.condition_position(goal, ycov, t=1.0))
+        c = p.condition_position(goal, ycov, t=0.2)
+        c = c.condition_position(goal, ycov, t=0.6)
+        return c.condition_position(goal, ycov, t=1.0)
 
     p = fit()
     ops = [  # (server command, label, Python function, Python / Rust repetitions per round)
         ("fit", "fit (10 demos x 1000 x 6 dims, %d basis)" % n, fit, a.repeat, rust_repeat),
-        ("cond1", "condition, 1 via point (6 dims)", lambda: ours(p.condition_position(goal, ycov, t=1.0)),
+        ("cond1", "condition, 1 via point (6 dims)", lambda: p.condition_position(goal, ycov, t=1.0),
          a.repeat * 20, rust_repeat * 20),
         ("cond3", "condition, 3 via points (6 dims)", lambda: condition3(p), a.repeat * 20, rust_repeat * 20),
     ]
@@ -200,7 +196,7 @@ def main():
     rust.quit()
 
     phases = np.array(rust.correctness["phases"])
-    c1 = ours(p.condition_position(goal, ycov, t=1.0))
+    c1 = p.condition_position(goal, ycov, t=1.0)
     c3 = condition3(p)
     diff = {
         "mean": float(np.abs(p.mean_trajectory(phases.copy()) - np.array(rust.correctness["mean"])).max()),

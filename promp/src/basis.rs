@@ -4,14 +4,16 @@ use nalgebra::DMatrix;
 
 use crate::{PrompError, MAX_BASIS};
 
-/// `n` Gaussian RBFs `exp(−(z − c_i)² / (2h))` with centres evenly spaced on [0, 1] at the
-/// midpoints of n equal intervals, `c_i = (i + ½)/n` (`n = 1` → centre 0.5), normalised so they
-/// sum to one at every phase.
+/// `n` Gaussian RBFs `exp(−(z − c_i)² / (2h))` with centres evenly spaced on [0, 1] from end to
+/// end, `c_i = i/(n−1)` (`n = 1` → centre 0.5), normalised so they sum to one at every phase: the
+/// standard formulation (Paraschos et al.; the Python `movement_primitives` package), with a basis
+/// function on the start and one on the goal.
 ///
-/// Why midpoints rather than centres on both ends (`i/(n−1)`): with a fixed width the spans of
-/// end-centred bases are not nested, and on the LASA handwriting data the fit error then rises
-/// from one basis count to the next for some shapes (JShape_2 at n = 9, +5 %); with midpoint
-/// centres it falls at every step from 4 to 18 for all 16 shapes (a test checks this).
+/// Centres at the midpoints of n equal intervals, `(i + ½)/n`, were tried: the fit error then
+/// falls at every step of the basis count on the LASA shapes (with end-to-end centres it rises
+/// once, JShape_2 from 8 to 9 functions, +5 %), but with 18 functions it is 2–8 % higher on every
+/// bundled LASA shape (mean 0.115 vs 0.110 mm) and the ends, where skills start and are
+/// conditioned on goals, have no basis function of their own.
 ///
 /// Because the basis is normalised, adding a constant `c` to every weight of a dimension adds
 /// exactly `c` to that dimension's trajectory (used by [`crate::ProMp::shifted`]).
@@ -23,16 +25,20 @@ pub struct Basis {
     pub width: f64,
 }
 
-/// Centre of basis function `i` of `n`: `(i + ½)/n`.
+/// Centre of basis function `i` of `n`: `i/(n−1)` (0.5 for a single function).
 #[inline]
 pub(crate) fn centre(i: usize, n: usize) -> f64 {
-    (i as f64 + 0.5) * spacing(n)
+    if n == 1 {
+        0.5
+    } else {
+        i as f64 * spacing(n)
+    }
 }
 
 /// Distance between neighbouring centres (a multiplication per centre instead of a division).
 #[inline]
 fn spacing(n: usize) -> f64 {
-    1.0 / n.max(1) as f64
+    1.0 / (n.max(2) - 1) as f64
 }
 
 /// Evaluates the normalised basis and its derivative d/dz at `z` into `phi[..n]`, `dphi[..n]`.
@@ -60,7 +66,7 @@ pub(crate) fn eval_into(n: usize, width: f64, z: f64, phi: &mut [f64], dphi: &mu
     }
     let step = spacing(n);
     // Nearest centre; `as usize` saturates (negative and NaN → 0).
-    let k = ((z * n as f64 - 0.5).round().max(0.0) as usize).min(n - 1);
+    let k = ((z * (n - 1) as f64).round().max(0.0) as usize).min(n - 1);
     let dk = z - centre(k, n);
     let half_inv_h = 0.5 * inv_h;
     let q = libm::exp(-step * step * inv_h);
@@ -120,7 +126,7 @@ impl Basis {
         Ok(())
     }
 
-    /// Centres of the basis functions, `(i + ½)/n`.
+    /// Centres of the basis functions, `i/(n−1)`: the first at 0, the last at 1.
     pub fn centres(&self) -> Vec<f64> {
         (0..self.n).map(|i| centre(i, self.n)).collect()
     }
@@ -221,6 +227,25 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn centres_span_start_to_goal_and_values_are_known() {
+        let b = Basis::new(5, 0.01).unwrap();
+        assert_eq!(b.centres(), vec![0.0, 0.25, 0.5, 0.75, 1.0]);
+        // Three centres 0, ½, 1 and h = 0.1, written out: at z = ¼ the first two functions are
+        // equally far (¼) from z, the third ¾.
+        let b = Basis::new(3, 0.1).unwrap();
+        let near = (-0.0625f64 / 0.2).exp();
+        let far = (-0.5625f64 / 0.2).exp();
+        let s = 2.0 * near + far;
+        let (phi, _) = b.eval(0.25);
+        for (got, want) in phi[..3].iter().zip([near / s, near / s, far / s]) {
+            assert!((got - want).abs() < 1e-15, "{got} {want}");
+        }
+        // On the goal the last function is the largest.
+        let (phi, _) = b.eval(1.0);
+        assert!(phi[2] > phi[1] && phi[1] > phi[0]);
     }
 
     #[test]

@@ -1,7 +1,7 @@
 //! Probabilistic Movement Primitives (ProMPs) in task space (METHOD.md §4).
 //!
-//! - [`Basis`]: normalised Gaussian RBFs over the phase z ∈ [0, 1], centres at the midpoints
-//!   `(i + ½)/n` of n equal intervals.
+//! - [`Basis`]: normalised Gaussian RBFs over the phase z ∈ [0, 1], centres evenly spaced from
+//!   the start to the goal, `i/(n−1)`.
 //! - [`ProMp::fit`]: ridge weights per demonstration (eq. 8) → N(μ_ω, Σ_ω), Σ_y.
 //! - [`ProMp::mean_at`], [`ProMp::cov_at`]: the marginal (eq. 7).
 //! - [`ProMp::condition`]: via points, goals, starts (eqs. 10–12).

@@ -10,9 +10,11 @@ use serde::{Deserialize, Serialize};
 use crate::model::min_eigenvalue;
 use crate::{Basis, ProMp, SymmetricMatrix, MAX_BASIS, MAX_DIMS};
 
-/// Version written by this library; files with another version are rejected. Version 2: basis
-/// centres at the interval midpoints `(i + ½)/n` (version 1 had them on both ends, `i/(n−1)`).
-pub const SKILL_FORMAT_VERSION: u32 = 2;
+/// Version written by this library; files with another version are rejected, because the weights
+/// of a skill only mean something for the basis layout they were fitted with. Version 3: basis
+/// centres from end to end, `i/(n−1)` (version 2 had them at the interval midpoints `(i + ½)/n`;
+/// version 1 had end-to-end centres but older placement fields).
+pub const SKILL_FORMAT_VERSION: u32 = 3;
 
 /// Errors reading, writing or validating a skill file.
 #[derive(Debug, thiserror::Error)]

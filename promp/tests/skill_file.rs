@@ -156,8 +156,9 @@ fn each_malformed_field_is_named() {
     s.provenance.log_likelihood = f64::NEG_INFINITY;
     expect_invalid(&s, "provenance.log_likelihood", "not finite");
     let mut s = good.clone();
-    // Version 1 files (basis centres on both ends) are refused, as is any other version.
-    for version in [1, SKILL_FORMAT_VERSION + 1] {
+    // Version 2 files (basis centres at the interval midpoints) and version 1 files are
+    // refused, as is any newer version.
+    for version in [1, 2, SKILL_FORMAT_VERSION + 1] {
         s.format_version = version;
         assert!(matches!(
             s.validate(),

@@ -34,9 +34,10 @@ pub use skill::*;
 pub use text::{Name, Text, TextError};
 
 /// Version of the wire format; a peer with another version is rejected with
-/// [`RejectCode::VersionMismatch`]. Version 2: the weights of a skill refer to basis centres at
-/// the interval midpoints `(i + ½)/n` (version 1: `i/(n−1)`), so old peers must not mix in.
-pub const PROTOCOL_VERSION: u32 = 2;
+/// [`RejectCode::VersionMismatch`]. Version 3: the weights of a skill refer to basis centres from
+/// end to end, `i/(n−1)` (version 2: the interval midpoints `(i + ½)/n`), so old peers must not
+/// mix in.
+pub const PROTOCOL_VERSION: u32 = 3;
 /// Magic number at the start of every message header ("MIMC").
 pub const MAGIC: u32 = 0x4D49_4D43;
 /// Maximum number of task-space dimensions of a skill.
