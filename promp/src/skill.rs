@@ -20,12 +20,12 @@ pub const SKILL_FORMAT_VERSION: u32 = 3;
 #[derive(Debug, thiserror::Error)]
 pub enum SkillError {
     /// The file could not be read or written.
-    #[error("{path}: {source}")]
+    #[error("{}: {error}", path.display())]
     Io {
         /// File concerned.
         path: PathBuf,
-        /// Underlying error.
-        source: std::io::Error,
+        /// Underlying error (part of the message, not repeated as `source()`).
+        error: std::io::Error,
     },
     /// The text is not valid JSON for a skill file.
     #[error("{origin}: line {line}, column {column}: {message}")]
@@ -55,6 +55,26 @@ pub enum SkillError {
         /// What is wrong.
         reason: String,
     },
+}
+
+/// The rule for skill names: 1..=63 bytes of `[A-Za-z0-9_.-]` (so a name fits the IPC schema and
+/// any file system). `Err` says what is wrong.
+pub fn check_name(name: &str) -> Result<(), String> {
+    if name.is_empty() || name.len() > 63 {
+        return Err(format!(
+            "{name:?}: length {} outside 1..=63 bytes",
+            name.len()
+        ));
+    }
+    if let Some(ch) = name
+        .chars()
+        .find(|c| !(c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.')))
+    {
+        return Err(format!(
+            "{name:?}: character {ch:?} not allowed; use letters, digits, '_', '-', '.'"
+        ));
+    }
+    Ok(())
 }
 
 fn invalid(field: impl Into<String>, reason: impl Into<String>) -> SkillError {
@@ -340,22 +360,7 @@ impl SkillFile {
                 expected: SKILL_FORMAT_VERSION,
             });
         }
-        if self.name.is_empty() || self.name.len() > 63 {
-            return Err(invalid(
-                "name",
-                format!("length {} outside 1..=63", self.name.len()),
-            ));
-        }
-        if let Some(ch) = self
-            .name
-            .chars()
-            .find(|c| !(c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.')))
-        {
-            return Err(invalid(
-                "name",
-                format!("character {ch:?} not allowed; use letters, digits, '_', '-', '.'"),
-            ));
-        }
+        check_name(&self.name).map_err(|reason| invalid("name", reason))?;
         let dims = self.dims.len();
         if dims == 0 || dims > MAX_DIMS {
             return Err(invalid(
@@ -486,9 +491,9 @@ impl SkillFile {
     /// Reads and validates a skill file.
     pub fn load(path: impl AsRef<Path>) -> Result<SkillFile, SkillError> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| SkillError::Io {
+        let text = std::fs::read_to_string(path).map_err(|error| SkillError::Io {
             path: path.to_path_buf(),
-            source,
+            error,
         })?;
         Self::from_json_str_named(&text, &path.display().to_string())
     }
@@ -498,9 +503,9 @@ impl SkillFile {
         self.validate()?;
         let path = path.as_ref();
         let text = self.to_json_string()?;
-        std::fs::write(path, text + "\n").map_err(|source| SkillError::Io {
+        std::fs::write(path, text + "\n").map_err(|error| SkillError::Io {
             path: path.to_path_buf(),
-            source,
+            error,
         })
     }
 }

@@ -193,3 +193,32 @@ fn json_errors_name_file_line_and_field() {
     let msg = SkillFile::from_json_str(&bad).unwrap_err().to_string();
     assert!(msg.starts_with("basis.n: 0 outside 1..=64"), "{msg}");
 }
+
+#[test]
+fn a_write_error_names_the_file_and_its_cause_once() {
+    let (_, s) = skill();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("missing/wave.json");
+    let err = s.save(&path).unwrap_err();
+    assert!(matches!(err, SkillError::Io { .. }), "{err}");
+    let text = err.to_string();
+    assert!(
+        text.contains("missing/wave.json") && text.contains("os error"),
+        "{text}"
+    );
+    // The cause is part of the message; handing it out again as `source()` would print it twice
+    // in an error chain.
+    assert!(std::error::Error::source(&err).is_none(), "{text}");
+}
+
+#[test]
+fn names_follow_one_rule() {
+    use mimic_promp::skill::check_name;
+    assert!(check_name("digit_3.v2-a").is_ok());
+    for bad in ["", "with space", "slash/name", &"x".repeat(64)] {
+        assert!(check_name(bad).is_err(), "{bad:?}");
+    }
+    let (_, mut s) = skill();
+    s.name = "é".into();
+    assert!(matches!(s.validate(), Err(SkillError::Invalid { field, .. }) if field == "name"));
+}
