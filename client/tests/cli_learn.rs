@@ -235,14 +235,23 @@ fn bad_input_exit_codes() {
         std::fs::write(&p, text).unwrap();
         p.display().to_string()
     };
-    let one = write(
-        "one.csv",
-        "t,x,y,z,qw,qx,qy,qz\n0,0,0,0,1,0,0,0\n1,0.1,0,0,1,0,0,0\n",
-    );
+    let rows: String = (0..12)
+        .map(|k| format!("{},{},0,0,1,0,0,0\n", k as f64 * 0.1, k as f64 * 0.01))
+        .collect();
+    let one = write("one.csv", &format!("t,x,y,z,qw,qx,qy,qz\n{rows}"));
     fails(
         &["learn", "--format", "poses", &one, "-o", o],
         1,
-        &["at least 2"],
+        &["1 demonstration", "at least 2"],
+    );
+    let short = write(
+        "short.csv",
+        "t,x,y,z,qw,qx,qy,qz\n0,0,0,0,1,0,0,0\n1,0.1,0,0,1,0,0,0\n",
+    );
+    fails(
+        &["learn", "--format", "poses", &short, "-o", o],
+        1,
+        &["short.csv", "2 rows", "at least 10"],
     );
     let nan = write(
         "nan.csv",
@@ -271,12 +280,12 @@ fn bad_input_exit_codes() {
     fails(
         &["learn", "--format", "lasa", LASA, "--basis", "0", "-o", o],
         2,
-        &["--basis 0", "1..=64"],
+        &["--basis: 0 outside 1..=64"],
     );
     fails(
         &["learn", "--format", "lasa", LASA, "--basis", "65", "-o", o],
         2,
-        &["--basis 65"],
+        &["--basis: 65 outside"],
     );
     fails(
         &[
@@ -359,4 +368,89 @@ fn sweep_reports_every_basis_count_and_plots() {
     assert_eq!(rows[0]["n_basis"], 4);
     let png = std::fs::read(&plot).unwrap();
     assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+}
+
+/// Counts the occurrences of `what` in `text`.
+fn count(text: &str, what: &str) -> usize {
+    text.matches(what).count()
+}
+
+#[test]
+fn output_folder_is_created_and_write_errors_say_their_cause_once() {
+    let dir = Scratch::new("out");
+    let skill = dir.path().join("new/sub/angle.json");
+    let out = mimic(&[
+        "learn",
+        "--format",
+        "lasa",
+        LASA,
+        "-o",
+        skill.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(skill.exists());
+    // The output is a folder: the error names it and its cause, once each.
+    let folder = dir.path().join("taken.json");
+    std::fs::create_dir_all(&folder).unwrap();
+    let out = mimic(&[
+        "learn",
+        "--format",
+        "lasa",
+        LASA,
+        "-o",
+        folder.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(count(&err, "taken.json"), 1, "{err}");
+    assert_eq!(count(&err, "os error"), 1, "{err}");
+}
+
+#[test]
+fn collinear_table_points_are_reported_once_with_their_file() {
+    let dir = Scratch::new("table");
+    let set = dir.path().join("d1");
+    let out = mimic(&[
+        "synth",
+        "digits",
+        "--digit",
+        "1",
+        "--demos",
+        "2",
+        "--seed",
+        "3",
+        "-o",
+        set.to_str().unwrap(),
+    ]);
+    assert!(out.status.success());
+    let table = set.join("demo_01/table.json");
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&table).unwrap()).unwrap();
+    let (o, c) = (v["o"].clone(), v["c"].clone());
+    let mid: Vec<f64> = (0..3)
+        .map(|k| 0.5 * (o[k].as_f64().unwrap() + c[k].as_f64().unwrap()))
+        .collect();
+    v["p"] = serde_json::json!(mid);
+    std::fs::write(&table, v.to_string()).unwrap();
+    let demos: Vec<String> = (0..2)
+        .map(|i| set.join(format!("demo_{i:02}")).display().to_string())
+        .collect();
+    let skill = dir.path().join("one.json");
+    let out = mimic(&[
+        "learn",
+        "--format",
+        "recording",
+        &demos[0],
+        &demos[1],
+        "-o",
+        skill.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("demo_01/table.json"), "{err}");
+    assert_eq!(count(&err, "collinear"), 1, "{err}");
 }

@@ -1,165 +1,8 @@
-//! Temporal processing of demonstrations: gap filling, smoothing, idle trimming, time
-//! normalisation onto a common phase grid and band-limited dynamic time warping (METHOD.md §4,
-//! "temporal alignment").
+//! Alignment in time: time normalisation onto a common phase grid and band-limited dynamic time
+//! warping against a reference (METHOD.md §4, "temporal alignment"). Alignment by progress along
+//! the path, the default for recordings, is in [`crate::progress`].
 
-use glam::{DQuat, DVec3};
 use nalgebra::DMatrix;
-
-use crate::hand::Pose;
-
-/// A run of frames without a pose that is too long to interpolate.
-#[derive(Debug, Clone, PartialEq)]
-pub struct LongGap {
-    /// First frame without a pose.
-    pub first: usize,
-    /// Last frame without a pose.
-    pub last: usize,
-    /// Time between the valid frames around the gap (seconds).
-    pub duration_s: f64,
-}
-
-/// What [`fill_gaps`] did.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Filled {
-    /// First kept frame (leading frames without a pose are cut).
-    pub first: usize,
-    /// One past the last kept frame (trailing frames without a pose are cut).
-    pub end: usize,
-    /// Interior frames filled by interpolation.
-    pub interpolated: usize,
-}
-
-/// Cuts leading/trailing frames without a pose and interpolates interior gaps no longer than
-/// `max_gap_s` (linear in position, slerp in orientation, by time). `Ok(None)` when no frame has a
-/// pose; `Err` names the first gap that is too long.
-pub fn fill_gaps(
-    t: &[f64],
-    poses: &mut [Option<Pose>],
-    max_gap_s: f64,
-) -> Result<Option<Filled>, LongGap> {
-    let Some(first) = poses.iter().position(Option::is_some) else {
-        return Ok(None);
-    };
-    let end = poses
-        .iter()
-        .rposition(Option::is_some)
-        .map_or(first + 1, |l| l + 1);
-    let mut interpolated = 0;
-    let mut i = first;
-    while i < end {
-        if poses[i].is_some() {
-            i += 1;
-            continue;
-        }
-        let a = i - 1; // valid: the run starts after a valid frame
-        let mut b = i;
-        while poses[b].is_none() {
-            b += 1; // terminates: frame end-1 is valid
-        }
-        let span = t[b] - t[a];
-        if span > max_gap_s {
-            return Err(LongGap {
-                first: i,
-                last: b - 1,
-                duration_s: span,
-            });
-        }
-        let (pa, pb) = match (poses[a], poses[b]) {
-            (Some(pa), Some(pb)) => (pa, pb),
-            _ => break,
-        };
-        for k in i..b {
-            let s = if span > 0.0 {
-                (t[k] - t[a]) / span
-            } else {
-                0.5
-            };
-            poses[k] = Some(Pose {
-                position: pa.position.lerp(pb.position, s),
-                rotation: pa.rotation.slerp(pb.rotation, s).normalize(),
-            });
-            interpolated += 1;
-        }
-        i = b;
-    }
-    Ok(Some(Filled {
-        first,
-        end,
-        interpolated,
-    }))
-}
-
-/// Gaussian smoothing over frames (σ in frames, kernel cut at 3σ and renormalised at the ends);
-/// quaternions are sign-aligned with the centre frame before averaging. σ ≤ 0 leaves poses as they are.
-pub fn smooth(poses: &mut [Pose], sigma_frames: f64) {
-    if sigma_frames.is_nan() || sigma_frames <= 0.0 || poses.len() < 3 {
-        return;
-    }
-    let half = (3.0 * sigma_frames).ceil() as isize;
-    let w: Vec<f64> = (-half..=half)
-        .map(|k| (-0.5 * (k as f64 / sigma_frames).powi(2)).exp())
-        .collect();
-    let src = poses.to_vec();
-    let n = src.len() as isize;
-    for (i, out) in poses.iter_mut().enumerate() {
-        let (mut p, mut q, mut ws) = (DVec3::ZERO, DQuat::from_xyzw(0.0, 0.0, 0.0, 0.0), 0.0);
-        let qc = src[i].rotation;
-        for k in -half..=half {
-            let j = i as isize + k;
-            if j < 0 || j >= n {
-                continue;
-            }
-            let wk = w[(k + half) as usize];
-            let s = src[j as usize];
-            p += s.position * wk;
-            let qs = if s.rotation.dot(qc) < 0.0 {
-                -s.rotation
-            } else {
-                s.rotation
-            };
-            q += qs * wk;
-            ws += wk;
-        }
-        *out = Pose {
-            position: p / ws,
-            rotation: q.normalize(),
-        };
-    }
-}
-
-/// The range `[start, end)` of frames outside the idle segments at the start and end: the first and
-/// last frames whose speed (central difference over ±`window_s`) reaches `speed_threshold` m/s.
-/// A threshold ≤ 0, or a demo that never moves that fast, keeps every frame.
-pub fn active_range(t: &[f64], p: &[DVec3], speed_threshold: f64, window_s: f64) -> (usize, usize) {
-    let n = p.len().min(t.len());
-    if speed_threshold.is_nan() || speed_threshold <= 0.0 || n < 3 {
-        return (0, n);
-    }
-    let speed = |i: usize| {
-        let mut a = i;
-        while a > 0 && t[i] - t[a] < window_s {
-            a -= 1;
-        }
-        let mut b = i;
-        while b + 1 < n && t[b] - t[i] < window_s {
-            b += 1;
-        }
-        let dt = t[b] - t[a];
-        if dt > 0.0 {
-            (p[b] - p[a]).length() / dt
-        } else {
-            0.0
-        }
-    };
-    let Some(first) = (0..n).find(|&i| speed(i) >= speed_threshold) else {
-        return (0, n);
-    };
-    let last = (0..n)
-        .rev()
-        .find(|&i| speed(i) >= speed_threshold)
-        .unwrap_or(n - 1);
-    (first, (last + 1).max(first + 2).min(n))
-}
 
 /// Resamples rows `y` (T×d, times `t`, increasing) at `n` uniformly spaced times from `t[0]` to
 /// `t[T-1]` (linear interpolation): the time normalisation onto a common phase grid.
@@ -372,7 +215,7 @@ pub fn dtw_align(
                     .map(|k| w(k) * (reference[(i, k)] - buf[k]).powi(2))
                     .sum::<f64>()
             };
-            golden_min(&mut f, lo, hi)
+            golden_min(&mut f, lo, hi, 1e-12)
         };
         prev = tau;
         catmull_rom(demo, tau, &mut buf);
@@ -383,14 +226,20 @@ pub fn dtw_align(
     Ok(out)
 }
 
-/// Golden-section search for a minimum of `f` on `[lo, hi]` (bounded iterations).
-fn golden_min(f: &mut impl FnMut(f64) -> f64, mut lo: f64, mut hi: f64) -> f64 {
+/// Golden-section search for a minimum of `f` on `[lo, hi]`, until the bracket is narrower than
+/// `tol` (at most 80 steps).
+pub(crate) fn golden_min(
+    f: &mut impl FnMut(f64) -> f64,
+    mut lo: f64,
+    mut hi: f64,
+    tol: f64,
+) -> f64 {
     const G: f64 = 0.618_033_988_749_894_9;
     let mut c = hi - G * (hi - lo);
     let mut d = lo + G * (hi - lo);
     let (mut fc, mut fd) = (f(c), f(d));
     for _ in 0..80 {
-        if hi - lo < 1e-12 {
+        if hi - lo < tol {
             break;
         }
         if fc < fd {
@@ -431,54 +280,5 @@ mod tests {
                 o[0]
             );
         }
-    }
-
-    #[test]
-    fn gaps_are_filled_or_reported() {
-        let t: Vec<f64> = (0..10).map(|i| i as f64 * 0.1).collect();
-        let pose = |x: f64| {
-            Some(Pose {
-                position: DVec3::new(x, 0.0, 0.0),
-                rotation: DQuat::IDENTITY,
-            })
-        };
-        let mut p: Vec<Option<Pose>> = (0..10).map(|i| pose(i as f64)).collect();
-        p[0] = None;
-        p[4] = None;
-        p[5] = None;
-        p[9] = None;
-        let f = fill_gaps(&t, &mut p, 0.35).unwrap().unwrap();
-        assert_eq!((f.first, f.end, f.interpolated), (1, 9, 2));
-        assert!((p[4].unwrap().position.x - 4.0).abs() < 1e-12);
-        let mut q: Vec<Option<Pose>> = (0..10).map(|i| pose(i as f64)).collect();
-        q[3..7].iter_mut().for_each(|x| *x = None);
-        let e = fill_gaps(&t, &mut q, 0.35).unwrap_err();
-        assert_eq!((e.first, e.last), (3, 6));
-        let mut none: Vec<Option<Pose>> = vec![None; 4];
-        assert_eq!(fill_gaps(&t[..4], &mut none, 1.0), Ok(None));
-    }
-
-    #[test]
-    fn idle_segments_are_trimmed() {
-        let t: Vec<f64> = (0..100).map(|i| i as f64 * 0.01).collect();
-        let p: Vec<DVec3> = t
-            .iter()
-            .map(|&s| {
-                DVec3::new(
-                    if s < 0.3 {
-                        0.0
-                    } else if s < 0.7 {
-                        (s - 0.3) * 0.5
-                    } else {
-                        0.2
-                    },
-                    0.0,
-                    0.0,
-                )
-            })
-            .collect();
-        let (a, b) = active_range(&t, &p, 0.1, 0.02);
-        assert!((27..=31).contains(&a), "{a}");
-        assert!((69..=73).contains(&b), "{b}");
     }
 }

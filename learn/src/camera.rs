@@ -9,7 +9,7 @@ use std::path::Path;
 use glam::{DVec2, DVec3};
 use serde::{Deserialize, Serialize};
 
-use crate::error::LearnError;
+use crate::error::{InvalidOption, LearnError};
 use crate::hand::{kp, N_KEYPOINTS};
 
 /// Pinhole intrinsics and depth encoding of a recording (`camera.json`).
@@ -78,7 +78,7 @@ impl Intrinsics {
     }
 }
 
-/// A 16-bit depth image (row-major, `data[v * width + u]`).
+/// A depth image (row-major, `data[v * width + u]`), 16-bit or widened from 8-bit.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DepthImage {
     /// Width in pixels.
@@ -87,18 +87,34 @@ pub struct DepthImage {
     pub height: u32,
     /// Depth units per pixel; 0 = no reading.
     pub data: Vec<u16>,
+    /// The largest value the image's encoding holds (255 for an 8-bit PNG, 65535 for 16-bit): a
+    /// reading there is saturated (the depth was at or beyond what the encoding can store), not
+    /// a measurement.
+    pub saturated: u16,
+}
+
+/// What a depth image reads around a pixel.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Reading {
+    /// The median of the valid readings (depth units).
+    Depth(f64),
+    /// Every reading in the window is saturated.
+    Saturated,
+    /// No reading in the window (zeros, or outside the image).
+    Missing,
 }
 
 /// Largest median window radius (a (2r+1)² window must fit the stack buffer).
 pub const MAX_WINDOW_RADIUS: usize = 4;
 
 impl DepthImage {
-    /// An image filled with zeros (no readings).
+    /// A 16-bit image filled with zeros (no readings).
     pub fn zeros(width: u32, height: u32) -> Self {
         DepthImage {
             width,
             height,
             data: vec![0; width as usize * height as usize],
+            saturated: u16::MAX,
         }
     }
 
@@ -110,40 +126,55 @@ impl DepthImage {
         self.data[v as usize * self.width as usize + u as usize]
     }
 
-    /// Median of the non-zero readings in the (2r+1)² window around the pixel nearest to `pixel`
+    /// Median of the valid readings in the (2r+1)² window around the pixel nearest to `pixel`
     /// (a robust statistic: holes and a few flying pixels at the hand's edge do not move it).
-    /// `None` when the window holds no reading.
-    pub fn median_around(&self, pixel: DVec2, radius: usize) -> Option<f64> {
+    /// Zeros are holes and saturated readings are not measurements; both are left out.
+    pub fn reading_around(&self, pixel: DVec2, radius: usize) -> Reading {
         // Far-off pixels (bad input) read nothing; the bound also keeps the window arithmetic in range.
         if !(pixel.x.abs() < 1e7 && pixel.y.abs() < 1e7) {
-            return None;
+            return Reading::Missing;
         }
         let r = radius.min(MAX_WINDOW_RADIUS) as i64;
         let (u0, v0) = (pixel.x.round() as i64, pixel.y.round() as i64);
         let mut buf = [0u16; (2 * MAX_WINDOW_RADIUS + 1) * (2 * MAX_WINDOW_RADIUS + 1)];
-        let mut n = 0;
+        let (mut n, mut saturated) = (0, 0);
         for v in v0 - r..=v0 + r {
             for u in u0 - r..=u0 + r {
                 let d = self.get(u, v);
-                if d != 0 {
+                if d >= self.saturated {
+                    saturated += 1;
+                } else if d != 0 {
                     buf[n] = d;
                     n += 1;
                 }
             }
         }
         if n == 0 {
-            return None;
+            return if saturated > 0 {
+                Reading::Saturated
+            } else {
+                Reading::Missing
+            };
         }
         let s = &mut buf[..n];
         s.sort_unstable();
-        Some(if n % 2 == 1 {
+        Reading::Depth(if n % 2 == 1 {
             s[n / 2] as f64
         } else {
             0.5 * (s[n / 2 - 1] as f64 + s[n / 2] as f64)
         })
     }
 
-    /// Decodes a 16-bit grayscale PNG (8-bit grayscale is accepted and widened).
+    /// The depth of [`DepthImage::reading_around`], `None` without a valid reading.
+    pub fn median_around(&self, pixel: DVec2, radius: usize) -> Option<f64> {
+        match self.reading_around(pixel, radius) {
+            Reading::Depth(d) => Some(d),
+            Reading::Saturated | Reading::Missing => None,
+        }
+    }
+
+    /// Decodes a 16-bit grayscale PNG (8-bit grayscale is accepted and widened; its saturated
+    /// value stays 255).
     pub fn decode_png(bytes: &[u8], path: &Path) -> Result<Self, LearnError> {
         let decoder = png::Decoder::new(std::io::Cursor::new(bytes));
         let mut reader = decoder
@@ -154,15 +185,21 @@ impl DepthImage {
             .next_frame(&mut buf)
             .map_err(|e| LearnError::in_file(path, format!("PNG data corrupt: {e}")))?;
         let (w, h) = (info.width, info.height);
-        let data = match (info.color_type, info.bit_depth) {
-            (png::ColorType::Grayscale, png::BitDepth::Sixteen) => buf[..info.buffer_size()]
-                .chunks_exact(2)
-                .map(|c| u16::from_be_bytes([c[0], c[1]]))
-                .collect(),
-            (png::ColorType::Grayscale, png::BitDepth::Eight) => buf[..info.buffer_size()]
-                .iter()
-                .map(|&b| b as u16)
-                .collect(),
+        let (data, saturated) = match (info.color_type, info.bit_depth) {
+            (png::ColorType::Grayscale, png::BitDepth::Sixteen) => (
+                buf[..info.buffer_size()]
+                    .chunks_exact(2)
+                    .map(|c| u16::from_be_bytes([c[0], c[1]]))
+                    .collect(),
+                u16::MAX,
+            ),
+            (png::ColorType::Grayscale, png::BitDepth::Eight) => (
+                buf[..info.buffer_size()]
+                    .iter()
+                    .map(|&b| b as u16)
+                    .collect(),
+                u8::MAX as u16,
+            ),
             (c, b) => {
                 return Err(LearnError::in_file(
                     path,
@@ -176,6 +213,7 @@ impl DepthImage {
             width: w,
             height: h,
             data,
+            saturated,
         })
     }
 
@@ -220,6 +258,8 @@ pub struct DepthOptions {
 
 /// Default distance from the visible skin to the joint centre along the viewing ray (metres).
 pub const DEFAULT_SURFACE_TO_JOINT_M: f64 = 0.010;
+/// Upper bound (exclusive) of the skin-to-joint distance (metres).
+pub const MAX_SURFACE_TO_JOINT_M: f64 = 0.05;
 
 impl Default for DepthOptions {
     fn default() -> Self {
@@ -238,24 +278,36 @@ impl Default for DepthOptions {
 }
 
 impl DepthOptions {
-    /// Checks the options; the message names the field.
-    pub fn validate(&self) -> Result<(), String> {
+    /// Checks the options, naming the first bad field.
+    pub fn validate(&self) -> Result<(), InvalidOption> {
         if self.reference_keypoints.is_empty() {
-            return Err("reference_keypoints: empty; give at least one keypoint index".into());
-        }
-        if let Some(&k) = self.reference_keypoints.iter().find(|&&k| k >= N_KEYPOINTS) {
-            return Err(format!("reference_keypoints: {k} outside 0..{N_KEYPOINTS}"));
-        }
-        if self.window_radius > MAX_WINDOW_RADIUS {
-            return Err(format!(
-                "window_radius: {} above {MAX_WINDOW_RADIUS}",
-                self.window_radius
+            return Err(InvalidOption::new(
+                "reference_keypoints",
+                "empty; give at least one keypoint index",
             ));
         }
-        if !(self.surface_to_joint_m.is_finite() && self.surface_to_joint_m >= 0.0) {
-            return Err(format!(
-                "surface_to_joint_m: {} must be ≥ 0",
-                self.surface_to_joint_m
+        if let Some(&k) = self.reference_keypoints.iter().find(|&&k| k >= N_KEYPOINTS) {
+            return Err(InvalidOption::new(
+                "reference_keypoints",
+                format!("{k} outside 0..{N_KEYPOINTS}"),
+            ));
+        }
+        if self.window_radius > MAX_WINDOW_RADIUS {
+            return Err(InvalidOption::new(
+                "window_radius",
+                format!("{} pixels, above {MAX_WINDOW_RADIUS}", self.window_radius),
+            ));
+        }
+        if !(self.surface_to_joint_m.is_finite()
+            && (0.0..MAX_SURFACE_TO_JOINT_M).contains(&self.surface_to_joint_m))
+        {
+            return Err(InvalidOption::new(
+                "surface_to_joint_m",
+                format!(
+                    "{} m outside [0, {MAX_SURFACE_TO_JOINT_M}) m (a joint lies at most a few \
+                     centimetres under the skin)",
+                    self.surface_to_joint_m
+                ),
             ));
         }
         Ok(())
@@ -263,21 +315,27 @@ impl DepthOptions {
 }
 
 /// The translation that moves normalised-frame `landmarks` into the camera frame, from the depth
-/// readings at the reference keypoints' pixels. `Err` lists the keypoints without a reading.
+/// readings at the reference keypoints' pixels. `Err` says why no keypoint had a reading:
+/// [`Reading::Saturated`] when some read saturated, else [`Reading::Missing`].
 pub fn hand_offset(
     landmarks: &[DVec3; N_KEYPOINTS],
     image: &[DVec2; N_KEYPOINTS],
     depth: &DepthImage,
     intr: &Intrinsics,
     opts: &DepthOptions,
-) -> Result<DVec3, Vec<usize>> {
+) -> Result<DVec3, Reading> {
     let mut offsets = [DVec3::ZERO; N_KEYPOINTS];
     let mut n = 0;
-    let mut missing = Vec::new();
+    let mut why = Reading::Missing;
     for &k in &opts.reference_keypoints {
-        let Some(d) = depth.median_around(image[k], opts.window_radius) else {
-            missing.push(k);
-            continue;
+        let d = match depth.reading_around(image[k], opts.window_radius) {
+            Reading::Depth(d) => d,
+            other => {
+                if other == Reading::Saturated {
+                    why = Reading::Saturated;
+                }
+                continue;
+            }
         };
         let surface = intr.back_project(image[k], d * intr.depth_scale);
         let joint = surface + surface.normalize() * opts.surface_to_joint_m;
@@ -285,7 +343,7 @@ pub fn hand_offset(
         n += 1;
     }
     if n == 0 {
-        return Err(missing);
+        return Err(why);
     }
     Ok(median_vec(&mut offsets[..n]))
 }

@@ -1,5 +1,6 @@
 //! Typed errors of the demonstration pipeline. Every variant says where (file, line or frame)
-//! and, where it helps, what to do.
+//! and, where it helps, what to do. Each message is complete in itself: no variant also hands
+//! out its cause as `source()`, so an error chain printed in full says everything once.
 
 use std::path::PathBuf;
 
@@ -7,13 +8,12 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum LearnError {
     /// A file could not be read or written.
-    #[error("{}: {source}", path.display())]
+    #[error("{}: {error}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
-        /// The operating system's error.
-        #[source]
-        source: std::io::Error,
+        /// The operating system's error (part of the message).
+        error: std::io::Error,
     },
     /// A text file has a bad line.
     #[error("{}:{line}: {message}", path.display())]
@@ -44,16 +44,16 @@ pub enum LearnError {
         message: String,
     },
     /// The three table points do not define a plane.
-    #[error("table points: {0}")]
-    Table(#[from] crate::frame::FrameError),
-    /// An option is out of range.
-    #[error("option {name}: {message}")]
-    Option {
-        /// The option's name (as the CLI spells it).
-        name: &'static str,
-        /// What is wrong and what to do.
-        message: String,
+    #[error("{}: table points: {error}", path.display())]
+    Table {
+        /// Where the points came from (`table.json`, or the recording they were given for).
+        path: PathBuf,
+        /// Why they give no table frame (part of the message).
+        error: crate::frame::FrameError,
     },
+    /// An option is out of range.
+    #[error("option {0}")]
+    Option(InvalidOption),
     /// The demonstrations as a set are unusable (too few, inconsistent).
     #[error("{0}")]
     Demos(String),
@@ -62,12 +62,49 @@ pub enum LearnError {
     Promp(#[from] mimic_promp::PrompError),
 }
 
+/// An option outside its valid range: which one, and why. The single statement of each option's
+/// rule ([`crate::pipeline::LearnConfig::validate`] and the `validate` of its parts); the CLI maps
+/// `field` to its flag.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{field}: {reason}")]
+pub struct InvalidOption {
+    /// The option's field, as a path into [`crate::pipeline::LearnConfig`] (e.g. `prepare.samples`,
+    /// `prepare.place.z_clearance`, `fit.n_basis`).
+    pub field: String,
+    /// What is wrong with the value.
+    pub reason: String,
+}
+
+impl InvalidOption {
+    /// `field` is wrong because of `reason`.
+    pub fn new(field: impl Into<String>, reason: impl Into<String>) -> Self {
+        InvalidOption {
+            field: field.into(),
+            reason: reason.into(),
+        }
+    }
+
+    /// The same problem, one level further out: `prefix.field`.
+    pub fn within(self, prefix: &str) -> Self {
+        InvalidOption {
+            field: format!("{prefix}.{}", self.field),
+            reason: self.reason,
+        }
+    }
+}
+
+impl From<InvalidOption> for LearnError {
+    fn from(e: InvalidOption) -> Self {
+        LearnError::Option(e)
+    }
+}
+
 impl LearnError {
     /// An I/O error for `path`.
-    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+    pub fn io(path: impl Into<PathBuf>, error: std::io::Error) -> Self {
         LearnError::Io {
             path: path.into(),
-            source,
+            error,
         }
     }
     /// A bad line in `path`.

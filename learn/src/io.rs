@@ -8,10 +8,14 @@ use glam::{DQuat, DVec2, DVec3};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::camera::{hand_offset, DepthImage, DepthOptions, Intrinsics};
+use crate::camera::{hand_offset, DepthImage, DepthOptions, Intrinsics, Reading};
 use crate::error::LearnError;
 use crate::frame::TableFrame;
 use crate::hand::{tcp_pose, Degenerate, Handedness, Pose, N_KEYPOINTS};
+
+/// How far below the table plane a camera may come out before the table points are taken to be
+/// wrong (m): a camera at table height, looking across it, reads a few millimetres either way.
+const MIN_CAMERA_HEIGHT_M: f64 = 0.02;
 
 /// Newest recording format version this reader understands.
 pub const RECORDING_FORMAT_VERSION: u32 = 1;
@@ -24,6 +28,8 @@ pub enum GapReason {
     NoHand,
     /// No depth reading around any reference keypoint's pixel.
     NoDepth,
+    /// The depth around the reference keypoints reads the image's largest value (saturated).
+    SaturatedDepth,
     /// The four keypoints give no frame.
     Degenerate(Degenerate),
 }
@@ -34,6 +40,11 @@ impl GapReason {
         match self {
             GapReason::NoHand => "no hand detected",
             GapReason::NoDepth => "no depth reading (0) at the reference keypoints' pixels",
+            GapReason::SaturatedDepth => {
+                "depth saturated at the reference keypoints' pixels (they read the PNG's largest \
+                 value, 255 in an 8-bit image: the hand is beyond what the encoding holds); store \
+                 depth as 16-bit PNGs, or give camera.json a depth_scale that reaches the scene"
+            }
             GapReason::Degenerate(d) => d.as_str(),
         }
     }
@@ -53,6 +64,8 @@ pub struct RawDemo {
     pub poses: Vec<Option<Pose>>,
     /// Frames without a pose and why.
     pub gaps: Vec<(usize, GapReason)>,
+    /// Whether the samples are the frames of a recording (else the rows of a CSV file).
+    pub recording: bool,
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -337,25 +350,55 @@ impl Recording {
                         img = Some(DepthImage::read_png(&path)?);
                     }
                     let px = DVec2::from_array(*pixel);
-                    let d = img
-                        .as_ref()
-                        .and_then(|i| i.median_around(px, depth.window_radius))
-                        .ok_or_else(|| {
-                            LearnError::in_file(
-                                &path,
-                                format!(
-                                    "table point {name}: no depth reading around pixel {pixel:?}"
-                                ),
-                            )
-                        })?;
-                    Ok(cam.back_project(px, d * cam.depth_scale))
+                    let reading = img.as_ref().map_or(Reading::Missing, |i| {
+                        i.reading_around(px, depth.window_radius)
+                    });
+                    match reading {
+                        Reading::Depth(d) => Ok(cam.back_project(px, d * cam.depth_scale)),
+                        Reading::Saturated => Err(LearnError::in_file(
+                            &path,
+                            format!(
+                                "table point {name}: the depth around pixel {pixel:?} is saturated (the \
+                                 PNG's largest value); store depth as 16-bit PNGs"
+                            ),
+                        )),
+                        Reading::Missing => Err(LearnError::in_file(
+                            &path,
+                            format!("table point {name}: no depth reading around pixel {pixel:?}"),
+                        )),
+                    }
                 }
             }
         };
         let o = resolve(&spec.o, "o")?;
         let c = resolve(&spec.c, "c")?;
         let p = resolve(&spec.p, "p")?;
-        Ok(TableFrame::from_points(o, c, p)?)
+        // Where the points came from, for messages: the recording's table.json, or the recording
+        // they were given for (--table).
+        let source = if table.is_some() {
+            self.dir.clone()
+        } else {
+            self.dir.join("table.json")
+        };
+        let frame = TableFrame::from_points(o, c, p).map_err(|error| LearnError::Table {
+            path: source.clone(),
+            error,
+        })?;
+        // The camera looks at the table from above it: below, the normal o, c, p define points
+        // down (p on the wrong side of the line o→c) and every pose would come out mirrored.
+        let camera_height = frame.point(DVec3::ZERO).z;
+        if camera_height < -MIN_CAMERA_HEIGHT_M {
+            return Err(LearnError::in_file(
+                &source,
+                format!(
+                    "the camera comes out {:.2} m below the table plane of o, c, p: the table's \
+                     normal points down. Check that p lies on the +y side, to the left of the line \
+                     from o to c seen from above (o at the demonstrator's edge, c the table centre)",
+                    -camera_height
+                ),
+            ));
+        }
+        Ok(frame)
     }
 
     /// Per-frame TCP poses in the camera frame (depth images decoded in parallel); `Err` for a
@@ -364,10 +407,7 @@ impl Recording {
         &self,
         depth: &DepthOptions,
     ) -> Result<Vec<Result<Pose, GapReason>>, LearnError> {
-        depth.validate().map_err(|m| LearnError::Option {
-            name: "depth",
-            message: m,
-        })?;
+        depth.validate().map_err(|e| e.within("depth"))?;
         let needs_depth = self
             .frames
             .iter()
@@ -409,8 +449,10 @@ impl Recording {
                             ),
                         ));
                     }
-                    let Ok(off) = hand_offset(&l, &im, &img, cam, depth) else {
-                        return Ok(Err(GapReason::NoDepth));
+                    let off = match hand_offset(&l, &im, &img, cam, depth) {
+                        Ok(off) => off,
+                        Err(Reading::Saturated) => return Ok(Err(GapReason::SaturatedDepth)),
+                        Err(_) => return Ok(Err(GapReason::NoDepth)),
                     };
                     l.map(|p| p + off)
                 };
@@ -457,6 +499,7 @@ impl Recording {
             t: self.frames.iter().map(|f| f.t).collect(),
             poses,
             gaps,
+            recording: true,
         })
     }
 }
@@ -597,6 +640,7 @@ fn demo_from_rows(
         t,
         poses,
         gaps: Vec::new(),
+        recording: false,
     })
 }
 

@@ -1,7 +1,9 @@
 //! The pipeline entry point: inputs → cleaned poses → workspace placement → task space →
-//! time normalisation / DTW → `mimic_promp::Demo`s ([`prepare`]) → ProMP and skill file ([`learn`]).
+//! alignment (progress along the path, time normalisation or DTW) → `mimic_promp::Demo`s
+//! ([`prepare`]) → ProMP and skill file ([`learn_skill`]).
 
 use std::collections::BTreeMap;
+use std::ops::RangeInclusive;
 use std::path::PathBuf;
 
 use glam::{DQuat, DVec3};
@@ -13,16 +15,35 @@ use serde::{Deserialize, Serialize};
 
 use crate::align::{self, DtwOptions};
 use crate::camera::DepthOptions;
+use crate::clean;
 use crate::conv;
-use crate::error::LearnError;
+use crate::error::{InvalidOption, LearnError};
 use crate::hand::Pose;
 use crate::io::{self, depth_path, GapReason, RawDemo, TableSpec};
+use crate::progress::{self, Track};
 use crate::workspace::{self, Applied, PlaceOptions, PlacementMode};
 
 /// Default idle-trimming threshold for recordings (m/s).
 pub const DEFAULT_TRIM_SPEED: f64 = 0.025;
-/// Default smoothing of recordings (Gaussian σ in frames).
-pub const DEFAULT_SMOOTH_FRAMES: f64 = 1.5;
+/// Default smoothing of recordings (σ in frames of the local quadratic fit, [`clean::smooth`]):
+/// enough to calm the keypoint jitter for idle trimming and progress, little enough to keep the
+/// corners of a 6–8 cm digit (the mean of ten demonstrations averages the rest).
+pub const DEFAULT_SMOOTH_FRAMES: f64 = 1.0;
+
+/// Samples per demonstration on the common phase grid: the range of
+/// [`PrepareOptions::samples`], into which the default (the median demonstration length) is
+/// clamped. At least 20, more than a digit's 18 basis functions, so the data and not the ridge
+/// term pins every weight; at most 2000 (a LASA demonstration has 1000).
+pub const SAMPLES_RANGE: RangeInclusive<usize> = 20..=2000;
+
+/// Fewest samples (frames, or CSV rows) a demonstration may keep after cleaning: every
+/// demonstration is stretched over the whole phase of the skill, so a fragment would be learned
+/// as if it were the whole motion.
+pub const MIN_DEMO_SAMPLES: usize = 10;
+
+/// How far below the table plane (z = 0 of {R}) the hand may appear before it is refused (m): a
+/// pinch point never goes through the table, a few millimetres are estimation noise.
+pub const BELOW_TABLE_TOLERANCE_M: f64 = 0.01;
 
 /// One input file or folder and its format.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -51,21 +72,39 @@ impl Input {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Alignment {
-    /// Time normalisation only (every demo resampled onto the common phase grid).
+    /// Time normalisation only (every demo resampled onto the common phase grid); their mean
+    /// cuts corners where demonstrations are out of phase.
     None,
-    /// Time normalisation, then DTW against the demo of median duration.
+    /// Time normalisation, then DTW against the demo of median duration (matches nearest points,
+    /// which shrinks the mean further; kept for comparison).
     Dtw,
+    /// By progress along the path, registered against the mean path, timed by its curvature
+    /// ([`crate::progress`]): the mean keeps the demonstrated size and shape. The default for
+    /// recordings.
+    Progress,
 }
 
 impl Alignment {
     /// Every alignment (for listings and CLI choices).
-    pub const ALL: [Alignment; 2] = [Alignment::None, Alignment::Dtw];
+    pub const ALL: [Alignment; 3] = [Alignment::None, Alignment::Dtw, Alignment::Progress];
 
     /// The name used in files and on the command line.
     pub fn as_str(self) -> &'static str {
         match self {
             Alignment::None => "none",
             Alignment::Dtw => "dtw",
+            Alignment::Progress => "progress",
+        }
+    }
+
+    /// The default of a set: [`Alignment::Progress`] when it holds a recording (video estimates
+    /// out of phase with each other), [`Alignment::None`] for CSV inputs only (taken as clean and
+    /// already timed as wanted).
+    pub fn default_for(recordings: bool) -> Alignment {
+        if recordings {
+            Alignment::Progress
+        } else {
+            Alignment::None
         }
     }
 }
@@ -82,7 +121,10 @@ impl std::str::FromStr for Alignment {
         Alignment::ALL
             .into_iter()
             .find(|a| a.as_str() == s)
-            .ok_or_else(|| format!("{s:?}, expected one of none, dtw"))
+            .ok_or_else(|| {
+                let names: Vec<&str> = Alignment::ALL.iter().map(|a| a.as_str()).collect();
+                format!("{s:?}, expected one of {}", names.join(", "))
+            })
     }
 }
 
@@ -92,11 +134,13 @@ impl std::str::FromStr for Alignment {
 pub struct PrepareOptions {
     /// Workspace placement.
     pub place: PlaceOptions,
-    /// Temporal alignment.
-    pub align: Alignment,
+    /// Temporal alignment (default: [`Alignment::default_for`], progress for recordings, none for
+    /// CSV inputs).
+    pub align: Option<Alignment>,
     /// DTW band half-width as a fraction of the length.
     pub dtw_band: f64,
-    /// Samples per demo on the common grid (default: the median frame count, within 20..=2000).
+    /// Samples per demo on the common grid, in [`SAMPLES_RANGE`] (default: the median sample
+    /// count of the cleaned demonstrations, clamped into that range).
     pub samples: Option<usize>,
     /// Longest interior gap (seconds) bridged by interpolation; longer gaps are an error.
     /// Default 0.25 s: up to 6 missing frames at 30 fps, during which a hand drawing at ~100 mm/s
@@ -109,7 +153,8 @@ pub struct PrepareOptions {
     pub trim_speed: Option<f64>,
     /// Half window (s) of the speed estimate used for trimming.
     pub trim_window_s: f64,
-    /// Gaussian smoothing σ in frames; 0 = off. Default: 1.5 for recordings, off otherwise.
+    /// Smoothing σ in frames (local quadratic fit with Gaussian weights); 0 = off. Default:
+    /// [`DEFAULT_SMOOTH_FRAMES`] for recordings, off otherwise.
     pub smooth_frames: Option<f64>,
     /// Depth lookup options (recordings).
     pub depth: DepthOptions,
@@ -123,7 +168,7 @@ impl Default for PrepareOptions {
     fn default() -> Self {
         PrepareOptions {
             place: PlaceOptions::default(),
-            align: Alignment::None,
+            align: None,
             dtw_band: 0.1,
             samples: None,
             max_gap_s: 0.25,
@@ -134,6 +179,63 @@ impl Default for PrepareOptions {
             table: None,
             reference_orientation: None,
         }
+    }
+}
+
+impl PrepareOptions {
+    /// Checks every option, naming the first bad one (the rule the CLI applies to its flags).
+    pub fn validate(&self) -> Result<(), InvalidOption> {
+        self.place.validate().map_err(|e| e.within("place"))?;
+        self.depth.validate().map_err(|e| e.within("depth"))?;
+        if let Some(s) = self.samples {
+            if !SAMPLES_RANGE.contains(&s) {
+                return Err(InvalidOption::new(
+                    "samples",
+                    format!(
+                        "{s} outside {}..={}",
+                        SAMPLES_RANGE.start(),
+                        SAMPLES_RANGE.end()
+                    ),
+                ));
+            }
+        }
+        non_negative("max_gap_s", Some(self.max_gap_s))?;
+        non_negative("trim_speed", self.trim_speed)?;
+        non_negative("smooth_frames", self.smooth_frames)?;
+        if !(self.trim_window_s.is_finite() && self.trim_window_s > 0.0) {
+            return Err(InvalidOption::new(
+                "trim_window_s",
+                format!("{} s must be > 0", self.trim_window_s),
+            ));
+        }
+        if !(self.dtw_band > 0.0 && self.dtw_band <= 1.0) {
+            return Err(InvalidOption::new(
+                "dtw_band",
+                format!(
+                    "{} outside (0, 1] (a fraction of the length)",
+                    self.dtw_band
+                ),
+            ));
+        }
+        if let Some(q) = self.reference_orientation {
+            if !(q.is_finite() && q.length() > 0.5) {
+                return Err(InvalidOption::new(
+                    "reference_orientation",
+                    format!("{q:?} is not a unit quaternion"),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+fn non_negative(field: &str, v: Option<f64>) -> Result<(), InvalidOption> {
+    match v {
+        Some(v) if !(v.is_finite() && v >= 0.0) => Err(InvalidOption::new(
+            field,
+            format!("{v} must be a finite number ≥ 0"),
+        )),
+        _ => Ok(()),
     }
 }
 
@@ -173,6 +275,8 @@ pub struct Prepared {
     pub reports: Vec<DemoReport>,
     /// Mean demo duration after trimming (s): the skill's default duration.
     pub duration_s: f64,
+    /// The alignment used.
+    pub alignment: Alignment,
     /// Sources, in input order.
     pub sources: Vec<String>,
 }
@@ -184,6 +288,8 @@ pub struct CleanDemo {
     pub t: Vec<f64>,
     /// Poses in the robot frame.
     pub poses: Vec<Pose>,
+    /// Per frame: bridged over a gap (interpolated) rather than observed.
+    pub bridged: Vec<bool>,
     /// Report.
     pub report: DemoReport,
 }
@@ -197,6 +303,44 @@ pub fn read_input(input: &Input, opts: &PrepareOptions) -> Result<Vec<RawDemo>, 
         }
         Input::Poses(p) => io::read_pose_csv(p),
         Input::Lasa(p) => io::read_lasa_csv(p),
+    }
+}
+
+/// Refuses a demonstration whose hand goes through the table: a sign that the table points (or
+/// the frame of a CSV) are wrong, not a motion to learn.
+fn check_above_table(raw: &RawDemo) -> Result<(), LearnError> {
+    let Some((k, z)) = raw.poses.iter().enumerate().find_map(|(k, p)| {
+        p.filter(|p| p.position.z < -BELOW_TABLE_TOLERANCE_M)
+            .map(|p| (k, p.position.z))
+    }) else {
+        return Ok(());
+    };
+    let lowest = raw
+        .poses
+        .iter()
+        .flatten()
+        .map(|p| p.position.z)
+        .fold(f64::INFINITY, f64::min);
+    if raw.recording {
+        Err(LearnError::at_frame(
+            &raw.path,
+            k,
+            format!(
+                "the hand is {:.3} m below the table plane (down to {:.3} m in this recording): \
+                 check the table points in table.json (or --table): o, c and p on the table top, \
+                 p on the +y side, to the left of the line from o to c seen from above",
+                -z, -lowest
+            ),
+        ))
+    } else {
+        Err(LearnError::in_file(
+            &raw.source,
+            format!(
+                "sample {} (t = {} s) is {:.3} m below the table plane z = 0 of the robot frame \
+                 (down to {:.3} m): poses must be in the robot frame, z up from the table top",
+                k, raw.t[k], -z, -lowest
+            ),
+        ))
     }
 }
 
@@ -214,26 +358,26 @@ pub fn clean(
     }
     let reason_at = |frame: usize| -> String {
         match raw.gaps.iter().find(|(f, _)| *f == frame) {
-            Some((f, GapReason::NoDepth)) => {
-                format!(
-                    "{} in {}",
-                    GapReason::NoDepth.describe(),
-                    depth_path(&raw.path, *f).display()
-                )
+            Some((f, g @ (GapReason::NoDepth | GapReason::SaturatedDepth))) => {
+                format!("{}: {}", depth_path(&raw.path, *f).display(), g.describe())
             }
             Some((_, g)) => g.describe().to_string(),
             None => "no pose".into(),
         }
     };
+    check_above_table(&raw)?;
     let mut poses = raw.poses.clone();
-    let filled = match align::fill_gaps(&raw.t, &mut poses, opts.max_gap_s) {
+    let filled = match clean::fill_gaps(&raw.t, &mut poses, opts.max_gap_s) {
         Ok(Some(f)) => f,
         Ok(None) => {
             let first = raw.gaps.first().map_or(0, |g| g.0);
             return Err(LearnError::at_frame(
                 &raw.path,
                 first,
-                format!("no frame gives a usable hand pose (frame {first}: {})", reason_at(first)),
+                format!(
+                    "no frame of the {frames} gives a usable hand pose; this one: {}",
+                    reason_at(first)
+                ),
             ));
         }
         Err(g) => {
@@ -241,15 +385,19 @@ pub fn clean(
                 &raw.path,
                 g.first,
                 format!(
-                    "frames {}–{} ({:.2} s) have no usable hand pose (frame {}: {}); gaps up to --max-gap {} s are \
-                     interpolated: re-record this part, or raise --max-gap",
-                    g.first,
-                    g.last,
-                    g.duration_s,
-                    g.first,
-                    reason_at(g.first),
-                    opts.max_gap_s
-                ),
+                "frames {}–{} ({} frames) have no usable hand pose (this one: {}); the observed \
+                     frames {} and {} around them are {:.3} s apart, more than --max-gap {} s \
+                     (a gap is bridged when the frames on either side are at most that far apart): \
+                     re-record this part, or raise --max-gap",
+                g.first,
+                g.last,
+                g.frames(),
+                reason_at(g.first),
+                g.first - 1,
+                g.last + 1,
+                g.duration_s,
+                opts.max_gap_s
+            ),
             ))
         }
     };
@@ -259,15 +407,26 @@ pub fn clean(
         .flatten()
         .copied()
         .collect();
-    align::smooth(&mut p, smooth_frames);
+    clean::smooth(&mut p, smooth_frames);
     let pos: Vec<DVec3> = p.iter().map(|x| x.position).collect();
-    let (a, b) = align::active_range(&t, &pos, trim_speed, opts.trim_window_s);
+    let moving = clean::active_range(&t, &pos, trim_speed, opts.trim_window_s);
+    let (a, b) = clean::keep_rest_poses(&mut p, moving);
+    let bridged: Vec<bool> = raw.poses[filled.first..filled.end][a..b]
+        .iter()
+        .map(Option::is_none)
+        .collect();
     let t: Vec<f64> = t[a..b].to_vec();
     let p: Vec<Pose> = p[a..b].to_vec();
-    if t.len() < 2 {
+    if t.len() < MIN_DEMO_SAMPLES {
+        let what = if raw.recording { "frames" } else { "rows" };
         return Err(LearnError::in_file(
-            &raw.path,
-            "fewer than 2 frames left after cutting gaps and idle segments",
+            &raw.source,
+            format!(
+                "{} {what} left after cutting missing and idle ends; a demonstration needs at least \
+                 {MIN_DEMO_SAMPLES} (a third of a second of video at 30 fps), or it is stretched \
+                 over the whole skill: record it again, or leave it out",
+                t.len()
+            ),
         ));
     }
     let report = DemoReport {
@@ -283,8 +442,21 @@ pub fn clean(
     Ok(CleanDemo {
         t,
         poses: p,
+        bridged,
         report,
     })
+}
+
+/// The median sample count of `cleaned` (the mean of the middle two, rounded up, for an even
+/// count).
+fn median_length(cleaned: &[CleanDemo]) -> usize {
+    let mut l: Vec<usize> = cleaned.iter().map(|c| c.t.len()).collect();
+    l.sort_unstable();
+    match l.len() {
+        0 => 0,
+        m if m % 2 == 1 => l[m / 2],
+        m => (l[m / 2 - 1] + l[m / 2]).div_ceil(2),
+    }
 }
 
 /// The mean orientation (sign-aligned quaternion average, renormalised).
@@ -304,7 +476,11 @@ pub fn mean_orientation<'a>(qs: impl Iterator<Item = &'a DQuat>) -> DQuat {
 
 /// Reads, cleans, places, converts and aligns all inputs.
 pub fn prepare(inputs: &[Input], opts: &PrepareOptions) -> Result<Prepared, LearnError> {
+    opts.validate()?;
     let mut cleaned = Vec::new();
+    let align = opts
+        .align
+        .unwrap_or_else(|| Alignment::default_for(inputs.iter().any(Input::is_recording)));
     for input in inputs {
         let rec = input.is_recording();
         let smooth = opts
@@ -317,14 +493,17 @@ pub fn prepare(inputs: &[Input], opts: &PrepareOptions) -> Result<Prepared, Lear
             cleaned.push(clean(raw, smooth, trim, opts)?);
         }
     }
-    prepare_clean(cleaned, opts)
+    prepare_clean(cleaned, opts, align)
 }
 
-/// The set-level stages on cleaned demos: placement, task space, time normalisation, DTW.
+/// The set-level stages on cleaned demos: placement, task space, alignment (`align`; the one of
+/// `opts` is resolved by [`prepare`]).
 pub fn prepare_clean(
-    mut cleaned: Vec<CleanDemo>,
+    cleaned: Vec<CleanDemo>,
     opts: &PrepareOptions,
+    align: Alignment,
 ) -> Result<Prepared, LearnError> {
+    opts.validate()?;
     if cleaned.len() < 2 {
         return Err(LearnError::Demos(format!(
             "{} demonstration(s) given; a ProMP needs at least 2 (the paper uses 10): pass more files",
@@ -335,10 +514,7 @@ pub fn prepare_clean(
         .iter()
         .map(|c| c.poses.iter().map(|p| p.position).collect())
         .collect();
-    let applied = workspace::fit(&mut positions, &opts.place).map_err(|m| LearnError::Option {
-        name: "workspace",
-        message: m,
-    })?;
+    let applied = workspace::fit(&mut positions, &opts.place).map_err(LearnError::Demos)?;
     let q_ref = opts.reference_orientation.unwrap_or_else(|| {
         mean_orientation(
             cleaned
@@ -347,52 +523,65 @@ pub fn prepare_clean(
         )
     });
     let q_ref_na = conv::quat_to_na(q_ref);
-    let lens: Vec<usize> = {
-        let mut l: Vec<usize> = cleaned.iter().map(|c| c.t.len()).collect();
-        l.sort_unstable();
-        l
-    };
-    let n = opts.samples.unwrap_or(lens[lens.len() / 2]).clamp(20, 2000);
-    if let Some(s) = opts.samples {
-        if !(2..=100_000).contains(&s) {
-            return Err(LearnError::Option {
-                name: "samples",
-                message: format!("{s} outside 2..=100000"),
-            });
+    let n = opts.samples.unwrap_or_else(|| {
+        median_length(&cleaned).clamp(*SAMPLES_RANGE.start(), *SAMPLES_RANGE.end())
+    });
+    let rows: Vec<DMatrix<f64>> = cleaned
+        .iter()
+        .zip(&positions)
+        .map(|(c, pos)| {
+            let poses: Vec<_> = c
+                .poses
+                .iter()
+                .zip(pos)
+                .map(|(p, x)| (conv::vec_to_na(*x), conv::quat_to_na(p.rotation)))
+                .collect();
+            let rows = mimic_promp::task_space::task_trajectory(&poses, &q_ref_na);
+            DMatrix::from_fn(rows.len(), 6, |i, k| rows[i][k])
+        })
+        .collect();
+    let grids: Vec<DMatrix<f64>> = match align {
+        Alignment::Progress => {
+            let tracks: Vec<Track> = cleaned
+                .iter()
+                .zip(&rows)
+                .map(|(c, rows)| Track {
+                    t: &c.t,
+                    rows,
+                    bridged: &c.bridged,
+                })
+                .collect();
+            progress::align_by_progress(&tracks, n)
         }
-    }
-    let mut grids = Vec::with_capacity(cleaned.len());
-    for (c, pos) in cleaned.iter_mut().zip(&positions) {
-        let poses: Vec<_> = c
-            .poses
-            .iter()
-            .zip(pos)
-            .map(|(p, x)| (conv::vec_to_na(*x), conv::quat_to_na(p.rotation)))
-            .collect();
-        let rows = mimic_promp::task_space::task_trajectory(&poses, &q_ref_na);
-        let y = DMatrix::from_fn(rows.len(), 6, |i, k| rows[i][k]);
-        grids.push(align::normalise_time(&c.t, &y, n));
-    }
-    if opts.align == Alignment::Dtw {
-        let mut order: Vec<usize> = (0..cleaned.len()).collect();
-        order.sort_by(|&a, &b| {
-            cleaned[a]
-                .report
-                .duration_s
-                .total_cmp(&cleaned[b].report.duration_s)
-        });
-        let r = order[order.len() / 2];
-        let mut dtw = DtwOptions::new(6);
-        dtw.band_fraction = opts.dtw_band;
-        // Rotation vectors in rad weigh like 2 cm per rad against positions in m.
-        dtw.weights = vec![1.0, 1.0, 1.0, 4e-4, 4e-4, 4e-4];
-        let reference = grids[r].clone();
-        for (i, g) in grids.iter_mut().enumerate() {
-            if i != r {
-                *g = align::dtw_align(&reference, g, &dtw).map_err(LearnError::Demos)?;
+        Alignment::None | Alignment::Dtw => {
+            let mut grids: Vec<DMatrix<f64>> = cleaned
+                .iter()
+                .zip(&rows)
+                .map(|(c, y)| align::normalise_time(&c.t, y, n))
+                .collect();
+            if align == Alignment::Dtw {
+                let mut order: Vec<usize> = (0..cleaned.len()).collect();
+                order.sort_by(|&a, &b| {
+                    cleaned[a]
+                        .report
+                        .duration_s
+                        .total_cmp(&cleaned[b].report.duration_s)
+                });
+                let r = order[order.len() / 2];
+                let mut dtw = DtwOptions::new(6);
+                dtw.band_fraction = opts.dtw_band;
+                // Rotation vectors in rad weigh like 2 cm per rad against positions in m.
+                dtw.weights = vec![1.0, 1.0, 1.0, 4e-4, 4e-4, 4e-4];
+                let reference = grids[r].clone();
+                for (i, g) in grids.iter_mut().enumerate() {
+                    if i != r {
+                        *g = align::dtw_align(&reference, g, &dtw).map_err(LearnError::Demos)?;
+                    }
+                }
             }
+            grids
         }
-    }
+    };
     let duration_s =
         cleaned.iter().map(|c| c.report.duration_s).sum::<f64>() / cleaned.len() as f64;
     let t: Vec<f64> = (0..n)
@@ -419,6 +608,7 @@ pub fn prepare_clean(
         sources: cleaned.iter().map(|c| c.report.source.clone()).collect(),
         reports: cleaned.into_iter().map(|c| c.report).collect(),
         duration_s,
+        alignment: align,
     })
 }
 
@@ -434,6 +624,38 @@ pub struct LearnConfig {
     pub fit: FitOptions,
     /// Execution duration, s (default: the demonstrations' mean duration).
     pub duration_s: Option<f64>,
+}
+
+impl LearnConfig {
+    /// Checks every option, naming the first bad one by its path (`prepare.samples`,
+    /// `fit.n_basis`, `duration_s`, ...): the one statement of the rules, which the CLI maps onto
+    /// its flags.
+    pub fn validate(&self) -> Result<(), InvalidOption> {
+        self.prepare.validate().map_err(|e| e.within("prepare"))?;
+        self.fit.validate().map_err(|e| match e {
+            mimic_promp::PrompError::BasisCount { n, max } => InvalidOption::new(
+                "fit.n_basis",
+                format!("{n} outside 1..={max} basis functions per dimension"),
+            ),
+            mimic_promp::PrompError::BasisWidth { width } => InvalidOption::new(
+                "fit.width",
+                format!("{width} is not a positive finite number (the paper uses 0.01)"),
+            ),
+            mimic_promp::PrompError::InvalidOption { field, reason } => {
+                InvalidOption::new(format!("fit.{field}"), reason)
+            }
+            other => InvalidOption::new("fit", other.to_string()),
+        })?;
+        if let Some(d) = self.duration_s {
+            if !(d.is_finite() && d > 0.0) {
+                return Err(InvalidOption::new(
+                    "duration_s",
+                    format!("{d} s must be > 0"),
+                ));
+            }
+        }
+        Ok(())
+    }
 }
 
 /// The producer recorded in every skill file's provenance.
@@ -462,24 +684,22 @@ pub fn learn_skill(
     inputs: &[Input],
     config: &LearnConfig,
 ) -> Result<Learned, LearnError> {
+    config.validate()?;
     let prepared = prepare(inputs, &config.prepare)?;
     let fit = &config.fit;
     let promp = ProMp::fit(&prepared.demos, fit)?;
     let metrics = mimic_promp::metrics::evaluate(&promp, &prepared.demos, fit)?;
     let duration_s = config.duration_s.unwrap_or(prepared.duration_s);
     if !(duration_s.is_finite() && duration_s > 0.0) {
-        return Err(LearnError::Option {
-            name: "duration",
-            message: format!("{duration_s} s must be > 0"),
-        });
+        return Err(LearnError::Demos(format!(
+            "the demonstrations last {duration_s} s; give the skill a duration (--duration)"
+        )));
     }
     let provenance = Provenance {
         created_by: producer(),
         inputs: prepared.sources.clone(),
-        options: serde_json::to_value(config).map_err(|e| LearnError::Option {
-            name: "configuration",
-            message: format!("cannot be recorded: {e}"),
-        })?,
+        options: serde_json::to_value(config)
+            .map_err(|e| InvalidOption::new("configuration", format!("cannot be recorded: {e}")))?,
         n_demos: prepared.demos.len(),
         fit_error_m: metrics.fit_error_m,
         reproduction_error_m: metrics.reproduction_error_m,

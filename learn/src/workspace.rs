@@ -16,6 +16,8 @@ use glam::DVec3;
 pub use mimic_promp::skill::PlacementMode;
 use serde::{Deserialize, Serialize};
 
+use crate::error::InvalidOption;
+
 /// Axis-aligned box in the robot frame.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Workspace {
@@ -93,6 +95,26 @@ pub struct PlaceOptions {
     /// Height of the lowest point above `workspace.min.z` in draw mode (metres). Default 0.7 mm:
     /// the sheet's top (0.2 mm) plus 0.5 mm so the pen tip touches without pressing through.
     pub z_clearance: f64,
+}
+
+impl PlaceOptions {
+    /// Checks the options, naming the first bad field: a workspace box with each lower bound
+    /// below its upper bound, and (in draw mode) a clearance ≥ 0 below the box's height.
+    pub fn validate(&self) -> Result<(), InvalidOption> {
+        Workspace::from_array(self.workspace.to_array())
+            .map_err(|m| InvalidOption::new("workspace", m))?;
+        let height = self.workspace.max.z - self.workspace.min.z;
+        if !(self.z_clearance.is_finite() && self.z_clearance >= 0.0 && self.z_clearance < height) {
+            return Err(InvalidOption::new(
+                "z_clearance",
+                format!(
+                    "{} m must be ≥ 0 and below the workspace height {height} m",
+                    self.z_clearance
+                ),
+            ));
+        }
+        Ok(())
+    }
 }
 
 impl Default for PlaceOptions {
@@ -176,15 +198,7 @@ pub fn fit(demos: &mut [Vec<DVec3>], opts: &PlaceOptions) -> Result<Applied, Str
     if opts.mode == PlacementMode::None {
         return Ok(applied);
     }
-    if !(opts.z_clearance.is_finite() && opts.z_clearance >= 0.0)
-        || opts.z_clearance >= ws.max.z - ws.min.z
-    {
-        return Err(format!(
-            "z clearance {} m must be ≥ 0 and below the workspace height {} m",
-            opts.z_clearance,
-            ws.max.z - ws.min.z
-        ));
-    }
+    opts.validate().map_err(|e| e.to_string())?;
     if opts.mode == PlacementMode::Place {
         for (d, x0) in demos.iter_mut().zip(&applied.starts) {
             d.iter_mut().for_each(|p| *p -= *x0);

@@ -170,9 +170,14 @@ fn csv_errors_name_file_and_line() {
         "t,x,y,qw,qx,qy,qz\n0,0,0,1,0,0,0\n",
         &["poses.csv:1", "\"z\""],
     );
+    let rows = |n: usize| -> String {
+        (0..n)
+            .map(|k| format!("{},{},0,0.1,1,0,0,0\n", k as f64 * 0.1, k as f64 * 0.01))
+            .collect()
+    };
     check(
-        "t,x,y,z,qw,qx,qy,qz\n0,0,0,0,1,0,0,0\n1,0,0,0,1,0,0,0\n",
-        &["at least 2"],
+        &format!("t,x,y,z,qw,qx,qy,qz\n{}", rows(12)),
+        &["1 demonstration", "at least 2"],
     );
     check(
         "t,x,y,z,qw,qx,qy,qz\n0,0,0,0,1,0,0,0\n1,0,0,0,0,0,0,0\n",
@@ -185,4 +190,194 @@ fn csv_errors_name_file_and_line() {
         prepare(&[Input::Lasa(l)], &PrepareOptions::default()).unwrap_err()
     );
     assert!(e.contains("lasa.csv:3") && e.contains("abc"), "{e}");
+}
+
+// ---------------------------------------------------------------------------------------------
+// Inputs that used to be accepted silently and gave wrong skills. These use the independent
+// generator of `fixture` (a helix drawn in front of an oblique 640×480 camera).
+
+mod fixture;
+
+use fixture::{Camera, Noise as FixtureNoise};
+use mimic_learn::pipeline::{learn_skill, LearnConfig, SAMPLES_RANGE};
+
+const FRAMES: usize = 75;
+
+/// `count` helix recordings under a fresh folder.
+fn helices(count: usize) -> (tempfile::TempDir, Vec<Input>) {
+    let root = tempfile::tempdir().unwrap();
+    let cam = Camera::oblique();
+    let inputs = (0..count)
+        .map(|i| {
+            let d = root.path().join(format!("helix_{i}"));
+            fixture::write_recording(
+                &d,
+                &fixture::helix,
+                FRAMES,
+                30.0,
+                &cam,
+                FixtureNoise::SMALL,
+                i as u64,
+            );
+            Input::Recording(d)
+        })
+        .collect();
+    (root, inputs)
+}
+
+#[test]
+fn saturated_depth_is_refused_with_the_recording_and_frame() {
+    let (_root, inputs) = helices(3);
+    // The depth images of one recording stored as 8-bit millimetres: everything beyond 0.255 m,
+    // the hand and the table, reads 255.
+    let cam = Camera::oblique();
+    let dir = inputs[1].path();
+    for k in 0..FRAMES {
+        let path = dir.join(format!("depth/{k:06}.png"));
+        let img = mimic_learn::camera::DepthImage::read_png(&path).unwrap();
+        let metres: Vec<f64> = img
+            .data
+            .iter()
+            .map(|&d| d as f64 * cam.depth_scale)
+            .collect();
+        fixture::write_png8(&path, &cam, &metres);
+    }
+    let e = err_of(&inputs);
+    assert!(
+        e.contains("helix_1") && e.contains("frame 0") && e.contains("saturated"),
+        "{e}"
+    );
+    assert!(e.contains("helix_1/depth/000000.png"), "{e}");
+}
+
+#[test]
+fn a_demonstration_shorter_than_the_minimum_is_refused() {
+    let (_root, inputs) = helices(3);
+    let keep_frames = |dir: &Path, n: usize| {
+        let kp = dir.join("keypoints.jsonl");
+        let text = std::fs::read_to_string(&kp).unwrap();
+        let lines: Vec<&str> = text.lines().take(n).collect();
+        std::fs::write(&kp, lines.join("\n") + "\n").unwrap();
+    };
+    // Three frames among normal demonstrations would be stretched over the whole skill.
+    keep_frames(inputs[2].path(), 3);
+    let e = err_of(&inputs);
+    assert!(
+        e.contains("helix_2") && e.contains("3 frames") && e.contains("at least 10"),
+        "{e}"
+    );
+    // Two three-frame demonstrations would make a 0.07 s skill.
+    keep_frames(inputs[0].path(), 3);
+    let e = format!(
+        "{}",
+        learn_skill("short", &inputs[..1], &LearnConfig::default()).unwrap_err()
+    );
+    assert!(e.contains("helix_0") && e.contains("at least 10"), "{e}");
+}
+
+#[test]
+fn table_point_p_on_the_minus_y_side_is_refused() {
+    let (_root, inputs) = helices(2);
+    // p on the −y side flips the table normal: the camera would land below the table and every
+    // pose would come out mirrored.
+    fixture::write_table(
+        inputs[0].path(),
+        &Camera::oblique(),
+        glam::DVec3::new(0.5, -0.3, 0.0),
+    );
+    let e = err_of(&inputs);
+    assert!(
+        e.contains("helix_0/table.json") && e.contains("below the table") && e.contains("+y"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_hand_below_the_table_plane_is_refused() {
+    let (_root, inputs) = helices(2);
+    // Table points 20 cm above the real table (say, on a box): the hand, 6–10 cm above the
+    // table, is below that plane.
+    let cam = Camera::oblique();
+    let lift = glam::DVec3::new(0.0, 0.0, 0.2);
+    let c = |x: glam::DVec3| cam.in_camera(x + lift).to_array();
+    let table = serde_json::json!({
+        "o": c(glam::DVec3::ZERO), "c": c(glam::DVec3::new(0.5, 0.0, 0.0)),
+        "p": c(glam::DVec3::new(0.5, 0.3, 0.0)),
+    });
+    std::fs::write(inputs[1].path().join("table.json"), table.to_string()).unwrap();
+    let e = err_of(&inputs);
+    assert!(
+        e.contains("helix_1") && e.contains("frame 0") && e.contains("below the table plane"),
+        "{e}"
+    );
+    assert!(e.contains("table.json"), "says what to check: {e}");
+}
+
+#[test]
+fn collinear_table_points_name_the_file_once() {
+    let (_root, inputs) = helices(2);
+    let cam = Camera::oblique();
+    fixture::write_table(inputs[1].path(), &cam, glam::DVec3::new(0.25, 0.0, 0.0));
+    let err = prepare(&inputs, &PrepareOptions::default()).unwrap_err();
+    let e = err.to_string();
+    assert!(
+        e.contains("helix_1/table.json") && e.contains("collinear"),
+        "{e}"
+    );
+    // The message is complete; nothing hands it out again as a cause, which a printed error
+    // chain would repeat.
+    assert!(std::error::Error::source(&err).is_none(), "{e}");
+}
+
+#[test]
+fn a_gap_reports_its_frames_and_the_span_it_bridges() {
+    let (_root, inputs) = helices(2);
+    // 7 missing frames at 30 fps: the observed frames around them are 8 intervals apart.
+    edit_lines(&inputs[0].path().join("keypoints.jsonl"), |line, v| {
+        if (31..=37).contains(&line) {
+            *v = serde_json::json!({ "t": v["t"], "hand": null });
+        }
+    });
+    let e = err_of(&inputs);
+    assert!(
+        e.contains("frames 30–36 (7 frames)")
+            && e.contains("29 and 37")
+            && e.contains("0.267 s apart"),
+        "{e}"
+    );
+}
+
+#[test]
+fn resampling_uses_the_median_length_and_explicit_counts_are_checked() {
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("poses.csv");
+    let mut text = String::from("demo,t,x,y,z,qw,qx,qy,qz\n");
+    for (demo, rows) in [(0, 30), (1, 60)] {
+        for k in 0..rows {
+            let s = k as f64 / (rows - 1) as f64;
+            text += &format!(
+                "{demo},{},{},{},0.05,1,0,0,0\n",
+                s * 2.0,
+                0.1 * s,
+                0.05 * s * s
+            );
+        }
+    }
+    std::fs::write(&csv, text).unwrap();
+    let inputs = [Input::Poses(csv)];
+    // The median of 30 and 60 samples, not the longest.
+    let p = prepare(&inputs, &PrepareOptions::default()).unwrap();
+    assert_eq!(p.demos[0].len(), 45);
+    // A count outside the documented range is refused, not quietly clamped.
+    for samples in [SAMPLES_RANGE.start() - 1, SAMPLES_RANGE.end() + 1] {
+        let opts = PrepareOptions {
+            samples: Some(samples),
+            ..PrepareOptions::default()
+        };
+        let e = prepare(&inputs, &opts).unwrap_err().to_string();
+        assert!(
+            e.contains("samples") && e.contains(&samples.to_string()),
+            "{e}"
+        );
+    }
 }

@@ -36,9 +36,9 @@ fn synthetic_digit_set_learns_a_skill_inside_the_workspace() {
     )
     .unwrap();
     let inputs: Vec<Input> = dirs.into_iter().map(Input::Recording).collect();
-    for align in [Alignment::None, Alignment::Dtw] {
+    for align in Alignment::ALL {
         let opts = PrepareOptions {
-            align,
+            align: Some(align),
             ..Default::default()
         };
         let p = prepare(&inputs, &opts).unwrap();
@@ -70,10 +70,11 @@ fn synthetic_digit_set_learns_a_skill_inside_the_workspace() {
             .iter()
             .map(|d| d.y.column(2).min())
             .fold(f64::INFINITY, f64::min);
-        // (Resampling onto the phase grid can only miss the lowest frame, never go below it.)
+        // (Resampling onto the phase grid can only miss the lowest frame, never go below it; the
+        // lowest frame is a dip of the ~1 mm height noise that a grid can step over.)
         assert!(
-            (0.0007 - 1e-12..0.0007 + 5e-4).contains(&lowest),
-            "lowest {lowest}"
+            (0.0007 - 1e-12..0.0007 + 1.5e-3).contains(&lowest),
+            "{align}: lowest {lowest}"
         );
         for d in &p.demos {
             for r in 0..d.y.nrows() {

@@ -114,7 +114,13 @@ fn default_noise_stays_within_3mm_and_3deg() {
         .unwrap();
         let raw = raw.into_iter().next().unwrap();
         let gt = synth::read_ground_truth(&dir.path().join("ground_truth.csv")).unwrap();
-        let c = pipeline::clean(raw, 1.5, 0.0, &PrepareOptions::default()).unwrap();
+        let c = pipeline::clean(
+            raw,
+            pipeline::DEFAULT_SMOOTH_FRAMES,
+            0.0,
+            &PrepareOptions::default(),
+        )
+        .unwrap();
         assert!(
             c.report.interpolated >= 3,
             "dropped frames and the occlusion are interpolated"

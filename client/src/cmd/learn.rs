@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use mimic_learn::camera::DepthOptions;
+use mimic_learn::error::InvalidOption;
 use mimic_learn::pipeline::{self, Alignment, Input, LearnConfig, PrepareOptions};
 use mimic_learn::workspace::{PlaceOptions, PlacementMode, Workspace};
 use mimic_promp::{FitOptions, ProMp, MAX_BASIS};
@@ -49,14 +50,15 @@ where
 and a rotation vector relative to a reference orientation) from two or more demonstrations, and \
 write it as a skill file for `mimic push`.\n\n\
 Recordings go through the whole pipeline of the paper: hand keypoints + depth → TCP pose → table \
-(robot) frame → gap filling, smoothing and trimming of idle ends → workspace fitting → time \
-normalisation (and optionally DTW) → ProMP. CSV inputs are taken as clean robot-frame poses.\n\n\
+(robot) frame → gap bridging, smoothing and trimming of idle ends → workspace fitting → alignment \
+by progress along the path (the mean keeps the demonstrated shape; the phase slows in turns) → \
+ProMP. CSV inputs are taken as clean robot-frame poses, timed as wanted (time normalisation).\n\n\
 In draw mode the demonstrations are scaled (only if too large) and moved into the workspace box, \
 centred in x–y with their lowest point --z-clearance above the box floor, so the pen touches the \
 sheet. In place mode each demonstration's start is subtracted.\n\n\
 The recording format is described in learn/README.md.",
     after_help = "Examples:\n  mimic learn --format lasa data/lasa/Angle.csv --basis 18 -o angle.json\n  \
-mimic learn --format recording synth/digit_3/demo_* --basis 18 --align dtw -o digit3.json\n  \
+mimic learn --format recording synth/digit_3/demo_* --basis 18 -o digit3.json\n  \
 mimic learn --format recording place/demo_* --mode place --basis 12 -o place.json\n  \
 mimic learn --format lasa Angle.csv -o angle.json --sweep 4:30 --plot fig5.png"
 )]
@@ -76,10 +78,12 @@ pub struct Args {
     /// Ridge factor λ of the per-demonstration weight fit (eq. 8).
     #[arg(long, default_value_t = FitOptions::default().ridge_lambda, value_name = "L")]
     pub lambda: f64,
-    /// Temporal alignment of the demonstrations before learning: `none` (time normalisation
-    /// only) or `dtw` (dynamic time warping against the demonstration of median duration).
-    #[arg(long, default_value_t = PrepareOptions::default().align, value_parser = choice(&Alignment::ALL, Alignment::as_str))]
-    pub align: Alignment,
+    /// Temporal alignment of the demonstrations before learning: `progress` (by progress along
+    /// the path, registered against the mean path; the default for recordings), `none` (time
+    /// normalisation only; the default for CSV inputs) or `dtw` (dynamic time warping against the
+    /// demonstration of median duration).
+    #[arg(long, value_parser = choice(&Alignment::ALL, Alignment::as_str))]
+    pub align: Option<Alignment>,
     /// DTW band half-width as a fraction of the trajectory length.
     #[arg(long, default_value_t = PrepareOptions::default().dtw_band, value_name = "FRACTION")]
     pub dtw_band: f64,
@@ -108,11 +112,17 @@ pub struct Args {
     /// Longest gap (s) without a hand that is bridged by interpolation; longer gaps are an error.
     #[arg(long, default_value_t = PrepareOptions::default().max_gap_s, value_name = "S")]
     pub max_gap: f64,
-    /// Trim idle start/end below this speed (m/s); 0 = off (default: 0.025 for recordings, off for CSV).
-    #[arg(long, value_name = "M_PER_S")]
+    /// Trim idle start/end below this speed (m/s); 0 = off.
+    #[arg(long, value_name = "M_PER_S", help = format!(
+        "Trim idle start/end below this speed (m/s); 0 = off [default: {:?} for recordings, off for CSV]",
+        pipeline::DEFAULT_TRIM_SPEED
+    ))]
     pub trim_speed: Option<f64>,
-    /// Gaussian smoothing of recordings, σ in frames; 0 = off (default: 1.5 for recordings, off for CSV).
-    #[arg(long, value_name = "FRAMES")]
+    /// Smoothing of recordings (local quadratic fit), σ in frames; 0 = off.
+    #[arg(long, value_name = "FRAMES", help = format!(
+        "Smoothing of recordings (local quadratic fit), σ in frames; 0 = off [default: {:?} for recordings, off for CSV]",
+        pipeline::DEFAULT_SMOOTH_FRAMES
+    ))]
     pub smooth: Option<f64>,
     /// Recordings: radius (pixels) of the depth median window at each reference keypoint (1 → 3×3).
     #[arg(long, default_value_t = DepthOptions::default().window_radius, value_name = "R")]
@@ -121,9 +131,13 @@ pub struct Args {
     #[arg(long, default_value_t = DepthOptions::default().surface_to_joint_m, value_name = "M")]
     pub surface_offset: f64,
     /// Samples per demo on the common phase grid (default: the median demo length).
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", help = format!(
+        "Samples per demo on the common phase grid, {}..={} [default: the median demo length, within that range]",
+        pipeline::SAMPLES_RANGE.start(),
+        pipeline::SAMPLES_RANGE.end()
+    ))]
     pub samples: Option<usize>,
-    /// Output skill file.
+    /// Output skill file (its folder is created if missing).
     #[arg(short, long, value_name = "skill.json")]
     pub output: PathBuf,
     /// Also fit every basis count in A..=B and report fit error, reproduction error and
@@ -137,6 +151,15 @@ pub struct Args {
 
 fn usage(msg: impl Into<String>) -> anyhow::Error {
     Exit::new(UNAVAILABLE, msg).into()
+}
+
+/// Creates the folder `path` is to be written in, if it does not exist yet.
+fn create_parent(path: &std::path::Path) -> anyhow::Result<()> {
+    match path.parent() {
+        Some(dir) if !dir.as_os_str().is_empty() => std::fs::create_dir_all(dir)
+            .with_context(|| format!("creating the output folder {}", dir.display())),
+        _ => Ok(()),
+    }
 }
 
 fn parse_workspace(text: &str) -> anyhow::Result<Workspace> {
@@ -195,69 +218,17 @@ fn skill_name(args: &Args) -> anyhow::Result<String> {
             })
             .unwrap_or_else(|| "skill".into()),
     };
-    if name.is_empty()
-        || name.len() > 63
-        || !name
-            .chars()
-            .all(|c| c.is_ascii_alphanumeric() || "_.-".contains(c))
-    {
-        return Err(usage(format!(
-            "--name {name:?}: use 1..=63 characters of A-Z a-z 0-9 _ . -"
-        )));
-    }
+    mimic_promp::skill::check_name(&name).map_err(|m| usage(format!("--name {m}")))?;
     Ok(name)
 }
 
-/// Builds the pipeline options from the flags (usage errors exit with code 2).
+/// Builds the pipeline options from the flags (usage errors exit with code 2). The values are
+/// checked by [`learn_config`], with the library's rules.
 pub fn prepare_options(args: &Args) -> anyhow::Result<PrepareOptions> {
     let workspace = match &args.workspace {
         Some(w) => parse_workspace(w)?,
         None => Workspace::default_for(args.mode),
     };
-    let z_clearance = args.z_clearance;
-    if !(z_clearance.is_finite()
-        && z_clearance >= 0.0
-        && z_clearance < workspace.max.z - workspace.min.z)
-    {
-        return Err(usage(format!(
-            "--z-clearance {z_clearance}: must be ≥ 0 and below the workspace height"
-        )));
-    }
-    for (flag, v) in [
-        ("--max-gap", Some(args.max_gap)),
-        ("--trim-speed", args.trim_speed),
-        ("--smooth", args.smooth),
-    ] {
-        if let Some(v) = v {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(usage(format!("{flag} {v}: must be a finite number ≥ 0")));
-            }
-        }
-    }
-    if args.depth_window > mimic_learn::camera::MAX_WINDOW_RADIUS {
-        return Err(usage(format!(
-            "--depth-window {}: at most {}",
-            args.depth_window,
-            mimic_learn::camera::MAX_WINDOW_RADIUS
-        )));
-    }
-    if !(args.surface_offset.is_finite() && (0.0..0.05).contains(&args.surface_offset)) {
-        return Err(usage(format!(
-            "--surface-offset {}: must be in [0, 0.05) m",
-            args.surface_offset
-        )));
-    }
-    if !(args.dtw_band > 0.0 && args.dtw_band <= 1.0) {
-        return Err(usage(format!(
-            "--dtw-band {}: must be in (0, 1]",
-            args.dtw_band
-        )));
-    }
-    if let Some(s) = args.samples {
-        if !(20..=2000).contains(&s) {
-            return Err(usage(format!("--samples {s}: must be in 20..=2000")));
-        }
-    }
     let table = match &args.table {
         Some(p) => Some(
             mimic_learn::io::read_table(p)
@@ -269,7 +240,7 @@ pub fn prepare_options(args: &Args) -> anyhow::Result<PrepareOptions> {
         place: PlaceOptions {
             mode: args.mode,
             workspace,
-            z_clearance,
+            z_clearance: args.z_clearance,
         },
         align: args.align,
         dtw_band: args.dtw_band,
@@ -287,35 +258,55 @@ pub fn prepare_options(args: &Args) -> anyhow::Result<PrepareOptions> {
     })
 }
 
-fn check_basis(n: usize, flag: &str) -> anyhow::Result<()> {
-    if !(1..=MAX_BASIS).contains(&n) {
-        return Err(usage(format!(
-            "{flag} {n}: outside 1..={MAX_BASIS} basis functions per dimension"
-        )));
-    }
-    Ok(())
+/// The flag that sets a [`LearnConfig`] field (the names of [`InvalidOption::field`]).
+fn flag_of(field: &str) -> Option<&'static str> {
+    Some(match field {
+        "prepare.place.workspace" => "--workspace",
+        "prepare.place.z_clearance" => "--z-clearance",
+        "prepare.samples" => "--samples",
+        "prepare.max_gap_s" => "--max-gap",
+        "prepare.trim_speed" => "--trim-speed",
+        "prepare.smooth_frames" => "--smooth",
+        "prepare.dtw_band" => "--dtw-band",
+        "prepare.depth.window_radius" => "--depth-window",
+        "prepare.depth.surface_to_joint_m" => "--surface-offset",
+        "fit.n_basis" => "--basis",
+        "fit.width" => "--width",
+        "fit.ridge_lambda" => "--lambda",
+        "duration_s" => "--duration",
+        _ => return None,
+    })
+}
+
+/// The learning configuration of the flags, checked by the library's rule
+/// ([`LearnConfig::validate`]); a bad value is a usage error naming its flag (exit code 2).
+pub fn learn_config(args: &Args) -> anyhow::Result<LearnConfig> {
+    let config = LearnConfig {
+        prepare: prepare_options(args)?,
+        fit: FitOptions {
+            n_basis: args.basis,
+            width: args.width,
+            ridge_lambda: args.lambda,
+            ..FitOptions::default()
+        },
+        duration_s: args.duration,
+    };
+    config
+        .validate()
+        .map_err(|InvalidOption { field, reason }| {
+            usage(match flag_of(&field) {
+                Some(flag) => format!("{flag}: {reason}"),
+                None => format!("option {field}: {reason}"),
+            })
+        })?;
+    Ok(config)
 }
 
 /// Runs `mimic learn`.
 pub fn run(args: &Args, global: &Global) -> anyhow::Result<()> {
-    check_basis(args.basis, "--basis")?;
-    if !(args.width.is_finite() && args.width > 0.0) {
-        return Err(usage(format!(
-            "--width {}: must be a positive number (the paper uses 0.01)",
-            args.width
-        )));
-    }
-    if !(args.lambda.is_finite() && args.lambda >= 0.0) {
-        return Err(usage(format!("--lambda {}: must be ≥ 0", args.lambda)));
-    }
-    if let Some(d) = args.duration {
-        if !(d.is_finite() && d > 0.0) {
-            return Err(usage(format!("--duration {d}: must be > 0 seconds")));
-        }
-    }
+    let config = learn_config(args)?;
     let sweep = args.sweep.as_deref().map(parse_sweep).transpose()?;
     let name = skill_name(args)?;
-    let opts = prepare_options(args)?;
     let inputs: Vec<Input> = args
         .inputs
         .iter()
@@ -325,24 +316,15 @@ pub fn run(args: &Args, global: &Global) -> anyhow::Result<()> {
             Format::Recording => Input::Recording(p.clone()),
         })
         .collect();
-    let fit = FitOptions {
-        n_basis: args.basis,
-        width: args.width,
-        ridge_lambda: args.lambda,
-        ..FitOptions::default()
-    };
-    let config = LearnConfig {
-        prepare: opts,
-        fit,
-        duration_s: args.duration,
-    };
+    let fit = config.fit;
     let learned =
         pipeline::learn_skill(&name, &inputs, &config).context("learning the demonstrations")?;
     let prepared = &learned.prepared;
+    create_parent(&args.output)?;
     learned
         .skill
         .save(&args.output)
-        .with_context(|| format!("writing {}", args.output.display()))?;
+        .context("writing the skill file")?;
 
     let mut rows = Vec::new();
     let mut plot_path = None;
@@ -364,6 +346,7 @@ pub fn run(args: &Args, global: &Global) -> anyhow::Result<()> {
             .plot
             .clone()
             .unwrap_or_else(|| args.output.with_extension("sweep.png"));
+        create_parent(&path)?;
         figures::sweep_plot(&path, &rows)
             .with_context(|| format!("writing the sweep plot {}", path.display()))?;
         plot_path = Some(path);
@@ -384,6 +367,7 @@ pub fn run(args: &Args, global: &Global) -> anyhow::Result<()> {
             "name": name,
             "duration_s": learned.skill.duration_s,
             "samples_per_demo": prepared.demos[0].y.nrows(),
+            "alignment": prepared.alignment,
             "placement": learned.skill.placement,
             "reference_orientation_wxyz": learned.skill.reference_orientation_wxyz,
             "demos": prepared.reports,
@@ -394,9 +378,10 @@ pub fn run(args: &Args, global: &Global) -> anyhow::Result<()> {
     } else {
         let pl = &learned.skill.placement;
         println!(
-            "learned skill {name:?} from {} demonstrations ({} samples each), {} basis functions per dimension",
+            "learned skill {name:?} from {} demonstrations ({} samples each, aligned: {}), {} basis functions per dimension",
             prepared.demos.len(),
             prepared.demos[0].y.nrows(),
+            prepared.alignment,
             args.basis
         );
         println!(
@@ -482,6 +467,7 @@ mod tests {
         let cli = Cli::parse_from(["mimic", "--format", "lasa", "a.csv", "-o", "a.json"]);
         let opts = prepare_options(&cli.args).unwrap();
         assert_eq!(opts, PrepareOptions::default());
+        assert_eq!(learn_config(&cli.args).unwrap(), LearnConfig::default());
         let fit = FitOptions::default();
         assert_eq!(
             (cli.args.basis, cli.args.width, cli.args.lambda),
@@ -493,7 +479,7 @@ mod tests {
         ]);
         assert_eq!(
             (cli.args.mode, cli.args.align),
-            (PlacementMode::Place, Alignment::Dtw)
+            (PlacementMode::Place, Some(Alignment::Dtw))
         );
         assert_eq!(
             prepare_options(&cli.args).unwrap().place.workspace,
@@ -503,5 +489,54 @@ mod tests {
             "mimic", "--format", "lasa", "a.csv", "-o", "a.json", "--mode", "fly"
         ])
         .is_err());
+    }
+
+    #[test]
+    fn bad_values_are_refused_by_the_library_rule_and_named_by_flag() {
+        use clap::Parser;
+        #[derive(clap::Parser)]
+        struct Cli {
+            #[command(flatten)]
+            args: Args,
+        }
+        for (flag, value) in [
+            ("--samples", "10"),
+            ("--samples", "2001"),
+            ("--smooth", "-1"),
+            ("--max-gap", "nan"),
+            ("--trim-speed", "-0.1"),
+            ("--dtw-band", "0"),
+            ("--depth-window", "9"),
+            ("--surface-offset", "0.06"),
+            ("--z-clearance", "1"),
+            ("--basis", "0"),
+            ("--width", "0"),
+            ("--lambda", "-1"),
+            ("--duration", "0"),
+        ] {
+            let given = format!("{flag}={value}");
+            let cli =
+                Cli::parse_from(["mimic", "--format", "lasa", "a.csv", "-o", "a.json", &given]);
+            // The library's rule for the same configuration, as the CLI must report it.
+            let mut config = LearnConfig::default();
+            let built = prepare_options(&cli.args).unwrap();
+            config.prepare = built;
+            config.fit = FitOptions {
+                n_basis: cli.args.basis,
+                width: cli.args.width,
+                ridge_lambda: cli.args.lambda,
+                ..FitOptions::default()
+            };
+            config.duration_s = cli.args.duration;
+            let rule = config.validate().expect_err(flag);
+            assert_eq!(flag_of(&rule.field), Some(flag), "{rule}");
+            let err = learn_config(&cli.args).expect_err(flag);
+            assert_eq!(
+                crate::exit::code_of(&err),
+                UNAVAILABLE,
+                "{flag}: a usage error"
+            );
+            assert_eq!(err.to_string(), format!("{flag}: {}", rule.reason));
+        }
     }
 }
