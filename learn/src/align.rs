@@ -181,15 +181,34 @@ pub fn dtw_path(
     Ok(path)
 }
 
-/// Aligns `demo` to `reference` (both N×d, time-normalised): DTW gives a coarse warp, then each
-/// reference sample's match is refined to sub-sample precision (closest point on the demo's
-/// Catmull-Rom curve within ±2 samples, kept monotone) and the demo is resampled there.
-/// Row i of the result is the demo's state matching reference row i.
+/// Aligns `demo` to `reference` (both N×d, time-normalised): the demo resampled at the warp of
+/// [`dtw_warp`]. Row i of the result is the demo's state matching reference row i.
 pub fn dtw_align(
     reference: &DMatrix<f64>,
     demo: &DMatrix<f64>,
     opts: &DtwOptions,
 ) -> Result<DMatrix<f64>, String> {
+    let taus = dtw_warp(reference, demo, opts)?;
+    let d = demo.ncols();
+    let mut buf = vec![0.0; d];
+    let mut out = DMatrix::zeros(taus.len(), d);
+    for (i, &tau) in taus.iter().enumerate() {
+        catmull_rom(demo, tau, &mut buf);
+        for k in 0..d {
+            out[(i, k)] = buf[k];
+        }
+    }
+    Ok(out)
+}
+
+/// The warp of [`dtw_align`]: for each reference row, the fractional demo row matching it. DTW
+/// gives a coarse warp, then each match is refined to sub-sample precision (closest point on the
+/// demo's Catmull-Rom curve within ±2 samples, kept monotone); the ends match the ends.
+pub fn dtw_warp(
+    reference: &DMatrix<f64>,
+    demo: &DMatrix<f64>,
+    opts: &DtwOptions,
+) -> Result<Vec<f64>, String> {
     let path = dtw_path(reference, demo, opts)?;
     let n = reference.nrows();
     let d = reference.ncols();
@@ -200,7 +219,7 @@ pub fn dtw_align(
     }
     let w = |k: usize| opts.weights.get(k).copied().unwrap_or(1.0);
     let mut buf = vec![0.0; d];
-    let mut out = DMatrix::zeros(n, d);
+    let mut taus = Vec::with_capacity(n);
     let mut prev = 0.0f64;
     for i in 0..n {
         let coarse = sum[i] / cnt[i].max(1) as f64;
@@ -218,12 +237,9 @@ pub fn dtw_align(
             golden_min(&mut f, lo, hi, 1e-12)
         };
         prev = tau;
-        catmull_rom(demo, tau, &mut buf);
-        for k in 0..d {
-            out[(i, k)] = buf[k];
-        }
+        taus.push(tau);
     }
-    Ok(out)
+    Ok(taus)
 }
 
 /// Golden-section search for a minimum of `f` on `[lo, hi]`, until the bracket is narrower than

@@ -277,6 +277,11 @@ pub struct Prepared {
     pub duration_s: f64,
     /// The alignment used.
     pub alignment: Alignment,
+    /// Per demo (input order), the time stamp (s, on the demonstration's own clock) each sample
+    /// of its grid was taken at: where the demonstration was at each phase. Anything else known
+    /// per frame (e.g. a recording's ground truth) sampled at these times lines up with `demos`.
+    /// A sample imputed over a bridged gap stands for the hand at its time.
+    pub sample_times: Vec<Vec<f64>>,
     /// Sources, in input order.
     pub sources: Vec<String>,
 }
@@ -540,7 +545,13 @@ pub fn prepare_clean(
             DMatrix::from_fn(rows.len(), 6, |i, k| rows[i][k])
         })
         .collect();
-    let grids: Vec<DMatrix<f64>> = match align {
+    // Per demo, the fractional frame each grid sample is taken at (frame index for progress,
+    // grid row of the time normalisation for DTW, turned into times below).
+    let uniform = |c: &CleanDemo, row: f64| {
+        let (t0, t1) = (c.t[0], c.t[c.t.len() - 1]);
+        t0 + (t1 - t0) * row / (n - 1).max(1) as f64
+    };
+    let (grids, sample_times): (Vec<DMatrix<f64>>, Vec<Vec<f64>>) = match align {
         Alignment::Progress => {
             let tracks: Vec<Track> = cleaned
                 .iter()
@@ -551,13 +562,28 @@ pub fn prepare_clean(
                     bridged: &c.bridged,
                 })
                 .collect();
-            progress::align_by_progress(&tracks, n)
+            let aligned = progress::align_by_progress(&tracks, n);
+            let times = cleaned
+                .iter()
+                .zip(&aligned.at)
+                .map(|(c, at)| {
+                    let index: Vec<f64> = (0..c.t.len()).map(|k| k as f64).collect();
+                    at.iter()
+                        .map(|&x| progress::interp(&index, &c.t, x))
+                        .collect()
+                })
+                .collect();
+            (aligned.rows, times)
         }
         Alignment::None | Alignment::Dtw => {
             let mut grids: Vec<DMatrix<f64>> = cleaned
                 .iter()
                 .zip(&rows)
                 .map(|(c, y)| align::normalise_time(&c.t, y, n))
+                .collect();
+            let mut times: Vec<Vec<f64>> = cleaned
+                .iter()
+                .map(|c| (0..n).map(|j| uniform(c, j as f64)).collect())
                 .collect();
             if align == Alignment::Dtw {
                 let mut order: Vec<usize> = (0..cleaned.len()).collect();
@@ -573,13 +599,22 @@ pub fn prepare_clean(
                 // Rotation vectors in rad weigh like 2 cm per rad against positions in m.
                 dtw.weights = vec![1.0, 1.0, 1.0, 4e-4, 4e-4, 4e-4];
                 let reference = grids[r].clone();
-                for (i, g) in grids.iter_mut().enumerate() {
+                for (i, (g, times)) in grids.iter_mut().zip(&mut times).enumerate() {
                     if i != r {
-                        *g = align::dtw_align(&reference, g, &dtw).map_err(LearnError::Demos)?;
+                        let taus =
+                            align::dtw_warp(&reference, g, &dtw).map_err(LearnError::Demos)?;
+                        let mut row = vec![0.0; g.ncols()];
+                        let mut warped = DMatrix::zeros(n, g.ncols());
+                        for (j, &tau) in taus.iter().enumerate() {
+                            align::catmull_rom(g, tau, &mut row);
+                            warped.row_mut(j).copy_from_slice(&row);
+                            times[j] = uniform(&cleaned[i], tau);
+                        }
+                        *g = warped;
                     }
                 }
             }
-            grids
+            (grids, times)
         }
     };
     let duration_s =
@@ -609,6 +644,7 @@ pub fn prepare_clean(
         reports: cleaned.into_iter().map(|c| c.report).collect(),
         duration_s,
         alignment: align,
+        sample_times,
     })
 }
 

@@ -34,7 +34,7 @@
 use glam::DVec3;
 use nalgebra::DMatrix;
 
-use crate::align::{golden_min, normalise_time};
+use crate::align::golden_min;
 
 /// Pieces of each demonstration's monotone progress warp.
 pub const REGISTRATION_SEGMENTS: usize = 4;
@@ -66,6 +66,32 @@ impl Track<'_> {
     fn position(&self, k: usize) -> DVec3 {
         DVec3::new(self.rows[(k, 0)], self.rows[(k, 1)], self.rows[(k, 2)])
     }
+
+    /// The rotation vector of sample `k` (zero without orientation columns).
+    fn rotation(&self, k: usize) -> DVec3 {
+        if self.rows.ncols() < 6 {
+            return DVec3::ZERO;
+        }
+        DVec3::new(self.rows[(k, 3)], self.rows[(k, 4)], self.rows[(k, 5)])
+    }
+
+    /// Length of the step from sample `k` to `k + 1`: the distance moved, with the tool's turn
+    /// counted as [`TURN_LENGTH_M`] per radian (so turning in place takes time too).
+    fn step(&self, k: usize) -> f64 {
+        step_length(
+            self.position(k + 1) - self.position(k),
+            self.rotation(k + 1) - self.rotation(k),
+        )
+    }
+}
+
+/// Path length a turn of the tool by one radian counts as (m): the tool's tip, 2 cm out, moves
+/// that far, so a motion that turns the tool in place still takes phase (and time), instead of
+/// being squeezed into an instant the arm could not follow.
+pub const TURN_LENGTH_M: f64 = 0.02;
+
+fn step_length(dp: DVec3, dr: DVec3) -> f64 {
+    (dp.length_squared() + (TURN_LENGTH_M * TURN_LENGTH_M) * dr.length_squared()).sqrt()
 }
 
 /// The fraction of the path covered at each sample of `track` (0 at the first, 1 at the last,
@@ -78,7 +104,7 @@ pub fn progress(track: &Track) -> Option<Vec<f64>> {
         return None;
     }
     let bridged = |k: usize| track.bridged.get(k).copied().unwrap_or(false);
-    let step = |k: usize| (track.position(k + 1) - track.position(k)).length();
+    let step = |k: usize| track.step(k);
     // Mean speed of up to GAP_SPEED_STEPS observed steps from sample `from` in direction `dir`.
     let speed_from = |from: usize, dir: isize| -> Option<f64> {
         let (mut len, mut dt, mut k) = (0.0, 0.0, from as isize);
@@ -141,7 +167,7 @@ pub fn progress(track: &Track) -> Option<Vec<f64>> {
 
 /// Linear interpolation of the samples `(xs[k], ys[k])` at `x`, with `xs` non-decreasing;
 /// clamped to the first and last sample outside their range.
-pub(crate) fn interp(xs: &[f64], ys: &[f64], x: f64) -> f64 {
+pub fn interp(xs: &[f64], ys: &[f64], x: f64) -> f64 {
     let n = xs.len().min(ys.len());
     if n == 0 {
         return 0.0;
@@ -180,13 +206,20 @@ impl Path<'_> {
 
     /// Position at progress `sigma` (linear between samples).
     fn position_at(&self, sigma: f64) -> DVec3 {
+        self.at(sigma, |t, k| t.position(k))
+    }
+
+    /// Rotation vector at progress `sigma` (linear between samples).
+    fn rotation_at(&self, sigma: f64) -> DVec3 {
+        self.at(sigma, |t, k| t.rotation(k))
+    }
+
+    fn at(&self, sigma: f64, of: impl Fn(&Track, usize) -> DVec3) -> DVec3 {
         let u = self.index_at(sigma);
         let last = self.index.len() - 1;
         let a = (u.floor() as usize).min(last.saturating_sub(1));
         let b = (a + 1).min(last);
-        self.track
-            .position(a)
-            .lerp(self.track.position(b), u - a as f64)
+        of(&self.track, a).lerp(of(&self.track, b), u - a as f64)
     }
 }
 
@@ -310,8 +343,9 @@ fn register(paths: &[&Path], u: &[f64]) -> Vec<Warp> {
 }
 
 /// The mean path's parameter at each phase of the grid `n` points long: the phase density along
-/// the path is `ds · (κ + κ₀)^p` (see the module docs). `mean` is sampled at parameters `u`.
-fn phase_to_path(mean: &[DVec3], u: &[f64], n: usize) -> Vec<f64> {
+/// the path is `ds · (κ + κ₀)^p` (see the module docs), ds counting the tool's turn `turn` as
+/// [`TURN_LENGTH_M`] per radian. `mean` and `turn` are sampled at parameters `u`.
+fn phase_to_path(mean: &[DVec3], turn: &[DVec3], u: &[f64], n: usize) -> Vec<f64> {
     let m = mean.len();
     let grid = |j: usize| j as f64 / (n - 1).max(1) as f64;
     if m < 3 {
@@ -335,7 +369,7 @@ fn phase_to_path(mean: &[DVec3], u: &[f64], n: usize) -> Vec<f64> {
         .collect();
     let mut cum = vec![0.0; m];
     for j in 1..m {
-        let ds = (mean[j] - mean[j - 1]).length();
+        let ds = step_length(mean[j] - mean[j - 1], turn[j] - turn[j - 1]);
         let k = 0.5 * (kappa[j] + kappa[j - 1]);
         cum[j] = cum[j - 1] + ds * (k + CURVATURE_FLOOR_PER_M).powf(CURVATURE_EXPONENT);
     }
@@ -359,9 +393,18 @@ fn sample_rows(track: &Track, at: f64, out: &mut DMatrix<f64>, j: usize) {
     }
 }
 
+/// Demonstrations on the common phase grid.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Aligned {
+    /// Per demonstration, row j = its state at phase `j / (n − 1)`.
+    pub rows: Vec<DMatrix<f64>>,
+    /// Per demonstration, the (fractional) sample index each grid row was taken at.
+    pub at: Vec<Vec<f64>>,
+}
+
 /// Aligns `tracks` by progress along their paths onto a common grid of `n` samples (see the
-/// module docs). Row j of result i is demonstration i's state at phase `j / (n − 1)`.
-pub fn align_by_progress(tracks: &[Track], n: usize) -> Vec<DMatrix<f64>> {
+/// module docs).
+pub fn align_by_progress(tracks: &[Track], n: usize) -> Aligned {
     let n = n.max(2);
     let paths: Vec<Option<Path>> = tracks
         .iter()
@@ -389,7 +432,18 @@ pub fn align_by_progress(tracks: &[Track], n: usize) -> Vec<DMatrix<f64>> {
                     / moving.len() as f64
             })
             .collect();
-        let along = phase_to_path(&mean, &u, n);
+        let turn: Vec<DVec3> = u
+            .iter()
+            .map(|&x| {
+                moving
+                    .iter()
+                    .zip(&warps)
+                    .map(|(p, w)| p.rotation_at(w.at(x)))
+                    .sum::<DVec3>()
+                    / moving.len() as f64
+            })
+            .collect();
+        let along = phase_to_path(&mean, &turn, &u, n);
         let mut next = warps.iter();
         for (slot, path) in at.iter_mut().zip(&paths) {
             if let (Some(p), Some(w)) = (path, path.as_ref().and_then(|_| next.next())) {
@@ -397,36 +451,49 @@ pub fn align_by_progress(tracks: &[Track], n: usize) -> Vec<DMatrix<f64>> {
             }
         }
     }
+    // A demonstration without a path keeps its time normalisation.
+    let at: Vec<Vec<f64>> = tracks
+        .iter()
+        .zip(at)
+        .map(|(track, at)| {
+            at.unwrap_or_else(|| {
+                let last = track.rows.nrows().min(track.t.len()) - 1;
+                let (t0, t1) = (track.t[0], track.t[last]);
+                let index: Vec<f64> = (0..=last).map(|k| k as f64).collect();
+                (0..n)
+                    .map(|j| {
+                        let time = t0 + (t1 - t0) * j as f64 / (n - 1) as f64;
+                        interp(&track.t[..=last], &index, time)
+                    })
+                    .collect()
+            })
+        })
+        .collect();
     let mut out: Vec<DMatrix<f64>> = tracks
         .iter()
         .zip(&at)
-        .map(|(track, at)| match at {
-            Some(at) => {
-                let mut m = DMatrix::zeros(n, track.rows.ncols());
-                for (j, &x) in at.iter().enumerate() {
-                    sample_rows(track, x, &mut m, j);
-                }
-                m
+        .map(|(track, at)| {
+            let mut m = DMatrix::zeros(n, track.rows.ncols());
+            for (j, &x) in at.iter().enumerate() {
+                sample_rows(track, x, &mut m, j);
             }
-            None => normalise_time(track.t, track.rows, n),
+            m
         })
         .collect();
     let observed: Vec<Vec<bool>> = tracks
         .iter()
         .zip(&at)
-        .map(|(track, at)| match at {
-            Some(at) => at
-                .iter()
+        .map(|(track, at)| {
+            at.iter()
                 .map(|&x| {
                     let b = |k: usize| track.bridged.get(k).copied().unwrap_or(false);
                     !(b(x.floor() as usize) || b(x.ceil() as usize))
                 })
-                .collect(),
-            None => vec![true; n],
+                .collect()
         })
         .collect();
     fill_bridged_from_others(&mut out, &observed);
-    out
+    Aligned { rows: out, at }
 }
 
 /// Replaces each run of unobserved grid samples of a demonstration by the mean of the other
@@ -485,6 +552,7 @@ fn fill_bridged_from_others(out: &mut [DMatrix<f64>], observed: &[Vec<bool>]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::align::normalise_time;
 
     fn track_rows(points: &[DVec3]) -> DMatrix<f64> {
         DMatrix::from_fn(points.len(), 3, |r, c| points[r][c])
@@ -561,7 +629,7 @@ mod tests {
             },
         ];
         let time = [normalise_time(&t, &a, 80), normalise_time(&t, &b, 80)];
-        let aligned = align_by_progress(&tracks, 80);
+        let aligned = align_by_progress(&tracks, 80).rows;
         let gap = |m: &[DMatrix<f64>]| (&m[0] - &m[1]).abs().max();
         assert!(gap(&time) > 0.01, "the timings differ: {}", gap(&time));
         assert!(gap(&aligned) < 5e-4, "aligned: {}", gap(&aligned));
@@ -619,7 +687,7 @@ mod tests {
                 bridged: &none,
             },
         ];
-        let out = align_by_progress(&tracks, n);
+        let out = align_by_progress(&tracks, n).rows;
         // The three differ only by their x offsets: demo 0 aligned, moved by the offset, must
         // lie on demo 1 aligned, the bridged stretch included.
         let moved = |m: &DMatrix<f64>, dx: f64| {

@@ -216,3 +216,47 @@ fn synthetic_gaps_fit_the_default_max_gap() {
         }
     }
 }
+
+/// Each grid sample's time stamp says where the demonstration was at that phase, for every
+/// alignment: the ground truth at those times, placed like the demonstrations, is the sample.
+#[test]
+fn sample_times_line_up_with_ground_truth() {
+    use mimic_synth::{Noise, Task};
+    let root = tempfile::tempdir().unwrap();
+    let so = SynthOptions {
+        seed: 8,
+        noise: Noise::NONE,
+        camera_landmarks: true,
+        ..Default::default()
+    };
+    let mut inputs = Vec::new();
+    let mut truth = Vec::new();
+    for i in 0..4 {
+        let d = root.path().join(format!("demo_{i}"));
+        synth::write_recording(&synth::generate(Task::Digit(5), i, &so), &d).unwrap();
+        truth.push(synth::read_ground_truth(&d.join("ground_truth.csv")).unwrap());
+        inputs.push(Input::Recording(d));
+    }
+    for align in Alignment::ALL {
+        let opts = PrepareOptions {
+            align: Some(align),
+            ..Default::default()
+        };
+        let p = prepare(&inputs, &opts).unwrap();
+        let mut worst: f64 = 0.0;
+        for (i, (d, times)) in p.demos.iter().zip(&p.sample_times).enumerate() {
+            assert_eq!(times.len(), d.len());
+            for (r, &t) in times.iter().enumerate() {
+                // Ground truth between its frames, linearly.
+                let gt = &truth[i];
+                let k = gt.partition_point(|g| g.t <= t).clamp(1, gt.len() - 1) - 1;
+                let s = ((t - gt[k].t) / (gt[k + 1].t - gt[k].t)).clamp(0.0, 1.0);
+                let want = gt[k].tcp.position.lerp(gt[k + 1].tcp.position, s);
+                let want = p.applied.map(i, want);
+                let got = glam::DVec3::new(d.y[(r, 0)], d.y[(r, 1)], d.y[(r, 2)]);
+                worst = worst.max((got - want).length());
+            }
+        }
+        assert!(worst < 1e-3, "{align}: {worst} m");
+    }
+}
