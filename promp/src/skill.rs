@@ -10,20 +10,22 @@ use serde::{Deserialize, Serialize};
 use crate::model::min_eigenvalue;
 use crate::{Basis, ProMp, SymmetricMatrix, MAX_BASIS, MAX_DIMS};
 
-/// Version written by this library; files with another version are rejected. Version 2: basis
-/// centres at the interval midpoints `(i + ½)/n` (version 1 had them on both ends, `i/(n−1)`).
-pub const SKILL_FORMAT_VERSION: u32 = 2;
+/// Version written by this library; files with another version are rejected, because the weights
+/// of a skill only mean something for the basis layout they were fitted with. Version 3: basis
+/// centres from end to end, `i/(n−1)` (version 2 had them at the interval midpoints `(i + ½)/n`;
+/// version 1 had end-to-end centres but older placement fields).
+pub const SKILL_FORMAT_VERSION: u32 = 3;
 
 /// Errors reading, writing or validating a skill file.
 #[derive(Debug, thiserror::Error)]
 pub enum SkillError {
     /// The file could not be read or written.
-    #[error("{path}: {source}")]
+    #[error("{}: {error}", path.display())]
     Io {
         /// File concerned.
         path: PathBuf,
-        /// Underlying error.
-        source: std::io::Error,
+        /// Underlying error (part of the message, not repeated as `source()`).
+        error: std::io::Error,
     },
     /// The text is not valid JSON for a skill file.
     #[error("{origin}: line {line}, column {column}: {message}")]
@@ -62,6 +64,26 @@ pub enum SkillError {
         /// What is wrong.
         error: Box<SkillError>,
     },
+}
+
+/// The rule for skill names: 1..=63 bytes of `[A-Za-z0-9_.-]` (so a name fits the IPC schema and
+/// any file system). `Err` says what is wrong.
+pub fn check_name(name: &str) -> Result<(), String> {
+    if name.is_empty() || name.len() > 63 {
+        return Err(format!(
+            "{name:?}: length {} outside 1..=63 bytes",
+            name.len()
+        ));
+    }
+    if let Some(ch) = name
+        .chars()
+        .find(|c| !(c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.')))
+    {
+        return Err(format!(
+            "{name:?}: character {ch:?} not allowed; use letters, digits, '_', '-', '.'"
+        ));
+    }
+    Ok(())
 }
 
 fn invalid(field: impl Into<String>, reason: impl Into<String>) -> SkillError {
@@ -347,22 +369,7 @@ impl SkillFile {
                 expected: SKILL_FORMAT_VERSION,
             });
         }
-        if self.name.is_empty() || self.name.len() > 63 {
-            return Err(invalid(
-                "name",
-                format!("length {} outside 1..=63", self.name.len()),
-            ));
-        }
-        if let Some(ch) = self
-            .name
-            .chars()
-            .find(|c| !(c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.')))
-        {
-            return Err(invalid(
-                "name",
-                format!("character {ch:?} not allowed; use letters, digits, '_', '-', '.'"),
-            ));
-        }
+        check_name(&self.name).map_err(|reason| invalid("name", reason))?;
         let dims = self.dims.len();
         if dims == 0 || dims > MAX_DIMS {
             return Err(invalid(
@@ -496,9 +503,9 @@ impl SkillFile {
     /// Reads and validates a skill file.
     pub fn load(path: impl AsRef<Path>) -> Result<SkillFile, SkillError> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| SkillError::Io {
+        let text = std::fs::read_to_string(path).map_err(|error| SkillError::Io {
             path: path.to_path_buf(),
-            source,
+            error,
         })?;
         Self::from_json_str_named(&text, &path.display().to_string())
     }
@@ -508,9 +515,9 @@ impl SkillFile {
         self.validate()?;
         let path = path.as_ref();
         let text = self.to_json_string()?;
-        std::fs::write(path, text + "\n").map_err(|source| SkillError::Io {
+        std::fs::write(path, text + "\n").map_err(|error| SkillError::Io {
             path: path.to_path_buf(),
-            source,
+            error,
         })
     }
 }

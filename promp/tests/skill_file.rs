@@ -156,8 +156,9 @@ fn each_malformed_field_is_named() {
     s.provenance.log_likelihood = f64::NEG_INFINITY;
     expect_invalid(&s, "provenance.log_likelihood", "not finite");
     let mut s = good.clone();
-    // Version 1 files (basis centres on both ends) are refused, as is any other version.
-    for version in [1, SKILL_FORMAT_VERSION + 1] {
+    // Version 2 files (basis centres at the interval midpoints) and version 1 files are
+    // refused, as is any newer version.
+    for version in [1, 2, SKILL_FORMAT_VERSION + 1] {
         s.format_version = version;
         assert!(matches!(
             s.validate(),
@@ -197,4 +198,33 @@ fn json_errors_name_file_line_and_field() {
     std::fs::write(&path, &bad).unwrap();
     let msg = SkillFile::load(&path).unwrap_err().to_string();
     assert!(msg.contains("broken.json: basis.n: 0 outside"), "{msg}");
+}
+
+#[test]
+fn a_write_error_names_the_file_and_its_cause_once() {
+    let (_, s) = skill();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("missing/wave.json");
+    let err = s.save(&path).unwrap_err();
+    assert!(matches!(err, SkillError::Io { .. }), "{err}");
+    let text = err.to_string();
+    assert!(
+        text.contains("missing/wave.json") && text.contains("os error"),
+        "{text}"
+    );
+    // The cause is part of the message; handing it out again as `source()` would print it twice
+    // in an error chain.
+    assert!(std::error::Error::source(&err).is_none(), "{text}");
+}
+
+#[test]
+fn names_follow_one_rule() {
+    use mimic_promp::skill::check_name;
+    assert!(check_name("digit_3.v2-a").is_ok());
+    for bad in ["", "with space", "slash/name", &"x".repeat(64)] {
+        assert!(check_name(bad).is_err(), "{bad:?}");
+    }
+    let (_, mut s) = skill();
+    s.name = "é".into();
+    assert!(matches!(s.validate(), Err(SkillError::Invalid { field, .. }) if field == "name"));
 }
