@@ -71,29 +71,58 @@ pub fn shape_of_mean(truth: &[TruthPath], promp: &ProMp) -> Option<ShapeMetrics>
     compare_shapes(&demos, &mean)
 }
 
-/// The true paths pushed through the pipeline's own timing: each cut to the frames the pipeline
-/// kept, time-normalised onto the demonstrations' grid, then averaged (T×3). The ProMP mean
-/// agrees with this when the pose estimation is right — however much averaging out-of-phase
-/// demonstrations has shrunk it, since the same timing shrinks this too.
+/// The true paths pushed through the pipeline's own timing and alignment: each sampled at the
+/// recording times the pipeline took its grid samples at ([`Prepared::sample_times`]), then
+/// averaged (T×3). The ProMP mean agrees with this when the pose estimation is right — whatever
+/// the alignment did to the shape, since the same sample times shape this too.
 pub fn timed_mean(truth: &[TruthPath], prepared: &Prepared) -> anyhow::Result<DMatrix<f64>> {
     let n = prepared.demos.first().map_or(0, |d| d.len());
     let mut acc = DMatrix::zeros(n, 3);
-    for (g, report) in truth.iter().zip(&prepared.reports) {
-        let [t0, t1] = report.window_s;
-        let kept: Vec<usize> = (0..g.t.len())
-            .filter(|&r| g.t[r] >= t0 - 1e-9 && g.t[r] <= t1 + 1e-9)
-            .collect();
-        if kept.len() < 2 {
+    for ((g, times), report) in truth
+        .iter()
+        .zip(&prepared.sample_times)
+        .zip(&prepared.reports)
+    {
+        if g.t.len() < 2 || times.len() != n {
             anyhow::bail!(
-                "{}: no ground-truth rows between {t0} and {t1} s (recording and ground truth disagree)",
-                report.source
+                "{}: {} ground-truth rows for {} grid samples (recording and ground truth disagree)",
+                report.source,
+                g.t.len(),
+                times.len()
             );
         }
-        let t: Vec<f64> = kept.iter().map(|&r| g.t[r]).collect();
-        let y = DMatrix::from_fn(kept.len(), 3, |r, c| g.tcp[kept[r]][c]);
-        acc += mimic_learn::align::normalise_time(&t, &y, n);
+        for (r, &t) in times.iter().enumerate() {
+            let p = sample_at(g, t).ok_or_else(|| {
+                anyhow::anyhow!(
+                    "{}: no ground truth at t = {t} s (it covers {} … {} s)",
+                    report.source,
+                    g.t[0],
+                    g.t[g.t.len() - 1]
+                )
+            })?;
+            for c in 0..3 {
+                acc[(r, c)] += p[c];
+            }
+        }
     }
     Ok(acc / truth.len().max(1) as f64)
+}
+
+/// The true TCP at recording time `t` (linear between rows); `None` outside the recording.
+fn sample_at(g: &TruthPath, t: f64) -> Option<[f64; 3]> {
+    let (first, last) = (g.t[0], g.t[g.t.len() - 1]);
+    if !(first - 1e-9..=last + 1e-9).contains(&t) {
+        return None;
+    }
+    let k = g.t.partition_point(|&x| x < t).clamp(1, g.t.len() - 1);
+    let (ta, tb) = (g.t[k - 1], g.t[k]);
+    let u = if tb > ta {
+        ((t - ta) / (tb - ta)).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let (a, b) = (g.tcp[k - 1], g.tcp[k]);
+    Some(std::array::from_fn(|c| a[c] + u * (b[c] - a[c])))
 }
 
 /// RMS 3-D distance between the ProMP mean and [`timed_mean`] on the demonstrations' grid.
