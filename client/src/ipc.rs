@@ -1,6 +1,12 @@
 //! The client side of mimicd's iceoryx2 services, as a library: connect, push skills, run,
-//! wait for results, query status, subscribe to telemetry. Used by the `mimic` CLI, the demo and
-//! the integration tests.
+//! wait for results, query status, subscribe to telemetry, e-stop. Used by the `mimic` CLI, the
+//! demo and the integration tests.
+//!
+//! A connection opens only the [`Ports`] it is asked for (every port takes one of the
+//! daemon's limited slots, see [`mimic_shm_schema::qos::Limits`]); [`emergency_stop`] opens
+//! none: it uses the e-stop line ([`mimic_shm_schema::estop`]). A daemon is found by its
+//! [`Target`]: the instance name in the user's domain, or in a group's
+//! ([`mimic_shm_schema::domain`]).
 //!
 //! ```no_run
 //! # use std::time::Duration;
@@ -18,10 +24,16 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::node::NodeView;
 use iceoryx2::port::client::Client;
-use iceoryx2::port::notifier::Notifier;
-use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::notifier::{Notifier, NotifierCreateError};
+use iceoryx2::port::subscriber::{Subscriber, SubscriberCreateError};
 use iceoryx2::prelude::*;
+use iceoryx2::service::builder::event::EventOpenError;
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
+use iceoryx2::service::builder::request_response::RequestResponseOpenError;
+use iceoryx2::service::port_factory::client::ClientCreateError;
 use mimic_promp::skill::SkillFile;
+use mimic_shm_schema::domain::{Access, Domain, DomainError};
+use mimic_shm_schema::estop::{EStopError, EStopSegment};
 use mimic_shm_schema::{
     daemon_node_name, qos, run_flags, service_name, wake_service_name, CommandKind, CommandRequest,
     CommandResponse, EventKind, EventMsg, ExecState, LoopStatsMsg, Name, RejectCode, RunResultMsg,
@@ -44,6 +56,33 @@ pub enum ClientError {
         /// The instance.
         instance: String,
     },
+    /// The daemon's domain (or its e-stop line) belongs to someone who did not share it.
+    #[error("{0}")]
+    PermissionDenied(String),
+    /// Every slot of one of the daemon's services is taken.
+    #[error("all {limit} {what} of instance {instance:?} are in use; start mimicd with a higher --{flag} (or `{key} = N` in its config file), or end some of the other processes")]
+    Limit {
+        /// The instance.
+        instance: String,
+        /// What ran out, e.g. "command-client slots".
+        what: &'static str,
+        /// The daemon's limit (0 when the service did not say).
+        limit: usize,
+        /// The daemon's configuration key.
+        key: &'static str,
+        /// The daemon's flag (without `--`).
+        flag: &'static str,
+    },
+    /// Members of a daemon's group cannot subscribe to its telemetry (see
+    /// [`DaemonClient::connect_to`]).
+    #[error("telemetry of instance {instance:?} is for its owner only: members of the daemon's group may run commands, push skills, wait for runs and e-stop, but not watch or record (iceoryx2 0.10 creates files owner-only, and the control loop, which publishes telemetry, must never wait for a member's files to be opened to the group)")]
+    GroupTelemetry {
+        /// The instance.
+        instance: String,
+    },
+    /// A method needs a port this connection did not open ([`Ports`]).
+    #[error("this connection has no {0} port; connect with it in Ports")]
+    NotOpened(&'static str),
     /// The daemon did not answer in time.
     #[error("mimicd (instance {instance:?}) did not answer the {what} request within {timeout:?}; is it overloaded or stuck? check its log")]
     Timeout {
@@ -84,12 +123,73 @@ fn ipc<E: core::fmt::Debug>(what: &str) -> impl FnOnce(E) -> ClientError + '_ {
     move |e| ClientError::Ipc(format!("{what}: {e:?}"))
 }
 
-/// Whether a live `mimicd` node serves `instance` (dead daemons' nodes do not count).
+impl From<DomainError> for ClientError {
+    fn from(e: DomainError) -> ClientError {
+        match e {
+            DomainError::PermissionDenied { .. } => ClientError::PermissionDenied(e.to_string()),
+            other => ClientError::Ipc(other.to_string()),
+        }
+    }
+}
+
+/// Which daemon: an instance name in a domain.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Target {
+    /// The instance name.
+    pub instance: String,
+    /// Where its services live.
+    pub domain: Domain,
+}
+
+impl Target {
+    /// `instance` in the calling user's domain.
+    pub fn new(instance: &str) -> Target {
+        Target {
+            instance: instance.to_string(),
+            domain: Domain::for_user(),
+        }
+    }
+
+    /// `instance` in the domain of `group` (a name or gid), or the user's without one.
+    pub fn in_group(instance: &str, group: Option<&str>) -> Result<Target, ClientError> {
+        Ok(Target {
+            instance: instance.to_string(),
+            domain: Domain::select(group)?,
+        })
+    }
+
+    fn no_daemon(&self) -> ClientError {
+        ClientError::NoDaemon {
+            instance: self.instance.clone(),
+        }
+    }
+
+    /// The domain's iceoryx2 configuration, once the domain is known to be usable: `NoDaemon`
+    /// when it does not exist, `PermissionDenied` when it is not ours to use.
+    fn config(&self) -> Result<Config, ClientError> {
+        if self.domain.check_access()? {
+            Ok(self.domain.config())
+        } else {
+            Err(self.no_daemon())
+        }
+    }
+}
+
+/// Whether a live `mimicd` node serves `instance` in the user's domain (dead daemons' nodes do
+/// not count).
 pub fn daemon_alive(instance: &str) -> bool {
+    daemon_alive_at(&Target::new(instance))
+}
+
+/// Whether a live `mimicd` node serves `target`.
+pub fn daemon_alive_at(target: &Target) -> bool {
     quiet_iceoryx2();
-    let wanted = daemon_node_name(instance);
+    let Ok(config) = target.config() else {
+        return false;
+    };
+    let wanted = daemon_node_name(&target.instance);
     let mut alive = false;
-    let _ = Node::<Ipc>::list(Config::global_config(), |state| {
+    let _ = Node::<Ipc>::list(&config, |state| {
         if let NodeState::Alive(view) = state {
             if view
                 .details()
@@ -369,6 +469,145 @@ pub struct IkAnswer {
     pub iterations: u32,
 }
 
+/// How an e-stop went ([`emergency_stop`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct EStopReport {
+    /// Executor state after the loop acted (`estopping` when the arm was moving; `idle` or
+    /// `holding` when it was at rest).
+    pub state: &'static str,
+    /// The run it abandoned (0: none).
+    pub run_id: u64,
+    /// The loop tick that acted on it.
+    pub tick: u64,
+    /// From the request to the loop's acknowledgement (s).
+    pub acknowledged_after_s: f64,
+}
+
+/// How long an e-stop waits for the loop's acknowledgement (the loop acts within one 1 ms tick;
+/// this covers a loaded machine, and tells a stopped or stuck daemon from a slow one).
+pub const ESTOP_ACK_TIMEOUT: Duration = Duration::from_secs(1);
+
+/// Emergency stop of `target` on its e-stop line: the daemon's loop brakes at full limits in its
+/// next tick, ahead of anything queued, whatever the supervisor is doing and however many
+/// clients hold its services. Waits up to `connect_timeout` for a starting daemon's line, then
+/// up to [`ESTOP_ACK_TIMEOUT`] for the loop's acknowledgement.
+pub fn emergency_stop(
+    target: &Target,
+    connect_timeout: Duration,
+) -> Result<EStopReport, ClientError> {
+    let deadline = Instant::now() + connect_timeout;
+    let segment = loop {
+        if !target.domain.check_access()? {
+            return Err(target.no_daemon());
+        }
+        match EStopSegment::open(&target.domain, &target.instance) {
+            Ok(s) => break s,
+            Err(EStopError::Missing { .. }) if Instant::now() < deadline => {
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            Err(EStopError::Missing { .. }) => return Err(target.no_daemon()),
+            Err(EStopError::PermissionDenied) => {
+                let path = std::path::Path::new("/dev/shm").join(
+                    target
+                        .domain
+                        .estop_name(&target.instance)
+                        .trim_start_matches('/'),
+                );
+                return Err(target.domain.denied(&path).into());
+            }
+            Err(e) => return Err(ClientError::Ipc(format!("e-stop line: {e}"))),
+        }
+    };
+    let line = segment.line();
+    let sent = Instant::now();
+    let request = line.request();
+    loop {
+        if let Some(ack) = line.ack_of(request) {
+            return Ok(EStopReport {
+                state: ExecState::name_of(ack.state),
+                run_id: ack.run_id,
+                tick: ack.tick,
+                acknowledged_after_s: sent.elapsed().as_secs_f64(),
+            });
+        }
+        if sent.elapsed() >= ESTOP_ACK_TIMEOUT {
+            return Err(if daemon_alive_at(target) {
+                ClientError::Timeout {
+                    instance: target.instance.clone(),
+                    what: "e-stop",
+                    timeout: ESTOP_ACK_TIMEOUT,
+                }
+            } else {
+                target.no_daemon()
+            });
+        }
+        poll_pause(sent);
+    }
+}
+
+/// Which ports a connection opens. Each takes one of the daemon's slots for as long as the
+/// connection lives, so a command opens only what it uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Ports {
+    /// A client of the commands service (status, run, move, stop, ik, ...).
+    pub commands: bool,
+    /// A client of the skills service (push).
+    pub skills: bool,
+    /// A subscriber of the events service (waiting for a run's end); events are buffered
+    /// from the moment of the connection.
+    pub events: bool,
+    /// The telemetry service, to subscribe later ([`DaemonClient::subscribe_telemetry`]).
+    pub telemetry: bool,
+}
+
+impl Ports {
+    /// Every port (the library's default, e.g. for the demos).
+    pub const ALL: Ports = Ports {
+        commands: true,
+        skills: true,
+        events: true,
+        telemetry: true,
+    };
+    /// No port.
+    pub const NONE: Ports = Ports {
+        commands: false,
+        skills: false,
+        events: false,
+        telemetry: false,
+    };
+    /// Only the commands service.
+    pub const COMMANDS: Ports = Ports {
+        commands: true,
+        ..Ports::NONE
+    };
+    /// Only the skills service.
+    pub const SKILLS: Ports = Ports {
+        skills: true,
+        ..Ports::NONE
+    };
+    /// Only telemetry.
+    pub const TELEMETRY: Ports = Ports {
+        telemetry: true,
+        ..Ports::NONE
+    };
+
+    /// These ports and the events subscriber.
+    pub const fn with_events(self) -> Ports {
+        Ports {
+            events: true,
+            ..self
+        }
+    }
+
+    /// These ports and telemetry.
+    pub const fn with_telemetry(self) -> Ports {
+        Ports {
+            telemetry: true,
+            ..self
+        }
+    }
+}
+
 /// A telemetry stream (one sample per daemon tick; samples beyond the buffer are lost).
 pub struct TelemetryStream {
     sub: Subscriber<Ipc, TelemetryMsg, ()>,
@@ -400,15 +639,16 @@ impl TelemetryStream {
 
 /// A connection to one daemon instance.
 pub struct DaemonClient {
-    instance: String,
+    target: Target,
     // Ports before the node: they must drop first.
-    skills: Client<Ipc, SkillMessage, (), SkillAck, ()>,
-    commands: Client<Ipc, CommandRequest, (), CommandResponse, ()>,
-    events: Subscriber<Ipc, EventMsg, ()>,
-    // Wakes the daemon right after each request is sent.
-    wake: Notifier<Ipc>,
-    telemetry_svc:
+    skills: Option<Client<Ipc, SkillMessage, (), SkillAck, ()>>,
+    commands: Option<Client<Ipc, CommandRequest, (), CommandResponse, ()>>,
+    events: Option<Subscriber<Ipc, EventMsg, ()>>,
+    // Wakes the daemon right after each request is sent (with a commands or skills client).
+    wake: Option<Notifier<Ipc>>,
+    telemetry_svc: Option<
         iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, TelemetryMsg, ()>,
+    >,
     node: Node<Ipc>,
     seq: u64,
     /// Timeout of each request/response exchange.
@@ -487,13 +727,28 @@ fn write_skill(
 }
 
 impl DaemonClient {
-    /// Connects to `instance`, waiting up to `timeout` for a daemon to appear.
+    /// Connects to `instance` in the user's domain with every port, waiting up to `timeout`
+    /// for a daemon to appear.
     pub fn connect(instance: &str, timeout: Duration) -> Result<DaemonClient, ClientError> {
-        mimic_shm_schema::validate_instance(instance)?;
+        Self::connect_to(&Target::new(instance), Ports::ALL, timeout)
+    }
+
+    /// Connects to `target` with `ports`, waiting up to `timeout` for a daemon to appear.
+    ///
+    /// In a group's domain ([`Domain::for_group`]) the connection's files are opened to the
+    /// group right after they are created ([`Domain::share_own_files`]), so the daemon's user
+    /// can read them; a member who is not the daemon's user cannot subscribe to telemetry
+    /// ([`ClientError::GroupTelemetry`]).
+    pub fn connect_to(
+        target: &Target,
+        ports: Ports,
+        timeout: Duration,
+    ) -> Result<DaemonClient, ClientError> {
+        mimic_shm_schema::validate_instance(&target.instance)?;
         quiet_iceoryx2();
         let deadline = Instant::now() + timeout;
         loop {
-            match Self::try_connect(instance) {
+            match Self::try_connect(target, ports) {
                 Ok(c) => return Ok(c),
                 Err(e @ ClientError::NoDaemon { .. }) => {
                     if Instant::now() >= deadline {
@@ -506,66 +761,166 @@ impl DaemonClient {
         }
     }
 
-    fn try_connect(instance: &str) -> Result<DaemonClient, ClientError> {
-        let no_daemon = || ClientError::NoDaemon {
-            instance: instance.to_string(),
-        };
-        if !daemon_alive(instance) {
-            return Err(no_daemon());
+    fn try_connect(target: &Target, ports: Ports) -> Result<DaemonClient, ClientError> {
+        let instance = target.instance.as_str();
+        let config = target.config()?;
+        let member =
+            matches!(target.domain.access(), Access::Group(_)) && !target.domain.is_owner();
+        if member && ports.telemetry {
+            return Err(ClientError::GroupTelemetry {
+                instance: instance.to_string(),
+            });
+        }
+        if !daemon_alive_at(target) {
+            return Err(target.no_daemon());
         }
         let name = NodeName::new("mimic-client").map_err(ipc("node name"))?;
         let node = NodeBuilder::new()
             .name(&name)
+            .config(&config)
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Ipc>()
-            .map_err(ipc("creating node"))?;
-        // A missing service right after the daemon's node appeared means it is still starting.
-        let skills_svc = node
-            .service_builder(&sname(instance, Svc::Skills)?)
-            .request_response::<SkillMessage, SkillAck>()
-            .open()
-            .map_err(|_| no_daemon())?;
-        let commands_svc = node
-            .service_builder(&sname(instance, Svc::Commands)?)
-            .request_response::<CommandRequest, CommandResponse>()
-            .open()
-            .map_err(|_| no_daemon())?;
-        let events_svc = node
-            .service_builder(&sname(instance, Svc::Events)?)
-            .publish_subscribe::<EventMsg>()
-            .open()
-            .map_err(|_| no_daemon())?;
-        let telemetry_svc = node
-            .service_builder(&sname(instance, Svc::Telemetry)?)
-            .publish_subscribe::<TelemetryMsg>()
-            .open()
-            .map_err(|_| no_daemon())?;
-        let wake_svc = node
-            .service_builder(
-                &ServiceName::new(&wake_service_name(instance)).map_err(ipc("service name"))?,
-            )
-            .event()
-            .open()
-            .map_err(|_| no_daemon())?;
-        let skills = skills_svc
-            .client_builder()
-            .create()
-            .map_err(ipc("skills client"))?;
-        let commands = commands_svc
-            .client_builder()
-            .create()
-            .map_err(ipc("commands client"))?;
-        let events = events_svc
-            .subscriber_builder()
-            .buffer_size(qos::EVENTS_BUFFER)
-            .create()
-            .map_err(ipc("events subscriber"))?;
-        let wake = wake_svc
-            .notifier_builder()
-            .create()
-            .map_err(ipc("wake notifier"))?;
-        Ok(DaemonClient {
+            .map_err(|e| match e {
+                iceoryx2::node::NodeCreationFailure::InsufficientPermissions => {
+                    target.domain.denied(target.domain.root()).into()
+                }
+                e => ipc("creating node")(e),
+            })?;
+        let limit = |what, limit, key, flag| ClientError::Limit {
             instance: instance.to_string(),
+            what,
+            limit,
+            key,
+            flag,
+        };
+        // Opening a service: missing right after the daemon's node appeared means it is still
+        // starting; too many processes and permissions are said as such.
+        let denied = || ClientError::from(target.domain.denied(target.domain.root()));
+        let rr_open = |e: RequestResponseOpenError, (what, key, flag)| match e {
+            RequestResponseOpenError::ExceedsMaxNumberOfNodes => limit(what, 0, key, flag),
+            RequestResponseOpenError::InsufficientPermissions => denied(),
+            _ => target.no_daemon(),
+        };
+        let ps_open = |e: PublishSubscribeOpenError, (what, key, flag)| match e {
+            PublishSubscribeOpenError::ExceedsMaxNumberOfNodes => limit(what, 0, key, flag),
+            PublishSubscribeOpenError::InsufficientPermissions => denied(),
+            _ => target.no_daemon(),
+        };
+        const COMMANDS: (&str, &str, &str) = (
+            "command-client slots",
+            "max_command_clients",
+            "max-command-clients",
+        );
+        const SKILLS: (&str, &str, &str) = (
+            "skill-client slots",
+            "max_skill_clients",
+            "max-skill-clients",
+        );
+        const EVENTS: (&str, &str, &str) = (
+            "event-subscriber slots",
+            "max_event_subscribers",
+            "max-event-subscribers",
+        );
+        const TELEMETRY: (&str, &str, &str) = (
+            "telemetry-subscriber slots",
+            "max_telemetry_subscribers",
+            "max-telemetry-subscribers",
+        );
+        let skills = if ports.skills {
+            let svc = node
+                .service_builder(&sname(instance, Svc::Skills)?)
+                .request_response::<SkillMessage, SkillAck>()
+                .open()
+                .map_err(|e| rr_open(e, SKILLS))?;
+            let max = svc.static_config().max_clients();
+            Some(svc.client_builder().create().map_err(|e| match e {
+                ClientCreateError::ExceedsMaxSupportedClients => {
+                    limit(SKILLS.0, max, SKILLS.1, SKILLS.2)
+                }
+                e => ipc("skills client")(e),
+            })?)
+        } else {
+            None
+        };
+        let commands = if ports.commands {
+            let svc = node
+                .service_builder(&sname(instance, Svc::Commands)?)
+                .request_response::<CommandRequest, CommandResponse>()
+                .open()
+                .map_err(|e| rr_open(e, COMMANDS))?;
+            let max = svc.static_config().max_clients();
+            Some(svc.client_builder().create().map_err(|e| match e {
+                ClientCreateError::ExceedsMaxSupportedClients => {
+                    limit(COMMANDS.0, max, COMMANDS.1, COMMANDS.2)
+                }
+                e => ipc("commands client")(e),
+            })?)
+        } else {
+            None
+        };
+        let events = if ports.events {
+            let svc = node
+                .service_builder(&sname(instance, Svc::Events)?)
+                .publish_subscribe::<EventMsg>()
+                .open()
+                .map_err(|e| ps_open(e, EVENTS))?;
+            let max = svc.static_config().max_subscribers();
+            let buffer = svc.static_config().subscriber_max_buffer_size();
+            Some(
+                svc.subscriber_builder()
+                    .buffer_size(buffer.min(qos::EVENTS_BUFFER))
+                    .create()
+                    .map_err(|e| match e {
+                        SubscriberCreateError::ExceedsMaxSupportedSubscribers => {
+                            limit(EVENTS.0, max, EVENTS.1, EVENTS.2)
+                        }
+                        e => ipc("events subscriber")(e),
+                    })?,
+            )
+        } else {
+            None
+        };
+        let telemetry_svc = if ports.telemetry {
+            Some(
+                node.service_builder(&sname(instance, Svc::Telemetry)?)
+                    .publish_subscribe::<TelemetryMsg>()
+                    .open()
+                    .map_err(|e| ps_open(e, TELEMETRY))?,
+            )
+        } else {
+            None
+        };
+        let wake = if ports.commands || ports.skills {
+            let svc = node
+                .service_builder(
+                    &ServiceName::new(&wake_service_name(instance)).map_err(ipc("service name"))?,
+                )
+                .event()
+                .open()
+                .map_err(|e| match e {
+                    EventOpenError::ExceedsMaxNumberOfNodes => {
+                        limit(COMMANDS.0, 0, COMMANDS.1, COMMANDS.2)
+                    }
+                    EventOpenError::InsufficientPermissions => denied(),
+                    _ => target.no_daemon(),
+                })?;
+            let max = svc.static_config().max_notifiers();
+            Some(svc.notifier_builder().create().map_err(|e| match e {
+                NotifierCreateError::ExceedsMaxSupportedNotifiers => {
+                    limit("wake-up notifier slots", max, COMMANDS.1, COMMANDS.2)
+                }
+                e => ipc("wake notifier")(e),
+            })?)
+        } else {
+            None
+        };
+        if member {
+            // The daemon's user reads these files; it waits (up to iceoryx2's creation timeout)
+            // for them to become readable.
+            target.domain.share_own_files();
+        }
+        Ok(DaemonClient {
+            target: target.clone(),
             skills,
             commands,
             events,
@@ -579,31 +934,31 @@ impl DaemonClient {
 
     /// The instance this client talks to.
     pub fn instance(&self) -> &str {
-        &self.instance
+        &self.target.instance
     }
 
-    fn next_seq(&mut self) -> u64 {
-        self.seq += 1;
-        self.seq
+    /// The daemon this client talks to.
+    pub fn target(&self) -> &Target {
+        &self.target
     }
 
     /// Tells the daemon a request is waiting. A lost notification only delays the answer until
     /// the daemon's next periodic pass (about 1 ms), so a failure is not an error.
     fn wake_daemon(&self) {
-        let _ = self.wake.notify();
+        if let Some(w) = &self.wake {
+            let _ = w.notify();
+        }
     }
 
     fn timeout(&self, what: &'static str) -> ClientError {
-        if daemon_alive(&self.instance) {
+        if daemon_alive_at(&self.target) {
             ClientError::Timeout {
-                instance: self.instance.clone(),
+                instance: self.target.instance.clone(),
                 what,
                 timeout: self.request_timeout,
             }
         } else {
-            ClientError::NoDaemon {
-                instance: self.instance.clone(),
-            }
+            self.target.no_daemon()
         }
     }
 
@@ -636,6 +991,8 @@ impl DaemonClient {
         let seq = self.seq + 1;
         let mut req = self
             .skills
+            .as_ref()
+            .ok_or(ClientError::NotOpened("skills"))?
             .loan_uninit()
             .map_err(ipc("loaning a skill request"))?;
         let msg = prepare(req.payload_mut());
@@ -685,10 +1042,13 @@ impl DaemonClient {
 
     /// Sends a command and returns the response, accepted or not.
     pub fn command_raw(&mut self, mut req: CommandRequest) -> Result<CommandResponse, ClientError> {
-        let seq = self.next_seq();
-        req.header.seq = seq;
-        let pending = self
+        let commands = self
             .commands
+            .as_ref()
+            .ok_or(ClientError::NotOpened("commands"))?;
+        self.seq += 1;
+        req.header.seq = self.seq;
+        let pending = commands
             .send_copy(req)
             .map_err(ipc("sending the command"))?;
         let r = self.await_response("command", || {
@@ -794,9 +1154,9 @@ impl DaemonClient {
         self.simple(CommandKind::Stop).map(|_| ())
     }
 
-    /// Emergency stop.
-    pub fn estop(&mut self) -> Result<(), ClientError> {
-        self.simple(CommandKind::EStop).map(|_| ())
+    /// Emergency stop, on the e-stop line ([`emergency_stop`]): needs no port.
+    pub fn estop(&mut self) -> Result<EStopReport, ClientError> {
+        emergency_stop(&self.target, Duration::ZERO)
     }
 
     /// Daemon status.
@@ -858,18 +1218,35 @@ impl DaemonClient {
 
     /// Subscribes to telemetry (`buffer` samples, at most the service's limit).
     pub fn subscribe_telemetry(&self, buffer: usize) -> Result<TelemetryStream, ClientError> {
-        let sub = self
+        let svc = self
             .telemetry_svc
+            .as_ref()
+            .ok_or(ClientError::NotOpened("telemetry"))?;
+        let config = svc.static_config();
+        let sub = svc
             .subscriber_builder()
-            .buffer_size(buffer.clamp(1, qos::TELEMETRY_BUFFER))
+            .buffer_size(buffer.clamp(1, config.subscriber_max_buffer_size()))
             .create()
-            .map_err(ipc("telemetry subscriber"))?;
+            .map_err(|e| match e {
+                SubscriberCreateError::ExceedsMaxSupportedSubscribers => ClientError::Limit {
+                    instance: self.target.instance.clone(),
+                    what: "telemetry-subscriber slots",
+                    limit: config.max_subscribers(),
+                    key: "max_telemetry_subscribers",
+                    flag: "max-telemetry-subscribers",
+                },
+                e => ipc("telemetry subscriber")(e),
+            })?;
         Ok(TelemetryStream { sub })
     }
 
     /// The next event, if any (never blocks). Events are buffered from the moment of `connect`.
     pub fn try_event(&self) -> Result<Option<EventMsg>, ClientError> {
-        match self.events.receive().map_err(ipc("event receive"))? {
+        let events = self
+            .events
+            .as_ref()
+            .ok_or(ClientError::NotOpened("events"))?;
+        match events.receive().map_err(ipc("event receive"))? {
             Some(e) => Ok(Some(*e)),
             None => Ok(None),
         }
@@ -915,17 +1292,15 @@ impl DaemonClient {
             }
             if Instant::now() >= deadline {
                 return Err(ClientError::Timeout {
-                    instance: self.instance.clone(),
+                    instance: self.target.instance.clone(),
                     what: "run completion",
                     timeout,
                 });
             }
             if last_alive_check.elapsed() > Duration::from_millis(500) {
                 last_alive_check = Instant::now();
-                if !daemon_alive(&self.instance) {
-                    return Err(ClientError::NoDaemon {
-                        instance: self.instance.clone(),
-                    });
+                if !daemon_alive_at(&self.target) {
+                    return Err(self.target.no_daemon());
                 }
             }
             let _ = self.node.wait(Duration::from_millis(1));
@@ -942,7 +1317,7 @@ impl DaemonClient {
             }
             if Instant::now() >= deadline {
                 return Err(ClientError::Timeout {
-                    instance: self.instance.clone(),
+                    instance: self.target.instance.clone(),
                     what: "idle",
                     timeout,
                 });

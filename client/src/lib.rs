@@ -14,4 +14,8 @@ pub struct Global {
     /// Name of the mimicd instance to talk to (prefixes every service name; one per robot).
     #[arg(long, global = true, default_value = "default", env = "MIMIC_INSTANCE")]
     pub instance: String,
+    /// Talk to a daemon started with `mimicd --group GROUP` (a name or gid; you must be a
+    /// member) instead of your own.
+    #[arg(long, global = true, env = "MIMIC_GROUP", value_name = "GROUP")]
+    pub group: Option<String>,
 }

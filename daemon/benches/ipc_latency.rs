@@ -191,7 +191,11 @@ fn main() {
     }
     let child = Guard(child);
 
-    let node = NodeBuilder::new().create::<Ipc>().unwrap();
+    // mimicd serves in the user's domain (its iceoryx2 root and prefix).
+    let node = NodeBuilder::new()
+        .config(&mimic_shm_schema::domain::Domain::for_user().config())
+        .create::<Ipc>()
+        .unwrap();
     let open = |s: Svc| ServiceName::new(&service_name(&instance, s)).unwrap();
     let deadline = Instant::now() + Duration::from_secs(30);
     // The daemon creates its services one after the other: retry until all of them exist.

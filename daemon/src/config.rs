@@ -7,9 +7,17 @@
 //! (at least 1; none when `rt_priority` is 1). `cpu` pins the RT thread; `supervisor_cpu` pins
 //! the supervisor, which otherwise takes the lowest other allowed CPU when `cpu` is given. Every
 //! refusal by the OS is a logged warning, never an error.
+//!
+//! Service limits (`max_command_clients`, `max_skill_clients`, `max_event_subscribers`,
+//! `max_telemetry_subscribers`): how many processes may use each service at once; defaults
+//! and bounds are [`mimic_shm_schema::qos::Limits`]. Clients read them from the services.
+//!
+//! `group`: the daemon serves in the domain of that group (see [`mimic_shm_schema::domain`])
+//! instead of its owner's alone.
 
 use std::path::{Path, PathBuf};
 
+use mimic_shm_schema::qos::Limits;
 use serde::Deserialize;
 
 /// How many SCHED_FIFO levels the supervisor thread runs below the RT thread.
@@ -77,6 +85,16 @@ pub struct FileConfig {
     pub spin_us: Option<u32>,
     /// Phases sampled by the feasibility dry run.
     pub feasibility_samples: Option<usize>,
+    /// Group (name or gid) whose members may command the robot besides the owner.
+    pub group: Option<String>,
+    /// Clients of the commands service.
+    pub max_command_clients: Option<usize>,
+    /// Clients of the skills service.
+    pub max_skill_clients: Option<usize>,
+    /// Subscribers of the events service.
+    pub max_event_subscribers: Option<usize>,
+    /// Subscribers of the telemetry service, the daemon's own one included.
+    pub max_telemetry_subscribers: Option<usize>,
 }
 
 /// The resolved configuration.
@@ -102,6 +120,10 @@ pub struct DaemonConfig {
     pub spin_us: u32,
     /// Feasibility dry-run samples (None = the RT module's default).
     pub feasibility_samples: Option<usize>,
+    /// Group sharing the robot (see [`FileConfig::group`]).
+    pub group: Option<String>,
+    /// Service limits.
+    pub limits: Limits,
 }
 
 /// Why the configuration file could not be used.
@@ -165,7 +187,39 @@ impl DaemonConfig {
                 .unwrap_or(10),
             spin_us: cli.spin_us.or(file.spin_us).unwrap_or(DEFAULT_SPIN_US),
             feasibility_samples: cli.feasibility_samples.or(file.feasibility_samples),
+            group: cli.group.or(file.group),
+            limits: Limits {
+                command_clients: cli
+                    .max_command_clients
+                    .or(file.max_command_clients)
+                    .unwrap_or(Limits::DEFAULT.command_clients),
+                skill_clients: cli
+                    .max_skill_clients
+                    .or(file.max_skill_clients)
+                    .unwrap_or(Limits::DEFAULT.skill_clients),
+                event_subscribers: cli
+                    .max_event_subscribers
+                    .or(file.max_event_subscribers)
+                    .unwrap_or(Limits::DEFAULT.event_subscribers),
+                telemetry_subscribers: cli
+                    .max_telemetry_subscribers
+                    .or(file.max_telemetry_subscribers)
+                    .unwrap_or(Limits::DEFAULT.telemetry_subscribers),
+            },
         };
+        for (key, value, max) in cfg.limits.entries() {
+            // The daemon holds one telemetry subscription of its own.
+            let min = if key == "max_telemetry_subscribers" {
+                2
+            } else {
+                1
+            };
+            if !(min..=max).contains(&value) {
+                return Err(ConfigError::Invalid(format!(
+                    "{key} {value} is outside {min}..={max}"
+                )));
+            }
+        }
         mimic_shm_schema::validate_instance(&cfg.instance)
             .map_err(|e| ConfigError::Invalid(e.to_string()))?;
         if let Some(p) = cfg.rt_priority {
@@ -234,6 +288,21 @@ mod tests {
         };
         let e = DaemonConfig::resolve(cli, FileConfig::default()).unwrap_err();
         assert!(e.to_string().contains("spin_us"));
+    }
+
+    #[test]
+    fn limits_default_and_are_bounded() {
+        let c = DaemonConfig::resolve(FileConfig::default(), FileConfig::default()).unwrap();
+        assert_eq!(c.limits, Limits::DEFAULT);
+        let file: FileConfig = toml::from_str("max_telemetry_subscribers = 40").unwrap();
+        let c = DaemonConfig::resolve(FileConfig::default(), file).unwrap();
+        assert_eq!(c.limits.telemetry_subscribers, 40);
+        let cli = FileConfig {
+            max_command_clients: Some(0),
+            ..FileConfig::default()
+        };
+        let e = DaemonConfig::resolve(cli, FileConfig::default()).unwrap_err();
+        assert!(e.to_string().contains("max_command_clients 0"), "{e}");
     }
 
     #[test]

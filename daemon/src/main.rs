@@ -4,6 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::AtomicU64;
 use std::sync::Arc;
+use std::time::Duration;
 
 use anyhow::Context;
 use clap::Parser;
@@ -12,8 +13,13 @@ use mimic_daemon::feasibility::FeasibilityOptions;
 use mimic_daemon::rt::clock::setup_rt_thread;
 use mimic_daemon::rt::telemetry::TelemetrySink;
 use mimic_daemon::rt::{self, Clock, RtConfig};
-use mimic_daemon::supervisor::services::{scan_nodes, IpcTelemetrySink, ServiceError, Services};
+use mimic_daemon::supervisor::services::{
+    scan_nodes, Instance, IpcTelemetrySink, ServiceError, Services, Sharing,
+};
+use mimic_daemon::supervisor::signals::Termination;
 use mimic_daemon::supervisor::{Supervisor, SupervisorConfig};
+use mimic_shm_schema::domain::{Domain, DomainError};
+use mimic_shm_schema::estop::EStopSegment;
 
 /// Exit code: the daemon could not start because another one serves the instance, or bad usage.
 const EXIT_UNAVAILABLE: u8 = 2;
@@ -29,15 +35,26 @@ loop at 1 kHz (simulated time advances exactly 1 ms per tick); a supervisor thre
 run (an IK dry run over the whole motion) before the arm moves, and publishes telemetry every \
 tick plus lifecycle events.\n\n\
 Services (per instance): mimic/<instance>/skills, /commands (request/response), /telemetry, \
-/events (publish/subscribe). Several daemons can run side by side with different --instance names.\n\n\
+/events (publish/subscribe), and the e-stop line, a shared-memory word the control loop reads \
+every tick (`mimic estop` needs no service slot and never waits for the supervisor). Several \
+daemons can run side by side with different --instance names.\n\n\
+Who may command the robot: the user running mimicd, and with --group G the members of G. The \
+services live in the user's own folder ($MIMIC_IPC_ROOT, else $XDG_RUNTIME_DIR/mimic, else \
+/tmp/mimic-<uid>, mode 0700); with --group in /tmp/mimic-group-<gid> (2770), which clients \
+reach with `mimic --group G`.\n\n\
+Service limits (defaults): --max-command-clients 64, --max-skill-clients 16, \
+--max-event-subscribers 64, --max-telemetry-subscribers 16 (the daemon's own included; each \
+costs about 1 MB of shared memory). Clients read them from the services and say which one is \
+exhausted.\n\n\
 Examples:\n  mimicd                          # instance \"default\", realtime clock, digits scene\n  \
 mimicd --clock fast --instance test1\n  mimicd --scene place --rt-priority 80 --cpu 1\n\n\
 Scheduling: --rt-priority P runs the control loop SCHED_FIFO P and the supervisor SCHED_FIFO \
 P-10 (at least 1); --cpu C pins the loop to C and the supervisor to another CPU \
 (--supervisor-cpu to choose it). Both shorten request latency on a busy machine; refusals are \
-warnings. The supervisor's feasibility dry runs then also run at that priority.\n\n\
-SIGINT/SIGTERM stop the arm smoothly, remove the services and exit 0. Exit code 2: another \
-mimicd already serves the instance, or bad usage; 1: any other failure."
+warnings. The planner thread (feasibility dry runs, IK queries) keeps normal scheduling.\n\n\
+SIGINT/SIGTERM stop the arm smoothly, remove the services and exit 0 (SIGSTOP/SIGCONT do not: \
+the daemon resumes serving). Exit code 2: another mimicd already serves the instance, the \
+domain folder is not ours (permission denied), or bad usage; 1: any other failure."
 )]
 struct Cli {
     /// Run without a viewer (the only mode; accepted for scripts).
@@ -77,6 +94,23 @@ struct Cli {
     /// cost of that share of the loop's CPU.
     #[arg(long, value_name = "US")]
     spin_us: Option<u32>,
+    /// Let the members of this group (name or gid) command the robot too: serve in the group's
+    /// domain (/tmp/mimic-group-<gid>) instead of the user's own.
+    #[arg(long, value_name = "GROUP")]
+    group: Option<String>,
+    /// Processes that may hold a commands-service client at once [default: 64].
+    #[arg(long, value_name = "N")]
+    max_command_clients: Option<usize>,
+    /// Concurrent `mimic push` processes [default: 16].
+    #[arg(long, value_name = "N")]
+    max_skill_clients: Option<usize>,
+    /// Event subscribers (`run --wait`, `move --wait`) [default: 64].
+    #[arg(long, value_name = "N")]
+    max_event_subscribers: Option<usize>,
+    /// Telemetry subscribers (`watch`, `record`, `gripper --wait`), the daemon's own included
+    /// [default: 16].
+    #[arg(long, value_name = "N")]
+    max_telemetry_subscribers: Option<usize>,
 }
 
 fn init_logging(format: LogFormat) {
@@ -92,6 +126,15 @@ fn init_logging(format: LogFormat) {
 }
 
 fn main() -> ExitCode {
+    // First, while this is the only thread: SIGINT/SIGTERM go to the daemon's own signal thread
+    // (every thread started later inherits the blocked signals).
+    let termination = match Termination::install() {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("mimicd: error: cannot take over SIGINT/SIGTERM: {e}");
+            return ExitCode::from(1);
+        }
+    };
     // iceoryx2 warns about its missing optional config file on every start; keep only errors.
     iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
     let cli = Cli::parse();
@@ -116,6 +159,11 @@ fn main() -> ExitCode {
         max_catchup_ticks: cli.max_catchup_ticks,
         spin_us: cli.spin_us,
         feasibility_samples: None,
+        group: cli.group.clone(),
+        max_command_clients: cli.max_command_clients,
+        max_skill_clients: cli.max_skill_clients,
+        max_event_subscribers: cli.max_event_subscribers,
+        max_telemetry_subscribers: cli.max_telemetry_subscribers,
     };
     let cfg = match DaemonConfig::resolve(flags, file) {
         Ok(c) => c,
@@ -125,17 +173,14 @@ fn main() -> ExitCode {
         }
     };
     init_logging(cfg.log_format);
-    match run(&cfg) {
+    match run(&cfg, termination) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            let code = if e
+            let unavailable = e
                 .downcast_ref::<ServiceError>()
                 .is_some_and(|s| matches!(s, ServiceError::AlreadyRunning { .. }))
-            {
-                EXIT_UNAVAILABLE
-            } else {
-                1
-            };
+                || e.downcast_ref::<DomainError>().is_some();
+            let code = if unavailable { EXIT_UNAVAILABLE } else { 1 };
             tracing::error!("{e:#}");
             eprintln!("mimicd: error: {e:#}");
             ExitCode::from(code)
@@ -158,7 +203,7 @@ fn other_allowed_cpu(rt_cpu: usize) -> Option<usize> {
         .find(|&c| c != rt_cpu && unsafe { libc::CPU_ISSET(c, &set) })
 }
 
-fn run(cfg: &DaemonConfig) -> anyhow::Result<()> {
+fn run(cfg: &DaemonConfig, termination: Termination) -> anyhow::Result<()> {
     // The default 50 µs timer slack would delay every timed wake-up (the supervisor's periodic
     // pass, the RT loop's sleeps). Threads spawned later (the RT loop) inherit it.
     // SAFETY: prctl with integer arguments only.
@@ -173,8 +218,16 @@ fn run(cfg: &DaemonConfig) -> anyhow::Result<()> {
         )
     })?;
 
+    let domain = Domain::select(cfg.group.as_deref())?;
+    domain.prepare()?;
+    let instance = Instance {
+        name: cfg.instance.clone(),
+        domain,
+        limits: cfg.limits,
+    };
+
     // Dead daemons and clients leave shared memory behind; clean it, then refuse to start twice.
-    let scan = scan_nodes(&cfg.instance)?;
+    let scan = scan_nodes(&instance.domain, &cfg.instance, Duration::from_millis(500))?;
     if scan.cleaned > 0 || scan.failed > 0 {
         tracing::info!(
             cleaned = scan.cleaned,
@@ -189,7 +242,11 @@ fn run(cfg: &DaemonConfig) -> anyhow::Result<()> {
         }
         .into());
     }
-    let services = Services::create(&cfg.instance)?;
+    let services = Services::create(&instance)?;
+    let estop = Arc::new(
+        EStopSegment::create(&instance.domain, &cfg.instance)
+            .context("creating the e-stop line")?,
+    );
 
     let mut rt_cfg = RtConfig::new(&scene);
     rt_cfg.clock = match cfg.clock {
@@ -202,21 +259,37 @@ fn run(cfg: &DaemonConfig) -> anyhow::Result<()> {
     rt_cfg.spin_ns = u64::from(cfg.spin_us) * 1000;
     let ik_cfg = rt_cfg.ik;
     let dropped = Arc::new(AtomicU64::new(0));
-    let instance = cfg.instance.clone();
+    let sink_instance = instance.clone();
     let sink_dropped = dropped.clone();
     let make_sink: Box<dyn FnOnce() -> Box<dyn TelemetrySink> + Send> = Box::new(move || {
-        let (sink, err) = IpcTelemetrySink::create(&instance, sink_dropped);
+        let (sink, err) = IpcTelemetrySink::create(&sink_instance, sink_dropped);
         if let Some(e) = err {
             tracing::warn!("telemetry disabled: {e}");
         }
         Box::new(sink)
     });
-    let handle = rt::spawn(rt_cfg, make_sink).context("starting the real-time thread")?;
+    let handle =
+        rt::spawn_with_estop(rt_cfg, make_sink, estop).context("starting the real-time thread")?;
     for w in handle.setup.warnings.iter() {
         tracing::warn!("{w}");
     }
-    // The supervisor runs on this thread; set it up after the RT thread started so that thread
-    // does not inherit these settings.
+    let sup_cfg = SupervisorConfig {
+        instance: instance.clone(),
+        clock: if cfg.clock == ClockArg::Realtime {
+            Clock::Realtime
+        } else {
+            Clock::Fast
+        },
+        feasibility: FeasibilityOptions::with_ik(ik_cfg, cfg.feasibility_samples),
+    };
+    // Starts the planner thread before this thread's scheduling is raised, so the long work
+    // (dry runs, IK queries) runs at normal priority and never holds up the supervisor.
+    let mut sup = Supervisor::new(sup_cfg, services, handle, &scene, dropped, termination)?;
+    // In a group's domain, the daemon's files are opened to the group (now and as iceoryx2
+    // creates more), so the group's members can reach the services.
+    let sharing = Sharing::start(&instance.domain).context("sharing the domain with its group")?;
+    // The supervisor runs on this thread; set it up after the RT and planner threads started
+    // so they do not inherit these settings.
     let sup_cpu = cfg
         .supervisor_cpu
         .or_else(|| cfg.cpu.and_then(other_allowed_cpu));
@@ -232,20 +305,12 @@ fn run(cfg: &DaemonConfig) -> anyhow::Result<()> {
         instance = %cfg.instance,
         scene = %scene.display(),
         clock = ?cfg.clock,
+        domain = %instance.domain.root().display(),
         pid = std::process::id(),
         "mimicd started"
     );
-    let sup_cfg = SupervisorConfig {
-        instance: cfg.instance.clone(),
-        clock: if cfg.clock == ClockArg::Realtime {
-            Clock::Realtime
-        } else {
-            Clock::Fast
-        },
-        feasibility: FeasibilityOptions::with_ik(ik_cfg, cfg.feasibility_samples),
-    };
-    let mut sup = Supervisor::new(sup_cfg, services, handle, &scene, dropped)?;
     let result = sup.run();
+    drop(sharing);
     let (services, handle) = sup.into_parts();
     handle.shutdown().context("stopping the real-time thread")?;
     drop(services);

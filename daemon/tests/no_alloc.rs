@@ -101,7 +101,7 @@ fn rt_thread_does_not_allocate_after_start() {
     wait_for(&h, Duration::from_secs(60), |e| {
         matches!(e, RtEvent::Stopped { .. })
     });
-    let mut p3 = plan;
+    let mut p3 = plan.clone();
     p3.set_run_id(3);
     h.send(RtCommand::Run(p3)).expect("queue");
     wait_for(&h, Duration::from_secs(60), |e| {
@@ -111,6 +111,23 @@ fn rt_thread_does_not_allocate_after_start() {
     wait_for(&h, Duration::from_secs(60), |e| {
         matches!(e, RtEvent::Stopped { .. })
     });
+    // And one stopped on the e-stop line (the path of `mimic estop`), acknowledged there.
+    let mut p4 = plan;
+    p4.set_run_id(4);
+    h.send(RtCommand::Run(p4)).expect("queue");
+    wait_for(&h, Duration::from_secs(60), |e| {
+        matches!(e, RtEvent::Executing { .. })
+    });
+    let request = h.request_estop();
+    wait_for(&h, Duration::from_secs(60), |e| {
+        matches!(e, RtEvent::Stopped { estop: true, .. })
+    });
+    let ack = h
+        .estop
+        .line()
+        .ack_of(request)
+        .expect("the loop acknowledged the e-stop");
+    assert_eq!(ack.run_id, 4);
     let ticks_before = h.stats.snapshot().ticks_executed;
     while h.stats.snapshot().ticks_executed < ticks_before + 2000 {
         std::thread::sleep(Duration::from_millis(1));

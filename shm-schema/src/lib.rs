@@ -17,12 +17,16 @@
 //! | `mimic/<instance>/events` | publish/subscribe | [`EventMsg`] |
 //!
 //! plus an event service, [`wake_service_name`] (`mimic/<instance>/wake`), that clients notify
-//! after each request so the daemon answers without waiting for its next periodic pass.
+//! after each request so the daemon answers without waiting for its next periodic pass, and
+//! the [`estop`] line, a shared-memory word outside iceoryx2 that the real-time loop reads every
+//! tick. All of it lives in the user's (or group's) [`domain`].
 
 use iceoryx2::prelude::ZeroCopySend;
 
 mod cholesky;
 mod command;
+pub mod domain;
+pub mod estop;
 mod event;
 mod skill;
 mod text;
@@ -36,7 +40,9 @@ pub use text::{Name, Text, TextError};
 /// Version of the wire format; a peer with another version is rejected with
 /// [`RejectCode::VersionMismatch`]. Version 2: the weights of a skill refer to basis centres at
 /// the interval midpoints `(i + ½)/n` (version 1: `i/(n−1)`), so old peers must not mix in.
-pub const PROTOCOL_VERSION: u32 = 2;
+/// Version 3: e-stops travel on the [`estop`] line, and the services live in a per-user (or
+/// per-group) [`domain`] sized by the daemon's [`qos::Limits`].
+pub const PROTOCOL_VERSION: u32 = 3;
 /// Magic number at the start of every message header ("MIMC").
 pub const MAGIC: u32 = 0x4D49_4D43;
 /// Maximum number of task-space dimensions of a skill.
@@ -124,27 +130,97 @@ pub fn validate_instance(instance: &str) -> Result<(), SchemaError> {
     }
 }
 
-/// Service settings both ends must agree on (iceoryx2 refuses to open a service whose settings
-/// exceed the creator's).
+/// Service settings. The daemon creates every service with them; clients open the services
+/// without asking for anything and read the sizes the daemon chose from them (iceoryx2 refuses
+/// to open a service with larger settings than its creator's).
 pub mod qos {
-    /// Clients of the skills service (one per concurrent `mimic push`).
-    pub const SKILLS_MAX_CLIENTS: usize = 16;
-    /// Clients of the commands service.
-    pub const COMMANDS_MAX_CLIENTS: usize = 32;
+    /// How many processes may use each service of one daemon instance at the same time: the
+    /// daemon's configuration (`mimicd --max-command-clients` etc., or its config file) over
+    /// [`Limits::DEFAULT`]. Each CLI process holds only the ports its command needs (see
+    /// `mimic_client::ipc::Ports`); `mimic estop` holds none (it uses the e-stop line).
+    #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+    pub struct Limits {
+        /// Clients of the commands service (status, run, move, ik, jitter, ...).
+        pub command_clients: usize,
+        /// Clients of the skills service (concurrent `mimic push`).
+        pub skill_clients: usize,
+        /// Subscribers of the events service (`run --wait`, `move --wait`).
+        pub event_subscribers: usize,
+        /// Subscribers of the telemetry service (`watch`, `record`, `gripper --wait`),
+        /// including the daemon's own one. Each costs `TELEMETRY_BUFFER` samples of shared
+        /// memory (about 1 MB).
+        pub telemetry_subscribers: usize,
+    }
+
+    impl Limits {
+        /// The limits a daemon starts with unless configured otherwise.
+        pub const DEFAULT: Limits = Limits {
+            command_clients: 64,
+            skill_clients: 16,
+            event_subscribers: 64,
+            telemetry_subscribers: 16,
+        };
+
+        /// The largest value the daemon accepts for each limit.
+        pub const MAX: Limits = Limits {
+            command_clients: 1024,
+            skill_clients: 256,
+            event_subscribers: 1024,
+            telemetry_subscribers: 256,
+        };
+
+        /// The limits as (configuration key, value, largest accepted value).
+        pub fn entries(&self) -> [(&'static str, usize, usize); 4] {
+            let m = Self::MAX;
+            [
+                (
+                    "max_command_clients",
+                    self.command_clients,
+                    m.command_clients,
+                ),
+                ("max_skill_clients", self.skill_clients, m.skill_clients),
+                (
+                    "max_event_subscribers",
+                    self.event_subscribers,
+                    m.event_subscribers,
+                ),
+                (
+                    "max_telemetry_subscribers",
+                    self.telemetry_subscribers,
+                    m.telemetry_subscribers,
+                ),
+            ]
+        }
+
+        /// Nodes (processes, plus the daemon's own nodes) that may open a service with `ports`
+        /// ports of the kind it is limited by.
+        pub fn nodes_for(ports: usize) -> usize {
+            ports + DAEMON_NODES
+        }
+
+        /// Notifiers of the wake-up service: each command or skill client's process has one,
+        /// and so does the daemon's planner.
+        pub fn wake_notifiers(&self) -> usize {
+            self.command_clients + self.skill_clients + 1
+        }
+    }
+
+    impl Default for Limits {
+        fn default() -> Self {
+            Self::DEFAULT
+        }
+    }
+
+    /// Nodes of the daemon itself: supervisor, real-time thread, planner.
+    pub const DAEMON_NODES: usize = 3;
     /// Outstanding requests per client.
     pub const MAX_ACTIVE_REQUESTS_PER_CLIENT: usize = 2;
     /// Responses buffered per request.
     pub const MAX_RESPONSE_BUFFER: usize = 2;
     /// Servers per request/response service: exactly one daemon.
     pub const MAX_SERVERS: usize = 1;
-    /// Nodes per service.
-    pub const MAX_NODES: usize = 40;
-    /// Telemetry subscribers (watch, record, tests).
-    pub const TELEMETRY_MAX_SUBSCRIBERS: usize = 8;
     /// Samples a telemetry subscriber may buffer (about 2 s at 1 kHz).
     pub const TELEMETRY_BUFFER: usize = 2048;
-    /// Event subscribers.
-    pub const EVENTS_MAX_SUBSCRIBERS: usize = 16;
     /// Events a subscriber may buffer.
     pub const EVENTS_BUFFER: usize = 64;
     /// Publishers per publish/subscribe service: the daemon only.

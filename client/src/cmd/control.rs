@@ -8,7 +8,7 @@ use mimic_promp::skill::SkillFile;
 use mimic_shm_schema::ExecState;
 
 use crate::exit::{self, Exit};
-use crate::ipc::{ClientError, DaemonClient, RunRequest, Via, DEFAULT_VIA_SIGMA_M};
+use crate::ipc::{ClientError, DaemonClient, Ports, RunRequest, Target, Via, DEFAULT_VIA_SIGMA_M};
 use crate::Global;
 
 /// How long the CLI waits for a daemon to show up before saying there is none.
@@ -27,7 +27,8 @@ pub enum Command {
     Gripper(GripperArgs),
     /// Stop the arm smoothly (jerk-limited) and hold.
     Stop,
-    /// Emergency stop: fastest jerk-limited stop, then hold.
+    /// Emergency stop: fastest jerk-limited stop, then hold. Acted on by the control loop
+    /// within a tick, whatever else the daemon is doing and however many clients are connected.
     Estop,
     /// Daemon state, stored skills and control-loop statistics.
     Status,
@@ -220,15 +221,24 @@ pub fn parse_via(text: &str) -> anyhow::Result<Via> {
 /// Maps a client error onto the CLI's exit codes.
 pub fn to_exit(e: ClientError) -> anyhow::Error {
     let code = match &e {
-        ClientError::NoDaemon { .. } => exit::UNAVAILABLE,
+        ClientError::NoDaemon { .. }
+        | ClientError::PermissionDenied(_)
+        | ClientError::Limit { .. }
+        | ClientError::GroupTelemetry { .. } => exit::UNAVAILABLE,
         ClientError::Rejected { .. } | ClientError::Invalid(_) => exit::REJECTED,
         _ => exit::FAILURE,
     };
     Exit::new(code, e.to_string()).into()
 }
 
-fn connect(global: &Global) -> anyhow::Result<DaemonClient> {
-    DaemonClient::connect(&global.instance, CONNECT_TIMEOUT).map_err(to_exit)
+/// The daemon the global flags name.
+fn target(global: &Global) -> anyhow::Result<Target> {
+    Target::in_group(&global.instance, global.group.as_deref()).map_err(to_exit)
+}
+
+/// Connects with only the `ports` the command uses (each takes one of the daemon's slots).
+fn connect(global: &Global, ports: Ports) -> anyhow::Result<DaemonClient> {
+    DaemonClient::connect_to(&target(global)?, ports, CONNECT_TIMEOUT).map_err(to_exit)
 }
 
 fn print_json(v: &serde_json::Value) {
@@ -242,8 +252,8 @@ pub fn run(command: &Command, global: &Global) -> anyhow::Result<()> {
         Command::Run(a) => run_skill(a, global),
         Command::Move(a) => move_cmd(a, global),
         Command::Gripper(a) => gripper(a, global),
-        Command::Stop => simple(global, "stop"),
-        Command::Estop => simple(global, "estop"),
+        Command::Stop => stop(global),
+        Command::Estop => estop(global),
         Command::Status => status(global),
         Command::Skills => skills(global),
         Command::Watch(a) => watch(a, global),
@@ -275,7 +285,7 @@ fn push(a: &PushArgs, global: &Global) -> anyhow::Result<()> {
     if let Some(n) = &a.name {
         skill.name = n.clone();
     }
-    let mut client = connect(global)?;
+    let mut client = connect(global, Ports::SKILLS)?;
     let ack = client.push(&skill).map_err(to_exit)?;
     if global.json {
         print_json(&serde_json::json!({
@@ -320,7 +330,12 @@ fn run_skill(a: &RunArgs, global: &Global) -> anyhow::Result<()> {
     if !(a.timeout.is_finite() && a.timeout > 0.0) {
         return Err(usage("--timeout must be a positive number of seconds"));
     }
-    let mut client = connect(global)?;
+    let ports = if a.wait {
+        Ports::COMMANDS.with_events()
+    } else {
+        Ports::COMMANDS
+    };
+    let mut client = connect(global, ports)?;
     let ack = client.run(&req).map_err(to_exit)?;
     if !a.wait {
         if global.json {
@@ -358,7 +373,12 @@ fn run_skill(a: &RunArgs, global: &Global) -> anyhow::Result<()> {
 
 fn move_cmd(a: &MoveArgs, global: &Global) -> anyhow::Result<()> {
     let pose = numbers(&a.pose, "--pose", &[3, 7])?;
-    let mut client = connect(global)?;
+    let ports = if a.wait {
+        Ports::COMMANDS.with_events()
+    } else {
+        Ports::COMMANDS
+    };
+    let mut client = connect(global, ports)?;
     let ack = client
         .move_to(&pose, a.duration.unwrap_or(0.0))
         .map_err(to_exit)?;
@@ -397,7 +417,12 @@ fn gripper(a: &GripperArgs, global: &Global) -> anyhow::Result<()> {
             ))
         })?,
     };
-    let mut client = connect(global)?;
+    let ports = if a.wait {
+        Ports::COMMANDS.with_telemetry()
+    } else {
+        Ports::COMMANDS
+    };
+    let mut client = connect(global, ports)?;
     let stream = if a.wait {
         Some(client.subscribe_telemetry(64).map_err(to_exit)?)
     } else {
@@ -449,23 +474,46 @@ fn gripper(a: &GripperArgs, global: &Global) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn simple(global: &Global, what: &str) -> anyhow::Result<()> {
-    let mut client = connect(global)?;
-    match what {
-        "stop" => client.stop(),
-        _ => client.estop(),
-    }
-    .map_err(to_exit)?;
+fn stop(global: &Global) -> anyhow::Result<()> {
+    let mut client = connect(global, Ports::COMMANDS)?;
+    client.stop().map_err(to_exit)?;
     if global.json {
-        print_json(&serde_json::json!({"accepted": true, "command": what}));
+        print_json(&serde_json::json!({"accepted": true, "command": "stop"}));
     } else {
-        println!("{what} sent");
+        println!("stop sent");
+    }
+    Ok(())
+}
+
+/// E-stop on the e-stop line: no service port, no wait for the supervisor.
+fn estop(global: &Global) -> anyhow::Result<()> {
+    let r = crate::ipc::emergency_stop(&target(global)?, CONNECT_TIMEOUT).map_err(to_exit)?;
+    let braking = r.state == ExecState::EStopping.name();
+    if global.json {
+        print_json(&serde_json::json!({
+            "accepted": true, "command": "estop", "state": r.state, "run_id": r.run_id,
+            "tick": r.tick, "acknowledged_after_s": r.acknowledged_after_s,
+        }));
+    } else if braking {
+        println!(
+            "estop: the arm is braking at full limits (run {} abandoned; acted on at tick {}, {:.2} ms after the request)",
+            r.run_id,
+            r.tick,
+            r.acknowledged_after_s * 1e3
+        );
+    } else {
+        println!(
+            "estop: the arm was at rest ({}); acted on at tick {}, {:.2} ms after the request",
+            r.state,
+            r.tick,
+            r.acknowledged_after_s * 1e3
+        );
     }
     Ok(())
 }
 
 fn status(global: &Global) -> anyhow::Result<()> {
-    let mut client = connect(global)?;
+    let mut client = connect(global, Ports::COMMANDS)?;
     let s = client.status().map_err(to_exit)?;
     if global.json {
         print_json(&serde_json::to_value(&s)?);
@@ -510,7 +558,7 @@ fn status(global: &Global) -> anyhow::Result<()> {
 }
 
 fn skills(global: &Global) -> anyhow::Result<()> {
-    let mut client = connect(global)?;
+    let mut client = connect(global, Ports::COMMANDS)?;
     let names = client.skills().map_err(to_exit)?;
     if global.json {
         print_json(&serde_json::json!({ "skills": names }));
@@ -525,7 +573,7 @@ fn skills(global: &Global) -> anyhow::Result<()> {
 }
 
 fn watch(a: &WatchArgs, global: &Global) -> anyhow::Result<()> {
-    let client = connect(global)?;
+    let client = connect(global, Ports::TELEMETRY)?;
     let stream = client.subscribe_telemetry(256).map_err(to_exit)?;
     let end = a
         .seconds
@@ -539,7 +587,7 @@ fn watch(a: &WatchArgs, global: &Global) -> anyhow::Result<()> {
             last_data = Instant::now();
         }
         if last_data.elapsed() > Duration::from_secs(2)
-            && !crate::ipc::daemon_alive(&global.instance)
+            && !crate::ipc::daemon_alive_at(client.target())
         {
             return Err(to_exit(ClientError::NoDaemon {
                 instance: global.instance.clone(),
@@ -610,7 +658,7 @@ fn record(a: &RecordArgs, global: &Global) -> anyhow::Result<()> {
     if !(a.seconds.is_finite() && a.seconds > 0.0) {
         return Err(usage("--seconds must be a positive number"));
     }
-    let client = connect(global)?;
+    let client = connect(global, Ports::TELEMETRY)?;
     let stream = client
         .subscribe_telemetry(mimic_shm_schema::qos::TELEMETRY_BUFFER)
         .map_err(to_exit)?;
@@ -686,7 +734,7 @@ fn ik(a: &IkArgs, global: &Global) -> anyhow::Result<()> {
     };
     let mut pose = [0.0; 7];
     pose.copy_from_slice(&p);
-    let mut client = connect(global)?;
+    let mut client = connect(global, Ports::COMMANDS)?;
     let ans = client.ik(pose, seed).map_err(to_exit)?;
     if global.json {
         print_json(&serde_json::to_value(ans)?);
@@ -711,7 +759,7 @@ fn jitter(a: &JitterArgs, global: &Global) -> anyhow::Result<()> {
     if !(a.seconds.is_finite() && a.seconds > 0.0 && a.seconds <= 3600.0) {
         return Err(usage("--seconds must be in (0, 3600]"));
     }
-    let mut client = connect(global)?;
+    let mut client = connect(global, Ports::COMMANDS)?;
     client.reset_window().map_err(to_exit)?;
     std::thread::sleep(Duration::from_secs_f64(a.seconds));
     let w = client.window().map_err(to_exit)?;

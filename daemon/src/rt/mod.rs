@@ -6,6 +6,11 @@
 //! lock-free [`ArrayQueue`], events leave on another; consumed plan boxes go back through
 //! [`RtHandle::retired`] so the supervisor frees them (the messages: [`crate::protocol`]).
 //!
+//! Emergency stops do not queue: every tick reads the e-stop line
+//! ([`mimic_shm_schema::estop`]), a counter in shared memory that any process of the domain
+//! (and the supervisor) may bump, and brakes in the same tick when it changed, before any
+//! queued command; after that tick it acknowledges on the line.
+//!
 //! # Timing and the overrun policy
 //! Tick k has the absolute deadline `t0 + k·period` on CLOCK_MONOTONIC; the thread sleeps with
 //! `clock_nanosleep(TIMER_ABSTIME)` until `deadline − spin`, then spins (hybrid wait,
@@ -36,6 +41,7 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 
 use crossbeam::queue::ArrayQueue;
+use mimic_shm_schema::estop::{EStopAck, EStopLine, EStopSegment};
 use mimic_shm_schema::ExecState;
 use mimic_sim::panda::{self, Arm};
 use mimic_sim::{forward, Data, Model};
@@ -140,6 +146,8 @@ pub struct RtHandle {
     pub retired: Arc<ArrayQueue<Retired>>,
     /// Loop statistics.
     pub stats: Arc<SharedStats>,
+    /// The e-stop line the loop reads every tick.
+    pub estop: Arc<EStopSegment>,
     /// What the OS granted (priority, memory lock, pinning) and warnings for what it refused.
     pub setup: RtSetupReport,
     join: Option<JoinHandle<()>>,
@@ -149,6 +157,12 @@ impl RtHandle {
     /// Queues a command; gives it back when the queue is full.
     pub fn send(&self, cmd: RtCommand) -> Result<(), RtCommand> {
         self.commands.push(cmd)
+    }
+
+    /// Emergency stop on the e-stop line: the loop brakes in its next tick, ahead of every
+    /// queued command. Returns the request number ([`EStopLine::ack_of`] tells when it acted).
+    pub fn request_estop(&self) -> u64 {
+        self.estop.line().request()
     }
 
     /// Next event, if any (never blocks).
@@ -200,13 +214,22 @@ impl Drop for RtHandle {
     }
 }
 
-/// Starts the real-time thread.
+/// Starts the real-time thread with an e-stop line private to this process.
 ///
 /// `make_sink` runs inside the thread before the first tick (IPC ports need not be `Send`).
 /// Returns once the model is loaded and everything is allocated, or the reason it failed.
 pub fn spawn(
     config: RtConfig,
     make_sink: Box<dyn FnOnce() -> Box<dyn TelemetrySink> + Send>,
+) -> Result<RtHandle, RtError> {
+    spawn_with_estop(config, make_sink, Arc::new(EStopSegment::private()))
+}
+
+/// [`spawn`], reading e-stops from `estop` (the daemon's shared line).
+pub fn spawn_with_estop(
+    config: RtConfig,
+    make_sink: Box<dyn FnOnce() -> Box<dyn TelemetrySink> + Send>,
+    estop: Arc<EStopSegment>,
 ) -> Result<RtHandle, RtError> {
     if config.queue_capacity == 0 || config.commands_per_tick == 0 || config.stats_every_ticks == 0
     {
@@ -229,12 +252,13 @@ pub fn spawn(
     let entered = Arc::new(AtomicBool::new(false));
 
     let th = {
-        let (commands, events, retired, stats, entered) = (
+        let (commands, events, retired, stats, entered, line) = (
             commands.clone(),
             events.clone(),
             retired.clone(),
             stats.clone(),
             entered.clone(),
+            estop.clone(),
         );
         std::thread::Builder::new()
             .name("mimic-rt".into())
@@ -246,7 +270,7 @@ pub fn spawn(
                         let _ = init_tx.send(Ok(report));
                         drop(init_tx);
                         entered.store(true, Ordering::Release);
-                        state.run(&config, &commands, &events, &retired, &stats);
+                        state.run(&config, &commands, &events, &retired, &stats, line.line());
                     }
                     Err(e) => {
                         let _ = init_tx.send(Err(e));
@@ -276,6 +300,7 @@ pub fn spawn(
         events,
         retired,
         stats,
+        estop,
         setup: report,
         join: Some(th),
     })
@@ -334,6 +359,7 @@ impl LoopState {
         events: &ArrayQueue<RtEvent>,
         retired: &ArrayQueue<Retired>,
         shared: &SharedStats,
+        estop: &EStopLine,
     ) {
         let period = (self.m.timestep() * 1e9).round().max(1.0) as u64;
         let realtime = cfg.clock == Clock::Realtime;
@@ -354,6 +380,9 @@ impl LoopState {
         let mut shutdown = false;
         // The counters last published; the loop always publishes on its final (shutdown) tick.
         let mut last = Counters::default();
+        // E-stop requests acted on so far (the line starts at 0: a request made while the loop
+        // was starting is acted on in the first tick).
+        let mut estops_seen: u64 = 0;
 
         while !shutdown {
             let wake = if realtime {
@@ -381,6 +410,13 @@ impl LoopState {
                     events_dropped: &mut events_dropped,
                 };
                 out.flush();
+                // The e-stop line first: it overtakes every queued command.
+                let estop_requested = estop.requested();
+                let estop_now = estop_requested != estops_seen;
+                if estop_now {
+                    estops_seen = estop_requested;
+                    self.exec.command(RtCommand::EStop, &info, &mut out);
+                }
                 for _ in 0..cfg.commands_per_tick {
                     let Some(cmd) = commands.pop() else { break };
                     n_commands += 1;
@@ -403,6 +439,17 @@ impl LoopState {
                     &mut sample,
                 );
                 self.sink.publish(&sample);
+                if estop_now {
+                    estop.acknowledge(
+                        estops_seen,
+                        EStopAck {
+                            tick: executed,
+                            stamp_ns: now_ns(),
+                            state: self.exec.state().code(),
+                            run_id: self.exec.run_id(),
+                        },
+                    );
+                }
             }
             executed += 1;
             let end = now_ns();

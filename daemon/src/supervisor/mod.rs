@@ -1,34 +1,45 @@
 //! The supervisor: the daemon's non-real-time main loop, shaped like iceoryx2's server example.
 //!
 //! ```text
-//! while waitset.wait(wake notification or CYCLE) is not a termination request:
-//!     skills requests   → validate → store            → ack / reasoned rejection
-//!     command requests  → validate → condition → plan → feasibility dry run → RT queue → ack
+//! until SIGINT/SIGTERM (signals::Termination; an interrupted wait is not one):
+//!     wait for a wake notification or CYCLE
+//!     skills requests   → validate → store                      → ack / reasoned rejection
+//!     command requests  → validate → quick ones answered here (status, stop, e-stop, gripper)
+//!                                  → run/move/ik → planner thread (condition, dry run, IK)
+//!     planner results   → RT queue → ack
 //!     RT events         → events service
 //!     retired plans     → dropped here, never on the RT thread
 //! ```
 //! Nothing a client sends can crash it: every message is validated by the schema first, every
 //! later failure becomes a [`Refusal`] (a [`mimic_shm_schema::RejectCode`] and a sentence).
+//! Nothing a client sends can hold it up either: long work runs on the [`worker`] thread
+//! behind a bounded queue (full: a "busy" refusal), and an e-stop does not pass through here at
+//! all: it goes to the RT loop on the e-stop line ([`mimic_shm_schema::estop`]), so it is acted
+//! on within a tick even while this thread is busy.
 //! Turning requests into plans is [`crate::supervisor::planning`]'s job, status answers [`crate::supervisor::status`]'s,
-//! the wire messages [`crate::supervisor::wire`]'s; this module serves and keeps the books (run ids, the
-//! active motion, the skill of each run).
+//! the wire messages [`crate::supervisor::wire`]'s, what reaches the log about clients
+//! [`crate::supervisor::log`]'s; this module serves and keeps the books (run ids, the active
+//! motion, the skill of each run, the requests waiting for the planner).
 
 pub mod condition;
+pub mod log;
 pub mod planning;
 pub mod refusal;
 pub mod services;
+pub mod signals;
 pub mod status;
 pub mod store;
 pub mod wire;
+pub mod worker;
 
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use iceoryx2::active_request::ActiveRequest;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::{CallbackProgression, SignalHandlingMode, WaitSetBuilder};
-use iceoryx2::waitset::WaitSetRunResult;
 use mimic_shm_schema::{
     CommandKind, CommandRequest, CommandResponse, EventKind, EventMsg, ExecState, Name, RejectCode,
     SkillAck, SkillMessage, TelemetryMsg, Text, PACKED_COV_LEN,
@@ -37,11 +48,14 @@ use mimic_shm_schema::{
 use crate::feasibility::FeasibilityOptions;
 use crate::protocol::{RtCommand, RtEvent, LINEAR_MOVE_NAME};
 use crate::rt::{Clock, RtHandle};
-use crate::supervisor::planning::Planner;
+use crate::supervisor::log::{untrusted, WarnLimiter};
+use crate::supervisor::planning::PlannedRun;
 use crate::supervisor::refusal::Refusal;
-use crate::supervisor::services::{Ipc, Services, WakeListener};
+use crate::supervisor::services::{Instance, Ipc, Services, WakeListener};
+use crate::supervisor::signals::Termination;
 use crate::supervisor::status::{fill_status, StatusInputs, Window};
 use crate::supervisor::store::{SkillStore, StoredSkill};
+use crate::supervisor::worker::{Done, Job, Outcome, Work, Worker, QUEUE_CAPACITY};
 
 /// Longest wait of the supervisor loop: a client's wake-up notification ends the wait at once,
 /// so this only paces the periodic work (reclaiming plans, forwarding RT events) and bounds the
@@ -53,15 +67,31 @@ const SKILLS_PER_PASS: usize = 4;
 /// Command requests served per pass.
 const COMMANDS_PER_PASS: usize = 8;
 
+/// How often dead clients' leftovers are looked for.
+const CLEANUP_PERIOD: Duration = Duration::from_secs(1);
+
 /// Settings of the supervisor.
 #[derive(Debug, Clone)]
 pub struct SupervisorConfig {
-    /// Instance name (for logs).
-    pub instance: String,
+    /// The instance: its name (for logs), domain and limits.
+    pub instance: Instance,
     /// Clock of the RT thread (reported in status).
     pub clock: Clock,
     /// Feasibility dry-run options.
     pub feasibility: FeasibilityOptions,
+}
+
+/// A command request waiting for the planner, and what to do with the planner's answer.
+struct Waiting {
+    request: ActiveRequest<Ipc, CommandRequest, (), CommandResponse, ()>,
+    /// The answer so far (accepted, kind, seq).
+    resp: CommandResponse,
+    /// The run's skill (runs only).
+    skill: Name,
+    /// The motion's id (runs and moves).
+    run_id: u64,
+    /// Stops and e-stops when the request arrived: one since then cancels the motion.
+    stops: (u64, u64),
 }
 
 /// The supervisor's state.
@@ -69,7 +99,16 @@ pub struct Supervisor {
     cfg: SupervisorConfig,
     svc: Services,
     rt: RtHandle,
-    planner: Planner,
+    planner: Worker,
+    /// Requests the planner works on, by ticket.
+    waiting: HashMap<u64, Waiting>,
+    next_ticket: u64,
+    /// Smooth stops served so far (e-stops are counted on the e-stop line).
+    stops: u64,
+    /// A run or move being planned: the arm counts as busy for other motions.
+    motion_planning: Option<u64>,
+    termination: Termination,
+    warnings: WarnLimiter,
     store: SkillStore,
     next_run_id: u64,
     run_skills: HashMap<u64, Name>,
@@ -87,15 +126,18 @@ pub struct Supervisor {
 
 impl Supervisor {
     /// Builds the supervisor around running services and RT thread. `scene` is the model the
-    /// RT thread loaded; the supervisor loads its own copy for dry runs and IK queries.
+    /// RT thread loaded; the planner thread loads its own copy for dry runs and IK queries (it
+    /// starts here, with this thread's scheduling: call this before raising it).
+    /// `termination` ends [`Supervisor::run`].
     pub fn new(
         cfg: SupervisorConfig,
         svc: Services,
         rt: RtHandle,
         scene: &std::path::Path,
         telemetry_dropped: Arc<AtomicU64>,
+        termination: Termination,
     ) -> anyhow::Result<Supervisor> {
-        let planner = Planner::new(scene, cfg.feasibility)?;
+        let planner = Worker::spawn(scene, cfg.feasibility, Some(cfg.instance.clone()))?;
         let telemetry = svc
             .telemetry_factory
             .subscriber_builder()
@@ -109,6 +151,12 @@ impl Supervisor {
             svc,
             rt,
             planner,
+            waiting: HashMap::new(),
+            next_ticket: 1,
+            stops: 0,
+            motion_planning: None,
+            termination,
+            warnings: WarnLimiter::new(),
             store: SkillStore::new(),
             next_run_id: 1,
             run_skills: HashMap::new(),
@@ -124,7 +172,7 @@ impl Supervisor {
 
     /// Serves until SIGINT/SIGTERM, then stops the arm and returns.
     pub fn run(&mut self) -> anyhow::Result<()> {
-        tracing::info!(instance = %self.cfg.instance, "serving");
+        tracing::info!(instance = %self.cfg.instance.name, "serving");
         let wake = self
             .svc
             .wake
@@ -132,8 +180,12 @@ impl Supervisor {
             .ok_or_else(|| anyhow::anyhow!("the wake listener is already in use"))?;
         let served = self.serve(&wake);
         self.svc.wake = Some(wake);
-        served?;
-        tracing::info!("termination requested: stopping the arm");
+        let signal = served?;
+        tracing::info!(
+            "termination requested ({}): stopping the arm",
+            Termination::name(signal)
+        );
+        self.refuse_waiting("mimicd is shutting down");
         self.stop_arm(Duration::from_secs(10));
         let ev = EventMsg::new(
             0,
@@ -146,10 +198,13 @@ impl Supervisor {
         Ok(())
     }
 
-    /// Waits for wake-up notifications (or [`CYCLE`]) and serves, until SIGINT/SIGTERM.
-    fn serve(&mut self, wake: &WakeListener) -> anyhow::Result<()> {
+    /// Waits for wake-up notifications (or [`CYCLE`]) and serves, until SIGINT/SIGTERM;
+    /// returns the signal.
+    fn serve(&mut self, wake: &WakeListener) -> anyhow::Result<i32> {
+        // Termination is the daemon's own flag: the wait set's `Interrupt` means only that a
+        // wait was interrupted (SIGCONT after SIGSTOP does that), so it is no reason to stop.
         let waitset = WaitSetBuilder::new()
-            .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Ipc>()
             .map_err(|e| anyhow::anyhow!("iceoryx2: creating the wait set failed: {e:?}"))?;
         let _guard = waitset
@@ -157,17 +212,14 @@ impl Supervisor {
             .map_err(|e| anyhow::anyhow!("iceoryx2: attaching the wake listener failed: {e:?}"))?;
         let mut pending = false;
         loop {
+            if let Some(signal) = self.termination.requested() {
+                return Ok(signal);
+            }
             // Requests left over by the bounded serving pass: look again without waiting.
             let timeout = if pending { Duration::ZERO } else { CYCLE };
-            let r = waitset
+            waitset
                 .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout)
                 .map_err(|e| anyhow::anyhow!("iceoryx2: waiting for requests failed: {e:?}"))?;
-            if matches!(
-                r,
-                WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt
-            ) {
-                break;
-            }
             // Consume the notifications first: a request sent before its notification is then
             // always seen by the serving pass below.
             let _ = wake.try_wait(|_| {});
@@ -176,25 +228,35 @@ impl Supervisor {
                 anyhow::bail!("the real-time thread ended unexpectedly");
             }
         }
-        Ok(())
     }
 
-    /// One pass: requests, events, housekeeping. Public for in-process tests. Returns whether
-    /// requests may still be waiting (a serving bound was reached).
+    /// One pass: requests, planner results, events, housekeeping. Public for in-process tests.
+    /// Returns whether requests may still be waiting (a serving bound was reached).
     pub fn tick(&mut self) -> bool {
         let more_skills = self.serve_skills();
         let more_commands = self.serve_commands();
+        self.finish_planned();
         self.forward_events();
         self.rt.reclaim();
         self.drain_telemetry();
-        if self.last_cleanup.elapsed() > Duration::from_secs(1) {
+        self.warnings.flush();
+        if self.last_cleanup.elapsed() > CLEANUP_PERIOD {
             // Clients that died (kill -9) leave ports behind; free their slots.
-            let c = self.svc.node.try_cleanup_dead_nodes();
-            if c.cleanups > 0 {
-                tracing::info!(
-                    cleaned = c.cleanups,
+            match services::scan_nodes(
+                &self.cfg.instance.domain,
+                &self.cfg.instance.name,
+                Duration::ZERO,
+            ) {
+                Ok(c) if c.cleaned > 0 => tracing::info!(
+                    cleaned = c.cleaned,
                     "removed stale resources of dead clients"
-                );
+                ),
+                Ok(_) => {}
+                Err(e) => {
+                    if self.warnings.allow() {
+                        tracing::warn!("looking for dead clients failed: {e}");
+                    }
+                }
             }
             self.last_cleanup = Instant::now();
         }
@@ -212,12 +274,14 @@ impl Supervisor {
                 Ok(Some(r)) => r,
                 Ok(None) => return false,
                 Err(e) => {
-                    tracing::warn!("skills receive failed: {e:?}");
+                    if self.warnings.allow() {
+                        tracing::warn!("skills receive failed: {e:?}");
+                    }
                     return false;
                 }
             };
             let ack = self.handle_skill(req.payload());
-            if req.send_copy(ack).is_err() {
+            if req.send_copy(ack).is_err() && self.warnings.allow() {
                 tracing::warn!("could not answer a skill push (client gone)");
             }
         }
@@ -230,17 +294,118 @@ impl Supervisor {
                 Ok(Some(r)) => r,
                 Ok(None) => return false,
                 Err(e) => {
-                    tracing::warn!("commands receive failed: {e:?}");
+                    if self.warnings.allow() {
+                        tracing::warn!("commands receive failed: {e:?}");
+                    }
                     return false;
                 }
             };
             let msg: CommandRequest = *req.payload();
-            let resp = self.handle_command(&msg);
-            if req.send_copy(resp).is_err() {
-                tracing::warn!("could not answer a command (client gone)");
+            match self.handle_command(&msg) {
+                Answer::Now(resp) => self.answer(&req, resp),
+                Answer::Later(ticket, later) => {
+                    self.waiting.insert(
+                        ticket,
+                        Waiting {
+                            request: req,
+                            resp: later.resp,
+                            skill: later.skill,
+                            run_id: later.run_id,
+                            stops: later.stops,
+                        },
+                    );
+                }
             }
         }
         true
+    }
+
+    fn answer(
+        &mut self,
+        req: &ActiveRequest<Ipc, CommandRequest, (), CommandResponse, ()>,
+        resp: CommandResponse,
+    ) {
+        if req.send_copy(resp).is_err() && self.warnings.allow() {
+            tracing::warn!("could not answer a command (client gone)");
+        }
+    }
+
+    /// Stops and e-stops so far (one after a motion's request cancels the motion).
+    fn stop_count(&self) -> (u64, u64) {
+        (self.stops, self.rt.estop.line().requested())
+    }
+
+    /// Hands `work` to the planner; refuses when its queue is full.
+    fn submit(&mut self, work: Work) -> Result<u64, Refusal> {
+        let ticket = self.next_ticket;
+        match self.planner.submit(Job { ticket, work }) {
+            Ok(()) => {
+                self.next_ticket += 1;
+                Ok(ticket)
+            }
+            Err(_) => Err(Refusal::new(
+                RejectCode::Busy,
+                format!(
+                    "the planner is busy ({QUEUE_CAPACITY} IK queries and feasibility checks are waiting); retry in a moment"
+                ),
+            )),
+        }
+    }
+
+    /// Answers the requests whose planning finished.
+    fn finish_planned(&mut self) {
+        while let Some(Done { ticket, outcome }) = self.planner.try_done() {
+            let Some(w) = self.waiting.remove(&ticket) else {
+                continue;
+            };
+            let mut resp = w.resp;
+            let result = match outcome {
+                Outcome::Run(planned) => self.finish_run(&w, planned, &mut resp),
+                Outcome::Move(planned) => self.finish_move(&w, planned, &mut resp),
+                Outcome::Ik(result, refusal) => {
+                    resp.ik = result;
+                    refusal.map_or(Ok(()), Err)
+                }
+            };
+            if self.motion_planning == Some(w.run_id) {
+                self.motion_planning = None;
+            }
+            let resp = match result {
+                Ok(()) => resp,
+                Err(refusal) => self.refused(resp, &refusal),
+            };
+            self.answer(&w.request, resp);
+        }
+    }
+
+    /// Refuses every request still waiting for the planner (at shutdown).
+    fn refuse_waiting(&mut self, why: &str) {
+        for (_, w) in std::mem::take(&mut self.waiting) {
+            let resp = wire::reject(w.resp, &Refusal::new(RejectCode::Busy, why));
+            self.answer(&w.request, resp);
+        }
+    }
+
+    /// Why a motion planned while a stop came in is not started.
+    fn cancelled_by_stop(&self, w: &Waiting) -> Option<Refusal> {
+        (self.stop_count() != w.stops).then(|| {
+            Refusal::new(
+                RejectCode::Busy,
+                "a stop or e-stop arrived while the motion was being checked; it was not started",
+            )
+        })
+    }
+
+    /// A refusal's log line (rate-limited) and its wire answer.
+    fn refused(&mut self, resp: CommandResponse, refusal: &Refusal) -> CommandResponse {
+        if self.warnings.allow() {
+            tracing::warn!(
+                kind = resp.kind,
+                "command refused: {}",
+                untrusted(&refusal.why)
+            );
+        }
+        wire::reject(resp, refusal)
     }
 
     /// Handles one skill push: validated, stored (a re-push replaces), acknowledged.
@@ -253,13 +418,19 @@ impl Supervisor {
         };
         match self.store_skill(msg) {
             Ok((replaced, summary)) => {
-                tracing::info!(skill = %msg.name.to_string_lossy(), replaced, "skill stored");
+                tracing::info!(skill = %untrusted(&msg.name.to_string_lossy()), replaced, "skill stored");
                 let ev = EventMsg::new(0, EventKind::SkillStored, 0, name, &summary);
                 self.svc.publish_event(ev);
                 SkillAck::accept(seq, name, replaced, self.store.len(), &summary)
             }
             Err(refusal) => {
-                tracing::warn!(skill = %msg.name.to_string_lossy(), "skill rejected: {refusal}");
+                if self.warnings.allow() {
+                    tracing::warn!(
+                        skill = %untrusted(&msg.name.to_string_lossy()),
+                        "skill rejected: {}",
+                        untrusted(&refusal.why)
+                    );
+                }
                 self.svc
                     .publish_event(wire::rejected_event(0, name, &refusal));
                 SkillAck::reject(seq, name, refusal.code, &refusal.why, self.store.len())
@@ -277,59 +448,66 @@ impl Supervisor {
         Ok((self.store.insert(skill)?, summary))
     }
 
-    /// Handles one command request (validated here; never panics on bad input).
-    pub fn handle_command(&mut self, msg: &CommandRequest) -> CommandResponse {
+    /// Handles one command request (validated here; never panics on bad input): answered now,
+    /// or handed to the planner and answered when it is done.
+    fn handle_command(&mut self, msg: &CommandRequest) -> Answer {
         let resp = CommandResponse::for_request(msg.header.seq, msg.kind);
         let kind = match msg.validate() {
             Ok(k) => k,
             Err(e) => {
-                tracing::warn!("command rejected: {e}");
-                return wire::reject(resp, &e.into());
+                return Answer::Now(self.refused(resp, &e.into()));
             }
         };
         let mut resp = resp;
         resp.accepted = 1;
         match self.command(kind, msg, &mut resp) {
-            Ok(()) => resp,
-            Err(refusal) => wire::reject(resp, &refusal),
+            Ok(None) => Answer::Now(resp),
+            Ok(Some((ticket, skill, run_id))) => Answer::Later(
+                ticket,
+                Later {
+                    resp,
+                    skill,
+                    run_id,
+                    stops: self.stop_count(),
+                },
+            ),
+            Err(refusal) => Answer::Now(self.refused(resp, &refusal)),
         }
     }
 
-    /// Carries out a validated command, filling `resp`.
+    /// Carries out a validated command, filling `resp`; for work handed to the planner, the
+    /// ticket, the skill and the motion's id.
     fn command(
         &mut self,
         kind: CommandKind,
         msg: &CommandRequest,
         resp: &mut CommandResponse,
-    ) -> Result<(), Refusal> {
+    ) -> Result<Option<(u64, Name, u64)>, Refusal> {
         match kind {
             CommandKind::Run => {
-                let (run_id, duration_s, detail) = self.start_run(msg).inspect_err(|r| {
+                let (ticket, run_id) = self.start_run(msg).inspect_err(|r| {
                     self.svc
                         .publish_event(wire::rejected_event(0, msg.run.skill, r))
                 })?;
-                resp.run_id = run_id;
-                resp.duration_s = duration_s;
-                resp.detail = Text::truncated(&detail);
+                return Ok(Some((ticket, msg.run.skill, run_id)));
             }
             CommandKind::Move => {
-                let (run_id, duration_s) = self.start_move(msg)?;
-                resp.run_id = run_id;
-                resp.duration_s = duration_s;
-                resp.detail =
-                    Text::truncated(&format!("moving in a straight line for {duration_s:.2} s"));
+                let (ticket, run_id) = self.start_move(msg)?;
+                return Ok(Some((ticket, Name::truncated(LINEAR_MOVE_NAME), run_id)));
             }
             CommandKind::Gripper => {
                 let width_m = msg.gripper_width_m;
                 self.send(RtCommand::Gripper { width_m })?;
                 resp.detail = Text::truncated(&format!("gripper to {width_m:.4} m"));
             }
-            CommandKind::Stop | CommandKind::EStop => {
-                self.send(if kind == CommandKind::Stop {
-                    RtCommand::Stop
-                } else {
-                    RtCommand::EStop
-                })?;
+            CommandKind::Stop => {
+                self.send(RtCommand::Stop)?;
+                self.stops += 1;
+                resp.run_id = self.rt.stats.snapshot().run_id;
+            }
+            CommandKind::EStop => {
+                // Straight to the loop on the e-stop line, ahead of anything queued.
+                self.rt.request_estop();
                 resp.run_id = self.rt.stats.snapshot().run_id;
             }
             CommandKind::Status | CommandKind::Skills | CommandKind::Window => {
@@ -351,15 +529,15 @@ impl Supervisor {
                 self.window = Window::starting_at(self.rt.stats.snapshot());
             }
             CommandKind::Ik => {
-                let (result, refusal) = self.planner.solve_ik(&msg.ik, self.last_sample.as_ref());
-                resp.ik = result;
-                if let Some(r) = refusal {
-                    return Err(r);
-                }
+                let ticket = self.submit(Work::Ik {
+                    params: msg.ik,
+                    last: self.last_sample,
+                })?;
+                return Ok(Some((ticket, Name::empty(), 0)));
             }
             CommandKind::Ping => {}
         }
-        Ok(())
+        Ok(None)
     }
 
     /// Hands a command to the RT thread.
@@ -367,10 +545,14 @@ impl Supervisor {
         self.rt.send(cmd).map_err(|_| Refusal::queue_full())
     }
 
-    /// Refuses a motion while another one runs or the arm is braking.
+    /// Refuses a motion while another one runs, is being planned, or the arm is braking.
     fn check_idle(&self) -> Result<(), Refusal> {
         let s = self.rt.stats.snapshot();
-        let why = if let Some(run_id) = self.active_run {
+        let why = if let Some(run_id) = self.motion_planning {
+            format!(
+                "the arm is busy: motion {run_id} is being checked; wait for it or `mimic stop`"
+            )
+        } else if let Some(run_id) = self.active_run {
             format!(
                 "the arm is busy with run {run_id} ({}); wait for it to finish or `mimic stop`",
                 s.state.name()
@@ -386,49 +568,108 @@ impl Supervisor {
     /// Sends a motion and books it as the active run of `skill`.
     fn dispatch(&mut self, cmd: RtCommand, run_id: u64, skill: Name) -> Result<(), Refusal> {
         self.send(cmd)?;
-        self.next_run_id += 1;
         self.active_run = Some(run_id);
         self.run_skills.insert(run_id, skill);
         Ok(())
     }
 
-    fn start_run(&mut self, msg: &CommandRequest) -> Result<(u64, f64, String), Refusal> {
+    /// A new motion's id; the motion counts as being planned from now on.
+    fn reserve_motion(&mut self) -> u64 {
+        let run_id = self.next_run_id;
+        self.next_run_id += 1;
+        self.motion_planning = Some(run_id);
+        run_id
+    }
+
+    /// Checks a run request and hands its planning (conditioning, the dry run) to the planner;
+    /// returns the ticket and the run's id. [`Supervisor::finish_run`] starts it.
+    fn start_run(&mut self, msg: &CommandRequest) -> Result<(u64, u64), Refusal> {
         let skill_name = msg.run.skill;
         let name = skill_name
             .as_str()
             .map_err(|e| Refusal::new(RejectCode::BadName, e.to_string()))?;
-        let skill = self.store.lookup(name)?;
-        let prepared = condition::prepare(skill, &msg.run)?;
+        let skill = self.store.lookup(name)?.clone();
         self.check_idle()?;
         let run_id = self.next_run_id;
-        let run = self
-            .planner
-            .plan_run(run_id, name, skill, &prepared, &msg.run)?;
-        let (duration_s, detail) = (run.duration_s, run.detail);
-        self.dispatch(RtCommand::Run(run.plan), run_id, skill_name)?;
-        tracing::info!(run_id, skill = name, duration_s, "run accepted");
-        let ev = EventMsg::new(0, EventKind::Accepted, run_id, skill_name, &detail);
-        self.svc.publish_event(ev);
-        Ok((run_id, duration_s, detail))
+        let ticket = self.submit(Work::Run {
+            run_id,
+            skill,
+            params: Box::new(msg.run),
+        })?;
+        self.reserve_motion();
+        Ok((ticket, run_id))
     }
 
-    fn start_move(&mut self, msg: &CommandRequest) -> Result<(u64, f64), Refusal> {
+    /// Starts a planned run, unless a stop came in or another motion started meanwhile.
+    fn finish_run(
+        &mut self,
+        w: &Waiting,
+        planned: Result<PlannedRun, Refusal>,
+        resp: &mut CommandResponse,
+    ) -> Result<(), Refusal> {
+        let run_id = w.run_id;
+        let started = planned.and_then(|run| {
+            if let Some(r) = self.cancelled_by_stop(w) {
+                return Err(r);
+            }
+            self.motion_planning = None;
+            self.check_idle()?;
+            let (duration_s, detail) = (run.duration_s, run.detail);
+            self.dispatch(RtCommand::Run(run.plan), run_id, w.skill)?;
+            Ok((duration_s, detail))
+        });
+        let (duration_s, detail) =
+            started.inspect_err(|r| self.svc.publish_event(wire::rejected_event(0, w.skill, r)))?;
+        tracing::info!(run_id, skill = %untrusted(&w.skill.to_string_lossy()), duration_s, "run accepted");
+        let ev = EventMsg::new(0, EventKind::Accepted, run_id, w.skill, &detail);
+        self.svc.publish_event(ev);
+        resp.run_id = run_id;
+        resp.duration_s = duration_s;
+        resp.detail = Text::truncated(&detail);
+        Ok(())
+    }
+
+    /// Checks a move request and hands its planning to the planner; returns the ticket and the
+    /// move's id. [`Supervisor::finish_move`] starts it.
+    fn start_move(&mut self, msg: &CommandRequest) -> Result<(u64, u64), Refusal> {
         self.check_idle()?;
         let run_id = self.next_run_id;
-        let plan = self
-            .planner
-            .plan_move(run_id, &msg.motion, self.last_sample.as_ref())?;
+        let ticket = self.submit(Work::Move {
+            run_id,
+            params: msg.motion,
+            last: self.last_sample,
+        })?;
+        self.reserve_motion();
+        Ok((ticket, run_id))
+    }
+
+    /// Starts a planned move, unless a stop came in or another motion started meanwhile.
+    fn finish_move(
+        &mut self,
+        w: &Waiting,
+        planned: Result<Box<crate::plan::LinearPlan>, Refusal>,
+        resp: &mut CommandResponse,
+    ) -> Result<(), Refusal> {
+        let plan = planned?;
+        if let Some(r) = self.cancelled_by_stop(w) {
+            return Err(r);
+        }
+        self.motion_planning = None;
+        self.check_idle()?;
+        let run_id = w.run_id;
         let duration_s = plan.duration_s;
-        let name = Name::truncated(LINEAR_MOVE_NAME);
-        self.dispatch(RtCommand::Linear(plan), run_id, name)?;
+        self.dispatch(RtCommand::Linear(plan), run_id, w.skill)?;
         self.svc.publish_event(EventMsg::new(
             0,
             EventKind::Accepted,
             run_id,
-            name,
+            w.skill,
             "linear move",
         ));
-        Ok((run_id, duration_s))
+        resp.run_id = run_id;
+        resp.duration_s = duration_s;
+        resp.detail = Text::truncated(&format!("moving in a straight line for {duration_s:.2} s"));
+        Ok(())
     }
 
     fn end_run(&mut self, run_id: u64) {
@@ -492,6 +733,22 @@ impl Supervisor {
             }
         }
     }
+}
+
+/// How a command request is answered.
+enum Answer {
+    /// Now, with this.
+    Now(CommandResponse),
+    /// When the planner's job with this ticket is done.
+    Later(u64, Later),
+}
+
+/// What a request handed to the planner keeps for its answer.
+struct Later {
+    resp: CommandResponse,
+    skill: Name,
+    run_id: u64,
+    stops: (u64, u64),
 }
 
 /// The daemon's log line of a loop event.

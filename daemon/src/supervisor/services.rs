@@ -1,6 +1,11 @@
 //! The daemon's iceoryx2 side: node, stale-resource cleanup, single-instance guard, the two
 //! request/response servers, the events publisher and the telemetry sink of the RT thread.
+//!
+//! Every node is built in the instance's [`Domain`] and every service sized by its
+//! [`Limits`] ([`Instance`] carries both).
 
+use std::os::unix::fs::{MetadataExt, PermissionsExt};
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
@@ -8,12 +13,15 @@ use std::time::Duration;
 use iceoryx2::node::NodeView;
 use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
 use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::server::Server;
 use iceoryx2::prelude::*;
+use mimic_shm_schema::domain::{Access, Domain};
+use mimic_shm_schema::qos::{self, Limits};
 use mimic_shm_schema::{
-    daemon_node_name, qos, service_name, wake_service_name, CommandRequest, CommandResponse,
-    EventMsg, Header, Service as Svc, SkillAck, SkillMessage, TelemetryMsg,
+    daemon_node_name, service_name, wake_service_name, CommandRequest, CommandResponse, EventMsg,
+    Header, Service as Svc, SkillAck, SkillMessage, TelemetryMsg,
 };
 
 use crate::rt::telemetry::{TelemetrySample, TelemetrySink};
@@ -32,8 +40,92 @@ pub type TelemetryPublisher = Publisher<Ipc, TelemetryMsg, ()>;
 /// Listener of the wake-up event service.
 pub type WakeListener = Listener<Ipc>;
 
-/// Notifiers of the wake-up service: one per connected client, so as many as command clients.
-const WAKE_MAX_NOTIFIERS: usize = qos::COMMANDS_MAX_CLIENTS;
+/// What every node of the daemon needs to reach the instance's services: the instance name,
+/// its domain and the service limits.
+#[derive(Debug, Clone)]
+pub struct Instance {
+    /// The instance name.
+    pub name: String,
+    /// Where its services live.
+    pub domain: Domain,
+    /// How many processes may use each service.
+    pub limits: Limits,
+}
+
+impl Instance {
+    /// A node named `name` in the instance's domain. Signals are not iceoryx2's business here:
+    /// the daemon handles SIGINT/SIGTERM itself ([`crate::supervisor::signals`]).
+    pub fn node(&self, name: &str) -> Result<Node<Ipc>, ServiceError> {
+        self.node_with(name, self.domain.config())
+    }
+
+    /// The real-time thread's node. In a group's domain it never waits for a file to become
+    /// readable: iceoryx2 waits up to its creation timeout (1 s) for another process's file it
+    /// cannot open yet, and a group member's files become readable only once that member has
+    /// shared them, which must not hold up the control loop.
+    pub fn rt_node(&self, name: &str) -> Result<Node<Ipc>, ServiceError> {
+        let mut config = self.domain.config();
+        if matches!(self.domain.access(), Access::Group(_)) {
+            config.global.creation_timeout = Duration::ZERO;
+        }
+        self.node_with(name, config)
+    }
+
+    fn node_with(&self, name: &str, config: Config) -> Result<Node<Ipc>, ServiceError> {
+        let node_name = NodeName::new(name).map_err(|e| ipc_err("node name")(format!("{e:?}")))?;
+        NodeBuilder::new()
+            .name(&node_name)
+            .config(&config)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<Ipc>()
+            .map_err(|e| ipc_err(format!("creating the node {name}"))(format!("{e:?}")))
+    }
+}
+
+/// How often the daemon opens its new files to the group of a group's domain.
+pub const SHARE_PERIOD: Duration = Duration::from_millis(20);
+
+/// The thread that keeps the daemon's files in a group's domain open to the group
+/// ([`Domain::share_own_files`]): iceoryx2 creates them owner-only, including the ones it
+/// creates later (a connection to a new client). Stops when dropped.
+pub struct Sharing {
+    stop: Arc<std::sync::atomic::AtomicBool>,
+    join: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Sharing {
+    /// Shares the daemon's files once now, then every [`SHARE_PERIOD`] on a thread; `None` for
+    /// a user's domain (nothing to share).
+    pub fn start(domain: &Domain) -> std::io::Result<Option<Sharing>> {
+        if domain.access() == Access::Owner {
+            return Ok(None);
+        }
+        domain.share_own_files();
+        let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let (flag, domain) = (stop.clone(), domain.clone());
+        let join = std::thread::Builder::new()
+            .name("mimicd-share".into())
+            .spawn(move || {
+                while !flag.load(Ordering::Relaxed) {
+                    domain.share_own_files();
+                    std::thread::sleep(SHARE_PERIOD);
+                }
+            })?;
+        Ok(Some(Sharing {
+            stop,
+            join: Some(join),
+        }))
+    }
+}
+
+impl Drop for Sharing {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(j) = self.join.take() {
+            let _ = j.join();
+        }
+    }
+}
 
 /// Why the services could not be set up.
 #[derive(Debug, thiserror::Error)]
@@ -61,23 +153,25 @@ fn ipc_err(what: impl Into<String>) -> impl FnOnce(String) -> ServiceError {
     move |detail| ServiceError::Ipc { what, detail }
 }
 
-/// Result of scanning the node registry at start.
+/// Result of scanning the node registry.
 #[derive(Debug, Default, Clone, Copy)]
 pub struct Scan {
     /// Dead nodes whose stale resources were removed.
     pub cleaned: u64,
-    /// Dead nodes that could not be removed (permissions).
+    /// Dead nodes that could not be removed (permissions, or another process cleaning them).
     pub failed: u64,
     /// Process id of a live daemon node of this instance.
     pub live_daemon_pid: Option<u32>,
 }
 
-/// Removes stale resources of dead nodes (crashed daemons or clients) and looks for a live daemon
-/// node named `mimicd/<instance>`.
-pub fn scan_nodes(instance: &str) -> Result<Scan, ServiceError> {
+/// Removes stale resources of dead nodes (crashed daemons or clients) of `domain` and looks for
+/// a live daemon node named `mimicd/<instance>`. `wait`: how long to wait for a node another
+/// process is cleaning up.
+pub fn scan_nodes(domain: &Domain, instance: &str, wait: Duration) -> Result<Scan, ServiceError> {
     let wanted = daemon_node_name(instance);
+    let config = domain.config();
     let mut scan = Scan::default();
-    Node::<Ipc>::list(Config::global_config(), |state| {
+    Node::<Ipc>::list(&config, |state| {
         match state {
             NodeState::Alive(view) => {
                 if let Some(d) = view.details() {
@@ -89,7 +183,8 @@ pub fn scan_nodes(instance: &str) -> Result<Scan, ServiceError> {
                 }
             }
             NodeState::Dead(view) => {
-                match view.blocking_remove_stale_resources(Duration::from_millis(500)) {
+                remove_unfinished_files(&config, view.id().value());
+                match view.blocking_remove_stale_resources(wait) {
                     Ok(()) => scan.cleaned += 1,
                     Err(_) => scan.failed += 1,
                 }
@@ -100,6 +195,49 @@ pub fn scan_nodes(instance: &str) -> Result<Scan, ServiceError> {
     })
     .map_err(|e| ipc_err("listing nodes")(format!("{e:?}")))?;
     Ok(scan)
+}
+
+/// Mode of an iceoryx2 static-storage file (node details, service and port tags) while it is
+/// being written; it becomes owner read-only once complete.
+const UNFINISHED_STORAGE_MODE: u32 = 0o600;
+/// The kinds of static storage a node's folder holds.
+const NODE_STORAGE_SUFFIXES: [&str; 3] = [".details", ".service_tag", ".port_tag"];
+
+/// Removes the files a process killed while creating them left in its node folder.
+///
+/// iceoryx2 0.10 writes a node's details and its service and port tags as files created owner
+/// read-write and made read-only once written. A process killed in between leaves a file its
+/// cleanup never sees (static storage listing skips files still in their creation mode), so
+/// the folder is never empty, its removal fails, and the dead node is reported as failed on
+/// every later cleanup. Such a file holds nothing: a tag is created before the node registers
+/// with the service or port it names. So, for a node known dead, removing them is safe; then
+/// iceoryx2's cleanup completes.
+fn remove_unfinished_files(config: &Config, node_id: u128) {
+    let node_dir = config.global.node_dir();
+    let Ok(node_dir) = std::str::from_utf8(node_dir.as_bytes()) else {
+        return;
+    };
+    let dir = PathBuf::from(node_dir).join(node_id.to_string());
+    let Ok(entries) = std::fs::read_dir(&dir) else {
+        return;
+    };
+    let prefix = String::from_utf8_lossy(config.global.prefix.as_bytes()).into_owned();
+    // SAFETY: getuid cannot fail.
+    let me = unsafe { libc::getuid() };
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let name = name.to_string_lossy();
+        let ours =
+            name.starts_with(&prefix) && NODE_STORAGE_SUFFIXES.iter().any(|s| name.ends_with(s));
+        let unfinished = entry.metadata().is_ok_and(|m| {
+            m.is_file()
+                && m.uid() == me
+                && m.permissions().mode() & 0o777 == UNFINISHED_STORAGE_MODE
+        });
+        if ours && unfinished {
+            let _ = std::fs::remove_file(entry.path());
+        }
+    }
 }
 
 /// The supervisor's ports. Dropping it removes the services (the daemon owns them).
@@ -154,7 +292,7 @@ where
         .max_active_requests_per_client(qos::MAX_ACTIVE_REQUESTS_PER_CLIENT)
         .max_response_buffer_size(qos::MAX_RESPONSE_BUFFER)
         .max_loaned_requests(1)
-        .max_nodes(qos::MAX_NODES)
+        .max_nodes(Limits::nodes_for(max_clients))
         .enable_fire_and_forget_requests(false)
         .open_or_create()
         .map_err(|e| ipc_err(format!("{what} service"))(format!("{e:?}")))?
@@ -167,37 +305,80 @@ where
 /// Opens or creates the telemetry service with the shared settings.
 pub fn telemetry_service(
     node: &Node<Ipc>,
-    instance: &str,
+    instance: &Instance,
 ) -> Result<
     iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, TelemetryMsg, ()>,
     ServiceError,
 > {
-    node.service_builder(&sname(instance, Svc::Telemetry)?)
+    let subscribers = instance.limits.telemetry_subscribers;
+    node.service_builder(&sname(&instance.name, Svc::Telemetry)?)
         .publish_subscribe::<TelemetryMsg>()
         .max_publishers(qos::MAX_PUBLISHERS)
-        .max_subscribers(qos::TELEMETRY_MAX_SUBSCRIBERS)
+        .max_subscribers(subscribers)
         .subscriber_max_buffer_size(qos::TELEMETRY_BUFFER)
         .history_size(0)
         .enable_safe_overflow(true)
-        .max_nodes(qos::MAX_NODES)
+        .max_nodes(Limits::nodes_for(subscribers))
         .open_or_create()
         .map_err(|e| ipc_err("telemetry service")(format!("{e:?}")))
 }
 
+/// Opens or creates the wake-up event service with the shared settings.
+fn wake_service(
+    node: &Node<Ipc>,
+    instance: &Instance,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, ServiceError> {
+    let notifiers = instance.limits.wake_notifiers();
+    node.service_builder(&wake_sname(&instance.name)?)
+        .event()
+        .max_listeners(1)
+        .max_notifiers(notifiers)
+        .max_nodes(Limits::nodes_for(notifiers))
+        .open_or_create()
+        .map_err(|e| ipc_err("wake service")(format!("{e:?}")))
+}
+
+/// A notifier of the supervisor's wake-up service, for a thread of the daemon with its own
+/// node (the planner, which wakes the supervisor when a job is done).
+pub struct WakeNotifier {
+    // Field order matters: the notifier must drop before its service and node.
+    notifier: Notifier<Ipc>,
+    _factory: iceoryx2::service::port_factory::event::PortFactory<Ipc>,
+    _node: Node<Ipc>,
+}
+
+impl WakeNotifier {
+    /// A node `node_name` and a notifier of `instance`'s wake-up service.
+    pub fn create(instance: &Instance, node_name: &str) -> Result<WakeNotifier, ServiceError> {
+        let node = instance.node(node_name)?;
+        let factory = wake_service(&node, instance)?;
+        let notifier = factory
+            .notifier_builder()
+            .create()
+            .map_err(|e| ipc_err("wake notifier")(format!("{e:?}")))?;
+        Ok(WakeNotifier {
+            notifier,
+            _factory: factory,
+            _node: node,
+        })
+    }
+
+    /// Wakes the supervisor (a lost notification only delays it to its next pass).
+    pub fn notify(&self) {
+        let _ = self.notifier.notify();
+    }
+}
+
 impl Services {
     /// Creates the node and all services of `instance`. Refuses when a live daemon has them.
-    pub fn create(instance: &str) -> Result<Services, ServiceError> {
-        let node_name = NodeName::new(&daemon_node_name(instance))
-            .map_err(|e| ipc_err("node name")(format!("{e:?}")))?;
-        let node = NodeBuilder::new()
-            .name(&node_name)
-            .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
-            .create::<Ipc>()
-            .map_err(|e| ipc_err("creating the node")(format!("{e:?}")))?;
+    pub fn create(instance: &Instance) -> Result<Services, ServiceError> {
+        let node = instance.node(&daemon_node_name(&instance.name))?;
+        let limits = instance.limits;
+        let name = instance.name.as_str();
         let busy = |what: &str, e: String| {
             if e.contains("ExceedsMaxSupported") || e.contains("ExceedsMaxNumberOf") {
                 ServiceError::AlreadyRunning {
-                    instance: instance.to_string(),
+                    instance: name.to_string(),
                     pid: 0,
                 }
             } else {
@@ -209,27 +390,27 @@ impl Services {
         };
         let skills = request_response_server::<SkillMessage, SkillAck>(
             &node,
-            &sname(instance, Svc::Skills)?,
-            qos::SKILLS_MAX_CLIENTS,
+            &sname(name, Svc::Skills)?,
+            limits.skill_clients,
             "skills",
             busy,
         )?;
         let commands = request_response_server::<CommandRequest, CommandResponse>(
             &node,
-            &sname(instance, Svc::Commands)?,
-            qos::COMMANDS_MAX_CLIENTS,
+            &sname(name, Svc::Commands)?,
+            limits.command_clients,
             "commands",
             busy,
         )?;
         let events_svc = node
-            .service_builder(&sname(instance, Svc::Events)?)
+            .service_builder(&sname(name, Svc::Events)?)
             .publish_subscribe::<EventMsg>()
             .max_publishers(qos::MAX_PUBLISHERS)
-            .max_subscribers(qos::EVENTS_MAX_SUBSCRIBERS)
+            .max_subscribers(limits.event_subscribers)
             .subscriber_max_buffer_size(qos::EVENTS_BUFFER)
             .history_size(0)
             .enable_safe_overflow(true)
-            .max_nodes(qos::MAX_NODES)
+            .max_nodes(Limits::nodes_for(limits.event_subscribers))
             .open_or_create()
             .map_err(|e| ipc_err("events service")(format!("{e:?}")))?;
         let events = events_svc
@@ -238,14 +419,7 @@ impl Services {
             .create()
             .map_err(|e| busy("events publisher", format!("{e:?}")))?;
         let telemetry_factory = telemetry_service(&node, instance)?;
-        let wake_factory = node
-            .service_builder(&wake_sname(instance)?)
-            .event()
-            .max_listeners(1)
-            .max_notifiers(WAKE_MAX_NOTIFIERS)
-            .max_nodes(qos::MAX_NODES)
-            .open_or_create()
-            .map_err(|e| ipc_err("wake service")(format!("{e:?}")))?;
+        let wake_factory = wake_service(&node, instance)?;
         let wake = wake_factory
             .listener_builder()
             .create()
@@ -291,17 +465,11 @@ impl IpcTelemetrySink {
     /// Creates a node `mimicd/<instance>/rt` and a telemetry publisher. On failure the sink
     /// discards everything (the loop must run anyway) and the error is returned for logging.
     pub fn create(
-        instance: &str,
+        instance: &Instance,
         shared_dropped: Arc<AtomicU64>,
     ) -> (IpcTelemetrySink, Option<String>) {
         let make = || -> Result<IpcTelemetrySink, ServiceError> {
-            let name = NodeName::new(&format!("mimicd/{instance}/rt"))
-                .map_err(|e| ipc_err("node name")(format!("{e:?}")))?;
-            let node = NodeBuilder::new()
-                .name(&name)
-                .signal_handling_mode(SignalHandlingMode::Disabled)
-                .create::<Ipc>()
-                .map_err(|e| ipc_err("creating the rt node")(format!("{e:?}")))?;
+            let node = instance.rt_node(&format!("mimicd/{}/rt", instance.name))?;
             let factory = telemetry_service(&node, instance)?;
             let publisher = factory
                 .publisher_builder()

@@ -6,6 +6,7 @@
 //! not factorise Σ_ω again.
 
 use std::collections::BTreeMap;
+use std::sync::Arc;
 
 use mimic_promp::skill::PlacementMode;
 use mimic_promp::{Basis, ProMp, PsdCheck, SymmetricMatrix};
@@ -105,10 +106,12 @@ fn unpack_symmetric(k: usize, packed: &[f64]) -> SymmetricMatrix {
     SymmetricMatrix::from_lower_fn(k, |i, j| packed[packed_index(k, i, j)])
 }
 
-/// Skills by name, at most [`MAX_LISTED_SKILLS`] (so `mimic skills` can list them all).
+/// Skills by name, at most [`MAX_LISTED_SKILLS`] (so `mimic skills` can list them all). A
+/// skill is immutable once stored and shared (`Arc`) with the planner working on a run of it;
+/// a re-push replaces the store's entry, not the planner's copy.
 #[derive(Debug, Default)]
 pub struct SkillStore {
-    skills: BTreeMap<String, StoredSkill>,
+    skills: BTreeMap<String, Arc<StoredSkill>>,
 }
 
 impl SkillStore {
@@ -125,16 +128,19 @@ impl SkillStore {
                 format!("the daemon already stores {MAX_LISTED_SKILLS} skills; re-push under an existing name or restart mimicd"),
             ));
         }
-        Ok(self.skills.insert(skill.name.clone(), skill).is_some())
+        Ok(self
+            .skills
+            .insert(skill.name.clone(), Arc::new(skill))
+            .is_some())
     }
 
     /// Looks up a skill.
-    pub fn get(&self, name: &str) -> Option<&StoredSkill> {
+    pub fn get(&self, name: &str) -> Option<&Arc<StoredSkill>> {
         self.skills.get(name)
     }
 
     /// Looks up a skill a request names; refuses with the names that are stored.
-    pub fn lookup(&self, name: &str) -> Result<&StoredSkill, Refusal> {
+    pub fn lookup(&self, name: &str) -> Result<&Arc<StoredSkill>, Refusal> {
         self.get(name).ok_or_else(|| {
             let known: Vec<&str> = self.names().collect();
             Refusal::new(
