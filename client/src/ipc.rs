@@ -472,10 +472,15 @@ pub struct IkAnswer {
 /// How an e-stop went ([`emergency_stop`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct EStopReport {
-    /// Executor state after the loop acted (`estopping` when the arm was moving; `idle` or
-    /// `holding` when it was at rest).
+    /// Executor state the e-stop found: a motion (`linear`, `executing`, `approaching`, ...)
+    /// it stopped, or `idle`/`holding` when the arm was at rest.
+    pub state_before: &'static str,
+    /// Executor state after the tick that acted (`estopping` while braking; a slow motion
+    /// may already be at rest, `holding`).
     pub state: &'static str,
-    /// The run it abandoned (0: none).
+    /// Whether the arm was moving (a motion was abandoned).
+    pub stopped_motion: bool,
+    /// The run it abandoned, or the last one when the arm was at rest (0: none yet).
     pub run_id: u64,
     /// The loop tick that acted on it.
     pub tick: u64,
@@ -523,7 +528,10 @@ pub fn emergency_stop(
     let request = line.request();
     loop {
         if let Some(ack) = line.ack_of(request) {
+            let before = ExecState::from_u32(ack.state_before);
             return Ok(EStopReport {
+                state_before: ExecState::name_of(ack.state_before),
+                stopped_motion: before.is_some_and(ExecState::is_busy),
                 state: ExecState::name_of(ack.state),
                 run_id: ack.run_id,
                 tick: ack.tick,

@@ -360,12 +360,19 @@ impl Domain {
         let mut config = iceoryx2::config::Config::default();
         config.global.set_root_path(&root);
         config.global.prefix = prefix;
+        // Dead nodes are cleaned by the daemon alone (at start and every second), which first
+        // removes the files iceoryx2's own cleanup cannot see; iceoryx2's automatic cleanups
+        // (in every process, on node creation and destruction and on opening a service) would
+        // stall on such a node, half-clean it and leave it for good.
+        config.global.node.cleanup_dead_nodes_on_creation = false;
+        config.global.node.cleanup_dead_nodes_on_destruction = false;
+        config.global.service.cleanup_dead_nodes_on_open = false;
         Ok(config)
     }
 
-    /// The iceoryx2 configuration of the domain: its root and prefix, iceoryx2's defaults
-    /// otherwise. Every node of mimic is built with it (`NodeBuilder::config`), and nodes are
-    /// listed with it.
+    /// The iceoryx2 configuration of the domain: its root and prefix, dead nodes left to the
+    /// daemon's cleanup, iceoryx2's defaults otherwise. Every node of mimic is built with it
+    /// (`NodeBuilder::config`), and nodes are listed with it.
     ///
     /// # Panics
     /// Never for a domain that passed [`Domain::prepare`] or [`Domain::check_access`]; for
@@ -439,10 +446,9 @@ impl Domain {
                 && (owner == 0o2
                     || (owner == 0o6 && STATIC_STORAGE_SUFFIXES.iter().any(|s| name.ends_with(s))));
             let group_ok = (mode >> 3) & 0o7 == owner && m.gid() == self.group_gid();
-            if !in_creation && !(group_ok && (!m.is_dir() || mode & 0o2000 != 0)) {
-                if self.share(path).is_ok() {
-                    changed += 1;
-                }
+            let shared = group_ok && (!m.is_dir() || mode & 0o2000 != 0);
+            if !in_creation && !shared && self.share(path).is_ok() {
+                changed += 1;
             }
         };
         let mut stack = vec![self.root.clone()];

@@ -43,6 +43,10 @@ pub struct EStopLine {
     handled_state: AtomicU32,
     /// Process id of the daemon.
     daemon_pid: AtomicU32,
+    /// Executor state before the e-stop acted.
+    handled_state_before: AtomicU32,
+    /// Reserved; zero.
+    reserved: AtomicU32,
     /// Run id the stop abandoned (0: none).
     handled_run_id: AtomicU64,
 }
@@ -54,9 +58,11 @@ pub struct EStopAck {
     pub tick: u64,
     /// CLOCK_MONOTONIC at the end of that tick, ns.
     pub stamp_ns: u64,
-    /// Executor state after it ([`crate::ExecState::code`]).
+    /// Executor state when it acted ([`crate::ExecState::code`]): what it stopped.
+    pub state_before: u32,
+    /// Executor state after that tick (a slow motion may already be at rest).
     pub state: u32,
-    /// Run the stop abandoned (0: none).
+    /// Run the stop abandoned, or the last one when the arm was at rest (0: none yet).
     pub run_id: u64,
 }
 
@@ -72,6 +78,8 @@ impl EStopLine {
             handled_stamp_ns: AtomicU64::new(0),
             handled_state: AtomicU32::new(0),
             daemon_pid: AtomicU32::new(0),
+            handled_state_before: AtomicU32::new(0),
+            reserved: AtomicU32::new(0),
             handled_run_id: AtomicU64::new(0),
         }
     }
@@ -93,6 +101,8 @@ impl EStopLine {
         self.handled_tick.store(ack.tick, Ordering::Relaxed);
         self.handled_stamp_ns.store(ack.stamp_ns, Ordering::Relaxed);
         self.handled_state.store(ack.state, Ordering::Relaxed);
+        self.handled_state_before
+            .store(ack.state_before, Ordering::Relaxed);
         self.handled_run_id.store(ack.run_id, Ordering::Relaxed);
         self.handled.store(requested, Ordering::Release);
     }
@@ -107,6 +117,7 @@ impl EStopLine {
         Some(EStopAck {
             tick: self.handled_tick.load(Ordering::Relaxed),
             stamp_ns: self.handled_stamp_ns.load(Ordering::Relaxed),
+            state_before: self.handled_state_before.load(Ordering::Relaxed),
             state: self.handled_state.load(Ordering::Relaxed),
             run_id: self.handled_run_id.load(Ordering::Relaxed),
         })
@@ -373,6 +384,7 @@ mod tests {
         let ack = EStopAck {
             tick: 7,
             stamp_ns: 9,
+            state_before: 4,
             state: 5,
             run_id: 3,
         };
@@ -398,6 +410,7 @@ mod tests {
             EStopAck {
                 tick: 1,
                 stamp_ns: 2,
+                state_before: 0,
                 state: 0,
                 run_id: 0,
             },

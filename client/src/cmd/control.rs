@@ -488,16 +488,17 @@ fn stop(global: &Global) -> anyhow::Result<()> {
 /// E-stop on the e-stop line: no service port, no wait for the supervisor.
 fn estop(global: &Global) -> anyhow::Result<()> {
     let r = crate::ipc::emergency_stop(&target(global)?, CONNECT_TIMEOUT).map_err(to_exit)?;
-    let braking = r.state == ExecState::EStopping.name();
     if global.json {
-        print_json(&serde_json::json!({
-            "accepted": true, "command": "estop", "state": r.state, "run_id": r.run_id,
-            "tick": r.tick, "acknowledged_after_s": r.acknowledged_after_s,
-        }));
-    } else if braking {
+        let mut v = serde_json::to_value(r)?;
+        v["accepted"] = true.into();
+        v["command"] = "estop".into();
+        print_json(&v);
+    } else if r.stopped_motion {
         println!(
-            "estop: the arm is braking at full limits (run {} abandoned; acted on at tick {}, {:.2} ms after the request)",
+            "estop: stopped run {} ({}) at full limits, now {}; acted on at tick {}, {:.2} ms after the request",
             r.run_id,
+            r.state_before,
+            r.state,
             r.tick,
             r.acknowledged_after_s * 1e3
         );

@@ -413,6 +413,7 @@ impl LoopState {
                 // The e-stop line first: it overtakes every queued command.
                 let estop_requested = estop.requested();
                 let estop_now = estop_requested != estops_seen;
+                let state_before = self.exec.state();
                 if estop_now {
                     estops_seen = estop_requested;
                     self.exec.command(RtCommand::EStop, &info, &mut out);
@@ -445,6 +446,7 @@ impl LoopState {
                         EStopAck {
                             tick: executed,
                             stamp_ns: now_ns(),
+                            state_before: state_before.code(),
                             state: self.exec.state().code(),
                             run_id: self.exec.run_id(),
                         },

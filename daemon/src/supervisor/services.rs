@@ -170,7 +170,10 @@ pub struct Scan {
 pub fn scan_nodes(domain: &Domain, instance: &str, wait: Duration) -> Result<Scan, ServiceError> {
     let wanted = daemon_node_name(instance);
     let config = domain.config();
-    let mut scan = Scan::default();
+    let mut scan = Scan {
+        cleaned: remove_stillborn_nodes(&config),
+        ..Scan::default()
+    };
     Node::<Ipc>::list(&config, |state| {
         match state {
             NodeState::Alive(view) => {
@@ -183,7 +186,19 @@ pub fn scan_nodes(domain: &Domain, instance: &str, wait: Duration) -> Result<Sca
                 }
             }
             NodeState::Dead(view) => {
-                remove_unfinished_files(&config, view.id().value());
+                let id = view.id().value();
+                if view.details().is_none() {
+                    // iceoryx2 would clean this node in its default root, not ours (it takes
+                    // a node's root from its details). A node loses its details only as the
+                    // last step of an interrupted cleanup, so all that is left are its files.
+                    if remove_node_files(&config, id) {
+                        scan.cleaned += 1;
+                    } else {
+                        scan.failed += 1;
+                    }
+                    return CallbackProgression::Continue;
+                }
+                remove_unfinished_files(&config, id);
                 match view.blocking_remove_stale_resources(wait) {
                     Ok(()) => scan.cleaned += 1,
                     Err(_) => scan.failed += 1,
@@ -197,21 +212,156 @@ pub fn scan_nodes(domain: &Domain, instance: &str, wait: Duration) -> Result<Sca
     Ok(scan)
 }
 
+/// Age after which a node folder whose creator cannot be identified and that never got its
+/// monitor counts as abandoned (creating a node takes microseconds).
+const STILLBORN_AGE: Duration = Duration::from_secs(10);
+/// Mode of an iceoryx2 node monitor file while it is being created.
+const UNFINISHED_MONITOR_MODE: u32 = 0o200;
+
+/// Removes the nodes a process killed while creating its node left behind, and returns how
+/// many.
+///
+/// iceoryx2 0.10 creates a node's folder and details first, then its monitor (three files,
+/// write-only until complete); it lists nodes by their complete monitors only. A process killed
+/// before its monitor was complete leaves a folder (and monitor files) that no cleanup ever
+/// sees. Such a node registered with no service (services are opened after the node exists),
+/// so once its creator is known dead (the details name its process; without them, the folder's
+/// age tells), removing its files is all there is to do.
+fn remove_stillborn_nodes(config: &Config) -> u64 {
+    let node_dir = config.global.node_dir();
+    let Ok(node_dir) = std::str::from_utf8(node_dir.as_bytes()) else {
+        return 0;
+    };
+    let node_dir = PathBuf::from(node_dir);
+    let Ok(entries) = std::fs::read_dir(&node_dir) else {
+        return 0;
+    };
+    // SAFETY: getuid cannot fail.
+    let me = unsafe { libc::getuid() };
+    let mut removed = 0;
+    for entry in entries.flatten() {
+        let id = entry.file_name().to_string_lossy().into_owned();
+        let Ok(meta) = entry.metadata() else { continue };
+        if !meta.is_dir() || meta.uid() != me || !id.bytes().all(|b| b.is_ascii_digit()) {
+            continue;
+        }
+        let Some((_, [monitor, _, _])) = node_paths(config, id.parse().unwrap_or_default()) else {
+            continue;
+        };
+        let complete = std::fs::metadata(&monitor)
+            .is_ok_and(|m| m.permissions().mode() & 0o777 != UNFINISHED_MONITOR_MODE);
+        if complete {
+            continue;
+        }
+        let dir = entry.path();
+        let creator_dead = match creator_pid(&dir) {
+            Some(pid) => {
+                // SAFETY: kill with signal 0 only checks whether the process exists.
+                let rc = unsafe { libc::kill(pid, 0) };
+                rc != 0 && errno_is(libc::ESRCH)
+            }
+            None => meta
+                .modified()
+                .is_ok_and(|t| t.elapsed().is_ok_and(|age| age > STILLBORN_AGE)),
+        };
+        if creator_dead && remove_node_files(config, id.parse().unwrap_or_default()) {
+            removed += 1;
+        }
+    }
+    removed
+}
+
+/// The node folder and the three monitor files of node `id`.
+fn node_paths(config: &Config, id: u128) -> Option<(PathBuf, [PathBuf; 3])> {
+    let node_dir = config.global.node_dir();
+    let node_dir = PathBuf::from(std::str::from_utf8(node_dir.as_bytes()).ok()?);
+    let prefix = String::from_utf8_lossy(config.global.prefix.as_bytes()).into_owned();
+    let monitor_suffix =
+        String::from_utf8_lossy(config.global.node.monitor_suffix.as_bytes()).into_owned();
+    let monitor = format!("{prefix}{id}{monitor_suffix}");
+    Some((
+        node_dir.join(id.to_string()),
+        [
+            node_dir.join(&monitor),
+            node_dir.join(format!("{monitor}_context")),
+            node_dir.join(format!("{monitor}_owner_lock")),
+        ],
+    ))
+}
+
+/// Removes what is left of dead node `id` (its monitor files, its folder and the files in it,
+/// all of them ours); returns whether the folder is gone.
+fn remove_node_files(config: &Config, id: u128) -> bool {
+    let Some((dir, monitor_files)) = node_paths(config, id) else {
+        return false;
+    };
+    // SAFETY: getuid cannot fail.
+    let me = unsafe { libc::getuid() };
+    if let Ok(files) = std::fs::read_dir(&dir) {
+        for f in files.flatten() {
+            if f.metadata().is_ok_and(|m| m.is_file() && m.uid() == me) {
+                let _ = std::fs::remove_file(f.path());
+            }
+        }
+    }
+    let gone = match std::fs::remove_dir(&dir) {
+        Ok(()) => true,
+        Err(e) => e.kind() == std::io::ErrorKind::NotFound,
+    };
+    if gone {
+        for f in &monitor_files {
+            let _ = std::fs::remove_file(f);
+        }
+    }
+    gone
+}
+
+/// The process a node folder's details name (`process = N`), if they can be read.
+fn creator_pid(dir: &std::path::Path) -> Option<i32> {
+    let files = std::fs::read_dir(dir).ok()?;
+    for f in files.flatten() {
+        if f.file_name().to_string_lossy().ends_with(".details") {
+            let text = std::fs::read_to_string(f.path()).ok()?;
+            return text.lines().find_map(|l| {
+                let (k, v) = l.split_once('=')?;
+                (k.trim() == "process").then(|| v.trim().parse().ok())?
+            });
+        }
+    }
+    None
+}
+
+fn errno_is(code: i32) -> bool {
+    std::io::Error::last_os_error().raw_os_error() == Some(code)
+}
+
 /// Mode of an iceoryx2 static-storage file (node details, service and port tags) while it is
 /// being written; it becomes owner read-only once complete.
 const UNFINISHED_STORAGE_MODE: u32 = 0o600;
 /// The kinds of static storage a node's folder holds.
 const NODE_STORAGE_SUFFIXES: [&str; 3] = [".details", ".service_tag", ".port_tag"];
 
-/// Removes the files a process killed while creating them left in its node folder.
+/// Where POSIX shared-memory objects live (iceoryx2 names them `<prefix>...` there).
+const SHM_DIR: &str = "/dev/shm";
+/// Mode of an iceoryx2 shared-memory object while it is being created (write-only).
+const UNFINISHED_SHM_MODE: u32 = 0o200;
+
+/// Removes what a process killed while creating it left half-made, before iceoryx2 cleans up
+/// dead node `node_id`: files in its node folder and empty shared-memory objects of its ports.
 ///
-/// iceoryx2 0.10 writes a node's details and its service and port tags as files created owner
-/// read-write and made read-only once written. A process killed in between leaves a file its
-/// cleanup never sees (static storage listing skips files still in their creation mode), so
-/// the folder is never empty, its removal fails, and the dead node is reported as failed on
-/// every later cleanup. Such a file holds nothing: a tag is created before the node registers
-/// with the service or port it names. So, for a node known dead, removing them is safe; then
-/// iceoryx2's cleanup completes.
+/// iceoryx2 0.10 leaves two kinds of such remains that defeat its own cleanup:
+/// - a node's details and its service and port tags are files created owner read-write and
+///   made read-only once written. One left in between is never listed by the cleanup (static
+///   storage listing skips files still in their creation mode), so the node's folder is never
+///   empty, its removal fails, and the dead node is reported as failed on every later cleanup.
+///   Such a file holds nothing: a tag is created before the node registers with the service or
+///   port it names.
+/// - a shared-memory object (a connection) is created empty and write-only, then sized. One
+///   left empty makes iceoryx2's cleanup, which opens every connection of the dead node's
+///   ports, wait for it forever (its open retries a zero-sized object without a timeout).
+///   Nothing can use an empty connection; it names a port of the dead node.
+///
+/// For a node known dead, removing both is safe; then iceoryx2's cleanup completes.
 fn remove_unfinished_files(config: &Config, node_id: u128) {
     let node_dir = config.global.node_dir();
     let Ok(node_dir) = std::str::from_utf8(node_dir.as_bytes()) else {
@@ -222,11 +372,20 @@ fn remove_unfinished_files(config: &Config, node_id: u128) {
         return;
     };
     let prefix = String::from_utf8_lossy(config.global.prefix.as_bytes()).into_owned();
+    let port_tag_suffix =
+        String::from_utf8_lossy(config.global.node.port_tag_suffix.as_bytes()).into_owned();
     // SAFETY: getuid cannot fail.
     let me = unsafe { libc::getuid() };
+    let mut ports = Vec::new();
     for entry in entries.flatten() {
         let name = entry.file_name();
         let name = name.to_string_lossy();
+        if let Some(port) = name
+            .strip_prefix(&prefix)
+            .and_then(|n| n.strip_suffix(&port_tag_suffix))
+        {
+            ports.push(port.to_string());
+        }
         let ours =
             name.starts_with(&prefix) && NODE_STORAGE_SUFFIXES.iter().any(|s| name.ends_with(s));
         let unfinished = entry.metadata().is_ok_and(|m| {
@@ -236,6 +395,29 @@ fn remove_unfinished_files(config: &Config, node_id: u128) {
         });
         if ours && unfinished {
             let _ = std::fs::remove_file(entry.path());
+        }
+    }
+    if ports.is_empty() {
+        return;
+    }
+    let Ok(objects) = std::fs::read_dir(SHM_DIR) else {
+        return;
+    };
+    for object in objects.flatten() {
+        let name = object.file_name();
+        let name = name.to_string_lossy();
+        let of_a_port = name.starts_with(&prefix)
+            && ports
+                .iter()
+                .any(|p| name.contains(&format!("_{p}_")) || name.contains(&format!("_{p}.")));
+        let empty_unfinished = object.metadata().is_ok_and(|m| {
+            m.is_file()
+                && m.uid() == me
+                && m.len() == 0
+                && m.permissions().mode() & 0o777 == UNFINISHED_SHM_MODE
+        });
+        if of_a_port && empty_unfinished {
+            let _ = std::fs::remove_file(object.path());
         }
     }
 }

@@ -88,6 +88,10 @@ pub struct Done {
     pub outcome: Outcome,
 }
 
+/// The planner's queue had no room for a job (it was dropped).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct QueueFull;
+
 /// The supervisor's side of the planner thread.
 pub struct Worker {
     jobs: Option<Sender<Job>>,
@@ -160,13 +164,13 @@ impl Worker {
         }
     }
 
-    /// Queues a job; gives it back at once when [`QUEUE_CAPACITY`] jobs are waiting.
-    pub fn submit(&self, job: Job) -> Result<(), Job> {
+    /// Queues a job; refuses it at once when [`QUEUE_CAPACITY`] jobs are waiting.
+    pub fn submit(&self, job: Job) -> Result<(), QueueFull> {
         match &self.jobs {
             Some(tx) => tx.try_send(job).map_err(|e| match e {
-                TrySendError::Full(j) | TrySendError::Disconnected(j) => j,
+                TrySendError::Full(_) | TrySendError::Disconnected(_) => QueueFull,
             }),
-            None => Err(job),
+            None => Err(QueueFull),
         }
     }
 

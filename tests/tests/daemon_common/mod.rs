@@ -73,9 +73,17 @@ impl Daemon {
 
     /// Starts the process without waiting.
     pub fn start(clock: &str, instance: &str) -> Daemon {
-        let log = std::env::temp_dir().join(format!("mimicd-{instance}.log"));
+        Self::start_with(Command::new(bin("mimicd")), clock, instance)
+    }
+
+    /// Starts `mimicd` as `cmd` (extra flags, environment, user already set) without waiting.
+    pub fn start_with(mut cmd: Command, clock: &str, instance: &str) -> Daemon {
+        // Two daemons may serve one instance name in two domains (two users): one log each.
+        static STARTED: AtomicUsize = AtomicUsize::new(0);
+        let n = STARTED.fetch_add(1, Ordering::Relaxed);
+        let log = std::env::temp_dir().join(format!("mimicd-{instance}-{n}.log"));
         let file = std::fs::File::create(&log).expect("daemon log file");
-        let child = Command::new(bin("mimicd"))
+        let child = cmd
             .args(["--headless", "--clock", clock, "--instance", instance])
             .stdin(Stdio::null())
             .stdout(Stdio::null())
@@ -87,6 +95,27 @@ impl Daemon {
             child: Some(child),
             log,
         }
+    }
+
+    /// [`Daemon::start_with`], then waits until its log says it serves (for daemons a client
+    /// of this process cannot reach: another user's, another domain's).
+    pub fn launch(cmd: Command, clock: &str, instance: &str) -> Daemon {
+        let mut d = Self::start_with(cmd, clock, instance);
+        let deadline = Instant::now() + Duration::from_secs(30);
+        while !d.log_text().contains("serving") {
+            if let Some(code) = d.wait_exit(Duration::from_millis(20)) {
+                panic!(
+                    "mimicd {instance} exited ({code}) before serving:\n{}",
+                    d.log_text()
+                );
+            }
+            assert!(
+                Instant::now() < deadline,
+                "mimicd {instance} did not come up:\n{}",
+                d.log_text()
+            );
+        }
+        d
     }
 
     /// A connected client.
@@ -142,6 +171,13 @@ impl Drop for Daemon {
             }
         }
     }
+}
+
+/// `mimic --instance <instance>`, to be given a subcommand.
+pub fn mimic(instance: &str) -> Command {
+    let mut c = Command::new(bin("mimic"));
+    c.args(["--instance", instance]);
+    c
 }
 
 /// Tool pointing down (rotation of π about x).
