@@ -4,7 +4,7 @@
 //! |---|---|
 //! | 0 | success |
 //! | 1 | the command failed (bad input file, I/O error, run fault) |
-//! | 2 | usage error, or no mimicd serves the instance |
+//! | 2 | usage error, no mimicd serves the instance, permission denied (another user's daemon), or a service limit of the daemon is reached |
 //! | 3 | the daemon rejected the request (invalid skill, infeasible motion, unknown name) |
 
 use std::fmt;
@@ -13,7 +13,7 @@ use std::fmt;
 pub const OK: i32 = 0;
 /// The command failed.
 pub const FAILURE: i32 = 1;
-/// Usage error or no daemon running.
+/// Usage error, no daemon running, not ours to command, or no free slot on the daemon.
 pub const UNAVAILABLE: i32 = 2;
 /// The daemon rejected the request with a reason.
 pub const REJECTED: i32 = 3;

@@ -13,7 +13,11 @@ use mimic_client::{cmd, exit, Global};
 real-time control daemon that executes them on a simulated Franka Emika Panda.\n\n\
 Offline commands (fk, sim, learn, synth) need no daemon. Daemon commands (push, run, stop, \
 status, ...) talk to a running `mimicd` over iceoryx2 shared memory; start one with `mimicd`.\n\n\
-Exit codes: 0 ok, 1 failure, 2 usage error or no daemon, 3 rejected by the daemon."
+Who may command a daemon: the user who started it and, with `mimicd --group G`, the members \
+of G (`mimic --group G ...`); everyone else is refused (permission denied). `mimic estop` \
+reaches the control loop directly, within one tick, however busy or crowded the daemon is.\n\n\
+Exit codes: 0 ok, 1 failure, 2 usage error, no daemon, permission denied or a daemon limit \
+reached (the message names the flag that raises it), 3 rejected by the daemon."
 )]
 struct Cli {
     #[command(flatten)]

@@ -11,9 +11,13 @@
 //! - [`supervisor`], the non-real-time side: serves the iceoryx2 [`supervisor::services`]; pushed
 //!   skills go to the [`supervisor::store`]; [`supervisor::planning`] turns a request into a plan
 //!   ([`supervisor::condition`] on via points and goals, then the [`feasibility`] dry run of the
-//!   same IK over the whole motion); [`supervisor::status`] answers status queries;
-//!   [`supervisor::wire`] builds the schema's messages; a [`supervisor::refusal`] says why a
-//!   request is refused.
+//!   same IK over the whole motion), on the planner thread ([`supervisor::worker`]);
+//!   [`supervisor::status`] answers status queries; [`supervisor::wire`] builds the schema's
+//!   messages; a [`supervisor::refusal`] says why a request is refused; [`supervisor::log`]
+//!   escapes and rate-limits what clients cause in the log; [`supervisor::signals`] is the
+//!   termination request (SIGINT/SIGTERM only).
+//! - E-stops bypass the supervisor: the RT loop reads the e-stop line
+//!   ([`mimic_shm_schema::estop`]) every tick.
 //! - Shared: [`protocol`] is what the thread and the supervisor exchange; a [`plan`] is what the
 //!   thread executes, and only [`feasibility`] makes one executable; [`ik`] and [`limits`] serve
 //!   the loop and the dry run alike; [`pose`] is the 7-value pose layout; [`config`] the daemon's

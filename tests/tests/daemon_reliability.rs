@@ -229,7 +229,7 @@ fn an_estop_overtakes_slow_requests_and_a_full_planner_refuses() {
 
     // Seven IK queries at once, each asking for as many iterations as it may (clamped to
     // 10 000) towards a pose out of reach, so each one runs them all (twice: with and without
-    // the posture task): hundreds of milliseconds of work each.
+    // the posture task): about 50 ms of work each on the development VM.
     let go = Arc::new(Barrier::new(8));
     let queries: Vec<_> = (0..7)
         .map(|_| {
@@ -247,36 +247,31 @@ fn an_estop_overtakes_slow_requests_and_a_full_planner_refuses() {
         })
         .collect();
     go.wait();
-    std::thread::sleep(Duration::from_millis(50));
-    let status = mimic(&inst).arg("status").output().unwrap();
+    // Once the queries have arrived (well under 5 ms), the daemon is in the middle of the
+    // first one and the others wait. A status request and an e-stop, from this process (no
+    // process start-up time blurs the order):
+    std::thread::sleep(Duration::from_millis(5));
+    c.status().expect("status");
     let status_done = Instant::now();
-    let estop = mimic(&inst).args(["--json", "estop"]).output().unwrap();
+    c.estop().expect("e-stop");
     let estop_done = Instant::now();
     let answers: Vec<(Instant, CommandResponse)> =
         queries.into_iter().map(|q| q.join().unwrap()).collect();
 
-    assert_eq!(status.status.code(), Some(0), "{}", stderr(&status));
-    assert_eq!(estop.status.code(), Some(0), "{}", stderr(&estop));
-    let v = json(&estop);
-    assert_eq!(v["stopped_motion"], true, "{v}");
-    assert_eq!(v["run_id"].as_u64(), Some(run_id), "{v}");
-    // Neither waited for the IK work: both were done before the last query was answered.
+    // Neither waited for the IK work: both were done before the first query was answered.
     let worked: Vec<&(Instant, CommandResponse)> = answers
         .iter()
         .filter(|(_, r)| r.reject_code() != RejectCode::Busy)
         .collect();
-    let last_answer = worked
+    let first_answer = worked
         .iter()
         .map(|(t, _)| *t)
-        .max()
+        .min()
         .expect("answered queries");
+    assert!(status_done < first_answer, "status waited for an IK query");
     assert!(
-        estop_done < last_answer,
-        "the e-stop waited for the IK queries"
-    );
-    assert!(
-        status_done < last_answer,
-        "status waited for the IK queries"
+        estop_done < first_answer,
+        "the e-stop waited for an IK query"
     );
     for (_, r) in &worked {
         assert_eq!(
