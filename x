@@ -3,8 +3,8 @@
 set -euo pipefail
 cd "$(dirname "$(readlink -f "$0")")"
 
-# Debian 12 packages the build, the tests and the figures need.
-APT_PACKAGES=(libmujoco-dev libmujoco-samples libclang-dev rt-tests fonts-dejavu-core pkg-config)
+# Debian 12 packages the build, the tests, the figures and the benchmarks (stress-ng: the soak) need.
+APT_PACKAGES=(libmujoco-dev libmujoco-samples libclang-dev rt-tests stress-ng fonts-dejavu-core pkg-config)
 
 log() { printf '\033[1m[x]\033[0m %s\n' "$*" >&2; }
 
@@ -61,7 +61,9 @@ bench() {
     setup
     # Each benchmark prints its figures next to a baseline measured in the same run:
     # mj_step vs mujoco-testspeed, loop tick vs mujoco-testspeed, wake-up lateness vs cyclictest,
-    # IPC latency vs an in-process iceoryx2 echo, ProMP vs the Python movement_primitives package.
+    # IPC latency vs an in-process iceoryx2 echo, e-stop latency vs ping, ProMP vs the Python
+    # movement_primitives package; the soak runs a realtime daemon 10 min under stress-ng against a
+    # fast-clock reference (MIMIC_SOAK_SECONDS to change).
     cargo bench --workspace --locked
     bash bench/run_promp_compare.sh
 }
