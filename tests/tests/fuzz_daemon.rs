@@ -12,7 +12,7 @@ mod daemon_common;
 use std::time::Duration;
 
 use daemon_common::*;
-use mimic_client::ipc::{skill_to_message, DaemonClient, RunRequest};
+use mimic_client::ipc::{skill_to_message, RunRequest};
 use mimic_shm_schema::{CommandKind, CommandRequest};
 
 /// xorshift64*: a small deterministic generator (the failing case is reproducible by its index).
