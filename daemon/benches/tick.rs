@@ -87,8 +87,15 @@ fn main() {
     // The full tick, executing a LASA drawing (only executing ticks are timed).
     let (plan, _) = common::checked(common::lasa_plan(1, "Angle", 0.08, common::SHEET, 4.0));
     let arm = Arm::new(&m).expect("arm");
-    let mut exec = Executor::new(&m, &d, &arm, ExecutorConfig::default(), IkConfig::default())
-        .expect("executor");
+    let mut exec = Executor::new(
+        &m,
+        &d,
+        &arm,
+        ExecutorConfig::default(),
+        IkConfig::default(),
+        mimic_sim::scene::DIGITS_WORKSPACE,
+    )
+    .expect("executor");
     let events = ArrayQueue::<RtEvent>::new(64);
     let retired = ArrayQueue::new(64);
     let mut pending = [None, None, None, None];

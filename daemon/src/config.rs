@@ -2,6 +2,15 @@
 //!
 //! Precedence: a flag given on the command line wins over the file, the file over the defaults.
 //!
+//! The workspace (the box the TCP stays in, [`mimic_sim::scene::Workspace`]) is the scene's
+//! (`mimic_sim::scene::workspace_of`); a `[workspace]` table in the file replaces either corner:
+//!
+//! ```toml
+//! [workspace]
+//! min = [-0.2, -0.8, -0.0018]   # x, y, z (m); z is the floor
+//! max = [1.0, 0.8, 1.0]
+//! ```
+//!
 //! Scheduling: `rt_priority` gives the RT thread SCHED_FIFO at that priority and the supervisor
 //! thread (which answers requests) SCHED_FIFO [`SUPERVISOR_PRIORITY_BELOW_RT`] levels lower
 //! (at least 1; none when `rt_priority` is 1). `cpu` pins the RT thread; `supervisor_cpu` pins
@@ -18,6 +27,7 @@
 use std::path::{Path, PathBuf};
 
 use mimic_shm_schema::qos::Limits;
+use mimic_sim::scene::{workspace_of, Workspace};
 use serde::Deserialize;
 
 /// How many SCHED_FIFO levels the supervisor thread runs below the RT thread.
@@ -83,8 +93,6 @@ pub struct FileConfig {
     /// window longer than the machine's wake-up lateness (cyclictest's p99) hides it, at the
     /// cost of that share of a CPU.
     pub spin_us: Option<u32>,
-    /// Phases sampled by the feasibility dry run.
-    pub feasibility_samples: Option<usize>,
     /// Group (name or gid) whose members may command the robot besides the owner.
     pub group: Option<String>,
     /// Clients of the commands service.
@@ -95,6 +103,18 @@ pub struct FileConfig {
     pub max_event_subscribers: Option<usize>,
     /// Subscribers of the telemetry service, the daemon's own one included.
     pub max_telemetry_subscribers: Option<usize>,
+    /// The box the TCP stays in, replacing the scene's (file only).
+    pub workspace: Option<WorkspaceConfig>,
+}
+
+/// A `[workspace]` table: either corner of the box replaces the scene's, metres (world frame).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WorkspaceConfig {
+    /// Lower corner x, y, z; z is the floor.
+    pub min: Option<[f64; 3]>,
+    /// Upper corner x, y, z.
+    pub max: Option<[f64; 3]>,
 }
 
 /// The resolved configuration.
@@ -118,12 +138,12 @@ pub struct DaemonConfig {
     pub max_catchup_ticks: u32,
     /// Spin window of the hybrid wait, µs (see [`FileConfig::spin_us`]).
     pub spin_us: u32,
-    /// Feasibility dry-run samples (None = the RT module's default).
-    pub feasibility_samples: Option<usize>,
     /// Group sharing the robot (see [`FileConfig::group`]).
     pub group: Option<String>,
     /// Service limits.
     pub limits: Limits,
+    /// The box the TCP stays in: the scene's, or the file's `[workspace]`.
+    pub workspace: Workspace,
 }
 
 /// Why the configuration file could not be used.
@@ -186,7 +206,6 @@ impl DaemonConfig {
                 .or(file.max_catchup_ticks)
                 .unwrap_or(10),
             spin_us: cli.spin_us.or(file.spin_us).unwrap_or(DEFAULT_SPIN_US),
-            feasibility_samples: cli.feasibility_samples.or(file.feasibility_samples),
             group: cli.group.or(file.group),
             limits: Limits {
                 command_clients: cli
@@ -206,6 +225,10 @@ impl DaemonConfig {
                     .or(file.max_telemetry_subscribers)
                     .unwrap_or(Limits::DEFAULT.telemetry_subscribers),
             },
+            workspace: Workspace {
+                min: [0.0; 3],
+                max: [0.0; 3],
+            },
         };
         for (key, value, max) in cfg.limits.entries() {
             // The daemon holds one telemetry subscription of its own.
@@ -219,6 +242,21 @@ impl DaemonConfig {
                     "{key} {value} is outside {min}..={max}"
                 )));
             }
+        }
+        let scene_box = workspace_of(&cfg.scene);
+        let given = cli.workspace.or(file.workspace).unwrap_or_default();
+        let cfg = DaemonConfig {
+            workspace: Workspace {
+                min: given.min.unwrap_or(scene_box.min),
+                max: given.max.unwrap_or(scene_box.max),
+            },
+            ..cfg
+        };
+        if !cfg.workspace.is_valid() {
+            return Err(ConfigError::Invalid(format!(
+                "workspace min {:?} / max {:?}: each coordinate must be finite, min below max",
+                cfg.workspace.min, cfg.workspace.max
+            )));
         }
         mimic_shm_schema::validate_instance(&cfg.instance)
             .map_err(|e| ConfigError::Invalid(e.to_string()))?;
@@ -303,6 +341,21 @@ mod tests {
         };
         let e = DaemonConfig::resolve(cli, FileConfig::default()).unwrap_err();
         assert!(e.to_string().contains("max_command_clients 0"), "{e}");
+    }
+
+    #[test]
+    fn the_workspace_is_the_scenes_unless_the_file_replaces_a_corner() {
+        let c = DaemonConfig::resolve(FileConfig::default(), FileConfig::default()).unwrap();
+        assert_eq!(c.workspace, mimic_sim::scene::DIGITS_WORKSPACE);
+        let file: FileConfig =
+            toml::from_str("scene = \"place\"\n[workspace]\nmin = [0.1, -0.5, 0.02]\n").unwrap();
+        let c = DaemonConfig::resolve(FileConfig::default(), file).unwrap();
+        assert_eq!(c.workspace.min, [0.1, -0.5, 0.02]);
+        assert_eq!(c.workspace.max, mimic_sim::scene::TABLE_WORKSPACE.max);
+        let file: FileConfig = toml::from_str("[workspace]\nmax = [1.0, 0.8, -0.5]\n").unwrap();
+        let e = DaemonConfig::resolve(FileConfig::default(), file).unwrap_err();
+        assert!(e.to_string().contains("workspace"), "{e}");
+        assert!(toml::from_str::<FileConfig>("[workspace]\nfloor = 0.0\n").is_err());
     }
 
     #[test]

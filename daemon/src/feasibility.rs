@@ -1,93 +1,153 @@
-//! Feasibility check: the same IK as the loop, over ~200 phases of a plan, before any motion.
+//! Feasibility check: a dry run of the loop over every tick of a motion, before it starts.
 //!
-//! For each sampled phase the target pose is solved to convergence, warm-started from the
-//! previous phase (like the loop). The first phase that fails names its limit: unreachable
-//! (residual above tolerance), a joint position limit (with the IK's margin), or a joint
-//! velocity limit at the requested duration (with the duration that would work).
+//! The start (phase 0) is solved to convergence from the seed, as the approach will reach it.
+//! From there the check does what the executor will do, tick by tick and with the same code:
+//! the phase law of the plan ([`crate::plan::progress`], [`crate::plan::promp_phase`]), the
+//! target pose, the loop's own IK step ([`Ik::update`]) warm-started from the previous command,
+//! and the commanded joint velocity and acceleration by the loop's finite differences
+//! ([`crate::limits::step_derivatives`]), plus the jerk. So the motion it checks is the motion
+//! the loop will command, bit for bit. Per tick it checks, in task space, that the target stays
+//! inside the workspace box (above the floor), and in joint space that the IK reaches the target,
+//! every joint stays inside its position limits, and speed, acceleration and jerk stay within
+//! the given fractions of Franka's limits; leaving rest at the start and coming back to rest at
+//! the end count too.
 //!
-//! A plan that passes becomes a [`CheckedPlan`], which only [`check`] can make: it carries the
-//! start configuration the check found, so no unchecked plan can reach the executor.
+//! The first tick that fails names its phase and the limit: out of the workspace (the height
+//! and the floor), unreachable (IK residual), or a joint position limit. A motion too fast for
+//! the joints is refused at the tick where it is worst: the joint, the value, the limit, and the
+//! shortest duration that works (speed falls with the slow-down, acceleration with its square,
+//! jerk with its cube; an estimate where a jump of the target is resolved within one tick).
+//!
+//! A ProMP plan that passes becomes a [`CheckedPlan`], which only [`check`] can make: it carries
+//! the start configuration the check found, so no unchecked plan can reach the executor. Lines
+//! ([`check_linear`]) start wherever the arm holds; the loop takes them as they are.
+//!
+//! Cost: one IK step per tick (two DLS iterations at most), as in the loop: ~10 µs per tick of
+//! motion on the development VM, so ~30 ms for a 3 s skill (`cargo bench -p mimic-daemon
+//! --bench feasibility`).
 
+use mimic_shm_schema::MAX_DURATION_S;
 use mimic_sim::panda::{self, Arm, Vector7};
+use mimic_sim::scene::{OutsideWorkspace, Workspace, TABLE_WORKSPACE};
 use mimic_sim::{Data, Model};
+use nalgebra::Vector3;
 
-use crate::ik::{Ik, IkConfig};
-use crate::plan::{Plan, PlanError, TargetPose};
+use crate::ik::{Ik, IkConfig, IkStatus};
+use crate::limits::{
+    joint_name, step_derivatives, JointLimits, MotionLimitExceeded, MotionQuantity,
+};
+use crate::plan::{self, LinearPlan, Plan, PlanError, TargetPose};
+use crate::protocol::outside_workspace_phrase;
+use crate::rt::executor::ExecutorConfig;
+use crate::rt::motion::JointMotion;
 
-/// Options of [`check`].
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+/// Options of [`check`] and [`check_linear`].
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct FeasibilityOptions {
-    /// Phases sampled uniformly over [0, 1] (at least 2).
-    pub samples: usize,
-    /// IK iterations per sampled phase (the first phase gets 10×, it starts far away).
+    /// IK iterations for the start of a ProMP run ×10, and for telling an unreachable pose from
+    /// a joint limit.
     pub max_iters: u32,
-    /// Largest acceptable IK position residual, m.
+    /// Largest acceptable IK position residual on any tick, m.
     pub tol_pos_m: f64,
-    /// Largest acceptable IK orientation residual, rad.
+    /// Largest acceptable IK orientation residual on any tick, rad.
     pub tol_rot_rad: f64,
-    /// Fraction of Franka's joint velocity limits a plan may use.
+    /// Fraction of Franka's joint velocity limits a motion may use.
     pub velocity_scale: f64,
-    /// IK seed for phase 0; `None` uses `home`.
+    /// Fraction of Franka's joint acceleration limits a motion may use.
+    pub acceleration_scale: f64,
+    /// Fraction of Franka's joint jerk limits a motion may use.
+    pub jerk_scale: f64,
+    /// IK seed for phase 0 of a ProMP run; `None` uses `home`.
     pub q_seed: Option<[f64; 7]>,
     /// IK tuning (the loop's, so both agree).
     pub ik: IkConfig,
+    /// The box the TCP target must stay in (the loop's, so both agree).
+    pub workspace: Workspace,
+    /// Fraction of the joint limits the loop's approach moves use (the executor's, so both
+    /// agree).
+    pub approach_scale: f64,
 }
 
 impl FeasibilityOptions {
-    /// The options for the loop's IK tuning `ik` (so the dry run and the loop agree), with
-    /// `samples` phases (at least 2) instead of the default when given.
-    pub fn with_ik(ik: IkConfig, samples: Option<usize>) -> FeasibilityOptions {
-        let mut o = FeasibilityOptions {
+    /// The options for the loop's IK tuning `ik` and `workspace` (so the dry run and the loop
+    /// agree), with the default margins.
+    pub fn with_loop(ik: IkConfig, workspace: Workspace) -> FeasibilityOptions {
+        FeasibilityOptions {
             ik,
+            workspace,
             ..FeasibilityOptions::default()
-        };
-        if let Some(n) = samples {
-            o.samples = n.max(2);
         }
-        o
+    }
+
+    fn scale(&self, quantity: MotionQuantity) -> f64 {
+        match quantity {
+            MotionQuantity::Velocity => self.velocity_scale,
+            MotionQuantity::Acceleration => self.acceleration_scale,
+            MotionQuantity::Jerk => self.jerk_scale,
+        }
     }
 }
 
 impl Default for FeasibilityOptions {
     fn default() -> Self {
         FeasibilityOptions {
-            samples: 200,
             max_iters: 100,
             tol_pos_m: 1e-4,
             tol_rot_rad: 1e-3,
             velocity_scale: 0.9,
+            acceleration_scale: 0.9,
+            jerk_scale: 0.9,
             q_seed: None,
             ik: IkConfig::default(),
+            workspace: TABLE_WORKSPACE,
+            approach_scale: ExecutorConfig::default().approach_scale,
         }
     }
 }
 
-/// What a feasible plan needs.
+/// What a feasible motion needs.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct FeasibilityReport {
-    /// Phases checked.
-    pub samples: usize,
-    /// Joint configuration at phase 0 (the [`CheckedPlan::q_start`]).
+    /// Ticks checked (the motion's ticks).
+    pub ticks: u64,
+    /// Joint configuration at the start (for a ProMP run, the [`CheckedPlan::q_start`]).
     pub q_start: [f64; 7],
-    /// Joint configuration at phase 1.
+    /// Joint configuration commanded on the last tick.
     pub q_end: [f64; 7],
-    /// Largest IK position residual over all phases, m.
+    /// Largest IK position residual over all ticks, m.
     pub max_residual_pos_m: f64,
     /// Largest IK orientation residual, rad.
     pub max_residual_rot_rad: f64,
-    /// Peak joint speed as a fraction of its limit, over all joints and phases.
+    /// Peak joint speed as a fraction of the allowed speed (`velocity_scale` × Franka's).
     pub peak_velocity_ratio: f64,
     /// Joint (0-based) with that peak.
     pub peak_velocity_joint: usize,
-    /// Shortest duration that keeps every joint within `velocity_scale` of its limit, s.
+    /// Peak joint acceleration as a fraction of the allowed acceleration.
+    pub peak_acceleration_ratio: f64,
+    /// Peak joint jerk as a fraction of the allowed jerk.
+    pub peak_jerk_ratio: f64,
+    /// Shortest duration that keeps speed, acceleration and jerk within what is allowed, s.
     pub min_duration_s: f64,
     /// Smallest distance of any joint to its position limit, rad.
     pub min_limit_distance_rad: f64,
+    /// Lowest TCP target over the motion, m (the workspace floor is the limit).
+    pub lowest_tcp_z_m: f64,
 }
 
-/// Which limit a plan violates.
+/// Which limit a motion violates.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum InfeasibleKind {
+    /// The TCP target leaves the workspace box (below the floor, or beyond a side).
+    OutsideWorkspace {
+        /// Axis, 0 = x, 1 = y, 2 = z.
+        axis: usize,
+        /// The target's coordinate, m.
+        value_m: f64,
+        /// The bound it crosses, m.
+        bound_m: f64,
+        /// Whether it is the lower bound.
+        below: bool,
+    },
     /// The pose cannot be reached: IK residual above tolerance.
     Unreachable {
         /// Position residual, m.
@@ -104,25 +164,34 @@ pub enum InfeasibleKind {
         /// Limit it would cross (margin included), rad.
         limit: f64,
     },
-    /// A joint would move faster than its velocity limit at the requested duration.
-    Velocity {
-        /// Joint index, 0-based.
-        joint: usize,
-        /// Speed it would need, rad/s.
-        required: f64,
-        /// Its limit (× `velocity_scale`), rad/s.
-        limit: f64,
-        /// Shortest duration that works, s.
+    /// A joint would move faster (speed, acceleration or jerk) than allowed at the requested
+    /// duration.
+    TooFast {
+        /// The joint, the quantity, the value and the allowed limit.
+        exceeded: MotionLimitExceeded,
+        /// Shortest duration that works, s (may exceed the longest a motion may take).
         min_duration_s: f64,
+    },
+    /// The joint-space approach from where the arm rests to phase 0 would take the TCP out of
+    /// the workspace, even lifted by [`APPROACH_LIFT_M`] at both ends.
+    ApproachOutsideWorkspace {
+        /// Axis, 0 = x, 1 = y, 2 = z.
+        axis: usize,
+        /// The TCP's coordinate at the worst tick, m.
+        value_m: f64,
+        /// The bound it crosses, m.
+        bound_m: f64,
+        /// Whether it is the lower bound.
+        below: bool,
     },
     /// The plan failed its structural checks.
     Invalid(PlanError),
 }
 
-/// A plan that cannot run, with the first phase that fails.
+/// A motion that cannot run, with the first phase that fails.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Infeasible {
-    /// Phase in [0, 1] of the first failure.
+    /// Phase in [0, 1] of the first failure (a line's: the fraction of its time).
     pub phase: f64,
     /// The requested duration, s.
     pub duration_s: f64,
@@ -130,14 +199,27 @@ pub struct Infeasible {
     pub kind: InfeasibleKind,
 }
 
-fn joint_name(j: usize) -> &'static str {
-    panda::JOINT_NAMES.get(j).copied().unwrap_or("joint?")
-}
-
 impl std::fmt::Display for Infeasible {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let z = self.phase;
         match self.kind {
+            InfeasibleKind::OutsideWorkspace {
+                axis,
+                value_m,
+                bound_m,
+                below,
+            } => write!(
+                f,
+                "phase {z:.2}: the TCP would be at {} = {:.1} mm, {} — {}",
+                mimic_sim::scene::AXES.get(axis).copied().unwrap_or("?"),
+                value_m * 1e3,
+                outside_workspace_phrase(axis, bound_m, below),
+                if axis == 2 && below {
+                    "keep the TCP above it (an offset, goal or pose higher up)"
+                } else {
+                    "keep the TCP inside it"
+                }
+            ),
             InfeasibleKind::Unreachable { residual_m, residual_rad } => write!(
                 f,
                 "phase {z:.2}: pose out of reach (IK residual {:.1} mm, {:.3} rad) — move or scale the skill \
@@ -145,19 +227,52 @@ impl std::fmt::Display for Infeasible {
                 residual_m * 1e3,
                 residual_rad
             ),
+            InfeasibleKind::JointLimit { joint, value, limit } if (value - limit).abs() < 5e-4 => write!(
+                f,
+                "phase {z:.2}: {} reaches its limit ({limit:.3} rad) — move the skill or change its orientation",
+                joint_name(joint)
+            ),
             InfeasibleKind::JointLimit { joint, value, limit } => write!(
                 f,
                 "phase {z:.2}: {} would need {value:.3} rad (limit {limit:.3}) — move the skill or change its \
                  orientation",
                 joint_name(joint)
             ),
-            InfeasibleKind::Velocity { joint, required, limit, min_duration_s } => write!(
+            InfeasibleKind::TooFast { exceeded: e, min_duration_s } => {
+                let unit = e.quantity.unit();
+                write!(
+                    f,
+                    "phase {z:.2}: {} would need {} of {:.2} {unit} (limit {:.3} {unit}) at duration {:.2} s",
+                    joint_name(e.joint),
+                    e.quantity.with_article(),
+                    e.value,
+                    e.limit,
+                    self.duration_s
+                )?;
+                let suggested = suggested_duration(min_duration_s);
+                if suggested <= MAX_DURATION_S {
+                    write!(f, " — slow down (--duration ≥ {suggested:.1} s)")
+                } else {
+                    write!(
+                        f,
+                        " — no duration up to {MAX_DURATION_S:.0} s is slow enough (it would need {suggested:.0} s): \
+                         the motion itself is too abrupt"
+                    )
+                }
+            }
+            InfeasibleKind::ApproachOutsideWorkspace {
+                axis,
+                value_m,
+                bound_m,
+                below,
+            } => write!(
                 f,
-                "phase {z:.2}: {} would need {required:.2} rad/s (limit {limit:.3}) at duration {:.2} s — slow \
-                 down (--duration ≥ {:.1} s)",
-                joint_name(joint),
-                self.duration_s,
-                (min_duration_s * 10.0).ceil() / 10.0
+                "the approach from the arm's pose to the start would take the TCP to {} = {:.1} mm, {}, \
+                 even lifted by {:.0} mm — move the arm nearer the start first (mimic move)",
+                mimic_sim::scene::AXES.get(axis).copied().unwrap_or("?"),
+                value_m * 1e3,
+                outside_workspace_phrase(axis, bound_m, below),
+                APPROACH_LIFT_M * 1e3
             ),
             InfeasibleKind::Invalid(e) => write!(f, "{e}"),
         }
@@ -166,12 +281,78 @@ impl std::fmt::Display for Infeasible {
 
 impl std::error::Error for Infeasible {}
 
+/// Margin on the shortest duration the scaling laws give: they are exact for a motion resolved
+/// by the control rate, and slightly optimistic for one that is not (a run of a few dozen ticks).
+const DURATION_MARGIN: f64 = 1.05;
+
+/// The duration to suggest for a motion that needs at least `min_duration_s`: 5 % more,
+/// rounded up to 0.1 s.
+pub fn suggested_duration(min_duration_s: f64) -> f64 {
+    (min_duration_s * DURATION_MARGIN * 10.0).ceil() / 10.0
+}
+
+impl Infeasible {
+    /// The duration to try instead, s, when the motion is too fast ([`suggested_duration`]).
+    pub fn suggested_duration_s(&self) -> Option<f64> {
+        match self.kind {
+            InfeasibleKind::TooFast { min_duration_s, .. } => {
+                Some(suggested_duration(min_duration_s))
+            }
+            _ => None,
+        }
+    }
+}
+
 /// A plan that passed [`check`], with the joint configuration its phase 0 needs. Only [`check`]
 /// makes one, so the executor never receives a plan whose start nobody checked.
 #[derive(Clone, Debug)]
 pub struct CheckedPlan {
     plan: Plan,
     q_start: Vector7,
+    approach: Approach,
+}
+
+/// How far an approach that would leave the workspace (a joint-space move between two poses
+/// near the table sags below them) is lifted: it rises this much above where the arm rests,
+/// crosses, and descends this much onto phase 0, m.
+pub const APPROACH_LIFT_M: f64 = 0.03;
+
+/// The loop's joint-space approach to a run's phase 0: jerk-limited moves from rest to rest
+/// through its waypoints, the last being phase 0. Fixed size, so the loop holds it without
+/// allocating.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Approach {
+    waypoints: [Vector7; 3],
+    len: usize,
+}
+
+impl Approach {
+    /// Straight to `q_start` in joint space.
+    pub fn direct(q_start: Vector7) -> Approach {
+        Approach {
+            waypoints: [q_start; 3],
+            len: 1,
+        }
+    }
+
+    /// Up by [`APPROACH_LIFT_M`] (`q_above_from`), across to above phase 0 (`q_above_start`),
+    /// down to `q_start`.
+    pub fn lifted(q_above_from: Vector7, q_above_start: Vector7, q_start: Vector7) -> Approach {
+        Approach {
+            waypoints: [q_above_from, q_above_start, q_start],
+            len: 3,
+        }
+    }
+
+    /// The waypoints in order; the last is phase 0.
+    pub fn waypoints(&self) -> &[Vector7] {
+        &self.waypoints[..self.len]
+    }
+
+    /// Whether the approach goes over a lift.
+    pub fn is_lifted(&self) -> bool {
+        self.len > 1
+    }
 }
 
 impl CheckedPlan {
@@ -183,6 +364,11 @@ impl CheckedPlan {
     /// Joint configuration at phase 0, as the check solved it.
     pub fn q_start(&self) -> &Vector7 {
         &self.q_start
+    }
+
+    /// The approach the check found safe from where the arm rested.
+    pub fn approach(&self) -> &Approach {
+        &self.approach
     }
 
     /// The run id.
@@ -210,15 +396,78 @@ pub struct Feasible {
     pub report: FeasibilityReport,
 }
 
-/// Checks `plan` over `opts.samples` phases with the loop's IK, for `arm` in model `m`; `d` is
-/// scratch data of `m`. A feasible plan comes back as a [`CheckedPlan`] with what it needs.
+/// Checks `plan` over every tick with the loop's IK, for `arm` in model `m`; `d` is scratch data
+/// of `m`, with the arm resting at `home` before the run. A feasible plan comes back as a
+/// [`CheckedPlan`] with what it needs.
 pub fn check(
     m: &Model,
     d: &mut Data,
     arm: &Arm,
-    mut plan: Plan,
+    plan: Plan,
     opts: &FeasibilityOptions,
 ) -> Result<Feasible, Infeasible> {
+    check_from(m, d, arm, plan, &Vector7::from(panda::HOME_Q), opts)
+}
+
+/// [`check`] for an arm resting at `q_from` (the command it holds): also the approach from there
+/// to phase 0, which goes over a lift of [`APPROACH_LIFT_M`] when the direct one would leave the
+/// workspace. Phase 0 is solved from `opts.q_seed` (or `home`) whatever `q_from` is, so the same
+/// request executes the same motion wherever the arm was.
+pub fn check_from(
+    m: &Model,
+    d: &mut Data,
+    arm: &Arm,
+    mut plan: Plan,
+    q_from: &Vector7,
+    opts: &FeasibilityOptions,
+) -> Result<Feasible, Infeasible> {
+    let duration_s = plan.duration_s;
+    if let Err(e) = plan.validate() {
+        return Err(Infeasible {
+            phase: 0.0,
+            duration_s,
+            kind: InfeasibleKind::Invalid(e),
+        });
+    }
+    let mut run = DryRun::new(m, arm, opts, duration_s);
+    // The approach takes the arm to phase 0: the whole run must be inside.
+    run.inside_workspace(0.0, |tau| {
+        let z = plan::promp_phase(tau);
+        (z, plan.target_at(z))
+    })?;
+    let start = plan.target_at(0.0);
+    let seed = Vector7::from(opts.q_seed.unwrap_or(panda::HOME_Q));
+    let sol = run
+        .ik
+        .solve(m, d, &start.pos, &start.quat, &seed, opts.max_iters * 10);
+    if !run.within_tolerance(sol.residual_pos_m, sol.residual_rot_rad) {
+        return Err(run.diagnose(m, d, 0.0, &start, &seed));
+    }
+    let approach = run.approach(m, d, arm, q_from, &sol.q)?;
+    let report = run.follow(m, d, sol.q, |tau| {
+        let z = plan::promp_phase(tau);
+        (z, plan.target_at(z))
+    })?;
+    Ok(Feasible {
+        plan: CheckedPlan {
+            plan,
+            q_start: sol.q,
+            approach,
+        },
+        report,
+    })
+}
+
+/// Checks the line `plan` over every tick with the loop's IK, starting at rest at `q_from` (the
+/// command the arm holds; the line starts at its TCP pose, as in the loop).
+pub fn check_linear(
+    m: &Model,
+    d: &mut Data,
+    arm: &Arm,
+    plan: &LinearPlan,
+    q_from: &Vector7,
+    opts: &FeasibilityOptions,
+) -> Result<FeasibilityReport, Infeasible> {
     if let Err(e) = plan.validate() {
         return Err(Infeasible {
             phase: 0.0,
@@ -226,105 +475,389 @@ pub fn check(
             kind: InfeasibleKind::Invalid(e),
         });
     }
-    let mut ik = Ik::new(m, arm, opts.ik);
-    let limits = *ik.limits();
-    let margin = opts.ik.limit_margin_rad;
-    let samples = opts.samples.max(2);
-    let mut q = Vector7::from(opts.q_seed.unwrap_or(panda::HOME_Q));
-    let mut prev: Option<(f64, Vector7)> = None;
-    let mut rep = FeasibilityReport {
-        samples,
-        q_start: [0.0; 7],
-        q_end: [0.0; 7],
-        max_residual_pos_m: 0.0,
-        max_residual_rot_rad: 0.0,
-        peak_velocity_ratio: 0.0,
-        peak_velocity_joint: 0,
-        min_duration_s: 0.0,
-        min_limit_distance_rad: f64::INFINITY,
-    };
-    let mut first_velocity_violation: Option<(f64, usize, f64, f64)> = None;
-    for i in 0..samples {
-        let z = i as f64 / (samples - 1) as f64;
-        let t = plan.target_at(z);
-        let iters = if i == 0 {
-            opts.max_iters * 10
-        } else {
-            opts.max_iters
-        };
-        let sol = ik.solve(m, d, &t.pos, &t.quat, &q, iters);
-        if !(sol.residual_pos_m <= opts.tol_pos_m && sol.residual_rot_rad <= opts.tol_rot_rad) {
-            // Distinguish "beyond the joint ranges" from "beyond reach".
-            let free = ik.solve_unlimited(m, d, &t.pos, &t.quat, &q, iters);
-            if free.residual_pos_m <= opts.tol_pos_m && free.residual_rot_rad <= opts.tol_rot_rad {
-                if let Some((joint, value, limit)) =
-                    limits.first_position_violation(&free.q, margin)
-                {
-                    return Err(Infeasible {
-                        phase: z,
-                        duration_s: plan.duration_s,
-                        kind: InfeasibleKind::JointLimit {
-                            joint,
-                            value,
-                            limit,
-                        },
-                    });
-                }
-            }
-            return Err(Infeasible {
-                phase: z,
-                duration_s: plan.duration_s,
-                kind: InfeasibleKind::Unreachable {
-                    residual_m: sol.residual_pos_m,
-                    residual_rad: sol.residual_rot_rad,
-                },
-            });
-        }
-        rep.max_residual_pos_m = rep.max_residual_pos_m.max(sol.residual_pos_m);
-        rep.max_residual_rot_rad = rep.max_residual_rot_rad.max(sol.residual_rot_rad);
-        for j in 0..7 {
-            let dist = (sol.q[j] - limits.q_min[j]).min(limits.q_max[j] - sol.q[j]);
-            rep.min_limit_distance_rad = rep.min_limit_distance_rad.min(dist);
-        }
-        if let Some((z0, q0)) = prev {
-            let dt = (z - z0) * plan.duration_s;
-            for j in 0..7 {
-                let required = (sol.q[j] - q0[j]).abs() / dt;
-                let limit = limits.qd_max[j] * opts.velocity_scale;
-                let ratio = required / limit;
-                if ratio > rep.peak_velocity_ratio {
-                    rep.peak_velocity_ratio = ratio;
-                    rep.peak_velocity_joint = j;
-                }
-                if ratio > 1.0 && first_velocity_violation.is_none() {
-                    first_velocity_violation = Some((z, j, required, limit));
-                }
-            }
-        } else {
-            rep.q_start = sol.q.into();
-        }
-        prev = Some((z, sol.q));
-        q = sol.q;
-    }
-    rep.q_end = q.into();
-    rep.min_duration_s = plan.duration_s * rep.peak_velocity_ratio;
-    if let Some((z, joint, required, limit)) = first_velocity_violation {
-        return Err(Infeasible {
-            phase: z,
-            duration_s: plan.duration_s,
-            kind: InfeasibleKind::Velocity {
-                joint,
-                required,
-                limit,
-                min_duration_s: rep.min_duration_s,
+    let mut run = DryRun::new(m, arm, opts, plan.duration_s);
+    let from = arm.tcp_pose_at(m, d, q_from);
+    let start_outside_m = opts
+        .workspace
+        .distance_outside([from.0.x, from.0.y, from.0.z]);
+    run.inside_workspace(start_outside_m, |tau| (tau, plan.target_at(&from, tau)))?;
+    run.follow(m, d, *q_from, |tau| (tau, plan.target_at(&from, tau)))
+}
+
+/// The state of one dry run: the loop's IK and limits, and what the motion needed so far.
+struct DryRun<'a> {
+    opts: &'a FeasibilityOptions,
+    ik: Ik,
+    limits: JointLimits,
+    dt: f64,
+    duration_s: f64,
+    report: FeasibilityReport,
+    /// The tick furthest beyond a speed, acceleration or jerk limit (the one that needs the
+    /// longest duration): (phase, what, that duration).
+    worst_too_fast: Option<(f64, MotionLimitExceeded, f64)>,
+}
+
+impl<'a> DryRun<'a> {
+    fn new(m: &Model, arm: &Arm, opts: &'a FeasibilityOptions, duration_s: f64) -> DryRun<'a> {
+        let ik = Ik::new(m, arm, opts.ik);
+        DryRun {
+            opts,
+            limits: *ik.limits(),
+            ik,
+            dt: m.timestep(),
+            duration_s,
+            report: FeasibilityReport {
+                ticks: 0,
+                q_start: [0.0; 7],
+                q_end: [0.0; 7],
+                max_residual_pos_m: 0.0,
+                max_residual_rot_rad: 0.0,
+                peak_velocity_ratio: 0.0,
+                peak_velocity_joint: 0,
+                peak_acceleration_ratio: 0.0,
+                peak_jerk_ratio: 0.0,
+                min_duration_s: 0.0,
+                min_limit_distance_rad: f64::INFINITY,
+                lowest_tcp_z_m: f64::INFINITY,
             },
-        });
+            worst_too_fast: None,
+        }
     }
-    Ok(Feasible {
-        plan: CheckedPlan {
-            plan,
-            q_start: Vector7::from(rep.q_start),
-        },
-        report: rep,
-    })
+
+    fn within_tolerance(&self, residual_pos_m: f64, residual_rot_rad: f64) -> bool {
+        residual_pos_m <= self.opts.tol_pos_m && residual_rot_rad <= self.opts.tol_rot_rad
+    }
+
+    /// The loop's approach from rest at `q_from` to rest at `q_start`: direct when every tick of
+    /// it stays inside the workspace (or no further outside than where it starts), else over a
+    /// lift at both ends, else refused at its worst tick.
+    fn approach(
+        &mut self,
+        m: &Model,
+        d: &mut Data,
+        arm: &Arm,
+        q_from: &Vector7,
+        q_start: &Vector7,
+    ) -> Result<Approach, Infeasible> {
+        let from = arm.tcp_pose_at(m, d, q_from);
+        let ws = self.opts.workspace;
+        let start_outside_m = ws.distance_outside([from.0.x, from.0.y, from.0.z]);
+        let direct = Approach::direct(*q_start);
+        let Some(p) = self.approach_leaves(m, d, arm, q_from, &direct, start_outside_m) else {
+            return Ok(direct);
+        };
+        let lift = Vector3::new(0.0, 0.0, APPROACH_LIFT_M);
+        let end = arm.tcp_pose_at(m, d, q_start);
+        let above_from =
+            self.ik
+                .solve(m, d, &(from.0 + lift), &from.1, q_from, self.opts.max_iters);
+        let above_start =
+            self.ik
+                .solve(m, d, &(end.0 + lift), &end.1, q_start, self.opts.max_iters);
+        let mut worst = p;
+        if self.within_tolerance(above_from.residual_pos_m, above_from.residual_rot_rad)
+            && self.within_tolerance(above_start.residual_pos_m, above_start.residual_rot_rad)
+        {
+            let lifted = Approach::lifted(above_from.q, above_start.q, *q_start);
+            match self.approach_leaves(m, d, arm, q_from, &lifted, start_outside_m) {
+                None => return Ok(lifted),
+                Some(p) => worst = p,
+            }
+        }
+        let o = ws.outside(worst).unwrap_or(OutsideWorkspace {
+            axis: 2,
+            value: worst[2],
+            bound: ws.floor_z(),
+            below: true,
+        });
+        Err(self.fail(
+            0.0,
+            InfeasibleKind::ApproachOutsideWorkspace {
+                axis: o.axis,
+                value_m: o.value,
+                bound_m: o.bound,
+                below: o.below,
+            },
+        ))
+    }
+
+    /// Plays `approach` from rest at `q_from` with the loop's jerk-limited moves, tick by tick:
+    /// the TCP point furthest outside the workspace, if any tick leaves it.
+    fn approach_leaves(
+        &mut self,
+        m: &Model,
+        d: &mut Data,
+        arm: &Arm,
+        q_from: &Vector7,
+        approach: &Approach,
+        start_outside_m: f64,
+    ) -> Option<[f64; 3]> {
+        let ws = self.opts.workspace;
+        let mut motion = JointMotion::new(self.dt);
+        let mut q = *q_from;
+        let mut worst: Option<([f64; 3], f64)> = None;
+        let rest = Vector7::zeros();
+        // A move between two configurations inside the limits lasts seconds; the bound only
+        // keeps a broken profile from looping.
+        let max_ticks = (2.0 * MAX_DURATION_S / self.dt) as u64;
+        for target in approach.waypoints() {
+            motion.start_move(
+                &q,
+                &rest,
+                &rest,
+                target,
+                &self.limits,
+                self.opts.approach_scale,
+            );
+            for _ in 0..max_ticks {
+                let Ok(step) = motion.update() else { break };
+                let (pos, _) = arm.tcp_pose_at(m, d, &step.q);
+                let p = [pos.x, pos.y, pos.z];
+                let out = ws.distance_outside(p);
+                if plan::leaves_workspace(&ws, p, start_outside_m)
+                    && worst.is_none_or(|(_, w)| out > w)
+                {
+                    worst = Some((p, out));
+                }
+                if step.finished {
+                    break;
+                }
+            }
+            q = *target;
+        }
+        worst.map(|(p, _)| p)
+    }
+
+    fn fail(&self, phase: f64, kind: InfeasibleKind) -> Infeasible {
+        Infeasible {
+            phase,
+            duration_s: self.duration_s,
+            kind,
+        }
+    }
+
+    /// Task space first: the target of every tick inside the workspace box, or no further
+    /// outside than `start_outside_m` (a line may bring the arm back in from where it is).
+    /// Refuses at the tick furthest outside (for z: the lowest point below the floor).
+    fn inside_workspace(
+        &mut self,
+        start_outside_m: f64,
+        mut target: impl FnMut(f64) -> (f64, TargetPose),
+    ) -> Result<(), Infeasible> {
+        let ticks = plan::tick_count(self.duration_s, self.dt);
+        let ws = self.opts.workspace;
+        let mut worst: Option<(f64, [f64; 3], f64)> = None;
+        // Phase 0 (where the approach ends), then every tick.
+        for tau in std::iter::once(0.0).chain((0..ticks).map(|k| plan::progress(k, ticks))) {
+            let (z, t) = target(tau);
+            let p = [t.pos.x, t.pos.y, t.pos.z];
+            self.report.lowest_tcp_z_m = self.report.lowest_tcp_z_m.min(p[2]);
+            let out = ws.distance_outside(p);
+            if plan::leaves_workspace(&ws, p, start_outside_m)
+                && worst.is_none_or(|(_, _, w)| out > w)
+            {
+                worst = Some((z, p, out));
+            }
+        }
+        let Some((phase, p, _)) = worst else {
+            return Ok(());
+        };
+        let o = ws.outside(p).unwrap_or(OutsideWorkspace {
+            axis: 2,
+            value: p[2],
+            bound: ws.floor_z(),
+            below: true,
+        });
+        Err(self.fail(
+            phase,
+            InfeasibleKind::OutsideWorkspace {
+                axis: o.axis,
+                value_m: o.value,
+                bound_m: o.bound,
+                below: o.below,
+            },
+        ))
+    }
+
+    /// Why the IK misses the target `t` at `phase` from `q_from`: a joint limit in the way,
+    /// out of reach, or a step too large for the loop's iterations on one tick.
+    fn diagnose(
+        &mut self,
+        m: &Model,
+        d: &mut Data,
+        phase: f64,
+        t: &TargetPose,
+        q_from: &Vector7,
+    ) -> Infeasible {
+        let iters = self.opts.max_iters * 10;
+        let limited = self.ik.solve(m, d, &t.pos, &t.quat, q_from, iters);
+        if self.within_tolerance(limited.residual_pos_m, limited.residual_rot_rad) {
+            // Reachable, but not in one tick from where the loop is: the target jumps.
+            let speed = (limited.q - q_from) / self.dt;
+            let exceeded = self
+                .limits
+                .first_exceeded(MotionQuantity::Velocity, &speed, self.opts.velocity_scale)
+                .unwrap_or(MotionLimitExceeded {
+                    joint: speed.iamax(),
+                    quantity: MotionQuantity::Velocity,
+                    value: speed.amax(),
+                    limit: self.opts.velocity_scale * self.limits.qd_max[speed.iamax()],
+                });
+            let min_duration_s = self.duration_s * exceeded.value / exceeded.limit;
+            return self.fail(
+                phase,
+                InfeasibleKind::TooFast {
+                    exceeded,
+                    min_duration_s: min_duration_s.max(self.report.min_duration_s),
+                },
+            );
+        }
+        let free = self
+            .ik
+            .solve_unlimited(m, d, &t.pos, &t.quat, q_from, iters);
+        if self.within_tolerance(free.residual_pos_m, free.residual_rot_rad) {
+            let margin = self.opts.ik.limit_margin_rad;
+            if let Some((joint, value, limit)) =
+                self.limits.first_position_violation(&free.q, margin)
+            {
+                return self.fail(
+                    phase,
+                    InfeasibleKind::JointLimit {
+                        joint,
+                        value,
+                        limit,
+                    },
+                );
+            }
+        }
+        self.fail(
+            phase,
+            InfeasibleKind::Unreachable {
+                residual_m: limited.residual_pos_m,
+                residual_rad: limited.residual_rot_rad,
+            },
+        )
+    }
+
+    /// Notes the commanded velocity, acceleration and jerk of one tick at `phase`.
+    fn note_motion(&mut self, phase: f64, qd: &Vector7, qdd: &Vector7, jerk: &Vector7) {
+        for (quantity, value) in [
+            (MotionQuantity::Velocity, qd),
+            (MotionQuantity::Acceleration, qdd),
+            (MotionQuantity::Jerk, jerk),
+        ] {
+            let scale = self.opts.scale(quantity);
+            let mut peak: f64 = 0.0;
+            let mut peak_joint = 0;
+            for j in 0..7 {
+                let ratio = value[j].abs() / (scale * self.limits.limit(quantity, j));
+                // A NaN counts as beyond every limit.
+                let ratio = if ratio.is_nan() { f64::INFINITY } else { ratio };
+                if ratio > peak {
+                    peak = ratio;
+                    peak_joint = j;
+                }
+            }
+            let r = &mut self.report;
+            match quantity {
+                MotionQuantity::Velocity => {
+                    if peak > r.peak_velocity_ratio {
+                        r.peak_velocity_ratio = peak;
+                        r.peak_velocity_joint = peak_joint;
+                    }
+                }
+                MotionQuantity::Acceleration => {
+                    r.peak_acceleration_ratio = r.peak_acceleration_ratio.max(peak)
+                }
+                MotionQuantity::Jerk => r.peak_jerk_ratio = r.peak_jerk_ratio.max(peak),
+            }
+            // Slowing the motion down by k scales this quantity by 1/k^order.
+            let needed = self.duration_s * peak.powf(1.0 / f64::from(quantity.order()));
+            r.min_duration_s = r.min_duration_s.max(needed);
+            let worse = self
+                .worst_too_fast
+                .is_none_or(|(_, _, worst)| needed > worst);
+            if peak > 1.0 && worse {
+                let exceeded = MotionLimitExceeded {
+                    joint: peak_joint,
+                    quantity,
+                    value: value[peak_joint].abs(),
+                    limit: scale * self.limits.limit(quantity, peak_joint),
+                };
+                self.worst_too_fast = Some((phase, exceeded, needed));
+            }
+        }
+    }
+
+    /// The executor's tracking, tick by tick from rest at `q_start`: `target(tau)` gives the
+    /// phase and the target pose at time fraction `tau` (as the executor computes them).
+    fn follow(
+        mut self,
+        m: &Model,
+        d: &mut Data,
+        q_start: Vector7,
+        mut target: impl FnMut(f64) -> (f64, TargetPose),
+    ) -> Result<FeasibilityReport, Infeasible> {
+        let ticks = plan::tick_count(self.duration_s, self.dt);
+        self.report.ticks = ticks;
+        self.report.q_start = q_start.into();
+        let (mut q, mut qd, mut qdd) = (q_start, Vector7::zeros(), Vector7::zeros());
+        let mut phase = 0.0;
+        for tick in 0..ticks {
+            let (z, t) = target(plan::progress(tick, ticks));
+            phase = z;
+            let sol = self.ik.update(m, d, &t.pos, &t.quat, &q);
+            if sol.status == IkStatus::NonFinite
+                || !self.within_tolerance(sol.residual_pos_m, sol.residual_rot_rad)
+            {
+                if let Some((z0, exceeded, _)) = self.worst_too_fast {
+                    // Already too fast before it lost the target: that is the reason.
+                    return Err(self.too_fast(z0, exceeded));
+                }
+                return Err(self.diagnose(m, d, z, &t, &q));
+            }
+            if let Some((joint, value, limit)) = sol.blocked {
+                // The step leans on a position limit: the loop's IK would swing the other joints
+                // to make up for the one held back, abruptly.
+                return Err(self.fail(
+                    z,
+                    InfeasibleKind::JointLimit {
+                        joint,
+                        value,
+                        limit,
+                    },
+                ));
+            }
+            let r = &mut self.report;
+            r.max_residual_pos_m = r.max_residual_pos_m.max(sol.residual_pos_m);
+            r.max_residual_rot_rad = r.max_residual_rot_rad.max(sol.residual_rot_rad);
+            for j in 0..7 {
+                let dist = (sol.q[j] - self.limits.q_min[j]).min(self.limits.q_max[j] - sol.q[j]);
+                r.min_limit_distance_rad = r.min_limit_distance_rad.min(dist);
+            }
+            let (qd_next, qdd_next) = step_derivatives(&q, &qd, &sol.q, self.dt);
+            let jerk = (qdd_next - qdd) / self.dt;
+            self.note_motion(z, &qd_next, &qdd_next, &jerk);
+            (q, qd, qdd) = (sol.q, qd_next, qdd_next);
+        }
+        // The executor holds the last command at rest on the next tick.
+        let qdd_rest = -qd / self.dt;
+        let jerk_rest = (qdd_rest - qdd) / self.dt;
+        self.note_motion(phase, &Vector7::zeros(), &qdd_rest, &jerk_rest);
+        self.report.q_end = q.into();
+        if let Some((z, exceeded, _)) = self.worst_too_fast {
+            return Err(self.too_fast(z, exceeded));
+        }
+        Ok(self.report)
+    }
+
+    fn too_fast(&self, phase: f64, exceeded: MotionLimitExceeded) -> Infeasible {
+        self.fail(
+            phase,
+            InfeasibleKind::TooFast {
+                exceeded,
+                min_duration_s: self.report.min_duration_s,
+            },
+        )
+    }
 }

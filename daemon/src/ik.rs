@@ -5,7 +5,14 @@
 //! The damping grows near singularities (Nakamura & Hanafusa): λ² = λ²_max (1 − w/w₀)² when the
 //! manipulability w = √det(JJᵀ) drops below w₀, else 0 — so away from singularities the solve is
 //! exact and converges to machine precision. Joint position limits (with a margin) are enforced
-//! by clamping each iterate; [`Ik::update`] also limits the step to Franka's joint velocities.
+//! by clamping each iterate.
+//!
+//! The posture task chooses a configuration ([`Ik::solve`], the start of every motion); per
+//! tick ([`Ik::update`]) the step is the task's alone (minimum norm), so the commanded joint
+//! motion is as smooth as the target's: a posture pull that acts only on the ticks that need an
+//! iteration would put steps into the joint velocity. [`Ik::update`] does not limit the step
+//! either: the loop checks it against Franka's limits ([`crate::limits`]) and stops with a fault
+//! rather than slow the motion down behind the target.
 
 use mimic_sim::panda::{self, Arm, JacobianScratch, Matrix6x7, Vector7};
 use mimic_sim::{Data, Model};
@@ -28,14 +35,13 @@ pub struct IkConfig {
     /// Task error (6-D norm) above which the full damping applies; smaller errors get
     /// proportionally less, so the last iterations converge like Gauss–Newton.
     pub damping_error_ref: f64,
-    /// Gain of the null-space pull toward the posture, per iteration (0 disables it).
+    /// Gain of the null-space pull toward the posture, per iteration of [`Ik::solve`] (0
+    /// disables it).
     pub nullspace_gain: f64,
     /// Distance kept from each joint position limit, rad.
     pub limit_margin_rad: f64,
     /// Largest joint change of one iteration, rad (keeps far targets from overshooting).
     pub max_step_rad: f64,
-    /// Fraction of Franka's joint velocity limits [`Ik::update`] may use.
-    pub velocity_scale: f64,
     /// Convergence tolerance of [`Ik::solve`] on the position error, m.
     pub tol_pos_m: f64,
     /// Convergence tolerance of [`Ik::solve`] on the orientation error, rad.
@@ -45,8 +51,6 @@ pub struct IkConfig {
     pub tick_tol_pos_m: f64,
     /// Early-exit tolerance of [`Ik::update`] on the orientation error, rad.
     pub tick_tol_rot_rad: f64,
-    /// Control period used for the velocity limit, s.
-    pub dt: f64,
     /// Null-space posture; `None` uses `mimic_sim::panda::HOME_Q`.
     pub posture: Option<[f64; 7]>,
 }
@@ -61,12 +65,10 @@ impl Default for IkConfig {
             nullspace_gain: 0.05,
             limit_margin_rad: 0.02,
             max_step_rad: 0.2,
-            velocity_scale: 1.0,
             tol_pos_m: 1e-9,
             tol_rot_rad: 1e-9,
             tick_tol_pos_m: 1e-8,
             tick_tol_rot_rad: 1e-7,
-            dt: 0.001,
             posture: None,
         }
     }
@@ -81,8 +83,6 @@ pub enum IkStatus {
     /// Iteration budget used up; residual still above tolerance (normal per tick while a
     /// target moves; check the residual).
     MaxIterations = 1,
-    /// The step was shortened by the joint velocity limit.
-    VelocityLimited = 2,
     /// A joint sits on its position limit (with margin) and the residual is above tolerance.
     JointLimited = 3,
     /// NaN/Inf in the target or the solution; the warm start was returned unchanged.
@@ -104,6 +104,9 @@ pub struct IkOutput {
     pub manipulability: f64,
     /// How the call ended.
     pub status: IkStatus,
+    /// The first joint a position limit stopped during the call: (joint, where its step was
+    /// going, the bound it was held at), rad. `None` when no limit shaped the answer.
+    pub blocked: Option<(usize, f64, f64)>,
 }
 
 /// The IK solver: configuration, the arm binding and its limits, and the Jacobian's scratch.
@@ -143,8 +146,8 @@ impl Ik {
         &self.arm
     }
 
-    /// One control tick: `iterations_per_tick` DLS iterations from `q_warm`, then the joint
-    /// velocity limit relative to `q_warm`. `d` is scratch data (its qpos is overwritten).
+    /// One control tick: up to `iterations_per_tick` DLS iterations of the task alone from
+    /// `q_warm` (see the module docs). `d` is scratch data (its qpos is overwritten).
     pub fn update(
         &mut self,
         m: &Model,
@@ -155,25 +158,11 @@ impl Ik {
     ) -> IkOutput {
         let n = self.cfg.iterations_per_tick;
         let tol = (self.cfg.tick_tol_pos_m, self.cfg.tick_tol_rot_rad);
-        let mut out = self.iterate(m, d, target_pos, target_quat, q_warm, n, n, true, tol);
-        if out.status == IkStatus::NonFinite {
-            return out;
-        }
-        let s =
-            self.limits
-                .limit_velocity(q_warm, &mut out.q, self.cfg.dt, self.cfg.velocity_scale);
-        if s < 1.0 {
-            let (p, r) = self.arm.tcp_pose_at(m, d, &out.q);
-            let (ep, er) = residuals(target_pos, target_quat, &p, &r);
-            out.residual_pos_m = ep;
-            out.residual_rot_rad = er;
-            out.status = IkStatus::VelocityLimited;
-        }
-        out
+        self.iterate(m, d, target_pos, target_quat, q_warm, n, 0, true, tol)
     }
 
     /// Iterates to convergence (or `max_iters`) from `q_warm`, respecting position limits.
-    /// Used by the feasibility check and `mimic ik`; no velocity limit. The posture task runs
+    /// Used for the start of a motion and by `mimic ik`. The posture task runs
     /// for the first half of the iterations only: near singularities the damped null-space
     /// projector leaks into the task, and the second half polishes the residual to zero.
     pub fn solve(
@@ -262,6 +251,7 @@ impl Ik {
                 iterations: 0,
                 manipulability: 0.0,
                 status: IkStatus::NonFinite,
+                blocked: None,
             };
         }
         let margin = self.cfg.limit_margin_rad;
@@ -271,6 +261,7 @@ impl Ik {
         }
         let mut iters = 0;
         let mut w = 0.0;
+        let mut blocked = None;
         loop {
             let (p, r) = self.arm.tcp_pose_at(m, d, &q);
             let ep = target_pos - p;
@@ -297,6 +288,7 @@ impl Ik {
                     iterations: iters,
                     manipulability: w,
                     status,
+                    blocked,
                 };
             }
             // The site was just placed by `tcp_pose_at`'s kinematics; the Jacobian needs that.
@@ -313,6 +305,7 @@ impl Ik {
                     iterations: iters,
                     manipulability: 0.0,
                     status: IkStatus::NonFinite,
+                    blocked: None,
                 };
             }
             let e = Vector6::new(ep.x, ep.y, ep.z, er.x, er.y, er.z);
@@ -344,6 +337,7 @@ impl Ik {
                         active[i] = false;
                         locked_any = true;
                         q[i] = next.clamp(lo, hi);
+                        blocked = blocked.or(Some((i, next, q[i])));
                     }
                 }
                 if !locked_any {
@@ -366,6 +360,7 @@ impl Ik {
                     iterations: iters,
                     manipulability: w,
                     status: IkStatus::NonFinite,
+                    blocked,
                 };
             }
             iters += 1;

@@ -160,12 +160,12 @@ fn main() -> ExitCode {
         log_format: cli.log_format,
         max_catchup_ticks: cli.max_catchup_ticks,
         spin_us: cli.spin_us,
-        feasibility_samples: None,
         group: cli.group.clone(),
         max_command_clients: cli.max_command_clients,
         max_skill_clients: cli.max_skill_clients,
         max_event_subscribers: cli.max_event_subscribers,
         max_telemetry_subscribers: cli.max_telemetry_subscribers,
+        workspace: None,
     };
     let cfg = match DaemonConfig::resolve(flags, file) {
         Ok(c) => c,
@@ -259,6 +259,7 @@ fn run(cfg: &DaemonConfig, termination: Termination) -> anyhow::Result<()> {
     rt_cfg.cpu = cfg.cpu;
     rt_cfg.max_catchup_ticks = cfg.max_catchup_ticks;
     rt_cfg.spin_ns = u64::from(cfg.spin_us) * 1000;
+    rt_cfg.workspace = cfg.workspace;
     let ik_cfg = rt_cfg.ik;
     let dropped = Arc::new(AtomicU64::new(0));
     let sink_instance = instance.clone();
@@ -282,7 +283,7 @@ fn run(cfg: &DaemonConfig, termination: Termination) -> anyhow::Result<()> {
         } else {
             Clock::Fast
         },
-        feasibility: FeasibilityOptions::with_ik(ik_cfg, cfg.feasibility_samples),
+        feasibility: FeasibilityOptions::with_loop(ik_cfg, cfg.workspace),
     };
     // Starts the planner thread before this thread's scheduling is raised, so the long work
     // (dry runs, IK queries) runs at normal priority and never holds up the supervisor.
@@ -308,6 +309,8 @@ fn run(cfg: &DaemonConfig, termination: Termination) -> anyhow::Result<()> {
         scene = %scene.display(),
         clock = ?cfg.clock,
         domain = %instance.domain.root().display(),
+        workspace_min = ?cfg.workspace.min,
+        workspace_max = ?cfg.workspace.max,
         pid = std::process::id(),
         "mimicd started"
     );

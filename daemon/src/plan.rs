@@ -6,10 +6,15 @@
 //! freed off the real-time thread.
 //!
 //! The rules every plan obeys are defined here once: which task spaces the executor drives
-//! ([`is_executable_dims`]) and how long a motion may take ([`check_duration`]).
+//! ([`is_executable_dims`]), how long a motion may take ([`check_duration`]), how many ticks it
+//! takes ([`tick_count`]), how its phase advances with them ([`progress`], [`promp_phase`]) and
+//! when it leaves the workspace ([`leaves_workspace`]): the loop follows these, and the
+//! feasibility dry run predicts the loop with them.
 
+use mimic_promp::timing::{min_jerk, ramped_phase};
 use mimic_promp::{task_space::pose_from_task, Evaluator};
 use mimic_shm_schema::{is_motion_duration, Name, MAX_DURATION_S, MIN_DURATION_S};
+use mimic_sim::scene::Workspace;
 use nalgebra::{UnitQuaternion, Vector3};
 
 /// The task spaces the executor drives, for messages: 3 dims (position; the orientation is the
@@ -19,6 +24,36 @@ pub const EXECUTABLE_DIMS: &str = "3 (x,y,z) or 6 (x,y,z,rx,ry,rz)";
 /// Whether the executor drives a task space of `dims` dimensions ([`EXECUTABLE_DIMS`]).
 pub fn is_executable_dims(dims: usize) -> bool {
     dims == 3 || dims == 6
+}
+
+/// Fraction of a ProMP run's time over which its phase rate rises from zero at the start and
+/// falls back to zero at the end ([`mimic_promp::timing::ramped_phase`]). A ProMP's mean rarely
+/// starts or ends at rest; without the ramps the arm would jump from rest to the skill's start
+/// velocity in one tick (and back at the end). Over 10 % of the time the phase runs 11 % faster
+/// in between, so the run takes the same time and follows the same path.
+pub const PHASE_RAMP: f64 = 0.1;
+
+/// Whether a target at `p` leaves the workspace `ws` for a motion that started
+/// `start_outside_m` outside it (0 inside): a motion may bring the arm back in from where it is,
+/// never take it further out (by more than rounding). The loop's rule and the check's.
+pub fn leaves_workspace(ws: &Workspace, p: [f64; 3], start_outside_m: f64) -> bool {
+    // `distance_outside` is infinite for a NaN coordinate.
+    ws.distance_outside(p) > start_outside_m + 1e-9
+}
+
+/// Ticks of `dt` a motion of `duration_s` takes (at least one).
+pub fn tick_count(duration_s: f64, dt: f64) -> u64 {
+    ((duration_s / dt).round() as u64).max(1)
+}
+
+/// Fraction of a motion's time done after tick `tick` (0-based) of `ticks`, in (0, 1].
+pub fn progress(tick: u64, ticks: u64) -> f64 {
+    ((tick + 1) as f64 / ticks as f64).min(1.0)
+}
+
+/// The ProMP phase at time fraction `tau` of a run: [`PHASE_RAMP`] at both ends.
+pub fn promp_phase(tau: f64) -> f64 {
+    ramped_phase(tau, PHASE_RAMP).0
 }
 
 /// A ProMP motion: everything the loop needs, preallocated.
@@ -54,15 +89,13 @@ pub struct LinearPlan {
     pub duration_s: f64,
 }
 
-/// A target TCP state at one phase.
+/// A target TCP pose at one phase.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TargetPose {
     /// Position, m.
     pub pos: Vector3<f64>,
     /// Orientation.
     pub quat: UnitQuaternion<f64>,
-    /// Linear velocity, m/s (d/dz divided by the duration).
-    pub lin_vel: Vector3<f64>,
 }
 
 /// Why a plan cannot be executed at all (checked before feasibility).
@@ -172,19 +205,24 @@ impl Plan {
 
     /// Target TCP pose at phase `z` ∈ [0, 1] (allocation-free; runs every tick).
     pub fn target_at(&mut self, z: f64) -> TargetPose {
-        let (y, dy) = self.evaluator.update(z);
+        let (y, _) = self.evaluator.update(z);
         let n = self.dims.min(6);
         let (pos, quat) = pose_from_task(&y.as_slice()[..n], &self.reference_orientation);
-        let inv_t = 1.0 / self.duration_s;
-        TargetPose {
-            pos,
-            quat,
-            lin_vel: Vector3::new(dy[0], dy[1], dy[2]) * inv_t,
-        }
+        TargetPose { pos, quat }
     }
 }
 
 impl LinearPlan {
+    /// Target TCP pose at time fraction `tau` of a line that starts at `from`: minimum-jerk
+    /// timing along the segment, orientation slerped (allocation-free; runs every tick).
+    pub fn target_at(&self, from: &(Vector3<f64>, UnitQuaternion<f64>), tau: f64) -> TargetPose {
+        let (s, _) = min_jerk(tau);
+        TargetPose {
+            pos: from.0 + (self.target_pos - from.0) * s,
+            quat: from.1.slerp(&self.target_quat, s),
+        }
+    }
+
     /// Structural checks: finite target, duration in range.
     pub fn validate(&self) -> Result<(), PlanError> {
         check_duration(self.duration_s)?;

@@ -9,6 +9,7 @@ use crossbeam::queue::ArrayQueue;
 use mimic_shm_schema::Name;
 
 use crate::feasibility::CheckedPlan;
+use crate::limits::MotionLimitExceeded;
 use crate::plan::LinearPlan;
 
 /// The skill name a linear move reports (in [`RunResult::skill`] and its events).
@@ -21,7 +22,7 @@ pub enum RtCommand {
     Run(Box<CheckedPlan>),
     /// Straight Cartesian line from the current commanded pose (accepted when idle or holding).
     Linear(Box<LinearPlan>),
-    /// Set the gripper opening, m (0 … 0.08).
+    /// Set the gripper opening, m (within `Arm::gripper_width_range`).
     Gripper {
         /// Opening between the fingers, m.
         width_m: f64,
@@ -66,6 +67,32 @@ pub enum FaultReason {
     },
     /// Ruckig could not compute a motion.
     Motion,
+    /// A commanded joint step would exceed a velocity or acceleration limit: the loop stops
+    /// rather than slow the motion down behind its target.
+    JointMotion(MotionLimitExceeded),
+    /// The TCP target left the workspace box (for z below: the floor).
+    OutsideWorkspace {
+        /// Axis, 0 = x, 1 = y, 2 = z.
+        axis: usize,
+        /// The target's coordinate, m.
+        value_m: f64,
+        /// The bound it crossed, m.
+        bound_m: f64,
+        /// Whether it is the lower bound.
+        below: bool,
+    },
+}
+
+/// "below the workspace floor (z = −1.8 mm)" and the like, for a coordinate outside the box.
+pub fn outside_workspace_phrase(axis: usize, bound_m: f64, below: bool) -> String {
+    let name = mimic_sim::scene::AXES.get(axis).copied().unwrap_or("?");
+    let side = match (axis, below) {
+        (2, true) => "below the workspace floor",
+        (2, false) => "above the workspace ceiling",
+        (_, true) => "beyond the workspace's lower bound",
+        (_, false) => "beyond the workspace's upper bound",
+    };
+    format!("{side} ({name} = {:.1} mm)", bound_m * 1e3)
 }
 
 impl std::fmt::Display for FaultReason {
@@ -83,6 +110,17 @@ impl std::fmt::Display for FaultReason {
                 write!(f, "arm did not settle at the start pose (error {error_rad:.4} rad): blocked or in contact?")
             }
             FaultReason::Motion => write!(f, "the jerk-limited motion generator refused the move"),
+            FaultReason::JointMotion(e) => write!(
+                f,
+                "commanded {e}: the target moves faster than the arm can follow, or out of its reach"
+            ),
+            FaultReason::OutsideWorkspace { axis, value_m, bound_m, below } => write!(
+                f,
+                "TCP target at {} = {:.1} mm, {}",
+                mimic_sim::scene::AXES.get(*axis).copied().unwrap_or("?"),
+                value_m * 1e3,
+                outside_workspace_phrase(*axis, *bound_m, *below)
+            ),
         }
     }
 }
@@ -95,7 +133,7 @@ pub enum RejectReason {
     /// The plan failed its structural checks (`Plan::validate`) or its start lies outside the
     /// joint limits: the loop's last line of defence behind the feasibility check.
     InvalidPlan,
-    /// Gripper width outside 0 … 0.08 m.
+    /// Gripper width outside the model's range (`Arm::gripper_width_range`).
     InvalidGripperWidth,
 }
 

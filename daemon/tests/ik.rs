@@ -95,14 +95,22 @@ fn joint_limits_hold_for_targets_beyond_them() {
         "{:?}",
         out.q
     );
-    // Per tick, the step also respects Franka's velocity limits.
+    // Per tick, the step is bounded by the iterations' step limit and stays inside the position
+    // limits; it is not slowed to the joint velocity limits (the loop's guard checks those).
     let warm = Vector7::from(panda::HOME_Q);
     let far = Vector3::new(0.3, 0.3, 0.3);
     let tick = ik.update(&m, &mut d, &far, &r, &warm);
-    for i in 0..7 {
-        assert!((tick.q[i] - warm[i]).abs() <= limits.qd_max[i] * 0.001 + 1e-12);
-    }
-    assert_eq!(tick.status, IkStatus::VelocityLimited);
+    let cfg = *ik.config();
+    let step = (tick.q - warm).amax();
+    assert!(
+        step <= f64::from(cfg.iterations_per_tick) * cfg.max_step_rad + 1e-12,
+        "{step}"
+    );
+    assert!(step > limits.qd_max.amax() * 0.001, "{step}");
+    assert!(limits
+        .first_position_violation(&tick.q, margin - 1e-12)
+        .is_none());
+    assert_eq!(tick.status, IkStatus::MaxIterations);
 }
 
 #[test]
@@ -126,7 +134,8 @@ fn near_singular_and_unreachable_targets_stay_bounded() {
         max_step = max_step.max((out.q - warm).amax());
         warm = out.q;
     }
-    assert!(max_step <= 2.61 * 0.001 + 1e-12, "step {max_step}");
+    // Damped, every tick's step stays of the order of the task error (0.02 rad).
+    assert!(max_step <= 0.03, "step {max_step}");
     let one_shot = ik.solve(&m, &mut d, &target_p, &target_r, &q, 1);
     assert!(
         (one_shot.q - q).amax() < 0.5,

@@ -3,7 +3,8 @@
 //! A counting global allocator records every alloc/realloc/dealloc made on the RT thread
 //! (identified by its Linux thread id, published in `SharedStats`). The test then drives the
 //! loop through every state: approach, execute, finish, linear move, gripper, stop, e-stop,
-//! rejected commands, window resets.
+//! rejected commands, window resets, and a world at rest held still (the fast clock asleep, the
+//! realtime clock ticking without steps) and woken by a command.
 
 mod common;
 
@@ -132,6 +133,15 @@ fn rt_thread_does_not_allocate_after_start() {
     while h.stats.snapshot().ticks_executed < ticks_before + 2000 {
         std::thread::sleep(Duration::from_millis(1));
     }
+    // At rest the fast loop holds the world still and sleeps until a command: the sleeping
+    // path, a wake-up by a command, and falling asleep again.
+    wait_still(&h);
+    std::thread::sleep(Duration::from_millis(20));
+    h.send(RtCommand::Gripper { width_m: 0.05 }).expect("queue");
+    wait_for(&h, Duration::from_secs(60), |e| {
+        matches!(e, RtEvent::GripperCommanded { .. })
+    });
+    wait_still(&h);
 
     let (allocs, frees) = counts();
     let ticks = h.stats.snapshot().ticks_executed;
@@ -140,6 +150,28 @@ fn rt_thread_does_not_allocate_after_start() {
     h.shutdown().expect("shutdown");
     eprintln!("{ticks} ticks: {allocs} allocations, {frees} frees on the RT thread");
     assert!(ticks > 3000);
+    assert_eq!((allocs, frees), (0, 0));
+
+    // The realtime loop at rest: holding the world still tick by tick, then woken by a command.
+    let (h, _tel) = start(Clock::Realtime, 16);
+    RT_TID.store(h.stats.rt_tid(), Ordering::SeqCst);
+    wait_still(&h);
+    let held = h.stats.snapshot().ticks_executed;
+    while h.stats.snapshot().ticks_executed < held + 100 {
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    h.send(RtCommand::Gripper { width_m: 0.03 }).expect("queue");
+    wait_for(&h, Duration::from_secs(60), |e| {
+        matches!(e, RtEvent::GripperCommanded { .. })
+    });
+    let woke = h.stats.snapshot().ticks_executed;
+    while h.stats.snapshot().ticks_executed < woke + 100 {
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let (allocs, frees) = counts();
+    RT_TID.store(-1, Ordering::SeqCst);
+    h.shutdown().expect("shutdown");
+    eprintln!("realtime at rest: {allocs} allocations, {frees} frees on the RT thread");
     assert_eq!((allocs, frees), (0, 0));
 
     // The detector itself works: allocating on a thread registered as "RT" is counted.

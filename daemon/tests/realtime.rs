@@ -256,8 +256,11 @@ fn unreachable_linear_target_faults_and_the_loop_keeps_running() {
         unreachable!()
     };
     assert_eq!(run_id, 9);
+    // Stretching toward the target, the arm nears its reach's singularity: either the joints
+    // would have to move too fast for the guard, or the IK loses the target.
     assert!(
-        matches!(reason, FaultReason::IkDiverged { residual_pos_m, .. } if residual_pos_m > 0.01),
+        matches!(reason, FaultReason::IkDiverged { residual_pos_m, .. } if residual_pos_m > 0.01)
+            || matches!(reason, FaultReason::JointMotion(e) if e.value > e.limit),
         "{reason:?}"
     );
     eprintln!("fault: {reason}");
@@ -341,4 +344,89 @@ fn stop_during_a_fast_approach_brakes_within_the_limits() {
     assert_eq!(last.state, ExecState::Holding);
     assert!(last.qd.iter().all(|v| v.abs() < 1e-3));
     assert!(within_limits(&last.q));
+}
+
+#[test]
+fn an_idle_fast_loop_paces_itself_and_holds_the_world_exactly_still_until_a_command() {
+    let (h, tel) = start(Clock::Fast, 100_000);
+    wait_still(&h);
+    let a = h.stats.snapshot();
+    std::thread::sleep(Duration::from_millis(200));
+    let b = h.stats.snapshot();
+    assert!(b.holding_still);
+    // Paced at the model's rate, not free-running (which runs tens of thousands of ticks in
+    // 200 ms here): a late wake-up only lowers the count.
+    let idle_ticks = b.ticks_executed - a.ticks_executed;
+    assert!(
+        (1..=260).contains(&idle_ticks),
+        "an idle fast loop ran {idle_ticks} ticks in 200 ms"
+    );
+    // One timestep of simulated time per held tick, as a step would advance it.
+    assert!((b.sim_time - a.sim_time - idle_ticks as f64 * 1e-3).abs() < 1e-9);
+    // A command wakes it: the gripper moves from the next tick on.
+    h.send(RtCommand::Gripper { width_m: 0.02 }).expect("queue");
+    wait_for(&h, Duration::from_secs(10), |e| {
+        matches!(e, RtEvent::GripperCommanded { .. })
+    });
+    let woken = h.stats.snapshot().ticks_executed;
+    while h.stats.snapshot().ticks_executed < woken + 60 {
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    h.shutdown().expect("shutdown");
+    let s = drain(&tel);
+    assert!(s.windows(2).all(|w| w[1].tick == w[0].tick + 1));
+    // While held, nothing moved: the joints are bit-identical from tick to tick.
+    let held: Vec<_> = s
+        .iter()
+        .filter(|x| x.tick >= a.ticks_executed && x.tick < b.ticks_executed)
+        .collect();
+    assert!(!held.is_empty());
+    assert!(held
+        .windows(2)
+        .all(|w| w[0].q.map(f64::to_bits) == w[1].q.map(f64::to_bits)));
+    let last = s.last().expect("samples");
+    assert!(last.gripper_width < held[0].gripper_width - 1e-3);
+}
+
+#[test]
+fn what_a_sequence_of_commands_simulates_does_not_depend_on_the_pauses_between_them() {
+    use mimic_daemon::plan::LinearPlan;
+    // The same commands, once sent as soon as the loop rests and once after pauses of 0.3 s:
+    // the same motion (telemetry hash, final pose); only the tick counter and simulated time
+    // record the pauses.
+    let session = |pause: Duration| {
+        let (h, _) = start(Clock::Fast, 1);
+        wait_still(&h);
+        std::thread::sleep(pause);
+        h.send(RtCommand::Gripper { width_m: 0.03 }).expect("queue");
+        wait_for(&h, Duration::from_secs(10), |e| {
+            matches!(e, RtEvent::GripperCommanded { .. })
+        });
+        wait_still(&h);
+        std::thread::sleep(pause);
+        h.send(RtCommand::Linear(Box::new(LinearPlan {
+            run_id: 60,
+            target_pos: v3(0.45, 0.05, 0.1),
+            target_quat: tool_down(),
+            duration_s: 2.0,
+        })))
+        .expect("queue");
+        let RtEvent::Started { tick, .. } = wait_for(&h, Duration::from_secs(60), |e| {
+            matches!(e, RtEvent::Started { .. })
+        }) else {
+            unreachable!()
+        };
+        let RtEvent::Finished(r) = wait_for(&h, Duration::from_secs(60), |e| {
+            matches!(e, RtEvent::Finished(_))
+        }) else {
+            unreachable!()
+        };
+        h.shutdown().expect("shutdown");
+        (tick, r.telemetry_hash, r.final_tcp.map(f64::to_bits))
+    };
+    let quick = session(Duration::ZERO);
+    let paused = session(Duration::from_millis(300));
+    eprintln!("started at tick {} / {}", quick.0, paused.0);
+    assert!(paused.0 > quick.0 + 300, "the pauses were not held at rest");
+    assert_eq!((quick.1, quick.2), (paused.1, paused.2));
 }

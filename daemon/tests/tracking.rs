@@ -8,6 +8,7 @@ use common::*;
 use mimic_daemon::protocol::{RtCommand, RtEvent};
 use mimic_daemon::rt::Clock;
 use mimic_shm_schema::ExecState;
+use mimic_sim::panda;
 
 #[test]
 fn lasa_angle_tracks_within_a_millimetre() {
@@ -120,4 +121,54 @@ fn linear_move_is_straight_and_gripper_reaches_its_width() {
         "gripper at {}",
         last.gripper_width
     );
+}
+
+#[test]
+fn a_drawing_is_commanded_within_the_joint_limits_from_rest_to_rest() {
+    // The commanded joints of a whole run, approach to hold: every tick's velocity, acceleration
+    // and jerk (finite differences of the command, as the loop commands it) within Franka's
+    // limits, through the start of the drawing from rest and its end back at rest.
+    let (plan, _) = checked(lasa_plan(12, "Angle", 0.08, SHEET, 4.0));
+    let (h, tel) = start(Clock::Fast, 200_000);
+    h.send(RtCommand::Run(plan)).expect("queue");
+    wait_for(&h, Duration::from_secs(120), |e| {
+        matches!(e, RtEvent::Finished(_))
+    });
+    let t = h.stats.snapshot().ticks_executed;
+    while h.stats.snapshot().ticks_executed < t + 5 {
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    h.shutdown().expect("shutdown");
+    let s = drain(&tel);
+    let first = s
+        .iter()
+        .position(|x| x.state == ExecState::Executing)
+        .expect("executing");
+    let last = s
+        .iter()
+        .rposition(|x| x.state == ExecState::Executing)
+        .expect("executing");
+    // From three ticks before the drawing starts (settled at rest) to three after it ends.
+    let window = &s[first - 3..=last + 3];
+    assert!(window.windows(2).all(|w| w[1].tick == w[0].tick + 1));
+    let dt = 1e-3;
+    let (mut worst_v, mut worst_a, mut worst_j) = (0.0f64, 0.0f64, 0.0f64);
+    for w in window.windows(4) {
+        for j in 0..7 {
+            let q = |k: usize| w[k].q_cmd[j];
+            let v = (q(3) - q(2)) / dt;
+            let a = (q(3) - 2.0 * q(2) + q(1)) / (dt * dt);
+            let jerk = (q(3) - 3.0 * q(2) + 3.0 * q(1) - q(0)) / (dt * dt * dt);
+            worst_v = worst_v.max(v.abs() / panda::QD_MAX[j]);
+            worst_a = worst_a.max(a.abs() / panda::QDD_MAX[j]);
+            worst_j = worst_j.max(jerk.abs() / panda::QDDD_MAX[j]);
+        }
+    }
+    eprintln!(
+        "peak command: {:.1}% of the speed, {:.1}% of the acceleration, {:.1}% of the jerk limit",
+        worst_v * 100.0,
+        worst_a * 100.0,
+        worst_j * 100.0
+    );
+    assert!(worst_v <= 0.9 && worst_a <= 0.9 && worst_j <= 0.9);
 }

@@ -17,7 +17,10 @@
       flange        0.107
   i.e. body pos = (a, -sin(alpha) d, cos(alpha) d), body axisangle = (1 0 0 alpha).
   The hand sits on the flange rotated -45 deg about z; the `tcp` site is 0.1034 m past the flange
-  along the hand's z (between the fingertips).
+  along the hand's z, between the fingertips: the finger pads end 2 mm short of it
+  (mimic_sim::panda::TCP_BEYOND_PADS). So a TCP pointing down touches nothing until it is 2 mm
+  below a surface, where the pads meet it: the workspace floor of each scene sits there
+  (mimic_sim::scene), and a pen tip at the TCP may press up to 2 mm into the drawing sheet.
 
   Inertia: link masses, centres of mass and inertia tensors (about the centre of mass, in the DH
   frame) are the identified values of C. Gaz, M. Cognetti, A. Oliva, P. Robuffo Giordano,
@@ -41,9 +44,12 @@
 
   Collision (bit masks; a pair collides if contype(A) & conaffinity(B) or contype(B) & conaffinity(A)):
   * arm links:       contype 2, conaffinity 1  -> touch world/objects, never each other
-  * hand, fingers:   contype 4, conaffinity 1  -> touch world/objects, never the arm
-  * scenes give objects contype 1 (they touch everything); surfaces that the hand must pass
-    through (the drawing table in scene_digits) use contype 8 / conaffinity 2 (arm links only).
+  * hand:            contype 4, conaffinity 1  -> touch world/objects, never the arm
+  * fingers:         contype 8, conaffinity 1  -> touch world/objects, never the arm or hand
+  * scenes give objects and surfaces (tables) contype 1: they touch everything, so the
+    simulator reports the hand or a finger meeting the table. A surface the fingers may pass
+    through (the drawing sheet and table, where the fingers hold a virtual pen) takes contype 8
+    and conaffinity 6: it touches the arm links and the hand only.
 -->
 <mujoco model="mimic_panda_robot">
   <compiler angle="radian" autolimits="true"/>
@@ -59,7 +65,7 @@
       </default>
       <default class="finger">
         <joint type="slide" axis="0 1 0" range="0 0.04" armature="0.01" damping="5"/>
-        <geom type="box" contype="4" conaffinity="1" rgba="0.25 0.25 0.25 1" condim="4"
+        <geom type="box" contype="8" conaffinity="1" rgba="0.25 0.25 0.25 1" condim="4"
               friction="1.5 0.02 0.0001" solref="0.005 1" solimp="0.95 0.99 0.001"/>
       </default>
     </default>
@@ -128,14 +134,14 @@
                         <inertial mass="0.015" pos="0 0.01 0.025" diaginertia="2.4e-6 2.4e-6 7.5e-7"/>
                         <joint name="finger_joint1" class="finger"/>
                         <geom name="left_knuckle" class="finger" pos="0 0.016 0.009" size="0.01 0.01 0.009"/>
-                        <geom name="left_pad" class="finger" pos="0 0.006 0.032" size="0.01 0.006 0.0135"/>
+                        <geom name="left_pad" class="finger" pos="0 0.006 0.03075" size="0.01 0.006 0.01225"/>
                       </body>
                       <!-- Mirror image: rotated 180 deg about z, so its +y opening is the hand's -y. -->
                       <body name="right_finger" pos="0 0 0.0584" axisangle="0 0 1 3.141592653589793">
                         <inertial mass="0.015" pos="0 0.01 0.025" diaginertia="2.4e-6 2.4e-6 7.5e-7"/>
                         <joint name="finger_joint2" class="finger"/>
                         <geom name="right_knuckle" class="finger" pos="0 0.016 0.009" size="0.01 0.01 0.009"/>
-                        <geom name="right_pad" class="finger" pos="0 0.006 0.032" size="0.01 0.006 0.0135"/>
+                        <geom name="right_pad" class="finger" pos="0 0.006 0.03075" size="0.01 0.006 0.01225"/>
                       </body>
                     </body>
                   </body>

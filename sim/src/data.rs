@@ -239,6 +239,12 @@ impl Data {
     pub fn time(&self) -> f64 {
         self.d().time
     }
+    /// Advances simulated time by one `timestep` of `m` without stepping the physics, exactly as
+    /// `mj_step` advances it: for a world at rest, where a step would change nothing.
+    pub fn advance_time(&mut self, m: &Model) {
+        // SAFETY: `ptr` is valid and exclusively borrowed; `time` is a plain double.
+        unsafe { self.ptr.as_mut().time += m.timestep() };
+    }
     /// MuJoCo's warning counters since the last reset.
     pub fn warnings(&self) -> Warnings {
         let w = &self.d().warning;

@@ -70,6 +70,10 @@ pub const HOME_Q: [f64; NJ] = [
 pub const FLANGE_D: f64 = 0.107;
 /// Distance from the hand frame to the TCP along the hand's z (m).
 pub const TCP_OFFSET: f64 = 0.1034;
+/// How far the TCP lies past the tips of the finger pads along the hand's z (m), as in
+/// `panda_robot.xml`: a TCP pointing down may go this far below a surface before the pads meet
+/// it (a pen tip at the TCP presses into the paper; see [`crate::scene::Workspace`]).
+pub const TCP_BEYOND_PADS: f64 = 0.002;
 
 /// Position-actuator stiffness per joint (N·m/rad), as in `panda.xml`.
 pub const KP: [f64; NJ] = [4500.0, 4500.0, 3500.0, 3500.0, 2000.0, 2000.0, 2000.0];
@@ -117,6 +121,9 @@ pub struct Arm {
     pub q_min: [f64; NJ],
     /// Upper position limit of joint1..joint7 in the model (rad).
     pub q_max: [f64; NJ],
+    /// Opening range of each finger in the model, (closed, open) (m): the gripper's width
+    /// (both fingers together) ranges over twice this ([`Arm::gripper_width_range`]).
+    pub finger_range: (f64, f64),
 }
 
 /// Scratch space for MuJoCo's 3×nv site Jacobians, sized for one model. Whoever computes
@@ -157,6 +164,9 @@ impl Arm {
         }
         let f1 = m.joint(FINGER_JOINT_NAMES[0])?;
         let f2 = m.joint(FINGER_JOINT_NAMES[1])?;
+        let finger_range = m.joint_range(f1).ok_or(SimError::UnlimitedJoint {
+            joint: FINGER_JOINT_NAMES[0],
+        })?;
         Ok(Arm {
             qpos_adr,
             dof_adr,
@@ -168,7 +178,14 @@ impl Arm {
             hand: m.body(HAND_BODY)?,
             q_min,
             q_max,
+            finger_range,
         })
+    }
+
+    /// The gripper's width range (m): the distance between the fingers, from closed to open,
+    /// as the model's finger joints allow it.
+    pub fn gripper_width_range(&self) -> (f64, f64) {
+        (2.0 * self.finger_range.0, 2.0 * self.finger_range.1)
     }
 
     /// Arm joint positions.
@@ -195,12 +212,14 @@ impl Arm {
             ctrl[self.actuator[i].index()] = q_target[i];
         }
     }
-    /// Sets the gripper target: opening of each finger in m, clamped to 0..[`FINGER_MAX`].
+    /// Sets the gripper target: opening of each finger in m, clamped to the model's
+    /// [`Arm::finger_range`].
     pub fn set_gripper(&self, d: &mut Data, opening: f64) {
+        let (lo, hi) = self.finger_range;
         let o = if opening.is_finite() {
-            opening.clamp(0.0, FINGER_MAX)
+            opening.clamp(lo, hi)
         } else {
-            0.0
+            lo
         };
         d.ctrl_mut()[self.gripper.index()] = o;
     }

@@ -73,6 +73,8 @@ fn joint_and_actuator_ranges_match_the_datasheet_constants() {
     // The arm binding reads the same ranges from the model.
     let arm = panda::Arm::new(&m).expect("arm");
     assert_eq!((arm.q_min, arm.q_max), (panda::Q_MIN, panda::Q_MAX));
+    assert_eq!(arm.finger_range, (0.0, panda::FINGER_MAX));
+    assert_eq!(arm.gripper_width_range(), (0.0, 2.0 * panda::FINGER_MAX));
     assert!(panda::within_limits(&panda::HOME_Q));
     assert_eq!(
         m.actuator_ctrl_range(m.actuator(panda::GRIPPER_ACTUATOR).expect("gripper")),
@@ -185,7 +187,7 @@ fn digits_scene_geometry_matches_scene_constants() {
     // The robot base stands on the table at the origin.
     let base = m.body("link0").expect("link0");
     assert!(d.body_pos(base).norm() < 1e-12);
-    // Hand and fingers must pass through table and sheet (virtual pen), the arm links must not.
+    // The hand and fingers touch the table and the sheet, like the arm links.
     // SAFETY: geom ids from the model; contype/conaffinity have ngeom entries.
     let (ct, ca) = unsafe {
         (
@@ -208,8 +210,8 @@ fn digits_scene_geometry_matches_scene_constants() {
         "right_knuckle",
     ] {
         assert!(
-            !collide(hand_geom, "sheet") && !collide(hand_geom, "table"),
-            "{hand_geom} must not touch the sheet"
+            collide(hand_geom, "sheet") && collide(hand_geom, "table"),
+            "{hand_geom} must touch the sheet and the table"
         );
     }
     assert!(
@@ -275,4 +277,33 @@ fn place_scene_geometry_matches_scene_constants() {
         assert!(c.pos.z.abs() < 1e-3, "contact on the table top");
     }
     assert!(d.contact(n).is_none());
+}
+
+#[test]
+fn the_finger_pads_end_short_of_the_tcp_by_the_stated_clearance() {
+    // Along the tool axis (the TCP's z), each pad's tip lies TCP_BEYOND_PADS before the TCP, in
+    // any arm pose and at any opening.
+    let m = load("digits");
+    let mut d = Data::new(&m).expect("data");
+    let arm = panda::Arm::new(&m).expect("arm");
+    for (q5, opening) in [(0.0, panda::FINGER_MAX), (0.7, 0.01)] {
+        d.reset_keyframe(&m, "home").expect("home");
+        let mut q = arm.q(&d);
+        q[4] = q5;
+        arm.set_q(&mut d, &q);
+        for a in arm.finger_qpos_adr {
+            d.qpos_mut()[a] = opening;
+        }
+        mimic_sim::forward(&m, &mut d).expect("forward");
+        let tcp = d.site_pos(arm.tcp);
+        let axis = d.site_rot(arm.tcp).column(2).into_owned();
+        for pad in ["left_pad", "right_pad"] {
+            let g = m.geom(pad).expect("pad");
+            let tip = (d.geom_pos(g) - tcp).dot(&axis) + m.geom_size(g)[2];
+            assert!(
+                (tip + panda::TCP_BEYOND_PADS).abs() < 1e-12,
+                "{pad} tip {tip} m along the tool axis from the TCP"
+            );
+        }
+    }
 }

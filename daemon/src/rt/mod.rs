@@ -23,8 +23,24 @@
 //! them. So `ticks_executed + ticks_skipped == periods_elapsed`, exactly. Skipped periods are
 //! never simulated: the simulation runs slower than the wall clock instead of jumping.
 //!
-//! [`Clock::Fast`] never sleeps (free-running, for tests and batch runs) and produces the
-//! same simulation, tick by tick, as [`Clock::Realtime`].
+//! [`Clock::Fast`] never sleeps while there is something to simulate (free-running, for tests
+//! and batch runs) and produces the same simulation, tick by tick, as [`Clock::Realtime`].
+//!
+//! # A world at rest
+//! Once the arm has been held at rest ([`Executor::is_resting`]) and every degree of freedom
+//! has been slower than [`RtConfig::rest_speed`] for [`RtConfig::still_ticks`] ticks with no
+//! command, nothing in the simulation can change any more, and the loop holds it without
+//! stepping MuJoCo ([`Executor::hold`]) until the next command. Each tick then costs a fraction
+//! of a step: telemetry and counters go on, simulated time advances by one timestep per tick as
+//! a step would advance it, and the state stays exactly as it was. Both clocks tick at the
+//! model's rate while they hold a world at rest: [`Clock::Fast`] runs free only while there is
+//! something to simulate, then paces itself like [`Clock::Realtime`]. So an idle daemon costs
+//! little with either clock, and since nothing is simulated while it waits, what a sequence of
+//! commands does (every run's telemetry hash, every final pose, where every object lies) does
+//! not depend on how long a client paused between them once the world had come to rest; only
+//! the tick counter and simulated time record the pause. A command is seen on the next tick,
+//! within one period, as in motion. While the arm rests, the realtime wait does not spin
+//! ([`RtConfig::spin_ns`] hides wake-up lateness, which matters only for motions).
 
 pub mod actuation;
 pub mod clock;
@@ -44,6 +60,7 @@ use crossbeam::queue::ArrayQueue;
 use mimic_shm_schema::estop::{EStopAck, EStopLine, EStopSegment};
 use mimic_shm_schema::ExecState;
 use mimic_sim::panda::{self, Arm};
+use mimic_sim::scene::{Workspace, TABLE_WORKSPACE};
 use mimic_sim::{forward, Data, Model};
 
 use crate::ik::IkConfig;
@@ -88,17 +105,26 @@ pub struct RtConfig {
     pub queue_capacity: usize,
     /// Ticks between snapshots written to [`SharedStats`].
     pub stats_every_ticks: u32,
+    /// Ticks the world must stay at rest before the loop holds it without stepping (see the
+    /// module docs; 0 never holds).
+    pub still_ticks: u32,
+    /// Speed below which a degree of freedom counts as at rest, rad/s or m/s.
+    pub rest_speed: f64,
     /// Keyframe the arm starts in (`None`: the model's default qpos).
     pub start_keyframe: Option<String>,
     /// IK tuning.
     pub ik: IkConfig,
     /// Executor tuning.
     pub executor: ExecutorConfig,
+    /// The box the TCP must stay in (the scene's, `mimic_sim::scene::workspace_of`, unless the
+    /// configuration says otherwise).
+    pub workspace: Workspace,
 }
 
 impl RtConfig {
     /// Defaults for `scene`: realtime clock, no RT privileges requested, catch up 10 ticks,
-    /// 50 µs spin, 8 commands per tick, queues of 64, stats every 10 ticks, start at `home`.
+    /// 50 µs spin, 8 commands per tick, queues of 64, stats every 10 ticks, a world still for 1 s
+    /// (every speed below 0.1 mm/s or 0.1 mrad/s) held, start at `home`, the table's workspace.
     pub fn new(scene: impl Into<PathBuf>) -> RtConfig {
         RtConfig {
             scene: scene.into(),
@@ -111,9 +137,12 @@ impl RtConfig {
             commands_per_tick: 8,
             queue_capacity: 64,
             stats_every_ticks: 10,
+            still_ticks: 1000,
+            rest_speed: 1e-4,
             start_keyframe: Some(panda::HOME_KEY.to_string()),
             ik: IkConfig::default(),
             executor: ExecutorConfig::default(),
+            workspace: TABLE_WORKSPACE,
         }
     }
 }
@@ -332,7 +361,8 @@ fn init(
     scratch.qpos_mut().copy_from_slice(d.qpos());
     // The robot is bound once; the executor (and its IK and limits) share this binding.
     let arm = Arm::new(&m).map_err(|e| model_err(&e))?;
-    let exec = Executor::new(&m, &d, &arm, cfg.executor, cfg.ik).map_err(|e| model_err(&e))?;
+    let exec = Executor::new(&m, &d, &arm, cfg.executor, cfg.ik, cfg.workspace)
+        .map_err(|e| model_err(&e))?;
     let stats = LoopStats::new().map_err(|e| RtError::Config(format!("histograms: {e:?}")))?;
     let sink = make_sink();
     // RT settings last: mlockall then also locks what was just allocated.
@@ -383,11 +413,54 @@ impl LoopState {
         // E-stop requests acted on so far (the line starts at 0: a request made while the loop
         // was starting is acted on in the first tick).
         let mut estops_seen: u64 = 0;
+        // Consecutive ticks with the arm held, everything still and no command.
+        let mut still: u32 = 0;
+        // The fast clock paces itself while it holds a world at rest (see the module docs).
+        let mut paced = false;
+        // The counters as they stand (a macro: they are the loop's locals).
+        macro_rules! counters {
+            ($events_dropped:expr) => {
+                Counters {
+                    state: self.exec.state(),
+                    run_id: self.exec.run_id(),
+                    ticks_executed: executed,
+                    ticks_skipped: skipped,
+                    periods_elapsed: if realtime {
+                        (deadline - t0) / period
+                    } else {
+                        executed
+                    },
+                    overruns,
+                    commands: n_commands,
+                    events_dropped: $events_dropped,
+                    sim_time: self.d.time(),
+                    holding_still: cfg.still_ticks > 0 && still >= cfg.still_ticks,
+                }
+            };
+        }
 
         while !shutdown {
+            let holding_still = cfg.still_ticks > 0 && still >= cfg.still_ticks;
             let wake = if realtime {
-                sleep_until(deadline, cfg.spin_ns)
+                let spin = if self.exec.is_resting() {
+                    0
+                } else {
+                    cfg.spin_ns
+                };
+                sleep_until(deadline, spin)
+            } else if holding_still && commands.is_empty() {
+                if !paced {
+                    // From free-running to one tick per period, starting now.
+                    paced = true;
+                    deadline = now_ns();
+                    prev_wake = None;
+                }
+                sleep_until(deadline, 0)
             } else {
+                if paced {
+                    paced = false;
+                    prev_wake = None;
+                }
                 now_ns()
             };
             let lateness = if realtime {
@@ -402,6 +475,7 @@ impl LoopState {
                 compute_ns: last_compute,
             };
             let mut reset_window = false;
+            let commands_before = n_commands;
             {
                 let mut out = Outbox {
                     events,
@@ -420,6 +494,12 @@ impl LoopState {
                 }
                 for _ in 0..cfg.commands_per_tick {
                     let Some(cmd) = commands.pop() else { break };
+                    if holding_still && n_commands == commands_before {
+                        // Woken: say so before the command's events can be seen.
+                        still = 0;
+                        last = counters!(*out.events_dropped);
+                        self.stats.publish(&last, shared);
+                    }
                     n_commands += 1;
                     if matches!(cmd, RtCommand::ResetWindow) {
                         reset_window = true;
@@ -431,14 +511,26 @@ impl LoopState {
                 if reset_window {
                     self.stats.reset_window();
                 }
-                self.exec.tick(
-                    &self.m,
-                    &mut self.d,
-                    &mut self.scratch,
-                    &info,
-                    &mut out,
-                    &mut sample,
-                );
+                let commanded = n_commands != commands_before || estop_now;
+                if holding_still && !commanded {
+                    self.exec.hold(&self.m, &mut self.d, &info, &mut sample);
+                } else {
+                    self.exec.tick(
+                        &self.m,
+                        &mut self.d,
+                        &mut self.scratch,
+                        &info,
+                        &mut out,
+                        &mut sample,
+                    );
+                }
+                let at_rest = self.exec.is_resting()
+                    && self.d.qvel().iter().all(|v| v.abs() <= cfg.rest_speed);
+                still = if at_rest && !commanded {
+                    still.saturating_add(1)
+                } else {
+                    0
+                };
                 self.sink.publish(&sample);
                 if estop_now {
                     estop.acknowledge(
@@ -499,21 +591,7 @@ impl LoopState {
                 self.stats.refresh_one();
             }
             if executed.is_multiple_of(cfg.stats_every_ticks as u64) || shutdown {
-                last = Counters {
-                    state: self.exec.state(),
-                    run_id: self.exec.run_id(),
-                    ticks_executed: executed,
-                    ticks_skipped: skipped,
-                    periods_elapsed: if realtime {
-                        (deadline - t0) / period
-                    } else {
-                        executed
-                    },
-                    overruns,
-                    commands: n_commands,
-                    events_dropped,
-                    sim_time: self.d.time(),
-                };
+                last = counters!(events_dropped);
                 self.stats.publish(&last, shared);
             }
         }

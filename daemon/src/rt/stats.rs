@@ -5,7 +5,7 @@
 //! snapshot into [`SharedStats`] under a sequence lock, so readers (`mimic status`,
 //! `mimic jitter`) never block the loop and never see a torn snapshot.
 
-use std::sync::atomic::{AtomicI32, AtomicU32, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicI32, AtomicU32, AtomicU64, Ordering};
 
 use hdrhistogram::Histogram;
 
@@ -87,6 +87,10 @@ pub struct StatsSnapshot {
     pub window: TimingStats,
     /// Linux thread id of the real-time thread (0 until it runs).
     pub rt_tid: i32,
+    /// The world is at rest and the loop holds it without stepping (see `rt`): the realtime
+    /// clock ticks on cheaply, the fast clock sleeps until a command arrives.
+    #[serde(default)]
+    pub holding_still: bool,
 }
 
 /// The state by its name ([`ExecState::name`]).
@@ -150,6 +154,7 @@ pub struct SharedStats {
     // [cumulative lateness, compute, period, window lateness, compute, period]
     hist: [AtomicPercentiles; 6],
     rt_tid: AtomicI32,
+    holding_still: AtomicBool,
 }
 
 impl std::fmt::Debug for SharedStats {
@@ -207,6 +212,7 @@ impl SharedStats {
                 period: self.hist[5].load(),
             },
             rt_tid: self.rt_tid.load(Ordering::Relaxed),
+            holding_still: self.holding_still.load(Ordering::Relaxed),
         }
     }
 
@@ -250,6 +256,8 @@ pub struct Counters {
     pub events_dropped: u64,
     /// Simulated time, s.
     pub sim_time: f64,
+    /// Whether the loop holds a world at rest without stepping it.
+    pub holding_still: bool,
 }
 
 /// The RT thread's histograms; allocated once in [`LoopStats::new`], never resized.
@@ -353,6 +361,9 @@ impl LoopStats {
         shared
             .window_ticks
             .store(self.window_ticks, Ordering::Relaxed);
+        shared
+            .holding_still
+            .store(c.holding_still, Ordering::Relaxed);
         for (a, p) in shared.hist.iter().zip(self.cached.iter()) {
             a.store(p);
         }

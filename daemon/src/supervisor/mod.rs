@@ -497,6 +497,7 @@ impl Supervisor {
             }
             CommandKind::Gripper => {
                 let width_m = msg.gripper_width_m;
+                self.planner.check_gripper(width_m)?;
                 self.send(RtCommand::Gripper { width_m })?;
                 resp.detail = Text::truncated(&format!("gripper to {width_m:.4} m"));
             }
@@ -595,6 +596,7 @@ impl Supervisor {
             run_id,
             skill,
             params: Box::new(msg.run),
+            last: self.last_sample,
         })?;
         self.reserve_motion();
         Ok((ticket, run_id))

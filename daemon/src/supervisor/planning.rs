@@ -1,6 +1,7 @@
 //! Turns requests into what the real-time loop executes, on the supervisor's own copy of the
-//! model: a stored skill conditioned for a run ([`crate::supervisor::condition`]) → a feasibility-checked
-//! plan; a move request → a straight line whose goal the IK reaches; an IK query → its answer.
+//! model: a stored skill conditioned for a run ([`crate::supervisor::condition`]) → a
+//! feasibility-checked plan; a move request → a straight line, dry-run the same way from the pose
+//! the arm holds; a gripper width → checked against the model's range; an IK query → its answer.
 
 use std::path::Path;
 
@@ -10,7 +11,7 @@ use mimic_shm_schema::{run_flags, IkParams, IkResultMsg, MoveParams, RejectCode,
 use mimic_sim::panda::{self, Arm, Vector7};
 use mimic_sim::{Data, Model};
 
-use crate::feasibility::{self, CheckedPlan, FeasibilityOptions};
+use crate::feasibility::{self, CheckedPlan, FeasibilityOptions, FeasibilityReport};
 use crate::ik::{Ik, IkStatus};
 use crate::plan::{LinearPlan, Plan};
 use crate::pose::from_pose7;
@@ -72,7 +73,7 @@ impl Planner {
 
     /// Run `run_id` of the skill `name` with the distribution `prepared` for this request
     /// (`flags` and `sample`/`seed` as in the request's `RunParams`), checked over its whole
-    /// motion.
+    /// motion and over the approach from the command of the last telemetry sample `last`.
     pub fn plan_run(
         &mut self,
         run_id: u64,
@@ -80,6 +81,7 @@ impl Planner {
         skill: &StoredSkill,
         prepared: &Prepared,
         run: &mimic_shm_schema::RunParams,
+        last: Option<&TelemetryMsg>,
     ) -> Result<PlannedRun, Refusal> {
         let mut evaluator = Evaluator::empty();
         evaluator
@@ -102,7 +104,9 @@ impl Planner {
             skill.reference_orientation,
         );
         plan.reset_objects = run.flags & run_flags::RESET_OBJECTS != 0;
-        let feasible = feasibility::check(&self.m, &mut self.d, &self.arm, plan, &self.opts)?;
+        let q_from = held_q(last);
+        let feasible =
+            feasibility::check_from(&self.m, &mut self.d, &self.arm, plan, &q_from, &self.opts)?;
         let duration_s = feasible.plan.plan().duration_s;
         let mut what = if run.sample == 1 {
             format!("sample seed {}", run.seed)
@@ -112,9 +116,12 @@ impl Planner {
         if feasible.plan.plan().reset_objects {
             what.push_str(", objects reset");
         }
+        if feasible.plan.approach().is_lifted() {
+            what.push_str(", approach over a lift");
+        }
         let detail = format!(
-            "run {run_id}: {name} for {duration_s:.2} s ({what}), peak joint speed {:.0}% of limit",
-            feasible.report.peak_velocity_ratio * 100.0
+            "run {run_id}: {name} for {duration_s:.2} s ({what}), {}",
+            peaks(&feasible.report)
         );
         Ok(PlannedRun {
             plan: Box::new(feasible.plan),
@@ -146,7 +153,7 @@ impl Planner {
                 "no telemetry yet to keep the current orientation; give qw,qx,qy,qz",
             ));
         };
-        // Reachability of the goal with the loop's IK (the line itself is followed by the loop).
+        // Reachability of the goal with the loop's IK, then the dry run of the whole line.
         let out = self.ik.solve(
             &self.m,
             &mut self.d,
@@ -184,7 +191,15 @@ impl Planner {
         });
         plan.validate()
             .map_err(|e| Refusal::new(RejectCode::OutOfRange, e.to_string()))?;
+        // The loop starts the line at rest at the command it holds.
+        let q_from = held_q(last);
+        feasibility::check_linear(&self.m, &mut self.d, &self.arm, &plan, &q_from, &self.opts)?;
         Ok(plan)
+    }
+
+    /// What the model's gripper can open to, m.
+    pub fn gripper_width_range(&self) -> (f64, f64) {
+        self.arm.gripper_width_range()
     }
 
     /// Solves an IK query (seeded by the request or by the last telemetry sample `last`): the
@@ -230,6 +245,34 @@ impl Planner {
         });
         (result, refusal)
     }
+}
+
+/// Refuses a gripper width outside `range` (what the model's fingers can open to).
+pub fn check_gripper(range: (f64, f64), width_m: f64) -> Result<(), Refusal> {
+    let (lo, hi) = range;
+    if width_m.is_finite() && (lo..=hi).contains(&width_m) {
+        return Ok(());
+    }
+    Err(Refusal::new(
+        RejectCode::OutOfRange,
+        format!("gripper width {width_m:.4} m is outside the gripper's range {lo:.3} … {hi:.3} m"),
+    ))
+}
+
+/// "peak joint speed 45 %, acceleration 30 %, jerk 2 % of the allowed": what a checked motion
+/// uses of the limits.
+fn peaks(r: &FeasibilityReport) -> String {
+    format!(
+        "peak joint speed {:.0}%, acceleration {:.0}%, jerk {:.0}% of the allowed",
+        r.peak_velocity_ratio * 100.0,
+        r.peak_acceleration_ratio * 100.0,
+        r.peak_jerk_ratio * 100.0
+    )
+}
+
+/// The command the arm holds in the last telemetry sample, or `home` before the first.
+fn held_q(last: Option<&TelemetryMsg>) -> Vector7 {
+    last.map_or(Vector7::from(panda::HOME_Q), |s| Vector7::from(s.q_cmd))
 }
 
 /// The arm's joints in the last telemetry sample, or `home` before the first.

@@ -21,7 +21,7 @@ use mimic_shm_schema::{IkParams, IkResultMsg, MoveParams, RunParams, TelemetryMs
 use crate::feasibility::FeasibilityOptions;
 use crate::plan::LinearPlan;
 use crate::supervisor::condition;
-use crate::supervisor::planning::{PlannedRun, Planner};
+use crate::supervisor::planning::{self, PlannedRun, Planner};
 use crate::supervisor::refusal::Refusal;
 use crate::supervisor::services::{Instance, WakeNotifier};
 use crate::supervisor::store::StoredSkill;
@@ -40,6 +40,8 @@ pub enum Work {
         skill: Arc<StoredSkill>,
         /// The request's parameters (validated).
         params: Box<RunParams>,
+        /// The latest telemetry sample when the request arrived (where the approach starts).
+        last: Option<TelemetryMsg>,
     },
     /// Plan move `run_id` from the arm as `last` shows it.
     Move {
@@ -97,6 +99,8 @@ pub struct Worker {
     jobs: Option<Sender<Job>>,
     done: Receiver<Done>,
     join: Option<JoinHandle<()>>,
+    /// What the model's gripper can open to, m (known once the planner has loaded the model).
+    gripper_range: (f64, f64),
 }
 
 impl Worker {
@@ -111,7 +115,7 @@ impl Worker {
         let (jobs_tx, jobs_rx) = channel::bounded::<Job>(QUEUE_CAPACITY);
         // Never full: at most QUEUE_CAPACITY + 1 jobs are out at once.
         let (done_tx, done_rx) = channel::bounded::<Done>(QUEUE_CAPACITY + 2);
-        let (ready_tx, ready_rx) = channel::bounded::<anyhow::Result<()>>(1);
+        let (ready_tx, ready_rx) = channel::bounded::<anyhow::Result<(f64, f64)>>(1);
         let scene = scene.to_path_buf();
         let join = std::thread::Builder::new()
             .name("mimicd-planner".into())
@@ -130,7 +134,7 @@ impl Worker {
                         return;
                     }
                 };
-                let _ = ready_tx.send(Ok(()));
+                let _ = ready_tx.send(Ok(planner.gripper_width_range()));
                 for job in jobs_rx.iter() {
                     let outcome = work_out(&mut planner, job.work);
                     if done_tx
@@ -148,10 +152,11 @@ impl Worker {
                 }
             })?;
         match ready_rx.recv() {
-            Ok(Ok(())) => Ok(Worker {
+            Ok(Ok(gripper_range)) => Ok(Worker {
                 jobs: Some(jobs_tx),
                 done: done_rx,
                 join: Some(join),
+                gripper_range,
             }),
             Ok(Err(e)) => {
                 let _ = join.join();
@@ -162,6 +167,11 @@ impl Worker {
                 anyhow::bail!("the planner thread ended while starting")
             }
         }
+    }
+
+    /// Refuses a gripper width outside the model's range (at once: no planning needed).
+    pub fn check_gripper(&self, width_m: f64) -> Result<(), Refusal> {
+        planning::check_gripper(self.gripper_range, width_m)
     }
 
     /// Queues a job; refuses it at once when [`QUEUE_CAPACITY`] jobs are waiting.
@@ -201,8 +211,16 @@ fn work_out(planner: &mut Planner, work: Work) -> Outcome {
             run_id,
             skill,
             params,
+            last,
         } => Outcome::Run(condition::prepare(&skill, &params).and_then(|prepared| {
-            planner.plan_run(run_id, &skill.name, &skill, &prepared, &params)
+            planner.plan_run(
+                run_id,
+                &skill.name,
+                &skill,
+                &prepared,
+                &params,
+                last.as_ref(),
+            )
         })),
         Work::Move {
             run_id,

@@ -6,12 +6,14 @@ use std::time::{Duration, Instant};
 
 use crossbeam::queue::ArrayQueue;
 use mimic_daemon::feasibility::{check, CheckedPlan, FeasibilityOptions, FeasibilityReport};
+use mimic_daemon::ik::IkConfig;
 use mimic_daemon::plan::Plan;
 use mimic_daemon::protocol::RtEvent;
 use mimic_daemon::rt::telemetry::{TelemetrySample, TelemetrySink};
 use mimic_daemon::rt::{spawn, Clock, RtConfig, RtHandle};
 use mimic_promp::{fit_weights, Basis, Demo, Evaluator};
 use mimic_sim::panda::{self, Arm};
+use mimic_sim::scene::DIGITS_WORKSPACE;
 use mimic_sim::{scene_path, Data, Model};
 use nalgebra::{DMatrix, UnitQuaternion, Vector3};
 
@@ -62,7 +64,8 @@ pub fn tool_down() -> UnitQuaternion<f64> {
     UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0)
 }
 
-/// A 3-D (position) plan fitted with 18 basis functions to a LASA demo.
+/// A 3-D (position) plan fitted with 18 basis functions to a LASA demo, drawn 0.7 mm above
+/// the table (the pen on the sheet).
 pub fn lasa_plan(
     run_id: u64,
     shape: &str,
@@ -70,7 +73,19 @@ pub fn lasa_plan(
     centre: (f64, f64),
     duration_s: f64,
 ) -> Plan {
-    let pts = lasa_xyz(shape, 0, size_m, centre, 0.0007);
+    lasa_plan_at(run_id, shape, size_m, centre, 0.0007, duration_s)
+}
+
+/// [`lasa_plan`] at height `z`.
+pub fn lasa_plan_at(
+    run_id: u64,
+    shape: &str,
+    size_m: f64,
+    centre: (f64, f64),
+    z: f64,
+    duration_s: f64,
+) -> Plan {
+    let pts = lasa_xyz(shape, 0, size_m, centre, z);
     let y = DMatrix::from_fn(pts.len(), 3, |r, c| pts[r][c]);
     let demo = Demo::uniform(y).expect("demo");
     let basis = Basis::new(18, 0.01).expect("basis");
@@ -78,6 +93,27 @@ pub fn lasa_plan(
     let mut ev = Evaluator::empty();
     ev.configure(&basis, 3, w.as_slice()).expect("configure");
     Plan::new(run_id, shape, ev, duration_s, tool_down())
+}
+
+/// A 3-D plan of 64 basis functions of width 1e-6 whose x alternates between 0.50 and 0.55 m,
+/// 10 cm above the sheet: a square wave whose steps are each resolved within about one tick at
+/// 20 s (on average slow, abrupt where it steps).
+pub fn abrupt_plan(duration_s: f64) -> Plan {
+    let basis = Basis::new(64, 1e-6).expect("basis");
+    let mut w = Vec::new();
+    for d in 0..3 {
+        for i in 0..64 {
+            w.push(match d {
+                0 if i % 2 == 0 => 0.50,
+                0 => 0.55,
+                1 => 0.0,
+                _ => 0.1,
+            });
+        }
+    }
+    let mut ev = Evaluator::empty();
+    ev.configure(&basis, 3, &w).expect("configure");
+    Plan::new(6, "abrupt", ev, duration_s, tool_down())
 }
 
 /// Loads the digits scene and binds its arm, for off-loop checks.
@@ -88,11 +124,16 @@ pub fn digits_model() -> (Model, Data, Arm) {
     (m, d, arm)
 }
 
-/// Feasibility-checks `plan` (panics when it is infeasible).
+/// The feasibility options of a daemon on the digits scene (its workspace, the loop's IK).
+pub fn digits_options() -> FeasibilityOptions {
+    FeasibilityOptions::with_loop(IkConfig::default(), DIGITS_WORKSPACE)
+}
+
+/// Feasibility-checks `plan` as a daemon on the digits scene would (panics when it is
+/// infeasible).
 pub fn checked(plan: Plan) -> (Box<CheckedPlan>, FeasibilityReport) {
     let (m, mut d, arm) = digits_model();
-    let ok = check(&m, &mut d, &arm, plan, &FeasibilityOptions::default())
-        .unwrap_or_else(|e| panic!("{e}"));
+    let ok = check(&m, &mut d, &arm, plan, &digits_options()).unwrap_or_else(|e| panic!("{e}"));
     (Box::new(ok.plan), ok.report)
 }
 
@@ -105,10 +146,12 @@ impl TelemetrySink for QueueSink {
     }
 }
 
-/// Starts a loop on the digits scene with a recording sink of `capacity` samples.
+/// Starts a loop on the digits scene (with its workspace) and a recording sink of `capacity`
+/// samples.
 pub fn start(clock: Clock, capacity: usize) -> (RtHandle, Arc<ArrayQueue<TelemetrySample>>) {
     let mut cfg = RtConfig::new(scene_path("digits").expect("scene"));
     cfg.clock = clock;
+    cfg.workspace = DIGITS_WORKSPACE;
     let q = Arc::new(ArrayQueue::new(capacity.max(1)));
     let q2 = q.clone();
     let h = spawn(
@@ -139,6 +182,20 @@ pub fn wait_for(
         h.reclaim();
         assert!(t0.elapsed() < timeout, "timed out waiting for an event");
         std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
+/// Waits until the loop holds a world at rest without stepping it (at most 60 s), reclaiming
+/// retired plans meanwhile.
+pub fn wait_still(h: &RtHandle) {
+    let t0 = Instant::now();
+    while !h.stats.snapshot().holding_still {
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "the world never came to rest"
+        );
+        h.reclaim();
+        std::thread::sleep(Duration::from_millis(1));
     }
 }
 

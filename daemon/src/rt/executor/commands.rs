@@ -2,7 +2,6 @@
 //! gripper moves, stops and faults brake.
 
 use mimic_shm_schema::Name;
-use mimic_sim::panda;
 
 use super::states::{Motion, Progress};
 use super::Executor;
@@ -52,11 +51,14 @@ impl Executor {
             return;
         }
         self.run_id = plan.run_id();
+        // The approach starts where the command is (`target` is its FK outside tracked motions).
+        let from = self.target.0;
+        self.start_in_workspace(&from);
         self.ruckig.start_move(
             &self.cmd.q,
             &self.cmd.qd,
             &self.cmd.qdd,
-            plan.q_start(),
+            &plan.approach().waypoints()[0],
             &self.limits,
             self.cfg.approach_scale,
         );
@@ -64,6 +66,7 @@ impl Executor {
             Motion::Approaching {
                 plan,
                 started_tick: info.tick,
+                leg: 0,
             },
             out,
         );
@@ -98,6 +101,7 @@ impl Executor {
         let progress = Progress::new(plan.duration_s, self.dt);
         // Outside tracked motions `target` is the FK of the command: the line starts there.
         let from = self.target;
+        self.start_in_workspace(&from.0);
         self.enter(
             Motion::Linear {
                 plan,
@@ -113,7 +117,8 @@ impl Executor {
     }
 
     pub(super) fn command_gripper(&mut self, width_m: f64, out: &mut Outbox<'_>) {
-        if width_m.is_finite() && (0.0..=2.0 * panda::FINGER_MAX).contains(&width_m) {
+        let (lo, hi) = self.arm.gripper_width_range();
+        if width_m.is_finite() && (lo..=hi).contains(&width_m) {
             self.cmd.gripper_width = width_m;
             out.emit(RtEvent::GripperCommanded { width_m });
         } else {

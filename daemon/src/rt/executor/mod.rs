@@ -1,7 +1,7 @@
 //! The executor state machine: what the arm does on each tick.
 //!
 //! ```text
-//! Idle ─Run─► Approaching (Ruckig, jerk-limited, to q_start) ─► Settling ─► Executing (z: 0 → 1) ─► Holding
+//! Idle ─Run─► Approaching (Ruckig, jerk-limited, to q_start; over a lift near the table) ─► Settling ─► Executing (z: 0 → 1) ─► Holding
 //!   └─Linear─► Linear (Cartesian line, min-jerk) ─► Holding
 //! any motion ─Stop─► Stopping (Ruckig to rest, reduced limits) ─► Holding
 //! any motion ─EStop / fault─► EStopping (Ruckig to rest, full limits) ─► Holding
@@ -21,7 +21,8 @@
 //! before), which would make telemetry differ between runs of the same plan. Once the approach
 //! has finished and the arm has settled within [`ExecutorConfig::settle_tol_rad`], the executor
 //! therefore puts the simulator into a canonical rest state: arm `qpos = q_start`, all
-//! `qvel = 0`, fingers at their commanded opening, MuJoCo's solver warm start cleared,
+//! `qvel = 0`, fingers at their commanded opening, no applied forces, MuJoCo's solver warm start
+//! cleared,
 //! `ctrl = q_start`, then `mj_forward`. The correction is micro-radians and is reported as
 //! [`RunResult::start_correction_rad`](crate::protocol::RunResult::start_correction_rad). This
 //! is a simulator-only canonicalisation — a real robot would start from its measured state.
@@ -31,11 +32,13 @@
 
 use mimic_shm_schema::ExecState;
 use mimic_sim::panda::{Arm, Vector7};
+use mimic_sim::scene::Workspace;
 use mimic_sim::{step, Data, Model};
 use nalgebra::{UnitQuaternion, Vector3};
 
 use crate::ik::{residuals, Ik, IkConfig};
 use crate::limits::JointLimits;
+use crate::plan::leaves_workspace;
 use crate::pose::pose7;
 use crate::protocol::{FaultReason, Outbox, RtCommand, RtEvent, TickInfo};
 use crate::rt::actuation::{Actuation, ActuationError};
@@ -72,6 +75,9 @@ pub struct ExecutorConfig {
     pub fault_residual_rot_rad: f64,
     /// Consecutive diverged ticks before a fault.
     pub fault_ticks: u32,
+    /// Fraction of Franka's joint velocity and acceleration limits a commanded step may use;
+    /// beyond it the motion stops with a fault (the feasibility check keeps plans within 90 %).
+    pub guard_scale: f64,
     /// Apply `qfrc_applied = qfrc_bias` on the robot's joints (gravity and Coriolis
     /// compensation, [`Arm::compensate_gravity`]).
     pub gravity_compensation: bool,
@@ -92,6 +98,7 @@ impl Default for ExecutorConfig {
             fault_residual_pos_m: 0.01,
             fault_residual_rot_rad: 0.05,
             fault_ticks: 20,
+            guard_scale: 1.0,
             gravity_compensation: true,
             velocity_feedforward: true,
         }
@@ -107,12 +114,20 @@ pub struct Executor {
     objects: LooseObjects,
     ik: Ik,
     limits: JointLimits,
+    /// The box the TCP target must stay in while the arm moves.
+    workspace: Workspace,
+    /// How far outside the workspace the current motion started, m (0 inside): a motion may
+    /// bring the arm back in from there, never further out.
+    workspace_start: f64,
     ruckig: JointMotion,
     motion: Motion,
     cmd: Command,
     /// The TCP pose the command aims at: the tracked target, or the FK of the command outside
     /// tracked motions.
     target: Pose,
+    /// The command `target` is the FK of, outside tracked motions (NaN: none): while the arm
+    /// holds, the FK of an unchanged command is not computed again.
+    target_of: Vector7,
     /// IK residual (position, orientation) of this tick's target.
     residual: (f64, f64),
     /// Current or last run id.
@@ -130,17 +145,18 @@ impl std::fmt::Debug for Executor {
 }
 
 impl Executor {
-    /// Builds the executor for `arm` in model `m` and puts the arm at rest at its current
-    /// `d.qpos`.
+    /// Builds the executor for `arm` in model `m`, keeping the TCP inside `workspace`, and puts
+    /// the arm at rest at its current `d.qpos`.
     pub fn new(
         m: &Model,
         d: &Data,
         arm: &Arm,
         cfg: ExecutorConfig,
         ik_cfg: IkConfig,
+        workspace: Workspace,
     ) -> Result<Executor, ActuationError> {
         let dt = m.timestep();
-        let ik = Ik::new(m, arm, IkConfig { dt, ..ik_cfg });
+        let ik = Ik::new(m, arm, ik_cfg);
         Ok(Executor {
             cfg,
             dt,
@@ -148,6 +164,8 @@ impl Executor {
             actuation: Actuation::new(m, arm)?,
             objects: LooseObjects::new(m, d),
             limits: *ik.limits(),
+            workspace,
+            workspace_start: 0.0,
             ik,
             ruckig: JointMotion::new(dt),
             motion: Motion::Idle,
@@ -159,6 +177,7 @@ impl Executor {
                 gripper_width: 2.0 * arm.gripper_opening(d),
             },
             target: (Vector3::zeros(), UnitQuaternion::identity()),
+            target_of: Vector7::from_element(f64::NAN),
             residual: (0.0, 0.0),
             run_id: 0,
             recorder: Recorder::default(),
@@ -178,6 +197,27 @@ impl Executor {
     /// Commanded joint positions.
     pub fn q_cmd(&self) -> &Vector7 {
         &self.cmd.q
+    }
+
+    /// Whether the arm is held where it is: no motion in progress (idle or holding).
+    pub fn is_resting(&self) -> bool {
+        matches!(self.motion, Motion::Idle | Motion::Holding)
+    }
+
+    /// One tick of a world at rest (the loop decides when, `crate::rt`): the arm held, every
+    /// body still, no command. A step would change nothing, so MuJoCo is not stepped and no
+    /// kinematics run; simulated time advances one timestep as a step would advance it, and
+    /// `sample`, last tick's, gets this tick's counters. No allocation.
+    pub fn hold(&mut self, m: &Model, d: &mut Data, info: &TickInfo, sample: &mut TelemetrySample) {
+        d.advance_time(m);
+        sample.tick = info.tick;
+        sample.run_tick = 0;
+        sample.phase = 0.0;
+        sample.sim_time = d.time();
+        sample.state = self.state();
+        sample.run_id = self.run_id;
+        sample.wakeup_lateness_ns = info.wakeup_lateness_ns;
+        sample.compute_ns = info.compute_ns;
     }
 
     /// Handles one command. Returns `true` for `Shutdown`. `ResetWindow` is the loop's business
@@ -230,8 +270,17 @@ impl Executor {
             )
         {
             // Outside tracked motions the target is the commanded pose (FK of the command).
-            self.target = self.arm.tcp_pose_at(m, scratch, &self.cmd.q);
+            if self.cmd.q != self.target_of {
+                self.target = self.arm.tcp_pose_at(m, scratch, &self.cmd.q);
+                self.target_of = self.cmd.q;
+            }
             self.residual = (0.0, 0.0);
+            if matches!(self.motion, Motion::Approaching { .. }) {
+                // The approach is a joint-space move: its TCP path is checked as it goes.
+                if let Some(reason) = self.outside_workspace(&self.target.0) {
+                    self.fault(reason, out);
+                }
+            }
         }
 
         self.actuate(d);
@@ -291,6 +340,28 @@ impl Executor {
                 self.enter(Motion::Holding, out);
             }
         }
+    }
+
+    /// Notes how far outside the workspace a motion starting at `p` starts (0 inside).
+    fn start_in_workspace(&mut self, p: &Vector3<f64>) {
+        self.workspace_start = self.workspace.distance_outside([p.x, p.y, p.z]);
+    }
+
+    /// The fault of a TCP target `p` further outside the workspace than the motion started, if
+    /// it is.
+    fn outside_workspace(&self, p: &Vector3<f64>) -> Option<FaultReason> {
+        let p = [p.x, p.y, p.z];
+        if !leaves_workspace(&self.workspace, p, self.workspace_start) {
+            return None;
+        }
+        self.workspace
+            .outside(p)
+            .map(|o| FaultReason::OutsideWorkspace {
+                axis: o.axis,
+                value_m: o.value,
+                bound_m: o.bound,
+                below: o.below,
+            })
     }
 
     /// Marks the executor as terminated (the loop is ending).

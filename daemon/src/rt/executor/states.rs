@@ -2,16 +2,16 @@
 //! Ruckig motions (approach, stops), settling into the canonical start, tracking a ProMP or a
 //! line.
 
-use mimic_promp::timing::min_jerk;
 use mimic_shm_schema::ExecState;
-use mimic_sim::panda::{self, Vector7, NJ};
+use mimic_sim::panda::{Vector7, NJ};
 use mimic_sim::{forward, Data, Model};
 use nalgebra::{UnitQuaternion, Vector3};
 
 use super::Executor;
 use crate::feasibility::CheckedPlan;
 use crate::ik::IkStatus;
-use crate::plan::LinearPlan;
+use crate::limits::step_derivatives;
+use crate::plan::{self, LinearPlan};
 use crate::protocol::{FaultReason, Outbox, Retired, RtEvent, TickInfo};
 
 /// A TCP pose: position and orientation (world frame).
@@ -32,14 +32,14 @@ impl Progress {
     pub(super) fn new(duration_s: f64, dt: f64) -> Progress {
         Progress {
             tick: 0,
-            ticks_total: ((duration_s / dt).round() as u64).max(1),
+            ticks_total: plan::tick_count(duration_s, dt),
             diverged: 0,
         }
     }
 
-    /// Phase (0, 1] of the next tick.
-    pub(super) fn next_phase(&self) -> f64 {
-        ((self.tick + 1) as f64 / self.ticks_total as f64).min(1.0)
+    /// Fraction (0, 1] of the motion's time done after the next tick.
+    pub(super) fn next_tau(&self) -> f64 {
+        plan::progress(self.tick, self.ticks_total)
     }
 }
 
@@ -48,11 +48,13 @@ impl Progress {
 pub(super) enum Motion {
     /// No motion commanded yet.
     Idle,
-    /// Ruckig move to the plan's start.
+    /// Ruckig moves through the plan's approach to its start.
     Approaching {
         plan: Box<CheckedPlan>,
         /// Loop tick the run was accepted at.
         started_tick: u64,
+        /// The approach waypoint being moved to.
+        leg: usize,
     },
     /// Waiting for the arm to rest at the plan's start.
     Settling {
@@ -130,12 +132,12 @@ impl Command {
         self.qdd = Vector7::zeros();
     }
 
-    /// Moves the command to `q` over one tick `dt` (finite differences for q̇ and q̈).
-    pub(super) fn step_to(&mut self, q: Vector7, dt: f64) {
-        let qd = (q - self.q) / dt;
-        self.qdd = (qd - self.qd) / dt;
-        self.qd = qd;
+    /// Moves the command to `q` with the velocity `qd` and acceleration `qdd` that step implies
+    /// ([`step_derivatives`]).
+    pub(super) fn step_to(&mut self, q: Vector7, qd: Vector7, qdd: Vector7) {
         self.q = q;
+        self.qd = qd;
+        self.qdd = qdd;
     }
 }
 
@@ -168,7 +170,30 @@ impl Executor {
         }
         self.cmd.rest();
         self.motion = match std::mem::replace(&mut self.motion, Motion::Idle) {
-            Motion::Approaching { plan, started_tick } => Motion::Settling {
+            Motion::Approaching {
+                plan,
+                started_tick,
+                leg,
+            } if leg + 1 < plan.approach().waypoints().len() => {
+                // On to the next waypoint, from rest at this one.
+                let next = plan.approach().waypoints()[leg + 1];
+                self.ruckig.start_move(
+                    &self.cmd.q,
+                    &self.cmd.qd,
+                    &self.cmd.qdd,
+                    &next,
+                    &self.limits,
+                    self.cfg.approach_scale,
+                );
+                Motion::Approaching {
+                    plan,
+                    started_tick,
+                    leg: leg + 1,
+                }
+            }
+            Motion::Approaching {
+                plan, started_tick, ..
+            } => Motion::Settling {
                 plan,
                 started_tick,
                 settled_ticks: 0,
@@ -245,6 +270,8 @@ impl Executor {
             info.overruns,
         );
         let progress = Progress::new(plan.plan().duration_s, self.dt);
+        // The drawing starts where the check put it: inside the workspace.
+        self.workspace_start = 0.0;
         self.motion = Motion::Executing { plan, progress };
         out.emit(RtEvent::Executing {
             run_id: self.run_id,
@@ -272,12 +299,16 @@ impl Executor {
                 correction = correction.max((qpos[a] - q_start[i]).abs());
                 qpos[a] = q_start[i];
             }
-            let half = (self.cmd.gripper_width * 0.5).clamp(0.0, panda::FINGER_MAX);
+            let (lo, hi) = self.arm.finger_range;
+            let half = (self.cmd.gripper_width * 0.5).clamp(lo, hi);
             for a in self.arm.finger_qpos_adr {
                 qpos[a] = half;
             }
         }
         d.qvel_mut().fill(0.0);
+        // The gravity compensation of the last tick belongs to the state before: the forward
+        // pass below must not see it (the next tick writes it afresh from this state).
+        d.qfrc_applied_mut().fill(0.0);
         d.clear_warmstart();
         self.cmd.q = *q_start;
         self.cmd.rest();
@@ -287,11 +318,12 @@ impl Executor {
         correction
     }
 
-    /// Executing, Linear: the next target, the IK, the fault checks.
+    /// Executing, Linear: the next target, the IK, the fault checks (workspace, IK, the joint
+    /// step's velocity and acceleration), then the command.
     pub(super) fn track(&mut self, m: &Model, scratch: &mut Data, out: &mut Outbox<'_>) -> Tracked {
         let (target, mut progress, phase) = match &mut self.motion {
             Motion::Executing { plan, progress } => {
-                let z = progress.next_phase();
+                let z = plan::promp_phase(progress.next_tau());
                 let t = plan.target_at(z);
                 ((t.pos, t.quat), *progress, z)
             }
@@ -300,15 +332,18 @@ impl Executor {
                 from,
                 progress,
             } => {
-                let tau = progress.next_phase();
-                let (s, _) = min_jerk(tau);
-                let p = from.0 + (plan.target_pos - from.0) * s;
-                let q = from.1.slerp(&plan.target_quat, s);
-                ((p, q), *progress, tau)
+                let tau = progress.next_tau();
+                let t = plan.target_at(from, tau);
+                ((t.pos, t.quat), *progress, tau)
             }
             _ => return Tracked::No,
         };
         self.target = target;
+        self.target_of = Vector7::from_element(f64::NAN);
+        if let Some(reason) = self.outside_workspace(&target.0) {
+            self.fault(reason, out);
+            return Tracked::No;
+        }
         let sol = self
             .ik
             .update(m, scratch, &target.0, &target.1, &self.cmd.q);
@@ -324,7 +359,13 @@ impl Executor {
         } else {
             progress.diverged = 0;
         }
-        self.cmd.step_to(sol.q, self.dt);
+        let (qd, qdd) = step_derivatives(&self.cmd.q, &self.cmd.qd, &sol.q, self.dt);
+        if let Some(exceeded) = self.limits.check_step(&qd, &qdd, self.cfg.guard_scale) {
+            // Never command it: brake from the last command instead.
+            self.fault(FaultReason::JointMotion(exceeded), out);
+            return Tracked::No;
+        }
+        self.cmd.step_to(sol.q, qd, qdd);
         if progress.diverged >= self.cfg.fault_ticks {
             self.fault(
                 FaultReason::IkDiverged {
