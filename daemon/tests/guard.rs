@@ -1,8 +1,9 @@
 //! The loop's last line behind the feasibility check: unchecked straight lines sent straight to
 //! the real-time loop (fast clock) that are too fast for the joints, or that go through the
 //! table, stop with a fault naming the limit; nothing beyond the limit is ever commanded, and
-//! the loop brakes, holds and takes the next command. And the scene itself: the finger pads meet
-//! the table where the workspace floor says, not before.
+//! the loop brakes, holds and takes the next command. And the scenes themselves: the finger pads
+//! meet the table where the workspace floor says, not before; in the digits scene the fingers,
+//! holding the pen, pass through the sheet and the hand does not.
 
 mod common;
 
@@ -16,13 +17,14 @@ use mimic_daemon::protocol::{FaultReason, RtCommand, RtEvent};
 use mimic_daemon::rt::telemetry::TelemetrySample;
 use mimic_daemon::rt::Clock;
 use mimic_shm_schema::ExecState;
-use mimic_sim::panda::{self, Vector7};
-use mimic_sim::scene::DIGITS_WORKSPACE;
+use mimic_sim::panda::{self, Arm, Vector7};
+use mimic_sim::scene::{DIGITS_WORKSPACE, TABLE_WORKSPACE};
+use mimic_sim::{scene_path, Data, Model};
 
-/// The fault of `line`, sent to a fresh loop; then a slow line back up must finish. Returns the
-/// fault and the telemetry of the faulted line.
-fn fault_of(line: LinearPlan) -> (FaultReason, Vec<TelemetrySample>) {
-    let (h, tel) = start(Clock::Fast, 100_000);
+/// The fault of `line`, sent to a fresh loop in `scene`; then a slow line back up must finish.
+/// Returns the fault and the telemetry of the faulted line.
+fn fault_of(scene: &str, line: LinearPlan) -> (FaultReason, Vec<TelemetrySample>) {
+    let (h, tel) = start_in(scene, Clock::Fast, 100_000);
     h.send(RtCommand::Linear(Box::new(line))).expect("queue");
     let RtEvent::Faulted { run_id, reason } = wait_for(&h, Duration::from_secs(60), |e| {
         matches!(e, RtEvent::Faulted { .. } | RtEvent::Finished(_))
@@ -61,12 +63,15 @@ fn fault_of(line: LinearPlan) -> (FaultReason, Vec<TelemetrySample>) {
 #[test]
 fn a_line_too_fast_for_the_joints_stops_before_any_joint_exceeds_its_limits() {
     // 0.6 m down to the sheet in 0.2 s: the middle of the line needs ~8× joint2's speed limit.
-    let (reason, s) = fault_of(LinearPlan {
-        run_id: 40,
-        target_pos: v3(0.5, 0.0, 0.001),
-        target_quat: tool_down(),
-        duration_s: 0.2,
-    });
+    let (reason, s) = fault_of(
+        "digits",
+        LinearPlan {
+            run_id: 40,
+            target_pos: v3(0.5, 0.0, 0.001),
+            target_quat: tool_down(),
+            duration_s: 0.2,
+        },
+    );
     let FaultReason::JointMotion(e) = reason else {
         panic!("expected a joint motion fault, got {reason:?}")
     };
@@ -105,13 +110,17 @@ fn a_line_too_fast_for_the_joints_stops_before_any_joint_exceeds_its_limits() {
 
 #[test]
 fn a_line_through_the_table_stops_at_the_floor() {
-    let floor = DIGITS_WORKSPACE.floor_z();
-    let (reason, s) = fault_of(LinearPlan {
-        run_id: 50,
-        target_pos: v3(0.5, 0.0, -0.05),
-        target_quat: tool_down(),
-        duration_s: 3.0,
-    });
+    // The pick-and-place table, away from the cubes.
+    let floor = TABLE_WORKSPACE.floor_z();
+    let (reason, s) = fault_of(
+        "place",
+        LinearPlan {
+            run_id: 50,
+            target_pos: v3(0.4, 0.25, -0.05),
+            target_quat: tool_down(),
+            duration_s: 3.0,
+        },
+    );
     let FaultReason::OutsideWorkspace {
         axis,
         value_m,
@@ -126,7 +135,7 @@ fn a_line_through_the_table_stops_at_the_floor() {
     assert!(value_m < floor && value_m > floor - 1e-3, "{value_m}");
     assert!(reason
         .to_string()
-        .contains("below the workspace floor (z = -1.8 mm)"));
+        .contains("below the workspace floor (z = -2.0 mm)"));
     // No tracked target below the floor was ever commanded.
     for x in s.iter().filter(|x| x.state == ExecState::Linear) {
         assert!(
@@ -136,7 +145,7 @@ fn a_line_through_the_table_stops_at_the_floor() {
         );
     }
     // Braking from the line's speed carries the command on below the floor, but the table holds
-    // the hand up: the finger pads meet the sheet at the floor and press in by millimetres.
+    // the hand up: the finger pads meet the table at the floor and press in by millimetres.
     let lowest = |f: fn(&TelemetrySample) -> f64| s.iter().map(f).fold(f64::INFINITY, f64::min);
     let (commanded, actual) = (lowest(|x| x.tcp_target[2]), lowest(|x| x.tcp_actual[2]));
     eprintln!(
@@ -151,50 +160,76 @@ fn a_line_through_the_table_stops_at_the_floor() {
     );
 }
 
-#[test]
-fn the_finger_pads_meet_the_sheet_at_the_workspace_floor_and_not_above() {
-    // The digits scene with the tool pointing down over the sheet: no contact of the hand or
-    // the fingers while the TCP is above the floor; contact with the sheet once it is 1 mm below.
-    let (m, mut d, arm) = digits_model();
+/// Contacts between the hand (`geoms`) and the `surfaces` of `scene` with the tool pointing
+/// down, the TCP at (x, y, z).
+fn contacts_at(scene: &str, geoms: &[&str], surfaces: &[&str], xyz: [f64; 3]) -> usize {
+    let m = Model::from_xml(scene_path(scene).expect("scene")).expect("model");
+    let mut d = Data::new(&m).expect("data");
+    let arm = Arm::new(&m).expect("arm");
     let mut ik = Ik::new(&m, &arm, IkConfig::default());
-    let hand_geoms: Vec<_> = [
-        "hand_body",
-        "left_pad",
-        "right_pad",
-        "left_knuckle",
-        "right_knuckle",
-    ]
-    .iter()
-    .map(|g| m.geom(g).expect("geom"))
-    .collect();
-    let surfaces = [
-        m.geom("sheet").expect("sheet"),
-        m.geom("table").expect("table"),
-    ];
-    let floor = DIGITS_WORKSPACE.floor_z();
-    let mut hand_contacts = |z: f64| {
-        let sol = ik.solve(
-            &m,
-            &mut d,
-            &v3(0.5, 0.02, z),
-            &tool_down(),
-            &Vector7::from(panda::HOME_Q),
-            500,
-        );
-        assert!(sol.residual_pos_m < 1e-9, "IK at z = {z}");
-        arm.set_q(&mut d, &sol.q);
-        mimic_sim::forward(&m, &mut d).expect("forward");
-        (0..d.contacts())
-            .filter_map(|i| d.contact(i))
-            .filter(|c| {
-                let (a, b) = (c.geom1, c.geom2);
-                (hand_geoms.contains(&a) && surfaces.contains(&b))
-                    || (hand_geoms.contains(&b) && surfaces.contains(&a))
-            })
-            .count()
-    };
+    let ids =
+        |names: &[&str]| -> Vec<_> { names.iter().map(|g| m.geom(g).expect("geom")).collect() };
+    let (hand, surfaces) = (ids(geoms), ids(surfaces));
+    let sol = ik.solve(
+        &m,
+        &mut d,
+        &v3(xyz[0], xyz[1], xyz[2]),
+        &tool_down(),
+        &Vector7::from(panda::HOME_Q),
+        500,
+    );
+    assert!(sol.residual_pos_m < 1e-9, "IK at {xyz:?}");
+    arm.set_q(&mut d, &sol.q);
+    mimic_sim::forward(&m, &mut d).expect("forward");
+    (0..d.contacts())
+        .filter_map(|i| d.contact(i))
+        .filter(|c| {
+            let (a, b) = (c.geom1, c.geom2);
+            (hand.contains(&a) && surfaces.contains(&b))
+                || (hand.contains(&b) && surfaces.contains(&a))
+        })
+        .count()
+}
+
+const PADS: [&str; 4] = ["left_pad", "right_pad", "left_knuckle", "right_knuckle"];
+
+#[test]
+fn the_finger_pads_meet_the_table_at_the_workspace_floor_and_not_above() {
+    let floor = TABLE_WORKSPACE.floor_z();
+    let hand = ["hand_body", PADS[0], PADS[1], PADS[2], PADS[3]];
     for z in [0.05, 0.001, 0.0, floor + 2e-4] {
-        assert_eq!(hand_contacts(z), 0, "contact with the TCP at z = {z}");
+        assert_eq!(
+            contacts_at("place", &hand, &["table"], [0.4, 0.25, z]),
+            0,
+            "contact with the TCP at z = {z}"
+        );
     }
-    assert!(hand_contacts(floor - 1e-3) >= 2, "both pads meet the sheet");
+    assert!(
+        contacts_at("place", &PADS, &["table"], [0.4, 0.25, floor - 1e-3]) >= 2,
+        "both pads meet the table"
+    );
+}
+
+#[test]
+fn in_the_digits_scene_the_fingers_pass_through_the_sheet_and_the_hand_does_not() {
+    // The fingers hold the (virtual) pen, tilted as a person holds one: they pass through the
+    // sheet where the table of the place scene stops them. The hand itself is stopped.
+    let floor = DIGITS_WORKSPACE.floor_z();
+    assert_eq!(
+        contacts_at(
+            "digits",
+            &PADS,
+            &["sheet", "table"],
+            [0.5, 0.02, floor - 5e-3]
+        ),
+        0
+    );
+    assert!(
+        contacts_at(
+            "digits",
+            &["hand_body"],
+            &["sheet", "table"],
+            [0.5, 0.02, -0.055]
+        ) >= 1
+    );
 }

@@ -149,9 +149,18 @@ impl TelemetrySink for QueueSink {
 /// Starts a loop on the digits scene (with its workspace) and a recording sink of `capacity`
 /// samples.
 pub fn start(clock: Clock, capacity: usize) -> (RtHandle, Arc<ArrayQueue<TelemetrySample>>) {
-    let mut cfg = RtConfig::new(scene_path("digits").expect("scene"));
+    start_in("digits", clock, capacity)
+}
+
+/// [`start`] in `scene` ("digits", "place"), with that scene's workspace.
+pub fn start_in(
+    scene: &str,
+    clock: Clock,
+    capacity: usize,
+) -> (RtHandle, Arc<ArrayQueue<TelemetrySample>>) {
+    let mut cfg = RtConfig::new(scene_path(scene).expect("scene"));
     cfg.clock = clock;
-    cfg.workspace = DIGITS_WORKSPACE;
+    cfg.workspace = mimic_sim::scene::workspace_of(scene);
     let q = Arc::new(ArrayQueue::new(capacity.max(1)));
     let q2 = q.clone();
     let h = spawn(
