@@ -40,7 +40,6 @@ use mimic_shm_schema::{
     SchemaError, Service as Svc, SkillAck, SkillMessage, StatusMsg, TelemetryMsg, ViaPointMsg,
     MAX_DIMS, MAX_VIA_POINTS,
 };
-use nalgebra::{Quaternion, UnitQuaternion};
 use serde::Serialize;
 
 /// iceoryx2 inter-process services.
@@ -204,24 +203,6 @@ pub fn daemon_alive_at(target: &Target) -> bool {
         CallbackProgression::Continue
     });
     alive
-}
-
-/// A TCP pose in the wire layout `[x, y, z, qw, qx, qy, qz]` (m; unit quaternion) of
-/// [`RunResult::final_tcp`], [`Status::tcp`], the telemetry's poses and the `move` and `ik`
-/// requests.
-pub fn pose_to_wire(position: [f64; 3], rotation: &UnitQuaternion<f64>) -> [f64; 7] {
-    let [x, y, z] = position;
-    [x, y, z, rotation.w, rotation.i, rotation.j, rotation.k]
-}
-
-/// Position and orientation of a pose in the wire layout (see [`pose_to_wire`]); the
-/// quaternion is normalised.
-pub fn pose_from_wire(pose: &[f64; 7]) -> ([f64; 3], UnitQuaternion<f64>) {
-    let [x, y, z, w, i, j, k] = *pose;
-    (
-        [x, y, z],
-        UnitQuaternion::from_quaternion(Quaternion::new(w, i, j, k)),
-    )
 }
 
 /// A via point or goal: TCP position at a phase with a standard deviation.
@@ -1393,23 +1374,5 @@ fn poll_pause(sent: Instant) {
         std::thread::yield_now();
     } else {
         std::thread::sleep(Duration::from_micros(20));
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_wire_pose_layout_round_trips() {
-        let q = UnitQuaternion::from_euler_angles(0.3, -0.2, 1.1);
-        let w = pose_to_wire([0.5, -0.1, 0.2], &q);
-        assert_eq!(w, [0.5, -0.1, 0.2, q.w, q.i, q.j, q.k]);
-        let (p, q2) = pose_from_wire(&w);
-        assert_eq!(p, [0.5, -0.1, 0.2]);
-        assert!(q2.angle_to(&q) < 1e-15);
-        // The quaternion is normalised.
-        let (_, q3) = pose_from_wire(&[0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0]);
-        assert_eq!(q3, UnitQuaternion::identity());
     }
 }

@@ -20,7 +20,7 @@
 //!   ([`mimic_shm_schema::estop`]) every tick.
 //! - Shared: [`protocol`] is what the thread and the supervisor exchange; a [`plan`] is what the
 //!   thread executes, and only [`feasibility`] makes one executable; [`ik`] and [`limits`] serve
-//!   the loop and the dry run alike; [`pose`] is the 7-value pose layout; [`config`] the daemon's
+//!   the loop and the dry run alike; the 7-value pose layout is [`mimic_sim::pose`]; [`config`] the daemon's
 //!   configuration file.
 //!
 //! The robot is bound once per model: [`mimic_sim::panda::Arm`] (addresses and joint ranges),
@@ -32,7 +32,6 @@ pub mod feasibility;
 pub mod ik;
 pub mod limits;
 pub mod plan;
-pub mod pose;
 pub mod protocol;
 pub mod rt;
 pub mod supervisor;

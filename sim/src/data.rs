@@ -4,7 +4,7 @@
 use std::ffi::c_int;
 use std::ptr::NonNull;
 
-use nalgebra::{Matrix3, Quaternion, Rotation3, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 
 use crate::error::{error_pending, take_error, SimError};
 use crate::ffi;
@@ -298,8 +298,7 @@ impl Data {
     pub fn body_quat(&self, b: BodyId) -> UnitQuaternion<f64> {
         // SAFETY: xquat has 4*nbody entries.
         let q = unsafe { slice(self.d().xquat, 4 * self.nbody) };
-        let q = &q[4 * b.0..4 * b.0 + 4];
-        UnitQuaternion::new_normalize(Quaternion::new(q[0], q[1], q[2], q[3]))
+        crate::pose::quat_from_wxyz(&[q[4 * b.0], q[4 * b.0 + 1], q[4 * b.0 + 2], q[4 * b.0 + 3]])
     }
 
     /// Site Jacobian into caller storage: `jacp` (translation) and `jacr` (rotation), each 3×nv,

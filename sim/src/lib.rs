@@ -40,6 +40,7 @@ mod data;
 mod error;
 mod model;
 pub mod panda;
+pub mod pose;
 pub mod scene;
 
 use std::path::{Path, PathBuf};

@@ -4,7 +4,7 @@ use mimic_shm_schema::ExecState;
 
 /// One tick of the loop, as plain `Copy` data (no pointers, no heap).
 ///
-/// Poses are `[x, y, z, qw, qx, qy, qz]` in the robot base frame ([`crate::pose`]).
+/// Poses are `[x, y, z, qw, qx, qy, qz]` in the robot base frame ([`mimic_sim::pose`]).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct TelemetrySample {

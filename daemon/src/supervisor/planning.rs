@@ -14,10 +14,10 @@ use mimic_sim::{Data, Model};
 use crate::feasibility::{self, CheckedPlan, FeasibilityOptions, FeasibilityReport};
 use crate::ik::{Ik, IkStatus};
 use crate::plan::{LinearPlan, Plan};
-use crate::pose::from_pose7;
 use crate::supervisor::condition::Prepared;
 use crate::supervisor::refusal::Refusal;
 use crate::supervisor::store::StoredSkill;
+use mimic_sim::pose::from_pose7;
 
 /// IK iterations of the reachability check of a move's goal.
 const MOVE_REACH_ITERS: u32 = 300;

@@ -14,8 +14,8 @@ use mimic_shm_schema::{packed_index, packed_len, RejectCode, SkillMessage, MAX_L
 use nalgebra::{DMatrix, DVector, UnitQuaternion};
 
 use crate::plan::{is_executable_dims, EXECUTABLE_DIMS};
-use crate::pose::quat_from_wxyz;
 use crate::supervisor::refusal::Refusal;
+use mimic_sim::pose::quat_from_wxyz;
 
 // A stored skill becomes a `mimic_promp::ProMp`, so the wire's capacities must be the library's.
 // The schema depends on nothing of ours, so this is the first place both are visible.

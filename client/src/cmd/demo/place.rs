@@ -31,7 +31,7 @@ use super::common::report;
 use super::common::skill::{self, LearnedSkill};
 use crate::exit::{Exit, FAILURE, REJECTED, UNAVAILABLE};
 use crate::ipc::{
-    pose_to_wire, ClientError, DaemonClient, RunRequest, TelemetryStream, Via, DEFAULT_VIA_SIGMA_M,
+    ClientError, DaemonClient, RunRequest, TelemetryStream, Via, DEFAULT_VIA_SIGMA_M,
 };
 use crate::Global;
 
@@ -342,8 +342,11 @@ fn grasp(
     q: &UnitQuaternion<f64>,
 ) -> anyhow::Result<f64> {
     motion::gripper(client, stream, OPEN_M)?;
-    motion::move_to(client, &pose_to_wire([at[0], at[1], at[2] + HOVER_M], q))?;
-    motion::move_to(client, &pose_to_wire(at, q))?;
+    motion::move_to(
+        client,
+        &mimic_sim::pose::pose7_at([at[0], at[1], at[2] + HOVER_M], q),
+    )?;
+    motion::move_to(client, &mimic_sim::pose::pose7_at(at, q))?;
     motion::gripper(client, stream, GRIP_COMMAND_M)
 }
 
@@ -390,7 +393,10 @@ fn retreat(
     q: &UnitQuaternion<f64>,
 ) -> anyhow::Result<[f64; 3]> {
     let p = stream.latest()?.tcp_actual;
-    motion::move_to(client, &pose_to_wire([p[0], p[1], p[2] + HOVER_M], q))?;
+    motion::move_to(
+        client,
+        &mimic_sim::pose::pose7_at([p[0], p[1], p[2] + HOVER_M], q),
+    )?;
     let now = stream.latest()?.sim_time;
     Ok(track_object(stream, now + 0.3)?.1.object_pos)
 }
@@ -501,11 +507,17 @@ pub fn carry_cube(
     grasp(client, stream, grasp_point(stream.latest()?.object_pos), &q)?;
     let at = grasp_point(to);
     let p = stream.latest()?.tcp_actual;
-    motion::move_to(client, &pose_to_wire([p[0], p[1], p[2] + HOVER_M], &q))?;
-    motion::move_to(client, &pose_to_wire([at[0], at[1], at[2] + HOVER_M], &q))?;
     motion::move_to(
         client,
-        &pose_to_wire([at[0], at[1], at[2] + RELEASE_HEIGHT_M], &q),
+        &mimic_sim::pose::pose7_at([p[0], p[1], p[2] + HOVER_M], &q),
+    )?;
+    motion::move_to(
+        client,
+        &mimic_sim::pose::pose7_at([at[0], at[1], at[2] + HOVER_M], &q),
+    )?;
+    motion::move_to(
+        client,
+        &mimic_sim::pose::pose7_at([at[0], at[1], at[2] + RELEASE_HEIGHT_M], &q),
     )?;
     release(client, stream)?;
     retreat(client, stream, &q)?;
@@ -928,7 +940,7 @@ mod tests {
         // The retargeted skill starts pointing down.
         let q_ref = s.learned.skill.reference_orientation();
         let (_, q0) =
-            crate::ipc::pose_from_wire(&motion::start_pose(&s.learned.promp, &q_ref, [0.0; 3]));
+            mimic_sim::pose::from_pose7(&motion::start_pose(&s.learned.promp, &q_ref, [0.0; 3]));
         assert!(q0.angle_to(&tool_down()) < 1e-9);
         let _ = std::fs::remove_dir_all(&out);
     }

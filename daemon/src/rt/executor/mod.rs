@@ -39,13 +39,13 @@ use nalgebra::{UnitQuaternion, Vector3};
 use crate::ik::{residuals, Ik, IkConfig};
 use crate::limits::JointLimits;
 use crate::plan::leaves_workspace;
-use crate::pose::pose7;
 use crate::protocol::{FaultReason, Outbox, RtCommand, RtEvent, TickInfo};
 use crate::rt::actuation::{Actuation, ActuationError};
 use crate::rt::motion::JointMotion;
 use crate::rt::objects::LooseObjects;
 use crate::rt::recorder::Recorder;
 use crate::rt::telemetry::TelemetrySample;
+use mimic_sim::pose::pose7;
 
 mod commands;
 mod states;

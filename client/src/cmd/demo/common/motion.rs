@@ -10,8 +10,7 @@ use mimic_shm_schema::{ExecState, RejectCode};
 use nalgebra::UnitQuaternion;
 
 use crate::ipc::{
-    daemon_alive, pose_to_wire, ClientError, DaemonClient, RunAck, RunRequest, RunResult,
-    TelemetryStream,
+    daemon_alive, ClientError, DaemonClient, RunAck, RunRequest, RunResult, TelemetryStream,
 };
 
 /// How long any single motion may take in wall time before the demo gives up.
@@ -51,7 +50,7 @@ pub fn tool_down() -> UnitQuaternion<f64> {
     UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(0.0, 1.0, 0.0, 0.0))
 }
 
-/// Start pose (wire layout, [`pose_to_wire`]) of a ProMP's mean at phase 0, shifted by `offset`.
+/// Start pose (wire layout, [`mimic_sim::pose`]) of a ProMP's mean at phase 0, shifted by `offset`.
 pub fn start_pose(p: &ProMp, q_ref: &UnitQuaternion<f64>, offset: [f64; 3]) -> [f64; 7] {
     pose_at(p, q_ref, offset, 0.0)
 }
@@ -59,7 +58,7 @@ pub fn start_pose(p: &ProMp, q_ref: &UnitQuaternion<f64>, offset: [f64; 3]) -> [
 /// Pose (wire layout) of a ProMP's mean at phase `z`, shifted by `offset`.
 pub fn pose_at(p: &ProMp, q_ref: &UnitQuaternion<f64>, offset: [f64; 3], z: f64) -> [f64; 7] {
     let (pos, q) = pose_from_task(p.mean_at(z).as_slice(), q_ref);
-    pose_to_wire(
+    mimic_sim::pose::pose7_at(
         [pos.x + offset[0], pos.y + offset[1], pos.z + offset[2]],
         &q,
     )

@@ -268,8 +268,8 @@ mod tests {
             let a = motion::pose_at(&s.learned.promp, &q0, [0.0; 3], z);
             let b = motion::pose_at(&pen.promp, &q1, [0.0; 3], z);
             assert_eq!(a[..3], b[..3], "phase {z}: the pen tip draws the same line");
-            let (_, ra) = crate::ipc::pose_from_wire(&a);
-            let (_, rb) = crate::ipc::pose_from_wire(&b);
+            let (_, ra) = mimic_sim::pose::from_pose7(&a);
+            let (_, rb) = mimic_sim::pose::from_pose7(&b);
             assert!((ra * turn).angle_to(&rb) < 1e-9, "phase {z}");
             // The pen (tool z) points the same way.
             assert!(((ra * Vector3::z()) - (rb * Vector3::z())).norm() < 1e-9);

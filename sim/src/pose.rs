@@ -1,5 +1,6 @@
-//! The 7-value pose layout of telemetry and of the wire's pose fields:
-//! `[x, y, z, qw, qx, qy, qz]` (metres, unit quaternion, robot base frame).
+//! The 7-value pose layout of telemetry and of the wire's pose fields, as the daemon and the
+//! client both read and write it: `[x, y, z, qw, qx, qy, qz]` (metres, unit quaternion, robot
+//! base frame). MuJoCo's quaternions are `w, x, y, z` too ([`quat_from_wxyz`]).
 
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
@@ -15,6 +16,11 @@ pub fn from_pose7(v: &[f64; 7]) -> (Vector3<f64>, UnitQuaternion<f64>) {
         Vector3::new(v[0], v[1], v[2]),
         quat_from_wxyz(&[v[3], v[4], v[5], v[6]]),
     )
+}
+
+/// `pose7` for a position given as an array.
+pub fn pose7_at(p: [f64; 3], q: &UnitQuaternion<f64>) -> [f64; 7] {
+    pose7(&Vector3::from(p), q)
 }
 
 /// The (normalised) unit quaternion of `[w, x, y, z]`.
