@@ -21,7 +21,8 @@
 //! before), which would make telemetry differ between runs of the same plan. Once the approach
 //! has finished and the arm has settled within [`ExecutorConfig::settle_tol_rad`], the executor
 //! therefore puts the simulator into a canonical rest state: arm `qpos = q_start`, all
-//! `qvel = 0`, fingers at their commanded opening, no applied forces, MuJoCo's solver warm start
+//! `qvel = 0`, fingers at their commanded opening (unless an object they hold stops them
+//! wider: then where they are), no applied forces, MuJoCo's solver warm start
 //! cleared,
 //! `ctrl = q_start`, then `mj_forward`. The correction is micro-radians and is reported as
 //! [`RunResult::start_correction_rad`](crate::protocol::RunResult::start_correction_rad). This

@@ -43,6 +43,10 @@ impl Progress {
     }
 }
 
+/// How far a finger may stand beyond its commanded opening (m) before the start of a run takes
+/// it for blocked by a held object (see `Executor::canonicalise`).
+const FINGER_BLOCKED_M: f64 = 5e-4;
+
 /// The state of the executor, with the data that state needs.
 #[derive(Debug)]
 pub(super) enum Motion {
@@ -301,8 +305,19 @@ impl Executor {
             }
             let (lo, hi) = self.arm.finger_range;
             let half = (self.cmd.gripper_width * 0.5).clamp(lo, hi);
-            for a in self.arm.finger_qpos_adr {
-                qpos[a] = half;
+            // Fingers closed on an object stay where it stops them: moved to the commanded
+            // opening (a grasp commands less than the object's width, to squeeze) they would
+            // sink into it and be thrown back. Where the object stops them depends only on it.
+            let holding = !reset_objects
+                && self
+                    .arm
+                    .finger_qpos_adr
+                    .iter()
+                    .any(|&a| qpos[a] > half + FINGER_BLOCKED_M);
+            if !holding {
+                for a in self.arm.finger_qpos_adr {
+                    qpos[a] = half;
+                }
             }
         }
         d.qvel_mut().fill(0.0);
