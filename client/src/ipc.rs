@@ -31,7 +31,7 @@ use iceoryx2::service::builder::event::EventOpenError;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
 use iceoryx2::service::builder::request_response::RequestResponseOpenError;
 use iceoryx2::service::port_factory::client::ClientCreateError;
-use mimic_promp::skill::SkillFile;
+use mimic_promp::skill::{SkillError, SkillFile};
 use mimic_shm_schema::domain::{Access, Domain, DomainError};
 use mimic_shm_schema::estop::{EStopError, EStopSegment};
 use mimic_shm_schema::{
@@ -105,6 +105,10 @@ pub enum ClientError {
     /// A local check failed before sending.
     #[error("invalid request: {0}")]
     Invalid(#[from] SchemaError),
+    /// The skill file breaks one of its own rules (checked before sending; the daemon applies
+    /// the same rules to what it receives).
+    #[error("invalid skill: {0}")]
+    InvalidSkill(#[from] SkillError),
     /// An iceoryx2 call failed.
     #[error("iceoryx2: {0}")]
     Ipc(String),
@@ -719,7 +723,8 @@ fn sname(instance: &str, s: Svc) -> Result<ServiceName, ClientError> {
     ServiceName::new(&service_name(instance, s)).map_err(ipc("service name"))
 }
 
-/// Copies a skill file into a wire message (capacities and symmetry are checked here).
+/// Copies a skill file into a wire message (capacities and symmetry are checked here, nothing
+/// else: [`DaemonClient::push`] applies the skill's rules before sending).
 pub fn skill_to_message(
     skill: &SkillFile,
     seq: u64,
@@ -781,6 +786,7 @@ fn write_skill(
         let k = out.n_weights();
         out.sigma_w_packed[mimic_shm_schema::packed_len(k)..].fill(0.0);
     }
+    out.format_version = skill.format_version;
     out.placement_mode = skill.placement.mode.code();
     out.start_point = skill.placement.start_point.unwrap_or([0.0; 3]);
     Ok(())
@@ -1073,6 +1079,12 @@ impl DaemonClient {
     }
 
     /// Uploads a skill; a rejection becomes [`ClientError::Rejected`]. Returns the ack.
+    ///
+    /// Nothing is sent unless the skill passes the checks the daemon makes on receipt: the
+    /// message's validation ([`SkillMessage::validate_with`]: capacities, finite numbers, Σ_ω
+    /// PSD, the motion duration limits), reported as the rejection the daemon would give, and
+    /// the skill file's own rules ([`SkillFile::validate`]: format version, name, ...), reported
+    /// as [`ClientError::InvalidSkill`].
     pub fn push(&mut self, skill: &SkillFile) -> Result<SkillAck, ClientError> {
         // Only the used part of the ~800 KB message is written: everything but the covariance
         // is zeroed, the covariance up to K(K+1)/2 entries (the daemon reads no further).
@@ -1082,12 +1094,14 @@ impl DaemonClient {
             |slot| unsafe { SkillMessage::prepare_in_place(slot) },
             |m| {
                 let seq = m.header.seq;
-                // A skill that does not fit the wire format is not sent: the local reason is
-                // reported as the rejection the daemon would give.
-                write_skill(skill, seq, m, false).map_err(|e| ClientError::Rejected {
+                let rejected = |e: SchemaError| ClientError::Rejected {
                     code: e.code(),
                     detail: e.to_string(),
-                })
+                };
+                write_skill(skill, seq, m, false).map_err(rejected)?;
+                m.validate_with(&mut Vec::new()).map_err(rejected)?;
+                skill.validate()?;
+                Ok(())
             },
         )?;
         if ack.accepted == 1 {

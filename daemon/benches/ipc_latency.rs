@@ -95,6 +95,7 @@ fn skill_message(m: &mut SkillMessage, dims: usize, n: usize, seq: u64) {
         },
     )
     .expect("bench skill");
+    m.format_version = mimic_promp::skill::SKILL_FORMAT_VERSION;
 }
 
 fn push(

@@ -86,6 +86,20 @@ pub fn check_name(name: &str) -> Result<(), String> {
     Ok(())
 }
 
+/// The rule for the format version: only [`SKILL_FORMAT_VERSION`] is read (the weights of a
+/// skill only mean something for the basis layout of their version). A skill's version travels
+/// with it to the daemon, which applies this rule on receipt.
+pub fn check_format_version(found: u32) -> Result<(), SkillError> {
+    if found == SKILL_FORMAT_VERSION {
+        Ok(())
+    } else {
+        Err(SkillError::Version {
+            found,
+            expected: SKILL_FORMAT_VERSION,
+        })
+    }
+}
+
 fn invalid(field: impl Into<String>, reason: impl Into<String>) -> SkillError {
     SkillError::Invalid {
         field: field.into(),
@@ -146,6 +160,23 @@ impl PlacementMode {
     /// The mode of a wire code; `None` for an unknown code.
     pub fn from_code(code: u32) -> Option<PlacementMode> {
         PlacementMode::ALL.into_iter().find(|m| m.code() == code)
+    }
+
+    /// The mode of a wire code, or the error naming the field (`placement.mode`) and the codes
+    /// that exist (the daemon's rule for a received skill).
+    pub fn decode(code: u32) -> Result<PlacementMode, SkillError> {
+        PlacementMode::from_code(code).ok_or_else(|| {
+            let mut modes = PlacementMode::ALL;
+            modes.sort_by_key(|m| m.code());
+            let known: Vec<String> = modes
+                .iter()
+                .map(|m| format!("{} {}", m.code(), m.as_str()))
+                .collect();
+            invalid(
+                "placement.mode",
+                format!("code {code} is unknown ({})", known.join(", ")),
+            )
+        })
     }
 }
 
@@ -363,12 +394,7 @@ impl SkillFile {
 
     /// Checks every field, returning the first problem with its field name.
     pub fn validate(&self) -> Result<(), SkillError> {
-        if self.format_version != SKILL_FORMAT_VERSION {
-            return Err(SkillError::Version {
-                found: self.format_version,
-                expected: SKILL_FORMAT_VERSION,
-            });
-        }
+        check_format_version(self.format_version)?;
         check_name(&self.name).map_err(|reason| invalid("name", reason))?;
         let dims = self.dims.len();
         if dims == 0 || dims > MAX_DIMS {

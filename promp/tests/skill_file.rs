@@ -228,3 +228,28 @@ fn names_follow_one_rule() {
     s.name = "é".into();
     assert!(matches!(s.validate(), Err(SkillError::Invalid { field, .. }) if field == "name"));
 }
+
+#[test]
+fn the_rules_for_fields_that_travel_to_the_daemon_name_their_field() {
+    use mimic_promp::skill::check_format_version;
+    check_format_version(SKILL_FORMAT_VERSION).unwrap();
+    let e = check_format_version(99).unwrap_err();
+    assert!(
+        e.to_string()
+            .starts_with("format_version: 99, this program reads version 3"),
+        "{e}"
+    );
+    // The file's own check is the same rule.
+    let (_, mut s) = skill();
+    s.format_version = 99;
+    assert_eq!(s.validate().unwrap_err().to_string(), e.to_string());
+
+    for mode in PlacementMode::ALL {
+        assert_eq!(PlacementMode::decode(mode.code()).unwrap(), mode);
+    }
+    let e = PlacementMode::decode(99).unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "placement.mode: code 99 is unknown (0 none, 1 draw, 2 place)"
+    );
+}

@@ -2,8 +2,8 @@
 
 use crate::cholesky::{check_psd_packed, packed_index, packed_len};
 use crate::{
-    check_count, check_finite, Header, Name, RejectCode, SchemaError, Text, MAX_BASIS, MAX_DIMS,
-    MAX_WEIGHTS, PACKED_COV_LEN,
+    check_count, check_finite, is_motion_duration, Header, Name, RejectCode, SchemaError, Text,
+    MAX_BASIS, MAX_DIMS, MAX_WEIGHTS, PACKED_COV_LEN,
 };
 use iceoryx2::prelude::ZeroCopySend;
 
@@ -35,11 +35,14 @@ pub struct SkillMessage {
     pub n_basis: u32,
     /// Placement mode code (0 none, 1 draw, 2 place; defined by `mimic_promp::skill::PlacementMode`).
     pub placement_mode: u32,
-    /// Reserved; zero.
-    pub reserved0: u32,
+    /// Version of the skill-file format the weights follow (`format_version` of the file; the
+    /// one version read is `mimic_promp::skill::SKILL_FORMAT_VERSION`, whose rule the daemon
+    /// applies on receipt).
+    pub format_version: u32,
     /// Width h of the Gaussian basis (`exp(-(z-c)²/(2h))`), > 0.
     pub width: f64,
-    /// Nominal duration of one execution in seconds, > 0.
+    /// Nominal duration of one execution in seconds, a motion duration
+    /// ([`crate::is_motion_duration`]).
     pub duration_s: f64,
     /// Reference orientation (w, x, y, z) of the tool; rotation dims are relative to it.
     pub reference_orientation_wxyz: [f64; 4],
@@ -107,7 +110,7 @@ impl SkillMessage {
     }
 
     /// Fills everything from plain data (header with `seq`; placement none, start point zero,
-    /// reserved bytes zero). `sigma_w(i, j)` gives the full matrix; its symmetry is checked here
+    /// format version 0 for the caller to set, reserved bytes zero). `sigma_w(i, j)` gives the full matrix; its symmetry is checked here
     /// (the packed form cannot carry an asymmetry). `sigma_w_packed` past its first `K(K+1)/2`
     /// entries is left untouched: in a loaned shared-memory sample the ~800 KB need not be
     /// rewritten for a small skill, and a receiver never reads it.
@@ -152,7 +155,7 @@ impl SkillMessage {
         self.dims = dims as u32;
         self.n_basis = n_basis as u32;
         self.placement_mode = 0;
-        self.reserved0 = 0;
+        self.format_version = 0;
         self.start_point = [0.0; 3];
         self.reserved = [0; 512];
         self.width = width;
@@ -190,7 +193,7 @@ impl SkillMessage {
     }
 
     /// Checks everything a daemon relies on: header, counts within capacity, finite numbers,
-    /// width > 0, duration > 0, names UTF-8, a unit-norm reference orientation, Σ_y symmetric
+    /// width > 0, a duration the daemon executes ([`crate::is_motion_duration`]), names UTF-8, a unit-norm reference orientation, Σ_y symmetric
     /// with a non-negative diagonal, Σ_ω positive semi-definite (Cholesky with tolerance
     /// [`PSD_REL_TOL`]). Allocates one scratch buffer for the factor; no I/O. A server checking
     /// many messages uses [`SkillMessage::validate_with`] instead.
@@ -224,11 +227,11 @@ impl SkillMessage {
             });
         }
         check_finite("duration_s", &[self.duration_s])?;
-        if self.duration_s <= 0.0 {
-            return Err(SchemaError::OutOfRange {
+        if !is_motion_duration(self.duration_s) {
+            return Err(SchemaError::Duration {
                 field: "duration_s",
                 value: self.duration_s,
-                expected: "> 0",
+                default: "",
             });
         }
         check_finite(
@@ -408,9 +411,13 @@ mod tests {
         bad.width = 0.0;
         assert_eq!(bad.validate().unwrap_err().code(), RejectCode::OutOfRange);
 
-        let mut bad = m.clone();
-        bad.duration_s = -1.0;
-        assert_eq!(bad.validate().unwrap_err().code(), RejectCode::OutOfRange);
+        for duration_s in [-1.0, 0.0, 1e9] {
+            let mut bad = m.clone();
+            bad.duration_s = duration_s;
+            let e = bad.validate().unwrap_err();
+            assert_eq!(e.code(), RejectCode::OutOfRange);
+            assert!(e.to_string().starts_with("duration_s = "), "{e}");
+        }
 
         let mut bad = m.clone();
         bad.header.version = 99;

@@ -225,7 +225,9 @@ pub fn to_exit(e: ClientError) -> anyhow::Error {
         | ClientError::PermissionDenied(_)
         | ClientError::Limit { .. }
         | ClientError::GroupTelemetry { .. } => exit::UNAVAILABLE,
-        ClientError::Rejected { .. } | ClientError::Invalid(_) => exit::REJECTED,
+        ClientError::Rejected { .. } | ClientError::Invalid(_) | ClientError::InvalidSkill(_) => {
+            exit::REJECTED
+        }
         _ => exit::FAILURE,
     };
     Exit::new(code, e.to_string()).into()
@@ -273,7 +275,8 @@ fn push(a: &PushArgs, global: &Global) -> anyhow::Result<()> {
             e.utf8_error().valid_up_to()
         )
     })?;
-    // Parsed without local validation: the daemon validates and says why it refuses.
+    // Only parsed here: `--name` replaces the file's name before the skill's rules are checked
+    // (by `DaemonClient::push`, before anything is sent).
     let mut skill: SkillFile = serde_json::from_str(&text).map_err(|e| {
         anyhow::anyhow!(
             "{} is not a skill file: line {}, column {}: {e}; write one with `mimic learn`",

@@ -1,14 +1,16 @@
 //! The supervisor's skill store: validated skills by name; a re-push replaces.
 //!
 //! A received skill is checked once, here, at the daemon's trust boundary: the schema's
-//! validation (which includes Σ_ω's PSD check, a Cholesky of the packed triangle) and the
-//! executor's task-space rule; the ProMp is then built by its checked constructor, which does
-//! not factorise Σ_ω again.
+//! validation (which includes Σ_ω's PSD check, a Cholesky of the packed triangle, and the motion
+//! duration limits), the skill file's own rules for the fields that travel with it (format
+//! version, name, placement mode: `mimic_promp::skill`, the rules `mimic push` applies before
+//! sending) and the executor's task-space rule; the ProMp is then built by its checked
+//! constructor, which does not factorise Σ_ω again.
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
-use mimic_promp::skill::PlacementMode;
+use mimic_promp::skill::{check_format_version, check_name, PlacementMode};
 use mimic_promp::{Basis, ProMp, PsdCheck, SymmetricMatrix};
 use mimic_shm_schema::{packed_index, packed_len, RejectCode, SkillMessage, MAX_LISTED_SKILLS};
 use nalgebra::{DMatrix, DVector, UnitQuaternion};
@@ -51,6 +53,13 @@ impl StoredSkill {
         scratch: &mut Vec<f64>,
     ) -> Result<StoredSkill, Refusal> {
         msg.validate_with(scratch)?;
+        check_format_version(msg.format_version)
+            .map_err(|e| Refusal::new(RejectCode::VersionMismatch, e.to_string()))?;
+        // validate_with checked that the name is UTF-8.
+        let name = msg.name.to_string_lossy();
+        check_name(&name).map_err(|e| Refusal::new(RejectCode::BadName, format!("name: {e}")))?;
+        let placement_mode = PlacementMode::decode(msg.placement_mode)
+            .map_err(|e| Refusal::new(RejectCode::OutOfRange, e.to_string()))?;
         let dims = msg.dims as usize;
         let n = msg.n_basis as usize;
         let k = dims * n;
@@ -81,20 +90,12 @@ impl StoredSkill {
         )
         .map_err(inconsistent)?;
         Ok(StoredSkill {
-            name: msg.name.to_string_lossy(),
+            name,
             dim_names,
             promp,
             duration_s: msg.duration_s,
             reference_orientation: quat_from_wxyz(&msg.reference_orientation_wxyz),
-            placement_mode: PlacementMode::from_code(msg.placement_mode).ok_or_else(|| {
-                Refusal::new(
-                    RejectCode::Inconsistent,
-                    format!(
-                        "placement mode code {} is unknown (0 none, 1 draw, 2 place)",
-                        msg.placement_mode
-                    ),
-                )
-            })?,
+            placement_mode,
             start_point: msg.start_point,
         })
     }
