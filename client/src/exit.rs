@@ -5,7 +5,8 @@
 //! | 0 | success |
 //! | 1 | the command failed (bad input file, I/O error, run fault) |
 //! | 2 | usage error, no mimicd serves the instance, permission denied (another user's daemon), or a service limit of the daemon is reached |
-//! | 3 | the daemon rejected the request (invalid skill, infeasible motion, unknown name) |
+//! | 3 | the request was rejected (invalid skill, infeasible motion, unknown name): by the daemon, or before sending by the rules the daemon applies |
+//! | SIGPIPE | stdout was closed by its reader (`mimic status \| head -1`): ended quietly, status 141 in the shell |
 
 use std::fmt;
 
@@ -41,6 +42,17 @@ impl fmt::Display for Exit {
 }
 
 impl std::error::Error for Exit {}
+
+/// Restores the default action of SIGPIPE (the Rust runtime ignores it, so a write into a closed
+/// pipe fails with EPIPE and `println!` panics): a command whose reader went away (`mimic status
+/// | head -1`) ends at its next write without a message, like other Unix tools. The daemon's
+/// services use shared memory and datagram sockets, which never raise SIGPIPE.
+pub fn die_quietly_on_closed_stdout() {
+    // SAFETY: signal(2) with a valid signal number and SIG_DFL, before any thread is started.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
 
 /// The exit code for an error returned by a subcommand.
 pub fn code_of(err: &anyhow::Error) -> i32 {

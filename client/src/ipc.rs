@@ -313,6 +313,15 @@ impl RunRequest {
     }
 }
 
+/// The daemon's answer to [`DaemonClient::forget`].
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Forgotten {
+    /// The daemon's summary.
+    pub detail: String,
+    /// The skills still stored, sorted.
+    pub skills: Vec<String>,
+}
+
 /// The daemon's acceptance of a run or move.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RunAck {
@@ -1227,6 +1236,21 @@ impl DaemonClient {
     /// Stored skill names.
     pub fn skills(&mut self) -> Result<Vec<String>, ClientError> {
         self.simple(CommandKind::Skills).map(|r| r.skill_names())
+    }
+
+    /// Removes a stored skill, freeing its slot; refused when it is unknown or a run uses it.
+    pub fn forget(&mut self, name: &str) -> Result<Forgotten, ClientError> {
+        let mut r = CommandRequest::new(0, CommandKind::Forget);
+        r.forget_skill = Name::new(name).map_err(|err| SchemaError::BadName {
+            field: "forget_skill",
+            err,
+        })?;
+        r.validate()?;
+        let resp = self.command(r)?;
+        Ok(Forgotten {
+            detail: resp.detail.to_string_lossy(),
+            skills: resp.skill_names(),
+        })
     }
 
     /// Liveness round trip (used by benchmarks).

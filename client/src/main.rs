@@ -17,7 +17,9 @@ Who may command a daemon: the user who started it and, with `mimicd --group G`, 
 of G (`mimic --group G ...`); everyone else is refused (permission denied). `mimic estop` \
 reaches the control loop directly, within one tick, however busy or crowded the daemon is.\n\n\
 Exit codes: 0 ok, 1 failure, 2 usage error, no daemon, permission denied or a daemon limit \
-reached (the message names the flag that raises it), 3 rejected by the daemon."
+reached (the message names the flag that raises it), 3 rejected (by the daemon, or before \
+sending by the rules the daemon applies). Output into a closed pipe (`mimic status | head -1`) \
+ends mimic quietly by SIGPIPE, as it does other Unix tools (status 141 in the shell)."
 )]
 struct Cli {
     #[command(flatten)]
@@ -43,6 +45,7 @@ enum Command {
 }
 
 fn main() {
+    exit::die_quietly_on_closed_stdout();
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Fk(a) => cmd::fk::run(a, &cli.global),

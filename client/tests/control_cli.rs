@@ -13,8 +13,8 @@ fn help_lists_daemon_commands() {
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
     for cmd in [
-        "push", "run", "move", "gripper", "stop", "estop", "status", "skills", "watch", "record",
-        "ik", "jitter",
+        "push", "run", "move", "gripper", "stop", "estop", "status", "skills", "forget", "watch",
+        "record", "ik", "jitter",
     ] {
         assert!(text.contains(cmd), "--help lacks {cmd}:\n{text}");
     }

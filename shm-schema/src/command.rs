@@ -32,6 +32,8 @@ pub enum CommandKind {
     Window = 10,
     /// Liveness check.
     Ping = 11,
+    /// Remove a stored skill (`forget_skill`), freeing its slot in the store.
+    Forget = 12,
 }
 
 impl CommandKind {
@@ -50,6 +52,7 @@ impl CommandKind {
             9 => ResetWindow,
             10 => Window,
             11 => Ping,
+            12 => Forget,
             _ => return None,
         })
     }
@@ -98,13 +101,7 @@ impl ViaPointMsg {
     fn validate(&self, field: &'static str) -> Result<(), SchemaError> {
         check_finite(field, &[self.phase, self.sigma])?;
         check_finite(field, &self.value)?;
-        if !(0.0..=1.0).contains(&self.phase) {
-            return Err(SchemaError::OutOfRange {
-                field,
-                value: self.phase,
-                expected: "a phase in [0, 1]",
-            });
-        }
+        check_phase(field, self.phase)?;
         if self.sigma <= 0.0 {
             return Err(SchemaError::OutOfRange {
                 field,
@@ -119,6 +116,20 @@ impl ViaPointMsg {
             )));
         }
         Ok(())
+    }
+}
+
+/// The rule for a phase (of a via point or goal): within [0, 1], 0 the start of the skill and 1
+/// its end.
+pub fn check_phase(field: &'static str, phase: f64) -> Result<(), SchemaError> {
+    if (0.0..=1.0).contains(&phase) {
+        Ok(())
+    } else {
+        Err(SchemaError::OutOfRange {
+            field,
+            value: phase,
+            expected: "a phase in [0, 1] (0 the start of the skill, 1 its end)",
+        })
     }
 }
 
@@ -211,8 +222,10 @@ pub struct CommandRequest {
     pub gripper_width_m: f64,
     /// IK parameters.
     pub ik: IkParams,
+    /// Name of the skill to remove ([`CommandKind::Forget`]).
+    pub forget_skill: Name,
     /// Reserved for later fields; zero.
-    pub reserved: [u8; 256],
+    pub reserved: [u8; 192],
 }
 
 fn check_quat(field: &'static str, q: &[f64]) -> Result<(), SchemaError> {
@@ -341,6 +354,14 @@ impl CommandRequest {
                 check_finite("ik.pose", &self.ik.pose)?;
                 check_finite("ik.seed_q", &self.ik.seed_q)?;
                 check_quat("ik.pose", &self.ik.pose[3..])?;
+            }
+            CommandKind::Forget => {
+                self.forget_skill
+                    .validate_name()
+                    .map_err(|err| SchemaError::BadName {
+                        field: "forget_skill",
+                        err,
+                    })?;
             }
             _ => {}
         }
@@ -551,7 +572,7 @@ pub struct CommandResponse {
     pub status: StatusMsg,
     /// IK result (filled for Ik).
     pub ik: IkResultMsg,
-    /// Stored skill names (filled for Status and Skills).
+    /// Stored skill names (filled for Status, Skills and Forget: the names left).
     pub skills: [Name; MAX_LISTED_SKILLS],
     /// Reserved; zero.
     pub reserved: [u8; 128],
@@ -629,6 +650,29 @@ mod tests {
         assert_eq!(r.validate().unwrap_err().code(), RejectCode::Capacity);
         r.kind = 77;
         assert_eq!(r.validate().unwrap_err().code(), RejectCode::UnknownCommand);
+    }
+
+    #[test]
+    fn forget_names_a_skill() {
+        let mut r = CommandRequest::new(1, CommandKind::Forget);
+        let e = r.validate().unwrap_err();
+        assert_eq!(e.code(), RejectCode::BadName);
+        assert!(e.to_string().starts_with("forget_skill: "), "{e}");
+        r.forget_skill = Name::new("angle").unwrap();
+        assert_eq!(r.validate().unwrap(), CommandKind::Forget);
+        assert_eq!(CommandKind::from_u32(12), Some(CommandKind::Forget));
+    }
+
+    #[test]
+    fn phases_outside_the_unit_interval_are_refused_with_the_field() {
+        for p in [0.0, 0.5, 1.0] {
+            check_phase("run.via", p).unwrap();
+        }
+        for p in [-0.1, 1.0 + 1e-12, f64::NAN] {
+            let e = check_phase("run.via", p).unwrap_err();
+            assert_eq!(e.code(), RejectCode::OutOfRange);
+            assert!(e.to_string().starts_with("run.via = "), "{e}");
+        }
     }
 
     #[test]

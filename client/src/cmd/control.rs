@@ -5,7 +5,10 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use mimic_promp::skill::SkillFile;
-use mimic_shm_schema::ExecState;
+use mimic_shm_schema::{
+    check_phase, is_motion_duration, ExecState, SchemaError, MAX_DURATION_S, MAX_LISTED_SKILLS,
+    MIN_DURATION_S,
+};
 
 use crate::exit::{self, Exit};
 use crate::ipc::{ClientError, DaemonClient, Ports, RunRequest, Target, Via, DEFAULT_VIA_SIGMA_M};
@@ -34,6 +37,16 @@ pub enum Command {
     Status,
     /// List the stored skills.
     Skills,
+    /// Remove a stored skill from the daemon, freeing its slot.
+    #[command(
+        long_about = format!("Remove a stored skill from the daemon, freeing its slot: the daemon stores at \
+most {MAX_LISTED_SKILLS} skills, and a push of a new name into a full store is refused until one is forgotten. \
+Refused (exit code 3, with the reason) when no skill of that name is stored, or while a run of it \
+is executing or being planned (wait for it to finish or `mimic stop` first). The skill file on \
+disk is not touched: push it again to restore the skill."),
+        after_help = "Examples:\n  mimic forget angle\n  mimic --json forget angle"
+    )]
+    Forget(ForgetArgs),
     /// Print a live line of telemetry at 10 Hz.
     Watch(WatchArgs),
     /// Record telemetry (every tick) to a CSV file.
@@ -54,6 +67,13 @@ pub struct PushArgs {
     pub name: Option<String>,
 }
 
+/// `mimic forget`.
+#[derive(Debug, clap::Args)]
+pub struct ForgetArgs {
+    /// Name of the stored skill to remove.
+    pub name: String,
+}
+
 /// `mimic run`.
 #[derive(Debug, clap::Args)]
 #[command(
@@ -63,16 +83,18 @@ pub struct RunArgs {
     /// Name of a pushed skill.
     pub name: String,
     /// Execution time in seconds (default: the skill's own).
-    #[arg(long, conflicts_with = "speed")]
+    #[arg(long, conflicts_with = "speed", value_parser = motion_duration, allow_negative_numbers = true,
+        help = format!("Execution time in seconds, {MIN_DURATION_S} to {MAX_DURATION_S} (default: the skill's own)"))]
     pub duration: Option<f64>,
-    /// Speed factor on the skill's own duration (2 = twice as fast).
-    #[arg(long)]
+    /// Speed factor on the skill's own duration, > 0 (2 = twice as fast; default 1).
+    #[arg(long, value_parser = speed_factor, allow_negative_numbers = true)]
     pub speed: Option<f64>,
-    /// Via point PHASE:x,y,z[:sigma_m] (metres, robot frame; sigma default 0.0001). Repeatable.
-    #[arg(long, value_name = "PHASE:x,y,z[:SIGMA]")]
+    /// Via point PHASE:x,y,z[:sigma_m]: PHASE in [0, 1], metres in the robot frame, sigma
+    /// default 0.0001. Repeatable.
+    #[arg(long, value_name = "PHASE:x,y,z[:SIGMA]", allow_hyphen_values = true)]
     pub via: Vec<String>,
     /// Goal position at phase 1: x,y,z[:sigma_m].
-    #[arg(long, value_name = "x,y,z[:SIGMA]")]
+    #[arg(long, value_name = "x,y,z[:SIGMA]", allow_hyphen_values = true)]
     pub goal: Option<String>,
     /// Shift the whole trajectory by dx,dy,dz metres (pick-and-place).
     #[arg(long, value_name = "dx,dy,dz", allow_hyphen_values = true)]
@@ -103,7 +125,8 @@ pub struct MoveArgs {
     #[arg(long, allow_hyphen_values = true)]
     pub pose: String,
     /// Duration in seconds (default: 10 cm/s, at least 0.5 s).
-    #[arg(long)]
+    #[arg(long, value_parser = motion_duration, allow_negative_numbers = true,
+        help = format!("Duration in seconds, {MIN_DURATION_S} to {MAX_DURATION_S} (default: 10 cm/s, at least 0.5 s)"))]
     pub duration: Option<f64>,
     /// Wait until the move has finished.
     #[arg(long)]
@@ -162,6 +185,40 @@ fn usage(msg: impl Into<String>) -> anyhow::Error {
     Exit::new(exit::UNAVAILABLE, msg).into()
 }
 
+/// Parses a `--duration`: a duration the daemon executes ([`is_motion_duration`]). An explicit
+/// 0 is refused rather than read as "the default" (leave the flag out for that).
+pub fn motion_duration(text: &str) -> Result<f64, String> {
+    let value: f64 = text
+        .trim()
+        .parse()
+        .map_err(|_| format!("{text:?} is not a number of seconds"))?;
+    if is_motion_duration(value) {
+        Ok(value)
+    } else {
+        Err(SchemaError::Duration {
+            field: "duration",
+            value,
+            default: "",
+        }
+        .to_string())
+    }
+}
+
+/// Parses a `--speed`: a finite factor > 0 (an explicit 0 is refused rather than read as 1).
+pub fn speed_factor(text: &str) -> Result<f64, String> {
+    let value: f64 = text
+        .trim()
+        .parse()
+        .map_err(|_| format!("{text:?} is not a number"))?;
+    if value.is_finite() && value > 0.0 {
+        Ok(value)
+    } else {
+        Err(format!(
+            "speed {value} must be a finite factor > 0 (2 = twice as fast, 0.5 = half as fast)"
+        ))
+    }
+}
+
 fn numbers(text: &str, what: &str, n: &[usize]) -> anyhow::Result<Vec<f64>> {
     let v: Result<Vec<f64>, _> = text.split(',').map(|s| s.trim().parse::<f64>()).collect();
     let v = v.map_err(|_| {
@@ -210,6 +267,7 @@ pub fn parse_via(text: &str) -> anyhow::Result<Via> {
     let phase: f64 = phase
         .parse()
         .map_err(|_| usage(format!("--via {text:?}: phase {phase:?} is not a number")))?;
+    check_phase("phase", phase).map_err(|e| usage(format!("--via {text:?}: {e}")))?;
     let (xyz, sigma_m) = xyz_sigma(rest, "--via")?;
     Ok(Via {
         phase,
@@ -258,6 +316,7 @@ pub fn run(command: &Command, global: &Global) -> anyhow::Result<()> {
         Command::Estop => estop(global),
         Command::Status => status(global),
         Command::Skills => skills(global),
+        Command::Forget(a) => forget(a, global),
         Command::Watch(a) => watch(a, global),
         Command::Record(a) => record(a, global),
         Command::Ik(a) => ik(a, global),
@@ -578,6 +637,20 @@ fn skills(global: &Global) -> anyhow::Result<()> {
         for n in names {
             println!("{n}");
         }
+    }
+    Ok(())
+}
+
+fn forget(a: &ForgetArgs, global: &Global) -> anyhow::Result<()> {
+    let mut client = connect(global, Ports::COMMANDS)?;
+    let f = client.forget(&a.name).map_err(to_exit)?;
+    if global.json {
+        print_json(&serde_json::json!({
+            "accepted": true, "skill": a.name, "skills_stored": f.skills.len(),
+            "skills": f.skills, "detail": f.detail,
+        }));
+    } else {
+        println!("{}", f.detail);
     }
     Ok(())
 }

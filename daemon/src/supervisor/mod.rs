@@ -4,7 +4,8 @@
 //! until SIGINT/SIGTERM (signals::Termination; an interrupted wait is not one):
 //!     wait for a wake notification or CYCLE
 //!     skills requests   → validate → store                      → ack / reasoned rejection
-//!     command requests  → validate → quick ones answered here (status, stop, e-stop, gripper)
+//!     command requests  → validate → quick ones answered here (status, stop, e-stop, gripper,
+//!                                    forget)
 //!                                  → run/move/ik → planner thread (condition, dry run, IK)
 //!     planner results   → RT queue → ack
 //!     RT events         → events service
@@ -42,7 +43,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::{CallbackProgression, SignalHandlingMode, WaitSetBuilder};
 use mimic_shm_schema::{
     CommandKind, CommandRequest, CommandResponse, EventKind, EventMsg, ExecState, Name, RejectCode,
-    SkillAck, SkillMessage, TelemetryMsg, Text, PACKED_COV_LEN,
+    SkillAck, SkillMessage, TelemetryMsg, Text, MAX_LISTED_SKILLS, PACKED_COV_LEN,
 };
 
 use crate::feasibility::FeasibilityOptions;
@@ -511,18 +512,19 @@ impl Supervisor {
                 resp.run_id = self.rt.stats.snapshot().run_id;
             }
             CommandKind::Status | CommandKind::Skills | CommandKind::Window => {
-                let stats = self.rt.stats.snapshot();
-                fill_status(
-                    resp,
-                    &StatusInputs {
-                        stats: &stats,
-                        window: &self.window,
-                        clock: self.cfg.clock,
-                        telemetry_dropped: self.telemetry_dropped.load(Ordering::Relaxed),
-                        store: &self.store,
-                        last_sample: self.last_sample.as_ref(),
-                    },
-                );
+                self.fill_status(resp);
+            }
+            CommandKind::Forget => {
+                // validate() checked that the name is UTF-8.
+                let name = msg.forget_skill.to_string_lossy();
+                self.check_unused(&name)?;
+                self.store.remove(&name)?;
+                tracing::info!(skill = %untrusted(&name), "skill forgotten");
+                self.fill_status(resp);
+                resp.detail = Text::truncated(&format!(
+                    "forgot {name} ({} of {MAX_LISTED_SKILLS} skill slots in use)",
+                    self.store.len()
+                ));
             }
             CommandKind::ResetWindow => {
                 self.send(RtCommand::ResetWindow)?;
@@ -538,6 +540,43 @@ impl Supervisor {
             CommandKind::Ping => {}
         }
         Ok(None)
+    }
+
+    /// Fills the status and the list of stored skills of `resp`.
+    fn fill_status(&self, resp: &mut CommandResponse) {
+        let stats = self.rt.stats.snapshot();
+        fill_status(
+            resp,
+            &StatusInputs {
+                stats: &stats,
+                window: &self.window,
+                clock: self.cfg.clock,
+                telemetry_dropped: self.telemetry_dropped.load(Ordering::Relaxed),
+                store: &self.store,
+                last_sample: self.last_sample.as_ref(),
+            },
+        );
+    }
+
+    /// Refuses to remove a skill a run uses: one executing it, or one being planned from it.
+    fn check_unused(&self, name: &str) -> Result<(), Refusal> {
+        let is_it = |skill: &Name| skill.as_str() == Ok(name);
+        let planned = self
+            .waiting
+            .values()
+            .find(|w| w.resp.kind == CommandKind::Run as u32 && is_it(&w.skill));
+        let running = self.run_skills.iter().find(|(_, skill)| is_it(skill));
+        let why = if let Some((run_id, _)) = running {
+            format!("skill {name:?} is running (run {run_id}); wait for it to finish or `mimic stop`, then forget it")
+        } else if let Some(w) = planned {
+            format!(
+                "skill {name:?} is being planned for run {}; wait for the run to finish or `mimic stop`, then forget it",
+                w.run_id
+            )
+        } else {
+            return Ok(());
+        };
+        Err(Refusal::new(RejectCode::Busy, why))
     }
 
     /// Hands a command to the RT thread.

@@ -126,7 +126,7 @@ impl SkillStore {
         if !self.skills.contains_key(&skill.name) && self.skills.len() >= MAX_LISTED_SKILLS {
             return Err(Refusal::new(
                 RejectCode::StoreFull,
-                format!("the daemon already stores {MAX_LISTED_SKILLS} skills; re-push under an existing name or restart mimicd"),
+                format!("the daemon already stores {MAX_LISTED_SKILLS} skills; remove one with `mimic forget NAME` or re-push under an existing name"),
             ));
         }
         Ok(self
@@ -142,20 +142,32 @@ impl SkillStore {
 
     /// Looks up a skill a request names; refuses with the names that are stored.
     pub fn lookup(&self, name: &str) -> Result<&Arc<StoredSkill>, Refusal> {
-        self.get(name).ok_or_else(|| {
-            let known: Vec<&str> = self.names().collect();
-            Refusal::new(
-                RejectCode::UnknownSkill,
-                format!(
-                    "no skill named {name:?} is stored (known: {}); push it first with `mimic push`",
-                    if known.is_empty() {
-                        "none".to_string()
-                    } else {
-                        known.join(", ")
-                    }
-                ),
-            )
-        })
+        self.get(name).ok_or_else(|| self.unknown(name))
+    }
+
+    /// Removes a skill, freeing its slot; refuses an unknown name with the names that are
+    /// stored. A run planned from it keeps its own copy.
+    pub fn remove(&mut self, name: &str) -> Result<Arc<StoredSkill>, Refusal> {
+        match self.skills.remove(name) {
+            Some(skill) => Ok(skill),
+            None => Err(self.unknown(name)),
+        }
+    }
+
+    /// The refusal of a request naming a skill that is not stored.
+    fn unknown(&self, name: &str) -> Refusal {
+        let known: Vec<&str> = self.names().collect();
+        Refusal::new(
+            RejectCode::UnknownSkill,
+            format!(
+                "no skill named {name:?} is stored (known: {}); push it first with `mimic push`",
+                if known.is_empty() {
+                    "none".to_string()
+                } else {
+                    known.join(", ")
+                }
+            ),
+        )
     }
 
     /// Names in sorted order.
