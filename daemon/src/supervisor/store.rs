@@ -1,14 +1,16 @@
 //! The supervisor's skill store: validated skills by name; a re-push replaces.
 //!
 //! A received skill is checked once, here, at the daemon's trust boundary: the schema's
-//! validation (which includes Σ_ω's PSD check, a Cholesky of the packed triangle) and the
-//! executor's task-space rule; the ProMp is then built by its checked constructor, which does
-//! not factorise Σ_ω again.
+//! validation (which includes Σ_ω's PSD check, a Cholesky of the packed triangle, and the motion
+//! duration limits), the skill file's own rules for the fields that travel with it (format
+//! version, name, placement mode: `mimic_promp::skill`, the rules `mimic push` applies before
+//! sending) and the executor's task-space rule; the ProMp is then built by its checked
+//! constructor, which does not factorise Σ_ω again.
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
-use mimic_promp::skill::PlacementMode;
+use mimic_promp::skill::{check_format_version, check_name, PlacementMode};
 use mimic_promp::{Basis, ProMp, PsdCheck, SymmetricMatrix};
 use mimic_shm_schema::{packed_index, packed_len, RejectCode, SkillMessage, MAX_LISTED_SKILLS};
 use nalgebra::{DMatrix, DVector, UnitQuaternion};
@@ -51,6 +53,13 @@ impl StoredSkill {
         scratch: &mut Vec<f64>,
     ) -> Result<StoredSkill, Refusal> {
         msg.validate_with(scratch)?;
+        check_format_version(msg.format_version)
+            .map_err(|e| Refusal::new(RejectCode::VersionMismatch, e.to_string()))?;
+        // validate_with checked that the name is UTF-8.
+        let name = msg.name.to_string_lossy();
+        check_name(&name).map_err(|e| Refusal::new(RejectCode::BadName, format!("name: {e}")))?;
+        let placement_mode = PlacementMode::decode(msg.placement_mode)
+            .map_err(|e| Refusal::new(RejectCode::OutOfRange, e.to_string()))?;
         let dims = msg.dims as usize;
         let n = msg.n_basis as usize;
         let k = dims * n;
@@ -81,20 +90,12 @@ impl StoredSkill {
         )
         .map_err(inconsistent)?;
         Ok(StoredSkill {
-            name: msg.name.to_string_lossy(),
+            name,
             dim_names,
             promp,
             duration_s: msg.duration_s,
             reference_orientation: quat_from_wxyz(&msg.reference_orientation_wxyz),
-            placement_mode: PlacementMode::from_code(msg.placement_mode).ok_or_else(|| {
-                Refusal::new(
-                    RejectCode::Inconsistent,
-                    format!(
-                        "placement mode code {} is unknown (0 none, 1 draw, 2 place)",
-                        msg.placement_mode
-                    ),
-                )
-            })?,
+            placement_mode,
             start_point: msg.start_point,
         })
     }
@@ -125,7 +126,7 @@ impl SkillStore {
         if !self.skills.contains_key(&skill.name) && self.skills.len() >= MAX_LISTED_SKILLS {
             return Err(Refusal::new(
                 RejectCode::StoreFull,
-                format!("the daemon already stores {MAX_LISTED_SKILLS} skills; re-push under an existing name or restart mimicd"),
+                format!("the daemon already stores {MAX_LISTED_SKILLS} skills; remove one with `mimic forget NAME` or re-push under an existing name"),
             ));
         }
         Ok(self
@@ -141,20 +142,32 @@ impl SkillStore {
 
     /// Looks up a skill a request names; refuses with the names that are stored.
     pub fn lookup(&self, name: &str) -> Result<&Arc<StoredSkill>, Refusal> {
-        self.get(name).ok_or_else(|| {
-            let known: Vec<&str> = self.names().collect();
-            Refusal::new(
-                RejectCode::UnknownSkill,
-                format!(
-                    "no skill named {name:?} is stored (known: {}); push it first with `mimic push`",
-                    if known.is_empty() {
-                        "none".to_string()
-                    } else {
-                        known.join(", ")
-                    }
-                ),
-            )
-        })
+        self.get(name).ok_or_else(|| self.unknown(name))
+    }
+
+    /// Removes a skill, freeing its slot; refuses an unknown name with the names that are
+    /// stored. A run planned from it keeps its own copy.
+    pub fn remove(&mut self, name: &str) -> Result<Arc<StoredSkill>, Refusal> {
+        match self.skills.remove(name) {
+            Some(skill) => Ok(skill),
+            None => Err(self.unknown(name)),
+        }
+    }
+
+    /// The refusal of a request naming a skill that is not stored.
+    fn unknown(&self, name: &str) -> Refusal {
+        let known: Vec<&str> = self.names().collect();
+        Refusal::new(
+            RejectCode::UnknownSkill,
+            format!(
+                "no skill named {name:?} is stored (known: {}); push it first with `mimic push`",
+                if known.is_empty() {
+                    "none".to_string()
+                } else {
+                    known.join(", ")
+                }
+            ),
+        )
     }
 
     /// Names in sorted order.
