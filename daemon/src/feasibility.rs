@@ -28,7 +28,7 @@
 
 use mimic_shm_schema::MAX_DURATION_S;
 use mimic_sim::panda::{self, Arm, Vector7};
-use mimic_sim::scene::{OutsideWorkspace, Workspace, TABLE_WORKSPACE};
+use mimic_sim::scene::{outside_workspace_phrase, OutsideWorkspace, Workspace, TABLE_WORKSPACE};
 use mimic_sim::{Data, Model};
 use nalgebra::Vector3;
 
@@ -36,10 +36,8 @@ use crate::ik::{Ik, IkConfig, IkStatus};
 use crate::limits::{
     joint_name, step_derivatives, JointLimits, MotionLimitExceeded, MotionQuantity,
 };
+use crate::motion::{JointMotion, APPROACH_SCALE};
 use crate::plan::{self, LinearPlan, Plan, PlanError, TargetPose};
-use crate::protocol::outside_workspace_phrase;
-use crate::rt::executor::ExecutorConfig;
-use crate::rt::motion::JointMotion;
 
 /// Options of [`check`] and [`check_linear`].
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -100,7 +98,7 @@ impl Default for FeasibilityOptions {
             q_seed: None,
             ik: IkConfig::default(),
             workspace: TABLE_WORKSPACE,
-            approach_scale: ExecutorConfig::default().approach_scale,
+            approach_scale: APPROACH_SCALE,
         }
     }
 }

@@ -7,7 +7,7 @@
 //!   target pose from the [`plan`]) → [`ik`] (damped least squares within the [`limits`]) →
 //!   [`rt::actuation`] (servo targets) → `mj_step` → [`rt::telemetry`] sample, recorded by the
 //!   [`rt::recorder`] while a motion is tracked → [`rt::stats`]. [`rt`] owns the thread and the
-//!   [`rt::clock`]; [`rt::motion`] wraps Ruckig; [`rt::objects`] binds the scene's loose bodies.
+//!   [`rt::clock`]; [`rt::objects`] binds the scene's loose bodies.
 //! - [`supervisor`], the non-real-time side: serves the iceoryx2 [`supervisor::services`]; pushed
 //!   skills go to the [`supervisor::store`]; [`supervisor::planning`] turns a request into a plan
 //!   ([`supervisor::condition`] on via points and goals, then the [`feasibility`] dry run of the
@@ -19,7 +19,7 @@
 //! - E-stops bypass the supervisor: the RT loop reads the e-stop line
 //!   ([`mimic_shm_schema::estop`]) every tick.
 //! - Shared: [`protocol`] is what the thread and the supervisor exchange; a [`plan`] is what the
-//!   thread executes, and only [`feasibility`] makes one executable; [`ik`] and [`limits`] serve
+//!   thread executes, and only [`feasibility`] makes one executable; [`ik`], [`limits`] and [`motion`] (Ruckig) serve
 //!   the loop and the dry run alike; the 7-value pose layout is [`mimic_sim::pose`]; [`config`] the daemon's
 //!   configuration file.
 //!
@@ -31,6 +31,7 @@ pub mod config;
 pub mod feasibility;
 pub mod ik;
 pub mod limits;
+pub mod motion;
 pub mod plan;
 pub mod protocol;
 pub mod rt;

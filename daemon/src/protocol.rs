@@ -83,18 +83,6 @@ pub enum FaultReason {
     },
 }
 
-/// "below the workspace floor (z = −1.8 mm)" and the like, for a coordinate outside the box.
-pub fn outside_workspace_phrase(axis: usize, bound_m: f64, below: bool) -> String {
-    let name = mimic_sim::scene::AXES.get(axis).copied().unwrap_or("?");
-    let side = match (axis, below) {
-        (2, true) => "below the workspace floor",
-        (2, false) => "above the workspace ceiling",
-        (_, true) => "beyond the workspace's lower bound",
-        (_, false) => "beyond the workspace's upper bound",
-    };
-    format!("{side} ({name} = {:.1} mm)", bound_m * 1e3)
-}
-
 impl std::fmt::Display for FaultReason {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
@@ -119,7 +107,7 @@ impl std::fmt::Display for FaultReason {
                 "TCP target at {} = {:.1} mm, {}",
                 mimic_sim::scene::AXES.get(*axis).copied().unwrap_or("?"),
                 value_m * 1e3,
-                outside_workspace_phrase(*axis, *bound_m, *below)
+                mimic_sim::scene::outside_workspace_phrase(*axis, *bound_m, *below)
             ),
         }
     }

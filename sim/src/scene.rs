@@ -137,6 +137,18 @@ impl Workspace {
     }
 }
 
+/// "below the workspace floor (z = −1.8 mm)" and the like, for a coordinate outside the box.
+pub fn outside_workspace_phrase(axis: usize, bound_m: f64, below: bool) -> String {
+    let name = AXES.get(axis).copied().unwrap_or("?");
+    let side = match (axis, below) {
+        (2, true) => "below the workspace floor",
+        (2, false) => "above the workspace ceiling",
+        (_, true) => "beyond the workspace's lower bound",
+        (_, false) => "beyond the workspace's upper bound",
+    };
+    format!("{side} ({name} = {:.1} mm)", bound_m * 1e3)
+}
+
 /// The table's box: the table's extent, from where the pads meet the table top up to
 /// [`WORKSPACE_HEIGHT`]. The workspace of `scene_place.xml` and of scenes of one's own.
 pub const TABLE_WORKSPACE: Workspace = Workspace {

@@ -45,7 +45,6 @@
 pub mod actuation;
 pub mod clock;
 pub mod executor;
-pub mod motion;
 pub mod objects;
 pub mod recorder;
 pub mod stats;

@@ -39,10 +39,10 @@ use nalgebra::{UnitQuaternion, Vector3};
 
 use crate::ik::{residuals, Ik, IkConfig};
 use crate::limits::JointLimits;
+use crate::motion::{JointMotion, APPROACH_SCALE};
 use crate::plan::leaves_workspace;
 use crate::protocol::{FaultReason, Outbox, RtCommand, RtEvent, TickInfo};
 use crate::rt::actuation::{Actuation, ActuationError};
-use crate::rt::motion::JointMotion;
 use crate::rt::objects::LooseObjects;
 use crate::rt::recorder::Recorder;
 use crate::rt::telemetry::TelemetrySample;
@@ -89,7 +89,7 @@ pub struct ExecutorConfig {
 impl Default for ExecutorConfig {
     fn default() -> Self {
         ExecutorConfig {
-            approach_scale: 0.3,
+            approach_scale: APPROACH_SCALE,
             stop_scale: 0.5,
             estop_scale: 1.0,
             settle_tol_rad: 2e-5,

@@ -1,4 +1,5 @@
-//! Jerk-limited joint-space motions (Ruckig) and minimum-jerk timing for Cartesian lines.
+//! Jerk-limited joint-space motions (Ruckig): the loop's approaches and stops, and the
+//! feasibility check's replay of an approach.
 //!
 //! [`JointMotion`] has Ruckig's shape: configured once (all storage inside, stack-sized for 7
 //! DOF), a new target via [`JointMotion::start_move`] / [`JointMotion::start_stop`], then one
@@ -8,6 +9,10 @@ use mimic_sim::panda::Vector7;
 use rsruckig::prelude::*;
 
 use crate::limits::JointLimits;
+
+/// Fraction of the joint limits the approach to a run's start uses: the loop's approach and the
+/// feasibility check's replay of it.
+pub const APPROACH_SCALE: f64 = 0.3;
 
 /// One tick of a joint motion.
 #[derive(Clone, Copy, Debug, PartialEq)]
