@@ -2,7 +2,7 @@
 //! it, with the arm moving, on a quiet daemon and under a flood of slow requests from other
 //! processes, beside the ping round trip through the commands service measured in the same run.
 //!
-//! Each sample: a straight-line move (0.8 s), and once the arm moves, an e-stop. `t0` is taken
+//! Each sample: a straight-line move (1.5 s), and once the arm moves, an e-stop. `t0` is taken
 //! right before the request; the end is the `stamp_ns` (CLOCK_MONOTONIC at publication) of the
 //! first telemetry sample at or after `t0` that shows the motion abandoned (`estopping`, or
 //! `holding` when the braking fitted in that tick). Telemetry is what the loop published, so
@@ -164,7 +164,7 @@ fn sample(conn: &Conn, line: &EStopSegment, path: Path, n: usize) -> f64 {
             let p = targets[target % 2];
             mv.motion.pose = [p[0], p[1], p[2], 0.0, 1.0, 0.0, 0.0];
             mv.motion.has_orientation = 1;
-            mv.motion.duration_s = 0.8;
+            mv.motion.duration_s = 1.5;
             if conn.request(mv, true).0.accepted == 1 {
                 break;
             }

@@ -32,8 +32,12 @@ const EXIT_UNAVAILABLE: u8 = 2;
     long_about = "mimicd owns one simulated robot (MuJoCo 2.2.2). A real-time thread runs the control \
 loop at 1 kHz (simulated time advances exactly 1 ms per tick); a supervisor thread serves the \
 `mimic` client over iceoryx2 shared memory: it stores pushed skills, conditions and checks each \
-run (an IK dry run over the whole motion) before the arm moves, and publishes telemetry every \
-tick plus lifecycle events.\n\n\
+run before the arm moves (an IK dry run over every tick of the motion and of the approach to it: \
+reach, joint limits, joint speed, acceleration and jerk, and the workspace box of the scene, \
+whose floor keeps the tool above the table; a `[workspace]` table with `min`/`max` corners in \
+the configuration file replaces it), and publishes telemetry every tick plus lifecycle events. \
+The loop itself stops any motion whose commanded step exceeds a joint's speed or acceleration \
+limit or leaves the workspace, with a fault that names it.\n\n\
 Services (per instance): mimic/<instance>/skills, /commands (request/response), /telemetry, \
 /events (publish/subscribe), and the e-stop line, a shared-memory word the control loop reads \
 every tick (`mimic estop` needs no service slot and never waits for the supervisor). Several \

@@ -25,19 +25,14 @@ pub fn lasa_path(shape: &str) -> String {
 /// Demo `demo` of a LASA shape as (x, y) in metres: scaled so its larger extent is `size_m`,
 /// centred on `centre` (x, y) at height `z`.
 pub fn lasa_xyz(shape: &str, demo: u32, size_m: f64, centre: (f64, f64), z: f64) -> Vec<[f64; 3]> {
-    let text = std::fs::read_to_string(lasa_path(shape)).expect("LASA csv (data/lasa)");
-    let mut pts = Vec::new();
-    for (i, line) in text.lines().enumerate().skip(1) {
-        let f: Vec<&str> = line.split(',').collect();
-        assert_eq!(f.len(), 4, "line {}", i + 1);
-        if f[0].parse::<u32>().expect("demo") != demo {
-            continue;
-        }
-        pts.push([
-            f[2].parse::<f64>().expect("x") * 1e-3,
-            f[3].parse::<f64>().expect("y") * 1e-3,
-        ]);
-    }
+    let demos = mimic_learn::io::read_lasa_csv(std::path::Path::new(&lasa_path(shape)))
+        .expect("LASA csv (data/lasa)");
+    let pts: Vec<[f64; 2]> = demos[demo as usize]
+        .poses
+        .iter()
+        .flatten()
+        .map(|p| [p.position.x, p.position.y])
+        .collect();
     assert!(pts.len() > 100);
     let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
     for p in &pts {

@@ -190,39 +190,36 @@ pub const DRAW_Z: f64 = 0.0007;
 /// spans `size_m`, centred on the sheet at (0.5, 0), at height [`DRAW_Z`]; 18 basis functions.
 pub fn lasa_skill(shape: &str, name: &str, size_m: f64, duration_s: f64) -> (SkillFile, ProMp) {
     let path = concat!(env!("MIMIC_DATA_DIR"), "/lasa/").to_string() + shape + ".csv";
-    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("reading {path}: {e}"));
-    let mut rows: Vec<(usize, f64, f64, f64)> = Vec::new();
-    for (i, line) in text.lines().enumerate().skip(1) {
-        let f: Vec<&str> = line.split(',').collect();
-        assert_eq!(f.len(), 4, "{path}:{}: expected demo,t,x_mm,y_mm", i + 1);
-        let p = |s: &str| {
-            s.trim()
-                .parse::<f64>()
-                .unwrap_or_else(|_| panic!("{path}:{}: bad number {s:?}", i + 1))
-        };
-        rows.push((p(f[0]) as usize, p(f[1]), p(f[2]), p(f[3])));
-    }
+    let raw = mimic_learn::io::read_lasa_csv(std::path::Path::new(&path))
+        .unwrap_or_else(|e| panic!("reading {path}: {e}"));
+    let xy = |d: &mimic_learn::io::RawDemo| -> Vec<[f64; 2]> {
+        d.poses
+            .iter()
+            .flatten()
+            .map(|p| [p.position.x, p.position.y])
+            .collect()
+    };
     let (mut xmin, mut xmax, mut ymin, mut ymax) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-    for r in &rows {
-        xmin = xmin.min(r.2);
-        xmax = xmax.max(r.2);
-        ymin = ymin.min(r.3);
-        ymax = ymax.max(r.3);
+    for p in raw.iter().flat_map(xy) {
+        xmin = xmin.min(p[0]);
+        xmax = xmax.max(p[0]);
+        ymin = ymin.min(p[1]);
+        ymax = ymax.max(p[1]);
     }
     let s = size_m / (xmax - xmin).max(ymax - ymin);
     let (cx, cy) = ((xmin + xmax) / 2.0, (ymin + ymax) / 2.0);
-    let n_demos = rows.iter().map(|r| r.0).max().unwrap_or(0) + 1;
-    let mut demos = Vec::new();
-    for d in 0..n_demos {
-        let pts: Vec<_> = rows.iter().filter(|r| r.0 == d).collect();
-        let t: Vec<f64> = pts.iter().map(|r| r.1).collect();
-        let y = DMatrix::from_fn(pts.len(), 3, |i, j| match j {
-            0 => 0.5 + s * (pts[i].2 - cx),
-            1 => s * (pts[i].3 - cy),
-            _ => DRAW_Z,
-        });
-        demos.push(Demo::new(t, y).expect("LASA demo"));
-    }
+    let demos: Vec<Demo> = raw
+        .iter()
+        .map(|d| {
+            let pts = xy(d);
+            let y = DMatrix::from_fn(pts.len(), 3, |i, j| match j {
+                0 => 0.5 + s * (pts[i][0] - cx),
+                1 => s * (pts[i][1] - cy),
+                _ => DRAW_Z,
+            });
+            Demo::new(d.t.clone(), y).expect("LASA demo")
+        })
+        .collect();
     let promp = ProMp::fit(&demos, &FitOptions::default()).expect("fitting the LASA ProMP");
     let skill = SkillFile::from_promp(
         name,
