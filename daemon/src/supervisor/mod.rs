@@ -17,13 +17,15 @@
 //! behind a bounded queue (full: a "busy" refusal), and an e-stop does not pass through here at
 //! all: it goes to the RT loop on the e-stop line ([`mimic_shm_schema::estop`]), so it is acted
 //! on within a tick even while this thread is busy.
-//! Turning requests into plans is [`crate::supervisor::planning`]'s job, status answers [`crate::supervisor::status`]'s,
-//! the wire messages [`crate::supervisor::wire`]'s, what reaches the log about clients
-//! [`crate::supervisor::log`]'s; this module serves and keeps the books (run ids, the active
-//! motion, the skill of each run, the requests waiting for the planner).
+//! Turning requests into plans is [`planning`]'s job, status answers [`status`]'s, the wire
+//! messages [`wire`]'s, what reaches the log about clients [`log`]'s; the books of motions (run
+//! ids, the active motion, the skill of each run, the requests waiting for the planner) are kept
+//! in `motions`, the loop's events are passed on in `events`; this module serves.
 
 pub mod condition;
+mod events;
 pub mod log;
+mod motions;
 pub mod planning;
 pub mod refusal;
 pub mod services;
@@ -42,21 +44,20 @@ use iceoryx2::active_request::ActiveRequest;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::{CallbackProgression, SignalHandlingMode, WaitSetBuilder};
 use mimic_shm_schema::{
-    CommandKind, CommandRequest, CommandResponse, EventKind, EventMsg, ExecState, Name, RejectCode,
-    SkillAck, SkillMessage, TelemetryMsg, Text, MAX_LISTED_SKILLS, PACKED_COV_LEN,
+    CommandKind, CommandRequest, CommandResponse, EventKind, EventMsg, Name, SkillAck,
+    SkillMessage, TelemetryMsg, Text, MAX_LISTED_SKILLS, PACKED_COV_LEN,
 };
 
 use crate::feasibility::FeasibilityOptions;
-use crate::protocol::{RtCommand, RtEvent, LINEAR_MOVE_NAME};
+use crate::protocol::{RtCommand, LINEAR_MOVE_NAME};
 use crate::rt::{Clock, RtHandle};
 use crate::supervisor::log::{untrusted, WarnLimiter};
-use crate::supervisor::planning::PlannedRun;
 use crate::supervisor::refusal::Refusal;
 use crate::supervisor::services::{Instance, Ipc, Services, WakeListener};
 use crate::supervisor::signals::Termination;
 use crate::supervisor::status::{fill_status, StatusInputs, Window};
 use crate::supervisor::store::{SkillStore, StoredSkill};
-use crate::supervisor::worker::{Done, Job, Outcome, Work, Worker, QUEUE_CAPACITY};
+use crate::supervisor::worker::{Work, Worker};
 
 /// Longest wait of the supervisor loop: a client's wake-up notification ends the wait at once,
 /// so this only paces the periodic work (reclaiming plans, forwarding RT events) and bounds the
@@ -331,72 +332,6 @@ impl Supervisor {
         }
     }
 
-    /// Stops and e-stops so far (one after a motion's request cancels the motion).
-    fn stop_count(&self) -> (u64, u64) {
-        (self.stops, self.rt.estop.line().requested())
-    }
-
-    /// Hands `work` to the planner; refuses when its queue is full.
-    fn submit(&mut self, work: Work) -> Result<u64, Refusal> {
-        let ticket = self.next_ticket;
-        match self.planner.submit(Job { ticket, work }) {
-            Ok(()) => {
-                self.next_ticket += 1;
-                Ok(ticket)
-            }
-            Err(_) => Err(Refusal::new(
-                RejectCode::Busy,
-                format!(
-                    "the planner is busy ({QUEUE_CAPACITY} IK queries and feasibility checks are waiting); retry in a moment"
-                ),
-            )),
-        }
-    }
-
-    /// Answers the requests whose planning finished.
-    fn finish_planned(&mut self) {
-        while let Some(Done { ticket, outcome }) = self.planner.try_done() {
-            let Some(w) = self.waiting.remove(&ticket) else {
-                continue;
-            };
-            let mut resp = w.resp;
-            let result = match outcome {
-                Outcome::Run(planned) => self.finish_run(&w, planned, &mut resp),
-                Outcome::Move(planned) => self.finish_move(&w, planned, &mut resp),
-                Outcome::Ik(result, refusal) => {
-                    resp.ik = result;
-                    refusal.map_or(Ok(()), Err)
-                }
-            };
-            if self.motion_planning == Some(w.run_id) {
-                self.motion_planning = None;
-            }
-            let resp = match result {
-                Ok(()) => resp,
-                Err(refusal) => self.refused(resp, &refusal),
-            };
-            self.answer(&w.request, resp);
-        }
-    }
-
-    /// Refuses every request still waiting for the planner (at shutdown).
-    fn refuse_waiting(&mut self, why: &str) {
-        for (_, w) in std::mem::take(&mut self.waiting) {
-            let resp = wire::reject(w.resp, &Refusal::new(RejectCode::Busy, why));
-            self.answer(&w.request, resp);
-        }
-    }
-
-    /// Why a motion planned while a stop came in is not started.
-    fn cancelled_by_stop(&self, w: &Waiting) -> Option<Refusal> {
-        (self.stop_count() != w.stops).then(|| {
-            Refusal::new(
-                RejectCode::Busy,
-                "a stop or e-stop arrived while the motion was being checked; it was not started",
-            )
-        })
-    }
-
     /// A refusal's log line (rate-limited) and its wire answer.
     fn refused(&mut self, resp: CommandResponse, refusal: &Refusal) -> CommandResponse {
         if self.warnings.allow() {
@@ -559,169 +494,9 @@ impl Supervisor {
         );
     }
 
-    /// Refuses to remove a skill a run uses: one executing it, or one being planned from it.
-    fn check_unused(&self, name: &str) -> Result<(), Refusal> {
-        let is_it = |skill: &Name| skill.as_str() == Ok(name);
-        let planned = self
-            .waiting
-            .values()
-            .find(|w| w.resp.kind == CommandKind::Run as u32 && is_it(&w.skill));
-        let running = self.run_skills.iter().find(|(_, skill)| is_it(skill));
-        let why = if let Some((run_id, _)) = running {
-            format!("skill {name:?} is running (run {run_id}); wait for it to finish or `mimic stop`, then forget it")
-        } else if let Some(w) = planned {
-            format!(
-                "skill {name:?} is being planned for run {}; wait for the run to finish or `mimic stop`, then forget it",
-                w.run_id
-            )
-        } else {
-            return Ok(());
-        };
-        Err(Refusal::new(RejectCode::Busy, why))
-    }
-
     /// Hands a command to the RT thread.
     fn send(&self, cmd: RtCommand) -> Result<(), Refusal> {
         self.rt.send(cmd).map_err(|_| Refusal::queue_full())
-    }
-
-    /// Refuses a motion while another one runs, is being planned, or the arm is braking.
-    fn check_idle(&self) -> Result<(), Refusal> {
-        let s = self.rt.stats.snapshot();
-        let why = if let Some(run_id) = self.motion_planning {
-            format!(
-                "the arm is busy: motion {run_id} is being checked; wait for it or `mimic stop`"
-            )
-        } else if let Some(run_id) = self.active_run {
-            format!(
-                "the arm is busy with run {run_id} ({}); wait for it to finish or `mimic stop`",
-                s.state.name()
-            )
-        } else if matches!(s.state, ExecState::Stopping | ExecState::EStopping) {
-            format!("the arm is {}; wait until it is at rest", s.state.name())
-        } else {
-            return Ok(());
-        };
-        Err(Refusal::new(RejectCode::Busy, why))
-    }
-
-    /// Sends a motion and books it as the active run of `skill`.
-    fn dispatch(&mut self, cmd: RtCommand, run_id: u64, skill: Name) -> Result<(), Refusal> {
-        self.send(cmd)?;
-        self.active_run = Some(run_id);
-        self.run_skills.insert(run_id, skill);
-        Ok(())
-    }
-
-    /// A new motion's id; the motion counts as being planned from now on.
-    fn reserve_motion(&mut self) -> u64 {
-        let run_id = self.next_run_id;
-        self.next_run_id += 1;
-        self.motion_planning = Some(run_id);
-        run_id
-    }
-
-    /// Checks a run request and hands its planning (conditioning, the dry run) to the planner;
-    /// returns the ticket and the run's id. [`Supervisor::finish_run`] starts it.
-    fn start_run(&mut self, msg: &CommandRequest) -> Result<(u64, u64), Refusal> {
-        let skill_name = msg.run.skill;
-        let name = skill_name
-            .as_str()
-            .map_err(|e| Refusal::new(RejectCode::BadName, e.to_string()))?;
-        let skill = self.store.lookup(name)?.clone();
-        self.check_idle()?;
-        let run_id = self.next_run_id;
-        let ticket = self.submit(Work::Run {
-            run_id,
-            skill,
-            params: Box::new(msg.run),
-            last: self.last_sample,
-        })?;
-        self.reserve_motion();
-        Ok((ticket, run_id))
-    }
-
-    /// Starts a planned run, unless a stop came in or another motion started meanwhile.
-    fn finish_run(
-        &mut self,
-        w: &Waiting,
-        planned: Result<PlannedRun, Refusal>,
-        resp: &mut CommandResponse,
-    ) -> Result<(), Refusal> {
-        let run_id = w.run_id;
-        let started = planned.and_then(|run| {
-            if let Some(r) = self.cancelled_by_stop(w) {
-                return Err(r);
-            }
-            self.motion_planning = None;
-            self.check_idle()?;
-            let (duration_s, detail) = (run.duration_s, run.detail);
-            self.dispatch(RtCommand::Run(run.plan), run_id, w.skill)?;
-            Ok((duration_s, detail))
-        });
-        let (duration_s, detail) =
-            started.inspect_err(|r| self.svc.publish_event(wire::rejected_event(0, w.skill, r)))?;
-        tracing::info!(run_id, skill = %untrusted(&w.skill.to_string_lossy()), duration_s, "run accepted");
-        let ev = EventMsg::new(0, EventKind::Accepted, run_id, w.skill, &detail);
-        self.svc.publish_event(ev);
-        resp.run_id = run_id;
-        resp.duration_s = duration_s;
-        resp.detail = Text::truncated(&detail);
-        Ok(())
-    }
-
-    /// Checks a move request and hands its planning to the planner; returns the ticket and the
-    /// move's id. [`Supervisor::finish_move`] starts it.
-    fn start_move(&mut self, msg: &CommandRequest) -> Result<(u64, u64), Refusal> {
-        self.check_idle()?;
-        let run_id = self.next_run_id;
-        let ticket = self.submit(Work::Move {
-            run_id,
-            params: msg.motion,
-            last: self.last_sample,
-        })?;
-        self.reserve_motion();
-        Ok((ticket, run_id))
-    }
-
-    /// Starts a planned move, unless a stop came in or another motion started meanwhile.
-    fn finish_move(
-        &mut self,
-        w: &Waiting,
-        planned: Result<Box<crate::plan::LinearPlan>, Refusal>,
-        resp: &mut CommandResponse,
-    ) -> Result<(), Refusal> {
-        let plan = planned?;
-        if let Some(r) = self.cancelled_by_stop(w) {
-            return Err(r);
-        }
-        self.motion_planning = None;
-        self.check_idle()?;
-        let run_id = w.run_id;
-        let duration_s = plan.duration_s;
-        self.dispatch(RtCommand::Linear(plan), run_id, w.skill)?;
-        self.svc.publish_event(EventMsg::new(
-            0,
-            EventKind::Accepted,
-            run_id,
-            w.skill,
-            "linear move",
-        ));
-        resp.run_id = run_id;
-        resp.duration_s = duration_s;
-        resp.detail = Text::truncated(&format!("moving in a straight line for {duration_s:.2} s"));
-        Ok(())
-    }
-
-    fn end_run(&mut self, run_id: u64) {
-        if self.active_run == Some(run_id) {
-            self.active_run = None;
-        }
-        self.run_skills.remove(&run_id);
-    }
-
-    fn skill_of(&self, run_id: u64) -> Name {
-        self.run_skills.get(&run_id).copied().unwrap_or_default()
     }
 
     fn drain_telemetry(&mut self) {
@@ -747,33 +522,6 @@ impl Supervisor {
         }
         tracing::warn!("the arm did not come to rest within {timeout:?}");
     }
-
-    /// Publishes the loop's events to clients and keeps the books of the runs they end.
-    fn forward_events(&mut self) {
-        while let Some(ev) = self.rt.poll_event() {
-            log_event(&ev);
-            let (run_id, ends_run) = match ev {
-                RtEvent::Started { run_id, .. } => (run_id, false),
-                RtEvent::Finished(r) => (r.run_id, true),
-                RtEvent::Rejected { run_id, .. } => (run_id, true),
-                RtEvent::Faulted { run_id, .. } | RtEvent::Stopped { run_id, .. } => {
-                    // A fault or a stop ends whatever motion was running.
-                    self.active_run = None;
-                    (run_id, true)
-                }
-                RtEvent::Executing { .. }
-                | RtEvent::GripperCommanded { .. }
-                | RtEvent::Overrun { .. } => continue,
-            };
-            let msg = wire::event_msg(&ev, self.skill_of(run_id));
-            if ends_run {
-                self.end_run(run_id);
-            }
-            if let Some(msg) = msg {
-                self.svc.publish_event(msg);
-            }
-        }
-    }
 }
 
 /// How a command request is answered.
@@ -790,40 +538,4 @@ struct Later {
     skill: Name,
     run_id: u64,
     stops: (u64, u64),
-}
-
-/// The daemon's log line of a loop event.
-fn log_event(ev: &RtEvent) {
-    match *ev {
-        RtEvent::Started { .. } => {}
-        RtEvent::Executing {
-            run_id,
-            start_correction_rad,
-        } => tracing::debug!(run_id, start_correction_rad, "executing"),
-        RtEvent::Finished(r) => tracing::info!(
-            run_id = r.run_id,
-            rms_mm = r.tracking_rms_m * 1e3,
-            max_mm = r.tracking_max_m * 1e3,
-            hash = %r.hash_hex(),
-            "run finished"
-        ),
-        RtEvent::Faulted { run_id, reason } => tracing::warn!(run_id, "fault: {reason}"),
-        RtEvent::Stopped { run_id, estop } => tracing::info!(run_id, estop, "stopped"),
-        RtEvent::Rejected { run_id, reason } => {
-            tracing::warn!(run_id, "the real-time loop refused the command: {reason:?}")
-        }
-        RtEvent::GripperCommanded { width_m } => tracing::info!(width_m, "gripper commanded"),
-        RtEvent::Overrun {
-            tick,
-            overruns,
-            skipped,
-            max_late_ns,
-        } => tracing::warn!(
-            tick,
-            overruns,
-            skipped,
-            max_late_us = max_late_ns / 1000,
-            "control loop fell behind"
-        ),
-    }
 }
