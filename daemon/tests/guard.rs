@@ -2,8 +2,9 @@
 //! the real-time loop (fast clock) that are too fast for the joints, or that go through the
 //! table, stop with a fault naming the limit; nothing beyond the limit is ever commanded, and
 //! the loop brakes, holds and takes the next command. And the scenes themselves: the finger pads
-//! meet the table where the workspace floor says, not before; in the digits scene the fingers,
-//! holding the pen, pass through the sheet and the hand does not.
+//! meet the table where the workspace floor says, not before; in the digits scene the hand,
+//! holding a pen that is not modelled, passes through the sheet (the floor check keeps the tip
+//! above it).
 
 mod common;
 
@@ -211,25 +212,14 @@ fn the_finger_pads_meet_the_table_at_the_workspace_floor_and_not_above() {
 }
 
 #[test]
-fn in_the_digits_scene_the_fingers_pass_through_the_sheet_and_the_hand_does_not() {
-    // The fingers hold the (virtual) pen, tilted as a person holds one: they pass through the
-    // sheet where the table of the place scene stops them. The hand itself is stopped.
-    let floor = DIGITS_WORKSPACE.floor_z();
+fn in_the_digits_scene_the_hand_passes_through_the_sheet_where_the_place_table_stops_it() {
+    // The hand holds the (not modelled) pen, tilted as a person holds one: it passes through the
+    // sheet where the table of the place scene stops it (the arm links collide with both, see
+    // sim/tests/load.rs).
+    let hand = ["hand_body", PADS[0], PADS[1], PADS[2], PADS[3]];
     assert_eq!(
-        contacts_at(
-            "digits",
-            &PADS,
-            &["sheet", "table"],
-            [0.5, 0.02, floor - 5e-3]
-        ),
+        contacts_at("digits", &hand, &["sheet", "table"], [0.5, 0.02, -0.055]),
         0
     );
-    assert!(
-        contacts_at(
-            "digits",
-            &["hand_body"],
-            &["sheet", "table"],
-            [0.5, 0.02, -0.055]
-        ) >= 1
-    );
+    assert!(contacts_at("place", &["hand_body"], &["table"], [0.4, 0.25, -0.055]) >= 1);
 }

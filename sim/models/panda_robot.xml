@@ -47,9 +47,9 @@
   * hand:            contype 4, conaffinity 1  -> touch world/objects, never the arm
   * fingers:         contype 8, conaffinity 1  -> touch world/objects, never the arm or hand
   * scenes give objects and surfaces (tables) contype 1: they touch everything, so the
-    simulator reports the hand or a finger meeting the table. A surface the fingers may pass
-    through (the drawing sheet and table, where the fingers hold a virtual pen) takes contype 8
-    and conaffinity 6: it touches the arm links and the hand only.
+    simulator reports the hand or a finger meeting the table. A surface the hand may pass
+    through (the drawing sheet and table, where the hand holds a pen that is not modelled)
+    takes contype 8 and conaffinity 2: it touches the arm links only.
 -->
 <mujoco model="mimic_panda_robot">
   <compiler angle="radian" autolimits="true"/>

@@ -187,8 +187,8 @@ fn digits_scene_geometry_matches_scene_constants() {
     // The robot base stands on the table at the origin.
     let base = m.body("link0").expect("link0");
     assert!(d.body_pos(base).norm() < 1e-12);
-    // The hand touches the table and the sheet, like the arm links; the fingers, holding the
-    // (virtual) pen, pass through both (see scene_digits.xml).
+    // The hand and the fingers, holding a pen that is not modelled, pass through the sheet and
+    // the table (see scene_digits.xml); the arm links do not.
     // SAFETY: geom ids from the model; contype/conaffinity have ngeom entries.
     let (ct, ca) = unsafe {
         (
@@ -203,11 +203,13 @@ fn digits_scene_geometry_matches_scene_constants() {
         );
         (ct[a] & ca[b]) != 0 || (ct[b] & ca[a]) != 0
     };
-    assert!(
-        collide("hand_body", "sheet") && collide("hand_body", "table"),
-        "the hand must touch the sheet and the table"
-    );
-    for finger_geom in ["left_pad", "right_pad", "left_knuckle", "right_knuckle"] {
+    for finger_geom in [
+        "hand_body",
+        "left_pad",
+        "right_pad",
+        "left_knuckle",
+        "right_knuckle",
+    ] {
         assert!(
             !collide(finger_geom, "sheet") && !collide(finger_geom, "table"),
             "{finger_geom} must pass through the sheet and the table"
