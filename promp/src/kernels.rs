@@ -9,6 +9,7 @@
 use std::mem::MaybeUninit;
 
 use crate::symmetric::{padded, tile_count, TILE};
+use crate::{MAX_BASIS, MAX_DIMS};
 
 /// How a kernel is executed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -126,7 +127,7 @@ pub(crate) fn minus_gram_tiles_on(
 ///   ((p4 + p5) + (p6 + p7)))` over the lanes of p[j] (the mirror part: Σ's upper triangle
 ///   read through the lower one).
 ///
-/// Does nothing if the sizes do not fit.
+/// Does nothing if the sizes do not fit (d above `MAX_DIMS · MAX_BASIS` included).
 pub(crate) fn symmetric_rows(
     bt: &mut [f64],
     sig: &[f64],
@@ -148,6 +149,7 @@ pub(crate) fn symmetric_rows_on(
 ) {
     let fits = |(dim, h): &(usize, &[f64])| h.len() == n && (dim + 1) * n <= d;
     if n == 0
+        || d > MAX_DIMS * MAX_BASIS
         || !rows.iter().all(fits)
         || bt.len() < rows.len() * padded(d)
         || sig.len() != tile_count(d) * TILE * TILE
@@ -237,6 +239,7 @@ mod portable {
     use std::mem::MaybeUninit;
 
     use crate::symmetric::{padded, tile_rows, TILE};
+    use crate::{MAX_BASIS, MAX_DIMS};
 
     /// True if every diagonal entry is finite.
     #[inline(always)]
@@ -282,15 +285,14 @@ mod portable {
         rows: &[(usize, &[f64])],
     ) {
         let (b, ld) = (tile_rows(d), padded(d));
+        // h̃ of the row, zeros outside its block: read straight from memory, so the tile loops
+        // below have no branch and vectorise.
+        let mut coef = [0.0f64; padded(MAX_DIMS * MAX_BASIS)];
+        let coef = &mut coef[..ld];
         for (r, &(dim, h)) in rows.iter().enumerate() {
             let (lo, hi) = (dim * n, dim * n + n);
-            let coef = |j: usize| {
-                if (lo..hi).contains(&j) {
-                    h[j - lo]
-                } else {
-                    0.0
-                }
-            };
+            coef.fill(0.0);
+            coef[lo..hi].copy_from_slice(h);
             let y = &mut bt[r * ld..(r + 1) * ld];
             y.fill(0.0);
             // First tile of tile column J.
@@ -299,15 +301,15 @@ mod portable {
                 let j0 = tj * TILE;
                 let tile = |ti: usize| &sig[(first + ti - tj) * 64..][..64];
                 if j0 < hi && lo < j0 + TILE {
+                    let cj = &coef[j0..j0 + TILE];
                     for ti in tj..b {
                         let t = tile(ti);
-                        for ii in 0..TILE {
-                            let i = ti * TILE + ii;
-                            let mut x = y[i];
-                            for jj in 0..TILE {
-                                x = coef(j0 + jj).mul_add(t[jj * TILE + ii], x);
+                        let yi = &mut y[ti * TILE..(ti + 1) * TILE];
+                        // Per entry y[i] the chain runs over the tile's columns jj in order.
+                        for (jj, &c) in cj.iter().enumerate() {
+                            for (x, &tv) in yi.iter_mut().zip(&t[jj * TILE..(jj + 1) * TILE]) {
+                                *x = c.mul_add(tv, *x);
                             }
-                            y[i] = x;
                         }
                     }
                 }
@@ -316,9 +318,10 @@ mod portable {
                     let mut p = [[0.0f64; TILE]; TILE];
                     for ti in from..to {
                         let t = tile(ti);
+                        let ci = &coef[ti * TILE..(ti + 1) * TILE];
                         for (jj, pj) in p.iter_mut().enumerate() {
                             for (ii, x) in pj.iter_mut().enumerate() {
-                                *x = t[jj * TILE + ii].mul_add(coef(ti * TILE + ii), *x);
+                                *x = t[jj * TILE + ii].mul_add(ci[ii], *x);
                             }
                         }
                     }

@@ -6,9 +6,11 @@
 
 use std::borrow::Borrow;
 
-use nalgebra::{Cholesky, DVector};
+use nalgebra::{Cholesky, DVector, Dyn};
 
-use crate::{fit_weights, Demo, FitOptions, ProMp, PrompError, MAX_DIMS};
+use crate::basis::eval_into;
+use crate::model::{basis_sum, RidgeCache};
+use crate::{Basis, Demo, FitOptions, ProMp, PrompError, MAX_BASIS, MAX_DIMS};
 
 /// Default error dimensions: `0..min(3, dims)`.
 pub fn position_dims(dims: usize) -> Vec<usize> {
@@ -64,6 +66,47 @@ fn dist(a: &[f64], demo: &Demo, row: usize, err_dims: &[usize]) -> f64 {
         .sqrt()
 }
 
+/// The normalised basis at every phase of one grid, row-major (T×n), evaluated once and shared
+/// by every demonstration sampled on that grid (the pipeline puts all of them on one).
+struct BasisRows {
+    phases: Vec<f64>,
+    n: usize,
+    values: Vec<f64>,
+}
+
+impl BasisRows {
+    fn new(basis: &Basis, phases: Vec<f64>) -> BasisRows {
+        let n = basis.n.min(MAX_BASIS);
+        let mut values = vec![0.0; phases.len() * n];
+        let mut dphi = [0.0; MAX_BASIS];
+        for (row, &z) in values.chunks_exact_mut(n).zip(&phases) {
+            eval_into(n, basis.width, z, row, &mut dphi);
+        }
+        BasisRows { phases, n, values }
+    }
+
+    /// These rows for `phases`: kept if they are the grid's, evaluated anew otherwise.
+    fn update<'a>(
+        this: &'a mut Option<BasisRows>,
+        basis: &Basis,
+        phases: Vec<f64>,
+    ) -> &'a BasisRows {
+        if this.as_ref().is_some_and(|rows| rows.phases != phases) {
+            *this = None;
+        }
+        this.get_or_insert_with(|| BasisRows::new(basis, phases))
+    }
+
+    /// The trajectory of weights `w` (stacked per dimension) at grid row `row`, in `out[..dims]`:
+    /// the arithmetic of [`ProMp::eval_weights`], the basis values read instead of evaluated.
+    fn point(&self, row: usize, dims: usize, w: &[f64], out: &mut [f64]) {
+        let (n, phi) = (self.n, &self.values[row * self.n..(row + 1) * self.n]);
+        for (d, o) in out.iter_mut().enumerate().take(dims) {
+            *o = basis_sum(phi, &w[d * n..(d + 1) * n]);
+        }
+    }
+}
+
 /// Mean fit error over `err_dims` (see [`Metrics::fit_error_m`]), with each demo's ridge weights.
 pub fn fit_error(
     p: &ProMp,
@@ -71,8 +114,12 @@ pub fn fit_error(
     ridge_lambda: f64,
     err_dims: &[usize],
 ) -> Result<f64, PrompError> {
+    p.basis.validate()?;
+    let mut ridge = RidgeCache::default();
+    let mut index = 0;
     mean_error(p, demos, err_dims, |demo| {
-        fit_weights(&p.basis, demo, ridge_lambda)
+        index += 1;
+        ridge.weights(&p.basis, demo, index - 1, ridge_lambda)
     })
 }
 
@@ -97,11 +144,13 @@ fn mean_error<W: Borrow<DVector<f64>>>(
     check(p, demos, err_dims)?;
     let (mut sum, mut count) = (0.0, 0usize);
     let mut y = [0.0; MAX_DIMS];
-    let mut dy = [0.0; MAX_DIMS];
+    let mut rows = None;
     for demo in demos {
         let w = weights(demo)?;
-        for (r, &z) in demo.phases().iter().enumerate() {
-            ProMp::eval_weights(&p.basis, p.dims, w.borrow().as_slice(), z, &mut y, &mut dy);
+        let w = w.borrow().as_slice();
+        let rows = BasisRows::update(&mut rows, &p.basis, demo.phases());
+        for r in 0..demo.len() {
+            rows.point(r, p.dims, w, &mut y);
             sum += dist(&y, demo, r, err_dims);
             count += 1;
         }
@@ -109,25 +158,68 @@ fn mean_error<W: Borrow<DVector<f64>>>(
     Ok(sum / count as f64)
 }
 
-/// Total log-likelihood of the demos under the marginal (eq. 7) over all dimensions, and the
-/// number of samples summed.
-pub fn log_likelihood(p: &ProMp, demos: &[Demo]) -> Result<(f64, usize), PrompError> {
-    check(p, demos, &[])?;
-    let ln2pi = (2.0 * std::f64::consts::PI).ln();
-    let (mut sum, mut count) = (0.0, 0usize);
-    for demo in demos {
-        for (r, &z) in demo.phases().iter().enumerate() {
-            let mean = p.mean_at(z);
-            let cov = p.cov_at(z);
-            let chol = Cholesky::new(cov).ok_or(PrompError::NotPositiveDefinite {
+/// The marginal (eq. 7) at every phase of one grid, factorised once for every demonstration
+/// sampled on it: the mean, the Cholesky factor of the covariance and its log-determinant.
+struct Marginals {
+    phases: Vec<f64>,
+    /// Row-major T×dims.
+    mean: Vec<f64>,
+    chol: Vec<Cholesky<f64, Dyn>>,
+    logdet: Vec<f64>,
+}
+
+impl Marginals {
+    fn new(p: &ProMp, phases: Vec<f64>) -> Result<Marginals, PrompError> {
+        let rows = BasisRows::new(&p.basis, phases);
+        let dims = p.dims;
+        let mut mean = vec![0.0; rows.phases.len() * dims];
+        let mut chol = Vec::with_capacity(rows.phases.len());
+        let mut logdet = Vec::with_capacity(rows.phases.len());
+        for (r, &z) in rows.phases.iter().enumerate() {
+            rows.point(r, dims, p.mu_w.as_slice(), &mut mean[r * dims..]);
+            let c = Cholesky::new(p.cov_at(z)).ok_or(PrompError::NotPositiveDefinite {
                 what: "marginal covariance",
                 detail: format!("at phase {z}"),
             })?;
-            let e = DVector::from_fn(p.dims, |d, _| demo.y[(r, d)] - mean[d]);
-            let sol = chol.solve(&e);
+            logdet.push(2.0 * c.l().diagonal().iter().map(|v| v.ln()).sum::<f64>());
+            chol.push(c);
+        }
+        Ok(Marginals {
+            phases: rows.phases,
+            mean,
+            chol,
+            logdet,
+        })
+    }
+}
+
+/// Total log-likelihood of the demos under the marginal (eq. 7) over all dimensions, and the
+/// number of samples summed.
+///
+/// The marginal depends on the phase only, so it is factorised once per phase of a grid that
+/// demonstrations share, not once per sample; each sample then costs a triangular solve.
+pub fn log_likelihood(p: &ProMp, demos: &[Demo]) -> Result<(f64, usize), PrompError> {
+    check(p, demos, &[])?;
+    let ln2pi = (2.0 * std::f64::consts::PI).ln();
+    let dims = p.dims;
+    let (mut sum, mut count) = (0.0, 0usize);
+    let mut marginals: Option<Marginals> = None;
+    let mut e = DVector::zeros(dims);
+    let mut sol = DVector::zeros(dims);
+    for demo in demos {
+        let z = demo.phases();
+        let m = match marginals {
+            Some(ref m) if m.phases == z => m,
+            _ => marginals.insert(Marginals::new(p, z)?),
+        };
+        for r in 0..demo.len() {
+            for d in 0..dims {
+                e[d] = demo.y[(r, d)] - m.mean[r * dims + d];
+            }
+            sol.copy_from(&e);
+            m.chol[r].solve_mut(&mut sol);
             let maha = e.dot(&sol);
-            let logdet: f64 = 2.0 * chol.l().diagonal().iter().map(|v| v.ln()).sum::<f64>();
-            sum += -0.5 * (maha + logdet + p.dims as f64 * ln2pi);
+            sum += -0.5 * (maha + m.logdet[r] + dims as f64 * ln2pi);
             count += 1;
         }
     }

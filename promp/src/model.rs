@@ -227,14 +227,15 @@ pub fn fit_weights(
 
 /// Reuses the factorisation of `ΦᵀΦ + λI` across demonstrations that share their phases.
 #[derive(Default)]
-struct RidgeCache {
+pub(crate) struct RidgeCache {
     phases: Vec<f64>,
     phi: Option<DMatrix<f64>>,
     chol: Option<Cholesky<f64, Dyn>>,
 }
 
 impl RidgeCache {
-    fn weights(
+    /// The ridge weights of `demo` (eq. 8), stacked per dimension; `index` names it in errors.
+    pub(crate) fn weights(
         &mut self,
         basis: &Basis,
         demo: &Demo,
@@ -261,6 +262,17 @@ impl RidgeCache {
         let w = chol.solve(&rhs);
         Ok(DVector::from_column_slice(w.as_slice()))
     }
+}
+
+/// `Σ_i phi[i] · w[i]` over the common length, summed in index order: one dimension of a
+/// trajectory from the basis values (or derivatives) at a phase and that dimension's weights.
+#[inline]
+pub(crate) fn basis_sum(phi: &[f64], w: &[f64]) -> f64 {
+    let mut y = 0.0;
+    for (p, w) in phi.iter().zip(w) {
+        y += p * w;
+    }
+    y
 }
 
 /// Checks that `m` is symmetric (relative tolerance 1e-9) and positive semi-definite
@@ -741,14 +753,8 @@ impl ProMp {
         eval_into(n, basis.width, z, &mut phi, &mut dphi);
         for d in 0..dims.min(out.len()).min(dout.len()) {
             let wd = &w[d * n..(d + 1) * n];
-            let mut y = 0.0;
-            let mut dy = 0.0;
-            for i in 0..n {
-                y += phi[i] * wd[i];
-                dy += dphi[i] * wd[i];
-            }
-            out[d] = y;
-            dout[d] = dy;
+            out[d] = basis_sum(&phi[..n], wd);
+            dout[d] = basis_sum(&dphi[..n], wd);
         }
     }
 

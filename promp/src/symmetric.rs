@@ -38,12 +38,12 @@ pub struct SymmetricMatrix {
 }
 
 /// Tile rows (= tile columns) of an n×n matrix.
-pub(crate) fn tile_rows(n: usize) -> usize {
+pub(crate) const fn tile_rows(n: usize) -> usize {
     n.div_ceil(TILE)
 }
 
 /// n rounded up to whole tiles: the column length of vectors that line up with the tiles.
-pub(crate) fn padded(n: usize) -> usize {
+pub(crate) const fn padded(n: usize) -> usize {
     tile_rows(n) * TILE
 }
 

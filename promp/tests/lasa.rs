@@ -249,3 +249,126 @@ fn lasa_as_six_d_poses_with_constant_orientation() {
     );
     let _ = Basis::new(18, 0.01).unwrap();
 }
+
+/// The three figures of `metrics::evaluate` from their definitions, sample by sample: the full
+/// block-diagonal Ψ_t (dims × n·dims) of directly evaluated, normalised Gaussians at each sample,
+/// each demonstration's ridge weights from the dense normal equations (LU), and the marginal
+/// `Ψ_t Σ_ω Ψ_tᵀ + Σ_y` inverted and its determinant taken by LU at every sample.
+fn dense_metrics(p: &ProMp, demos: &[Demo], lambda: f64, err_dims: &[usize]) -> (f64, f64, f64) {
+    let (dims, n, h) = (p.dims, p.basis.n, p.basis.width);
+    let dn = dims * n;
+    let psi_at = |z: f64| -> DMatrix<f64> {
+        let g: Vec<f64> = (0..n)
+            .map(|i| {
+                let c = if n == 1 {
+                    0.5
+                } else {
+                    i as f64 / (n - 1) as f64
+                };
+                (-(z - c).powi(2) / (2.0 * h)).exp()
+            })
+            .collect();
+        let s: f64 = g.iter().sum();
+        DMatrix::from_fn(dims, dn, |d, k| if k / n == d { g[k % n] / s } else { 0.0 })
+    };
+    let sigma_w = p.sigma_w.to_dense();
+    let ln2pi = (2.0 * std::f64::consts::PI).ln();
+    let (mut fit, mut rep, mut ll, mut count) = (0.0, 0.0, 0.0, 0.0);
+    for demo in demos {
+        let (t0, t1) = (demo.t[0], demo.t[demo.t.len() - 1]);
+        let psis: Vec<DMatrix<f64>> = demo
+            .t
+            .iter()
+            .map(|&t| psi_at((t - t0) / (t1 - t0)))
+            .collect();
+        let mut a = DMatrix::identity(dn, dn) * lambda;
+        let mut b = DVector::zeros(dn);
+        for (r, psi) in psis.iter().enumerate() {
+            a += psi.transpose() * psi;
+            b += psi.transpose() * demo.y.row(r).transpose();
+        }
+        let w = a.lu().solve(&b).expect("ridge system solvable");
+        let norm = |x: &DVector<f64>, r: usize| {
+            err_dims
+                .iter()
+                .map(|&d| (x[d] - demo.y[(r, d)]).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        };
+        for (r, psi) in psis.iter().enumerate() {
+            fit += norm(&(psi * &w), r);
+            let mean = psi * &p.mu_w;
+            rep += norm(&mean, r);
+            let cov = psi * &sigma_w * psi.transpose() + &p.sigma_y;
+            let e = demo.y.row(r).transpose() - &mean;
+            let lu = cov.lu();
+            let maha = e.dot(&lu.solve(&e).expect("marginal invertible"));
+            ll += -0.5 * (maha + lu.determinant().ln() + dims as f64 * ln2pi);
+            count += 1.0;
+        }
+    }
+    (fit / count, rep / count, ll)
+}
+
+#[test]
+fn metrics_equal_their_sample_by_sample_definitions() {
+    let rel = |a: f64, b: f64| (a - b).abs() / b.abs();
+    let check = |what: &str, demos: &[Demo], n_basis: usize| {
+        let opts = FitOptions {
+            n_basis,
+            ..FitOptions::default()
+        };
+        let p = ProMp::fit(demos, &opts).unwrap();
+        let m = metrics::evaluate(&p, demos, &opts).unwrap();
+        let err_dims = metrics::position_dims(p.dims);
+        let (fit, rep, ll) = dense_metrics(&p, demos, opts.ridge_lambda, &err_dims);
+        let n = demos.iter().map(Demo::len).sum::<usize>();
+        assert_eq!(m.n_samples, n, "{what}, {n_basis} basis");
+        for (name, got, want) in [
+            ("fit error", m.fit_error_m, fit),
+            ("reproduction error", m.reproduction_error_m, rep),
+            ("log-likelihood", m.log_likelihood, ll),
+        ] {
+            assert!(
+                rel(got, want) < 1e-9,
+                "{what}, {n_basis} basis: {name} {got} vs {want} (relative {:e})",
+                rel(got, want)
+            );
+        }
+        assert!(rel(m.log_likelihood_per_sample, ll / n as f64) < 1e-9);
+    };
+    // Handwriting in mm (2-D), several shapes and basis counts.
+    for shape in ["Angle", "CShape", "Leaf_1", "heee"] {
+        let demos = load_shape(&lasa_dir().join(format!("{shape}.csv")));
+        for n_basis in [3, 8, 18, 30] {
+            check(shape, &demos, n_basis);
+        }
+    }
+    // As `mimic learn` sees a shape: 6-D poses in metres, three constant dimensions.
+    for shape in ["Sine", "JShape"] {
+        let six: Vec<Demo> = load_shape(&lasa_dir().join(format!("{shape}.csv")))
+            .iter()
+            .map(|d| {
+                let y = DMatrix::from_fn(d.len(), 6, |r, c| match c {
+                    0 => 0.5 + d.y[(r, 0)] * 1e-3,
+                    1 => d.y[(r, 1)] * 1e-3,
+                    2 => 0.0005,
+                    _ => 0.0,
+                });
+                Demo::new(d.t.clone(), y).unwrap()
+            })
+            .collect();
+        for n_basis in [12, 18] {
+            check(&format!("{shape} 6-D"), &six, n_basis);
+        }
+    }
+    // Demonstrations on different phase grids (every other sample of some, other time stamps).
+    let mut mixed = load_shape(&lasa_dir().join("Spoon.csv"));
+    for d in mixed.iter_mut().skip(2).step_by(2) {
+        let keep: Vec<usize> = (0..d.len()).step_by(2).collect();
+        let t = keep.iter().map(|&r| d.t[r] * 1.5).collect();
+        let y = DMatrix::from_fn(keep.len(), 2, |i, c| d.y[(keep[i], c)]);
+        *d = Demo::new(t, y).unwrap();
+    }
+    check("Spoon, mixed grids", &mixed, 10);
+}
