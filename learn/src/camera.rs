@@ -4,6 +4,7 @@
 //! Camera frame convention (OpenCV): x right, y down, z forward along the optical axis; a depth
 //! image stores z (not the range along the ray) in units of `depth_scale` metres; 0 = no reading.
 
+use std::ops::Range;
 use std::path::Path;
 
 use glam::{DVec2, DVec3};
@@ -130,12 +131,10 @@ impl DepthImage {
     /// (a robust statistic: holes and a few flying pixels at the hand's edge do not move it).
     /// Zeros are holes and saturated readings are not measurements; both are left out.
     pub fn reading_around(&self, pixel: DVec2, radius: usize) -> Reading {
-        // Far-off pixels (bad input) read nothing; the bound also keeps the window arithmetic in range.
-        if !(pixel.x.abs() < 1e7 && pixel.y.abs() < 1e7) {
+        let Some((u0, v0)) = window_centre(pixel) else {
             return Reading::Missing;
-        }
+        };
         let r = radius.min(MAX_WINDOW_RADIUS) as i64;
-        let (u0, v0) = (pixel.x.round() as i64, pixel.y.round() as i64);
         let mut buf = [0u16; (2 * MAX_WINDOW_RADIUS + 1) * (2 * MAX_WINDOW_RADIUS + 1)];
         let (mut n, mut saturated) = (0, 0);
         for v in v0 - r..=v0 + r {
@@ -176,30 +175,26 @@ impl DepthImage {
     /// Decodes a 16-bit grayscale PNG (8-bit grayscale is accepted and widened; its saturated
     /// value stays 255).
     pub fn decode_png(bytes: &[u8], path: &Path) -> Result<Self, LearnError> {
+        Self::decode_png_rows(bytes, path, 0..u32::MAX)
+    }
+
+    /// [`DepthImage::decode_png`] keeping only the image rows `rows` (see [`window_rows`]): the
+    /// others read as no reading (0). A non-interlaced image is decoded only up to the last kept
+    /// row, so damage past it goes unnoticed: nothing is read there.
+    pub fn decode_png_rows(
+        bytes: &[u8],
+        path: &Path,
+        rows: Range<u32>,
+    ) -> Result<Self, LearnError> {
+        let corrupt =
+            |e: png::DecodingError| LearnError::in_file(path, format!("PNG data corrupt: {e}"));
         let decoder = png::Decoder::new(std::io::Cursor::new(bytes));
         let mut reader = decoder
             .read_info()
             .map_err(|e| LearnError::in_file(path, format!("not a readable PNG: {e}")))?;
-        let mut buf = vec![0u8; reader.output_buffer_size()];
-        let info = reader
-            .next_frame(&mut buf)
-            .map_err(|e| LearnError::in_file(path, format!("PNG data corrupt: {e}")))?;
-        let (w, h) = (info.width, info.height);
-        let (data, saturated) = match (info.color_type, info.bit_depth) {
-            (png::ColorType::Grayscale, png::BitDepth::Sixteen) => (
-                buf[..info.buffer_size()]
-                    .chunks_exact(2)
-                    .map(|c| u16::from_be_bytes([c[0], c[1]]))
-                    .collect(),
-                u16::MAX,
-            ),
-            (png::ColorType::Grayscale, png::BitDepth::Eight) => (
-                buf[..info.buffer_size()]
-                    .iter()
-                    .map(|&b| b as u16)
-                    .collect(),
-                u8::MAX as u16,
-            ),
+        let (saturated, bytes_per_pixel) = match reader.output_color_type() {
+            (png::ColorType::Grayscale, png::BitDepth::Sixteen) => (u16::MAX, 2),
+            (png::ColorType::Grayscale, png::BitDepth::Eight) => (u8::MAX as u16, 1),
             (c, b) => {
                 return Err(LearnError::in_file(
                     path,
@@ -209,6 +204,45 @@ impl DepthImage {
                 ))
             }
         };
+        let info = reader.info();
+        let (w, h, interlaced) = (info.width, info.height, info.interlaced);
+        let mut data = vec![0u16; w as usize * h as usize];
+        let mut keep = |v: usize, line: &[u8]| {
+            if rows.contains(&(v as u32)) {
+                let out = &mut data[v * w as usize..(v + 1) * w as usize];
+                if bytes_per_pixel == 2 {
+                    for (o, c) in out.iter_mut().zip(line.chunks_exact(2)) {
+                        *o = u16::from_be_bytes([c[0], c[1]]);
+                    }
+                } else {
+                    for (o, &b) in out.iter_mut().zip(line) {
+                        *o = b as u16;
+                    }
+                }
+            }
+        };
+        if interlaced {
+            // Adam7 delivers its passes row by row; the whole frame is assembled first.
+            let mut buf = vec![0u8; reader.output_buffer_size()];
+            let frame = reader.next_frame(&mut buf).map_err(corrupt)?;
+            for (v, line) in buf[..frame.buffer_size()]
+                .chunks_exact(frame.line_size)
+                .enumerate()
+            {
+                keep(v, line);
+            }
+        } else {
+            // Rows come in order: decoding stops after the last one kept.
+            let end = rows.end.min(h) as usize;
+            let mut v = 0;
+            while v < end {
+                let Some(row) = reader.next_row().map_err(corrupt)? else {
+                    break;
+                };
+                keep(v, row.data());
+                v += 1;
+            }
+        }
         Ok(DepthImage {
             width: w,
             height: h,
@@ -240,6 +274,30 @@ impl DepthImage {
         }
         out
     }
+}
+
+/// The integer pixel a window of [`DepthImage::reading_around`] is centred on; `None` for a
+/// far-off pixel (bad input), which reads nothing (the bound also keeps the window arithmetic
+/// in range).
+fn window_centre(pixel: DVec2) -> Option<(i64, i64)> {
+    (pixel.x.abs() < 1e7 && pixel.y.abs() < 1e7)
+        .then(|| (pixel.x.round() as i64, pixel.y.round() as i64))
+}
+
+/// The image rows that [`DepthImage::reading_around`] reads for windows of `radius` around
+/// `pixels` (empty for none): what [`DepthImage::decode_png_rows`] must keep for them.
+pub fn window_rows(pixels: impl IntoIterator<Item = DVec2>, radius: usize) -> Range<u32> {
+    let r = radius.min(MAX_WINDOW_RADIUS) as i64;
+    let (mut lo, mut hi) = (i64::MAX, i64::MIN);
+    for (_, v0) in pixels.into_iter().filter_map(window_centre) {
+        lo = lo.min(v0 - r);
+        hi = hi.max(v0 + r + 1);
+    }
+    if lo >= hi {
+        return 0..0;
+    }
+    let clamp = |v: i64| v.clamp(0, u32::MAX as i64) as u32;
+    clamp(lo)..clamp(hi)
 }
 
 /// How the depth image places the normalised hand frame in the camera frame.
@@ -425,5 +483,61 @@ mod tests {
         let back = DepthImage::decode_png(&bytes, Path::new("x.png")).unwrap();
         assert_eq!(back, img);
         assert!(DepthImage::decode_png(b"nope", Path::new("x.png")).is_err());
+    }
+
+    #[test]
+    fn decoding_only_the_window_rows_reads_what_the_whole_image_reads() {
+        // A 16-bit image with texture everywhere, holes and saturated pixels.
+        let (w, h) = (64u32, 48u32);
+        let mut img = DepthImage::zeros(w, h);
+        for (i, d) in img.data.iter_mut().enumerate() {
+            *d = match i % 23 {
+                0 => 0,
+                1 => u16::MAX,
+                k => 600 + (i * 37 % 401) as u16 + k as u16,
+            };
+        }
+        let bytes = img.encode_png();
+        let path = Path::new("x.png");
+        assert_eq!(DepthImage::decode_png(&bytes, path).unwrap(), img);
+        let radius = 2;
+        for pixels in [
+            vec![
+                DVec2::new(10.4, 20.6),
+                DVec2::new(30.0, 22.49),
+                DVec2::new(50.2, 17.5),
+            ],
+            vec![DVec2::new(0.0, 0.0), DVec2::new(63.0, 1.2)],
+            vec![DVec2::new(5.0, 47.0), DVec2::new(-3.0, 46.6)],
+            vec![DVec2::new(5.0, 1e9), DVec2::new(12.0, 30.0)],
+        ] {
+            let rows = window_rows(pixels.iter().copied(), radius);
+            let part = DepthImage::decode_png_rows(&bytes, path, rows.clone()).unwrap();
+            for v in 0..h {
+                let line = (v * w) as usize..((v + 1) * w) as usize;
+                if rows.contains(&v) {
+                    assert_eq!(part.data[line.clone()], img.data[line], "row {v}");
+                } else {
+                    assert!(part.data[line].iter().all(|&d| d == 0), "row {v}");
+                }
+            }
+            for &p in &pixels {
+                assert_eq!(
+                    part.reading_around(p, radius),
+                    img.reading_around(p, radius),
+                    "{p}"
+                );
+            }
+            // The rows are the windows' own: one fewer on either side loses a reading.
+            if rows.end > rows.start + 1 && rows.start > 0 {
+                let short =
+                    DepthImage::decode_png_rows(&bytes, path, rows.start + 1..rows.end).unwrap();
+                assert!(pixels
+                    .iter()
+                    .any(|&p| short.reading_around(p, radius) != img.reading_around(p, radius)));
+            }
+        }
+        assert_eq!(window_rows([], 1), 0..0);
+        assert!(DepthImage::decode_png_rows(b"nope", path, 0..1).is_err());
     }
 }

@@ -8,7 +8,7 @@ use glam::{DQuat, DVec2, DVec3};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::camera::{hand_offset, DepthImage, DepthOptions, Intrinsics, Reading};
+use crate::camera::{hand_offset, window_rows, DepthImage, DepthOptions, Intrinsics, Reading};
 use crate::error::LearnError;
 use crate::frame::TableFrame;
 use crate::hand::{tcp_pose, Degenerate, Handedness, Pose, N_KEYPOINTS};
@@ -438,7 +438,12 @@ impl Recording {
                             format!("depth image for this frame cannot be read: {e}"),
                         )
                     })?;
-                    let img = DepthImage::decode_png(&bytes, &path)?;
+                    // Only the rows the reference keypoints' windows read are kept.
+                    let rows = window_rows(
+                        depth.reference_keypoints.iter().map(|&k| im[k]),
+                        depth.window_radius,
+                    );
+                    let img = DepthImage::decode_png_rows(&bytes, &path, rows)?;
                     if img.width != cam.width || img.height != cam.height {
                         return Err(LearnError::at_frame(
                             &path,
@@ -507,13 +512,13 @@ impl Recording {
 // ---------------------------------------------------------------------------------------------
 // CSV readers
 
-struct Csv {
+/// A CSV file's columns and rows; the fields borrow the file's text.
+struct Csv<'a> {
     cols: HashMap<String, usize>,
-    rows: Vec<(usize, Vec<String>)>,
+    rows: Vec<(usize, Vec<&'a str>)>,
 }
 
-fn read_csv(path: &Path, required: &[&str]) -> Result<Csv, LearnError> {
-    let text = read_text(path)?;
+fn read_csv<'a>(path: &Path, text: &'a str, required: &[&str]) -> Result<Csv<'a>, LearnError> {
     let mut lines = text
         .lines()
         .enumerate()
@@ -544,7 +549,7 @@ fn read_csv(path: &Path, required: &[&str]) -> Result<Csv, LearnError> {
     let ncols = header.split(',').count();
     let mut rows = Vec::new();
     for (i, l) in lines {
-        let fields: Vec<String> = l.split(',').map(|s| s.trim().to_string()).collect();
+        let fields: Vec<&str> = l.split(',').map(str::trim).collect();
         if fields.len() != ncols {
             return Err(LearnError::at_line(
                 path,
@@ -560,15 +565,9 @@ fn read_csv(path: &Path, required: &[&str]) -> Result<Csv, LearnError> {
     Ok(Csv { cols, rows })
 }
 
-impl Csv {
-    fn num(
-        &self,
-        path: &Path,
-        line: usize,
-        fields: &[String],
-        col: &str,
-    ) -> Result<f64, LearnError> {
-        let s = &fields[self.cols[col]];
+impl Csv<'_> {
+    fn num(&self, path: &Path, line: usize, fields: &[&str], col: &str) -> Result<f64, LearnError> {
+        let s = fields[self.cols[col]];
         let v: f64 = s.parse().map_err(|_| {
             LearnError::at_line(
                 path,
@@ -591,10 +590,10 @@ impl Csv {
         let mut out: Vec<(String, Vec<usize>)> = Vec::new();
         let col = self.cols.get("demo").copied();
         for (r, (_, f)) in self.rows.iter().enumerate() {
-            let key = col.map_or(String::new(), |c| f[c].clone());
-            match out.iter_mut().find(|(k, _)| *k == key) {
+            let key = col.map_or("", |c| f[c]);
+            match out.iter_mut().find(|(k, _)| k == key) {
                 Some((_, v)) => v.push(r),
-                None => out.push((key, vec![r])),
+                None => out.push((key.to_string(), vec![r])),
             }
         }
         out
@@ -648,7 +647,8 @@ fn demo_from_rows(
 /// optional `demo` column holds several demonstrations in one file).
 pub fn read_pose_csv(path: &Path) -> Result<Vec<RawDemo>, LearnError> {
     let cols = ["t", "x", "y", "z", "qw", "qx", "qy", "qz"];
-    let csv = read_csv(path, &cols)?;
+    let text = read_text(path)?;
+    let csv = read_csv(path, &text, &cols)?;
     let mut demos = Vec::new();
     for (key, idx) in csv.groups() {
         let mut rows = Vec::with_capacity(idx.len());
@@ -686,7 +686,8 @@ pub const TOOL_DOWN: DQuat = DQuat::from_xyzw(1.0, 0.0, 0.0, 0.0);
 
 /// Reads a LASA handwriting CSV (`demo,t,x_mm,y_mm`): millimetres → metres, z = 0, tool down.
 pub fn read_lasa_csv(path: &Path) -> Result<Vec<RawDemo>, LearnError> {
-    let csv = read_csv(path, &["demo", "t", "x_mm", "y_mm"])?;
+    let text = read_text(path)?;
+    let csv = read_csv(path, &text, &["demo", "t", "x_mm", "y_mm"])?;
     let mut demos = Vec::new();
     for (key, idx) in csv.groups() {
         let mut rows = Vec::with_capacity(idx.len());
