@@ -13,13 +13,18 @@
 # neither anything; the Python side waits while Rust times and the other way round.
 #
 # Usage: bench/run_promp_compare.sh [--cpu N|none] [--rounds K] [--repeat R] [--n-basis N] [--json]
+#        bench/run_promp_compare.sh --learn [--cpu N|none] [--rounds K] [--shape NAME] [--basis N] [--json]
+# With --learn: whole processes instead of operations, `mimic learn` against its Python peer
+# (bench/learn_vs_movement_primitives.py).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-python3}
 cpu=$(( $(nproc) - 1 ))
 args=()
+script=bench/promp_vs_movement_primitives.py
 while [ $# -gt 0 ]; do
     case "$1" in
+        --learn) script=bench/learn_vs_movement_primitives.py; shift ;;
         --cpu)
             [ $# -ge 2 ] || { echo "--cpu needs a CPU number or 'none'" >&2; exit 2; }
             cpu=$2; shift 2 ;;
@@ -35,12 +40,16 @@ fi
 export OPENBLAS_NUM_THREADS=${OPENBLAS_NUM_THREADS:-1} OMP_NUM_THREADS=${OMP_NUM_THREADS:-1} MKL_NUM_THREADS=${MKL_NUM_THREADS:-1}
 if [ "$cpu" = none ]; then
     export MIMIC_BENCH_CPU=none
-    exec "$PY" bench/promp_vs_movement_primitives.py ${args[@]+"${args[@]}"}
+    exec "$PY" "$script" ${args[@]+"${args[@]}"}
 fi
 case "$cpu" in
     ''|*[!0-9]*) echo "--cpu: expected a CPU number or 'none', got '$cpu'" >&2; exit 2 ;;
 esac
 # Build unpinned first (both cores), so compilation neither is timed nor crawls on one CPU.
-cargo build --release -q -p mimic-promp --example bench_compare
+if [ "$script" = bench/learn_vs_movement_primitives.py ]; then
+    cargo build --release -q -p mimic-client --bin mimic
+else
+    cargo build --release -q -p mimic-promp --example bench_compare
+fi
 export MIMIC_BENCH_CPU=$cpu
-exec taskset -c "$cpu" "$PY" bench/promp_vs_movement_primitives.py ${args[@]+"${args[@]}"}
+exec taskset -c "$cpu" "$PY" "$script" ${args[@]+"${args[@]}"}
