@@ -316,23 +316,32 @@ fn register(paths: &[&Path], u: &[f64]) -> Vec<Warp> {
         for (((path, warp), (c, r)), o) in
             paths.iter().zip(warps.iter_mut()).zip(&frames).zip(&seen)
         {
-            let cost = |w: &Warp| -> f64 {
-                u.iter()
-                    .zip(&mean)
-                    .zip(o)
-                    .filter(|(_, o)| **o)
-                    .map(|((&x, m), _)| {
-                        ((path.position_at(w.at(x)) - *c) / *r - *m).length_squared()
-                    })
-                    .sum()
+            // The cost of a warp is the sum of these terms over the observed grid points, in
+            // grid order.
+            let observed: Vec<usize> = (0..u.len()).filter(|&j| o[j]).collect();
+            let term = |w: &Warp, j: usize| -> f64 {
+                ((path.position_at(w.at(u[j])) - *c) / *r - mean[j]).length_squared()
             };
             for _ in 0..REGISTRATION_SWEEPS {
                 for k in 1..REGISTRATION_SEGMENTS {
                     let (lo, hi) = (warp.0[k - 1], warp.0[k + 1]);
-                    let mut f = |v: f64| {
+                    // Knot k moves only the terms of the two segments beside it: the others are
+                    // taken once, and every cost is still the same sum in the same order.
+                    let mut terms: Vec<f64> = observed.iter().map(|&j| term(warp, j)).collect();
+                    let (a, b) = (Warp::KNOTS[k - 1], Warp::KNOTS[k + 1]);
+                    let moved: Vec<(usize, usize)> = observed
+                        .iter()
+                        .enumerate()
+                        .filter(|(_, &j)| (a..=b).contains(&u[j]))
+                        .map(|(t, &j)| (t, j))
+                        .collect();
+                    let mut f = |v: f64| -> f64 {
                         let mut w = *warp;
                         w.0[k] = v;
-                        cost(&w)
+                        for &(t, j) in &moved {
+                            terms[t] = term(&w, j);
+                        }
+                        terms.iter().sum()
                     };
                     warp.0[k] = golden_min(&mut f, lo, hi, 1e-6);
                 }
