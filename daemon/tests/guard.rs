@@ -19,7 +19,7 @@ use mimic_daemon::rt::telemetry::TelemetrySample;
 use mimic_daemon::rt::Clock;
 use mimic_shm_schema::ExecState;
 use mimic_sim::panda::{self, Arm, Vector7};
-use mimic_sim::scene::{DIGITS_WORKSPACE, TABLE_WORKSPACE};
+use mimic_sim::scene::TABLE_WORKSPACE;
 use mimic_sim::{scene_path, Data, Model};
 
 /// The fault of `line`, sent to a fresh loop in `scene`; then a slow line back up must finish.
