@@ -29,6 +29,7 @@
 
 pub mod config;
 pub mod feasibility;
+pub mod global_ik;
 pub mod ik;
 pub mod limits;
 pub mod plan;
