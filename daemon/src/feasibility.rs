@@ -1,6 +1,11 @@
 //! Feasibility check: a dry run of the loop over every tick of a motion, before it starts.
 //!
-//! The start (phase 0) is solved to convergence from the seed, as the approach will reach it.
+//! The start (phase 0) is solved to convergence from the seed, as the approach will reach it:
+//! by the loop's IK with its posture task ([`Ik::solve`]) and, where that stops short (a local
+//! minimum: a joint pinned at a limit, the elbow on the wrong side), by the global solver
+//! ([`crate::global_ik`]), whose answer the posture task then draws toward the posture along the
+//! arm's self-motion. Both depend on the request and the seed alone, so the same request starts
+//! from the same configuration wherever the arm is.
 //! From there the check does what the executor will do, tick by tick and with the same code:
 //! the phase law of the plan ([`crate::plan::progress`], [`crate::plan::promp_phase`]), the
 //! target pose, the loop's own IK step ([`Ik::update`]) warm-started from the previous command,
@@ -32,6 +37,7 @@ use mimic_sim::scene::{OutsideWorkspace, Workspace, TABLE_WORKSPACE};
 use mimic_sim::{Data, Model};
 use nalgebra::Vector3;
 
+use crate::global_ik::{GlobalIk, GlobalIkConfig, Tolerance};
 use crate::ik::{Ik, IkConfig, IkStatus};
 use crate::limits::{
     joint_name, step_derivatives, JointLimits, MotionLimitExceeded, MotionQuantity,
@@ -61,6 +67,8 @@ pub struct FeasibilityOptions {
     pub q_seed: Option<[f64; 7]>,
     /// IK tuning (the loop's, so both agree).
     pub ik: IkConfig,
+    /// The global solver's tuning, for a start the loop's IK misses from the seed.
+    pub global_ik: GlobalIkConfig,
     /// The box the TCP target must stay in (the loop's, so both agree).
     pub workspace: Workspace,
     /// Fraction of the joint limits the loop's approach moves use (the executor's, so both
@@ -99,6 +107,7 @@ impl Default for FeasibilityOptions {
             jerk_scale: 0.9,
             q_seed: None,
             ik: IkConfig::default(),
+            global_ik: GlobalIkConfig::default(),
             workspace: TABLE_WORKSPACE,
             approach_scale: ExecutorConfig::default().approach_scale,
         }
@@ -437,21 +446,32 @@ pub fn check_from(
     })?;
     let start = plan.target_at(0.0);
     let seed = Vector7::from(opts.q_seed.unwrap_or(panda::HOME_Q));
-    let sol = run
-        .ik
-        .solve(m, d, &start.pos, &start.quat, &seed, opts.max_iters * 10);
-    if !run.within_tolerance(sol.residual_pos_m, sol.residual_rot_rad) {
-        return Err(run.diagnose(m, d, 0.0, &start, &seed));
-    }
-    let approach = run.approach(m, d, arm, q_from, &sol.q)?;
-    let report = run.follow(m, d, sol.q, |tau| {
+    let q_start = match run.solve_start(m, d, arm, &start, &seed) {
+        Ok(sol) => sol,
+        Err((pos_m, rot_rad)) => {
+            let mut why = run.diagnose(m, d, 0.0, &start, &seed);
+            if let InfeasibleKind::Unreachable {
+                residual_m,
+                residual_rad,
+            } = &mut why.kind
+            {
+                // The smallest residual any configuration inside the limits gets.
+                if pos_m.hypot(rot_rad) < residual_m.hypot(*residual_rad) {
+                    (*residual_m, *residual_rad) = (pos_m, rot_rad);
+                }
+            }
+            return Err(why);
+        }
+    };
+    let approach = run.approach(m, d, arm, q_from, &q_start)?;
+    let report = run.follow(m, d, q_start, |tau| {
         let z = plan::promp_phase(tau);
         (z, plan.target_at(z))
     })?;
     Ok(Feasible {
         plan: CheckedPlan {
             plan,
-            q_start: sol.q,
+            q_start,
             approach,
         },
         report,
@@ -526,6 +546,40 @@ impl<'a> DryRun<'a> {
 
     fn within_tolerance(&self, residual_pos_m: f64, residual_rot_rad: f64) -> bool {
         residual_pos_m <= self.opts.tol_pos_m && residual_rot_rad <= self.opts.tol_rot_rad
+    }
+
+    /// Phase 0's configuration from `seed`: the loop's posture-aware solve, else the global
+    /// solver's answer drawn toward the posture by it (see the module docs); else the global
+    /// solver's smallest residual (m, rad).
+    fn solve_start(
+        &mut self,
+        m: &Model,
+        d: &mut Data,
+        arm: &Arm,
+        start: &TargetPose,
+        seed: &Vector7,
+    ) -> Result<Vector7, (f64, f64)> {
+        let iters = self.opts.max_iters * 10;
+        let local = self.ik.solve(m, d, &start.pos, &start.quat, seed, iters);
+        if self.within_tolerance(local.residual_pos_m, local.residual_rot_rad) {
+            return Ok(local.q);
+        }
+        let tol = Tolerance {
+            pos_m: self.opts.tol_pos_m,
+            rot_rad: self.opts.tol_rot_rad,
+        };
+        let mut global = GlobalIk::new(m, arm, self.opts.global_ik, self.opts.ik.posture);
+        let found = global.solve(m, d, &start.pos, &start.quat, seed, tol);
+        if !found.reached {
+            return Err((found.residual_pos_m, found.residual_rot_rad));
+        }
+        let drawn = self
+            .ik
+            .solve(m, d, &start.pos, &start.quat, &found.q, iters);
+        if self.within_tolerance(drawn.residual_pos_m, drawn.residual_rot_rad) {
+            return Ok(drawn.q);
+        }
+        Ok(found.q)
     }
 
     /// The loop's approach from rest at `q_from` to rest at `q_start`: direct when every tick of

@@ -152,8 +152,10 @@ impl GlobalIk {
     }
 
     /// Solves for the TCP pose (`target_pos`, `target_quat`) within `tol`, preferring solutions
-    /// near `seed` (see the module docs). `d` is scratch data of `m` (its qpos is overwritten).
-    /// Non-finite input is answered unreachable with infinite residuals and `seed` unchanged.
+    /// near `seed` (see the module docs), with the whole budget of
+    /// [`GlobalIkConfig::max_attempts`] × [`GlobalIkConfig::iterations_per_attempt`]
+    /// iterations. `d` is scratch data of `m` (its qpos is overwritten). Non-finite input is
+    /// answered unreachable with infinite residuals and `seed` unchanged.
     pub fn solve(
         &mut self,
         m: &Model,
@@ -162,6 +164,29 @@ impl GlobalIk {
         target_quat: &UnitQuaternion<f64>,
         seed: &Vector7,
         tol: Tolerance,
+    ) -> GlobalIkOutput {
+        let budget = self.budget();
+        self.solve_within(m, d, target_pos, target_quat, seed, tol, budget)
+    }
+
+    /// The most iterations a [`GlobalIk::solve`] takes.
+    pub fn budget(&self) -> u32 {
+        self.cfg
+            .max_attempts
+            .saturating_mul(self.cfg.iterations_per_attempt)
+    }
+
+    /// [`GlobalIk::solve`] with at most `max_iterations` iterations over all attempts.
+    #[allow(clippy::too_many_arguments)]
+    pub fn solve_within(
+        &mut self,
+        m: &Model,
+        d: &mut Data,
+        target_pos: &Vector3<f64>,
+        target_quat: &UnitQuaternion<f64>,
+        seed: &Vector7,
+        tol: Tolerance,
+        max_iterations: u32,
     ) -> GlobalIkOutput {
         let finite = target_pos.iter().all(|v| v.is_finite())
             && target_quat.coords.iter().all(|v| v.is_finite())
@@ -182,9 +207,13 @@ impl GlobalIk {
         let mut nearest: Option<(Attempt, f64)> = None;
         let mut extra_left = self.cfg.extra_attempts;
         let mut attempts = 0;
-        while attempts < self.cfg.max_attempts {
+        while attempts < self.cfg.max_attempts && iterations < max_iterations {
             let start = self.start(m, d, attempts, seed, target_pos, &mut rng);
-            let a = self.attempt(m, d, target_pos, target_quat, &start, tol);
+            let cap = self
+                .cfg
+                .iterations_per_attempt
+                .min(max_iterations - iterations);
+            let a = self.attempt(m, d, target_pos, target_quat, &start, tol, cap);
             attempts += 1;
             iterations += a.iterations;
             if best.is_none_or(|b| a.error() < b.error()) {
@@ -211,7 +240,7 @@ impl GlobalIk {
         let (a, reached) = match (nearest, best) {
             (Some((a, _)), _) => (a, true),
             (None, Some(b)) => (b, false),
-            // max_attempts == 0: nothing tried; the seed's own residual.
+            // No budget: nothing tried; the seed's own residual.
             (None, None) => {
                 let mut q = *seed;
                 self.limits
@@ -287,8 +316,10 @@ impl GlobalIk {
         (e, e.norm_squared())
     }
 
-    /// One box-constrained Levenberg–Marquardt descent from `start`. Slow progress ends it
-    /// only while it is outside `tol`: inside, it polishes as long as steps help.
+    /// One box-constrained Levenberg–Marquardt descent from `start`, at most `max_iterations`
+    /// long. Slow progress ends it only while it is outside `tol`: inside, it polishes as long
+    /// as steps help.
+    #[allow(clippy::too_many_arguments)]
     fn attempt(
         &mut self,
         m: &Model,
@@ -297,6 +328,7 @@ impl GlobalIk {
         target_quat: &UnitQuaternion<f64>,
         start: &Vector7,
         tol: Tolerance,
+        max_iterations: u32,
     ) -> Attempt {
         const LAMBDA_START: f64 = 1e-3;
         const LAMBDA_MIN: f64 = 1e-12;
@@ -311,7 +343,7 @@ impl GlobalIk {
         let mut history = [f64::INFINITY; 32];
         let polish = self.cfg.polish;
         let mut kinematics_at_q = true;
-        while iterations < self.cfg.iterations_per_attempt {
+        while iterations < max_iterations {
             let (pos_m, rot_rad) = (e.fixed_rows::<3>(0).norm(), e.fixed_rows::<3>(3).norm());
             if polish.accepts(pos_m, rot_rad) {
                 break;

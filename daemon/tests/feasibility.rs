@@ -277,3 +277,69 @@ fn an_approach_between_two_poses_on_the_sheet_goes_over_a_lift() {
     assert!((z(&w[0]) - z(&q_end) - APPROACH_LIFT_M).abs() < 1e-4);
     assert!((z(&w[1]) - z(&w[2]) - APPROACH_LIFT_M).abs() < 1e-4);
 }
+
+/// A plan that holds the TCP at `pos` with orientation `quat` (a 3-D ProMP, constant).
+fn hold_plan(run_id: u64, pos: [f64; 3], quat: nalgebra::UnitQuaternion<f64>) -> Plan {
+    let basis = Basis::new(8, 0.01).expect("basis");
+    let w: Vec<f64> = pos.iter().flat_map(|&v| [v; 8]).collect();
+    let mut ev = Evaluator::empty();
+    ev.configure(&basis, 3, &w).expect("configure");
+    Plan::new(run_id, "hold", ev, 1.0, quat)
+}
+
+#[test]
+fn a_start_the_local_solve_misses_from_home_is_found_and_the_same_wherever_the_arm_is() {
+    use mimic_daemon::ik::Ik;
+    use mimic_sim::panda::{self, Vector7};
+    let (m, mut d, arm) = digits_model();
+    let opts = digits_options();
+    let mut local = Ik::new(&m, &arm, opts.ik);
+    let limits = *local.limits();
+    let home = Vector7::from(panda::HOME_Q);
+    // Poses of configurations well inside the limits and over the table, that the loop's own
+    // solve from home (what phase 0 was solved with alone) does not reach.
+    let mut state = 0x5eed_u64;
+    let mut unit = move || {
+        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut found = 0;
+    for _ in 0..2000 {
+        let q = Vector7::from_fn(|i, _| {
+            let (lo, hi) = (limits.q_min[i] + 0.3, limits.q_max[i] - 0.3);
+            lo + (hi - lo) * unit()
+        });
+        let (p, r) = arm.tcp_pose_at(&m, &mut d, &q);
+        if opts.workspace.distance_outside([p.x, p.y, p.z]) > 0.0 || p.z < 0.05 {
+            continue;
+        }
+        let old = local.solve(&m, &mut d, &p, &r, &home, opts.max_iters * 10);
+        if old.residual_pos_m <= opts.tol_pos_m && old.residual_rot_rad <= opts.tol_rot_rad {
+            continue;
+        }
+        found += 1;
+        let plan = hold_plan(10 + found, [p.x, p.y, p.z], r);
+        let ok = check(&m, &mut d, &arm, plan.clone(), &opts)
+            .unwrap_or_else(|e| panic!("pose {found} at {p:?}: {e}"));
+        let q_start = *ok.plan.q_start();
+        let (p2, r2) = arm.tcp_pose_at(&m, &mut d, &q_start);
+        assert!((p2 - p).norm() <= opts.tol_pos_m && r2.angle_to(&r) <= opts.tol_rot_rad);
+        assert!(limits
+            .first_position_violation(&q_start, opts.ik.limit_margin_rad - 1e-12)
+            .is_none());
+        // With the arm resting elsewhere (already at the start, so the approach is no
+        // question): the same start.
+        let other = check_from(&m, &mut d, &arm, plan, &q_start, &opts).expect("feasible");
+        assert_eq!(*other.plan.q_start(), q_start, "pose {found}");
+        if found == 3 {
+            break;
+        }
+    }
+    assert_eq!(
+        found, 3,
+        "fewer poses than expected that the local solve misses"
+    );
+}

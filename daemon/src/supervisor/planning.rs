@@ -12,27 +12,32 @@ use mimic_sim::panda::{self, Arm, Vector7};
 use mimic_sim::{Data, Model};
 
 use crate::feasibility::{self, CheckedPlan, FeasibilityOptions, FeasibilityReport};
-use crate::ik::{Ik, IkStatus};
+use crate::global_ik::{GlobalIk, Tolerance};
 use crate::plan::{LinearPlan, Plan};
 use crate::pose::from_pose7;
 use crate::supervisor::condition::Prepared;
 use crate::supervisor::refusal::Refusal;
 use crate::supervisor::store::StoredSkill;
 
-/// IK iterations of the reachability check of a move's goal.
-const MOVE_REACH_ITERS: u32 = 300;
-/// Largest IK residual at which a move's goal counts as reachable: m, rad.
-const MOVE_REACH_TOL: (f64, f64) = (1e-3, 1e-2);
+/// Largest IK residual at which a move's goal counts as reachable.
+const MOVE_REACH_TOL: Tolerance = Tolerance {
+    pos_m: 1e-3,
+    rot_rad: 1e-2,
+};
 /// TCP speed of a move given no duration, m/s; it takes at least [`MOVE_MIN_DURATION_S`].
 const MOVE_SPEED_M_S: f64 = 0.1;
 /// Shortest move given no duration, s.
 const MOVE_MIN_DURATION_S: f64 = 0.5;
 /// Distance assumed for a move's default duration when no telemetry shows the TCP yet, m.
 const MOVE_UNKNOWN_DISTANCE_M: f64 = 0.3;
-/// IK iterations of a query that names none, and the most it may name.
-const IK_QUERY_ITERS: (u32, u32) = (500, 10_000);
-/// Residual at which an IK query counts as converged: m, rad.
-const IK_QUERY_TOL: (f64, f64) = (1e-6, 1e-5);
+/// The most iterations an IK query may name (one that names none gets the global solver's
+/// whole budget, [`GlobalIk::budget`]).
+const IK_QUERY_MAX_ITERS: u32 = 10_000;
+/// Residual at which an IK query counts as converged.
+pub const IK_QUERY_TOL: Tolerance = Tolerance {
+    pos_m: 1e-6,
+    rot_rad: 1e-5,
+};
 
 /// A run ready for the loop.
 #[derive(Debug)]
@@ -50,7 +55,7 @@ pub struct Planner {
     m: Model,
     d: Data,
     arm: Arm,
-    ik: Ik,
+    ik: GlobalIk,
     opts: FeasibilityOptions,
 }
 
@@ -61,7 +66,7 @@ impl Planner {
             .with_context(|| format!("loading {} for the feasibility check", scene.display()))?;
         let d = Data::new(&m).context("allocating MuJoCo data for the feasibility check")?;
         let arm = Arm::new(&m).context("binding the Panda for the feasibility check")?;
-        let ik = Ik::new(&m, &arm, opts.ik);
+        let ik = GlobalIk::new(&m, &arm, opts.global_ik, opts.ik.posture);
         Ok(Planner {
             m,
             d,
@@ -153,19 +158,17 @@ impl Planner {
                 "no telemetry yet to keep the current orientation; give qw,qx,qy,qz",
             ));
         };
-        // Reachability of the goal with the loop's IK, then the dry run of the whole line.
+        // Reachability of the goal (in any of the arm's configurations), then the dry run of
+        // the whole line with the loop's IK.
         let out = self.ik.solve(
             &self.m,
             &mut self.d,
             &target_pos,
             &target_quat,
             &current_q(last),
-            MOVE_REACH_ITERS,
+            MOVE_REACH_TOL,
         );
-        if out.residual_pos_m > MOVE_REACH_TOL.0
-            || out.residual_rot_rad > MOVE_REACH_TOL.1
-            || out.status == IkStatus::NonFinite
-        {
+        if !out.reached {
             return Err(Refusal::new(
                 RejectCode::Infeasible,
                 format!(
@@ -203,47 +206,66 @@ impl Planner {
     }
 
     /// Solves an IK query (seeded by the request or by the last telemetry sample `last`): the
-    /// answer, and why it is refused when the IK did not converge.
+    /// answer ([`answer_ik`]), and why it is refused when no configuration reaches the pose.
     pub fn solve_ik(
         &mut self,
         req: &IkParams,
         last: Option<&TelemetryMsg>,
     ) -> (IkResultMsg, Option<Refusal>) {
-        let (pos, quat) = from_pose7(&req.pose);
         let seed = if req.has_seed == 1 {
             Vector7::from(req.seed_q)
         } else {
             current_q(last)
         };
-        let iters = if req.max_iters == 0 {
-            IK_QUERY_ITERS.0
-        } else {
-            req.max_iters.min(IK_QUERY_ITERS.1)
-        };
-        let out = self
-            .ik
-            .solve(&self.m, &mut self.d, &pos, &quat, &seed, iters);
-        let converged =
-            out.residual_pos_m <= IK_QUERY_TOL.0 && out.residual_rot_rad <= IK_QUERY_TOL.1;
-        let result = IkResultMsg {
-            q: out.q.into(),
-            residual_pos_m: out.residual_pos_m,
-            residual_rot_rad: out.residual_rot_rad,
-            converged: u32::from(converged),
-            iterations: out.iterations,
-        };
-        let refusal = (!converged).then(|| {
+        let result = answer_ik(
+            &mut self.ik,
+            &self.m,
+            &mut self.d,
+            &req.pose,
+            &seed,
+            req.max_iters,
+        );
+        let refusal = (result.converged == 0).then(|| {
             Refusal::new(
                 RejectCode::IkFailed,
                 format!(
-                    "IK did not converge ({:?}): residual {:.3} mm, {:.4} rad",
-                    out.status,
-                    out.residual_pos_m * 1e3,
-                    out.residual_rot_rad
+                    "pose unreachable inside the joint limits: smallest residual {:.3} mm, {:.4} rad \
+                     after {} iterations",
+                    result.residual_pos_m * 1e3,
+                    result.residual_rot_rad,
+                    result.iterations
                 ),
             )
         });
         (result, refusal)
+    }
+}
+
+/// The answer to an IK query for `pose` (x, y, z, qw, qx, qy, qz) from `seed` with `ik` on model
+/// `m` (`d`: its scratch data): the global solve within [`IK_QUERY_TOL`], with at most
+/// `max_iters` iterations (0: the solver's whole budget). What the daemon answers and what
+/// `mimic ik --offline` prints.
+pub fn answer_ik(
+    ik: &mut GlobalIk,
+    m: &Model,
+    d: &mut Data,
+    pose: &[f64; 7],
+    seed: &Vector7,
+    max_iters: u32,
+) -> IkResultMsg {
+    let (pos, quat) = from_pose7(pose);
+    let budget = if max_iters == 0 {
+        ik.budget()
+    } else {
+        max_iters.min(IK_QUERY_MAX_ITERS)
+    };
+    let out = ik.solve_within(m, d, &pos, &quat, seed, IK_QUERY_TOL, budget);
+    IkResultMsg {
+        q: out.q.into(),
+        residual_pos_m: out.residual_pos_m,
+        residual_rot_rad: out.residual_rot_rad,
+        converged: u32::from(out.reached),
+        iterations: out.iterations,
     }
 }
 
