@@ -36,9 +36,9 @@ use mimic_shm_schema::domain::{Access, Domain, DomainError};
 use mimic_shm_schema::estop::{EStopError, EStopSegment};
 use mimic_shm_schema::{
     daemon_node_name, qos, run_flags, service_name, wake_service_name, CommandKind, CommandRequest,
-    CommandResponse, EventKind, EventMsg, ExecState, LoopStatsMsg, Name, RejectCode, RunResultMsg,
-    SchemaError, Service as Svc, SkillAck, SkillMessage, StatusMsg, TelemetryMsg, ViaPointMsg,
-    MAX_DIMS, MAX_VIA_POINTS,
+    CommandResponse, EventKind, EventMsg, ExecState, IkResultMsg, LoopStatsMsg, Name, RejectCode,
+    RunResultMsg, SchemaError, Service as Svc, SkillAck, SkillMessage, StatusMsg, TelemetryMsg,
+    ViaPointMsg, MAX_DIMS, MAX_VIA_POINTS,
 };
 use nalgebra::{Quaternion, UnitQuaternion};
 use serde::Serialize;
@@ -496,6 +496,31 @@ pub struct IkAnswer {
     pub converged: bool,
     /// Iterations used.
     pub iterations: u32,
+}
+
+/// The checked IK query for `pose` (x,y,z,qw,qx,qy,qz) from `seed_q` (`None`: the arm's current
+/// configuration), as [`DaemonClient::ik`] sends it.
+pub fn ik_request(pose: [f64; 7], seed_q: Option<[f64; 7]>) -> Result<CommandRequest, ClientError> {
+    let mut r = CommandRequest::new(0, CommandKind::Ik);
+    r.ik.pose = pose;
+    if let Some(q) = seed_q {
+        r.ik.seed_q = q;
+        r.ik.has_seed = 1;
+    }
+    r.validate()?;
+    Ok(r)
+}
+
+impl From<IkResultMsg> for IkAnswer {
+    fn from(ik: IkResultMsg) -> IkAnswer {
+        IkAnswer {
+            q: ik.q,
+            residual_pos_m: ik.residual_pos_m,
+            residual_rot_rad: ik.residual_rot_rad,
+            converged: ik.converged == 1,
+            iterations: ik.iterations,
+        }
+    }
 }
 
 /// How an e-stop went ([`emergency_stop`]).
@@ -1226,28 +1251,14 @@ impl DaemonClient {
         pose: [f64; 7],
         seed_q: Option<[f64; 7]>,
     ) -> Result<IkAnswer, ClientError> {
-        let mut r = CommandRequest::new(0, CommandKind::Ik);
-        r.ik.pose = pose;
-        if let Some(q) = seed_q {
-            r.ik.seed_q = q;
-            r.ik.has_seed = 1;
-        }
-        r.validate()?;
-        let resp = self.command_raw(r)?;
+        let resp = self.command_raw(ik_request(pose, seed_q)?)?;
         if resp.accepted == 0 && resp.reject_code() != RejectCode::IkFailed {
             return Err(ClientError::Rejected {
                 code: resp.reject_code(),
                 detail: resp.detail.to_string_lossy(),
             });
         }
-        let ik = resp.ik;
-        Ok(IkAnswer {
-            q: ik.q,
-            residual_pos_m: ik.residual_pos_m,
-            residual_rot_rad: ik.residual_rot_rad,
-            converged: ik.converged == 1,
-            iterations: ik.iterations,
-        })
+        Ok(IkAnswer::from(resp.ik))
     }
 
     /// Starts a new statistics window.

@@ -33,6 +33,9 @@ use serde::Deserialize;
 /// How many SCHED_FIFO levels the supervisor thread runs below the RT thread.
 pub const SUPERVISOR_PRIORITY_BELOW_RT: i32 = 10;
 
+/// The scene a daemon loads when neither its flags nor its file name one.
+pub const DEFAULT_SCENE: &str = "digits";
+
 /// SCHED_FIFO priority of the supervisor for an RT priority: lower than it, at least 1.
 pub fn supervisor_priority(rt_priority: i32) -> Option<i32> {
     let p = rt_priority - SUPERVISOR_PRIORITY_BELOW_RT;
@@ -192,7 +195,10 @@ impl DaemonConfig {
                 .instance
                 .or(file.instance)
                 .unwrap_or_else(|| "default".into()),
-            scene: cli.scene.or(file.scene).unwrap_or_else(|| "digits".into()),
+            scene: cli
+                .scene
+                .or(file.scene)
+                .unwrap_or_else(|| DEFAULT_SCENE.into()),
             clock: cli.clock.or(file.clock).unwrap_or(ClockArg::Realtime),
             rt_priority: cli.rt_priority.or(file.rt_priority),
             cpu: cli.cpu.or(file.cpu),

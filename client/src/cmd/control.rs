@@ -38,8 +38,9 @@ pub enum Command {
     Watch(WatchArgs),
     /// Record telemetry (every tick) to a CSV file.
     Record(RecordArgs),
-    /// Solve inverse kinematics for a TCP pose on the daemon's model (no motion).
-    Ik(IkArgs),
+    /// Solve inverse kinematics for a TCP pose on the daemon's model, or offline on the
+    /// project's model when no daemon serves the instance (no motion).
+    Ik(crate::cmd::ik::IkArgs),
     /// Measure the control loop over a window: wake-up latency, compute time, overruns.
     Jitter(JitterArgs),
 }
@@ -139,17 +140,6 @@ pub struct RecordArgs {
     pub seconds: f64,
 }
 
-/// `mimic ik`.
-#[derive(Debug, clap::Args)]
-pub struct IkArgs {
-    /// TCP pose x,y,z,qw,qx,qy,qz (metres, unit quaternion).
-    #[arg(long, allow_hyphen_values = true)]
-    pub pose: String,
-    /// Initial joint angles q1..q7 in radians (default: the arm's current configuration).
-    #[arg(long, allow_hyphen_values = true)]
-    pub seed_q: Option<String>,
-}
-
 /// `mimic jitter`.
 #[derive(Debug, clap::Args)]
 pub struct JitterArgs {
@@ -162,7 +152,8 @@ fn usage(msg: impl Into<String>) -> anyhow::Error {
     Exit::new(exit::UNAVAILABLE, msg).into()
 }
 
-fn numbers(text: &str, what: &str, n: &[usize]) -> anyhow::Result<Vec<f64>> {
+/// The comma-separated numbers of option `what`, `n` of them (one of the counts), all finite.
+pub(crate) fn numbers(text: &str, what: &str, n: &[usize]) -> anyhow::Result<Vec<f64>> {
     let v: Result<Vec<f64>, _> = text.split(',').map(|s| s.trim().parse::<f64>()).collect();
     let v = v.map_err(|_| {
         usage(format!(
@@ -232,7 +223,7 @@ pub fn to_exit(e: ClientError) -> anyhow::Error {
 }
 
 /// The daemon the global flags name.
-fn target(global: &Global) -> anyhow::Result<Target> {
+pub(crate) fn target(global: &Global) -> anyhow::Result<Target> {
     Target::in_group(&global.instance, global.group.as_deref()).map_err(to_exit)
 }
 
@@ -241,7 +232,8 @@ fn connect(global: &Global, ports: Ports) -> anyhow::Result<DaemonClient> {
     DaemonClient::connect_to(&target(global)?, ports, CONNECT_TIMEOUT).map_err(to_exit)
 }
 
-fn print_json(v: &serde_json::Value) {
+/// Prints `v` as one line of JSON on stdout.
+pub(crate) fn print_json(v: &serde_json::Value) {
     println!("{v}");
 }
 
@@ -258,7 +250,7 @@ pub fn run(command: &Command, global: &Global) -> anyhow::Result<()> {
         Command::Skills => skills(global),
         Command::Watch(a) => watch(a, global),
         Command::Record(a) => record(a, global),
-        Command::Ik(a) => ik(a, global),
+        Command::Ik(a) => crate::cmd::ik::run(a, global),
         Command::Jitter(a) => jitter(a, global),
     }
 }
@@ -724,40 +716,6 @@ fn record(a: &RecordArgs, global: &Global) -> anyhow::Result<()> {
             "wrote {rows} samples to {} ({gaps} gaps)",
             a.output.display()
         );
-    }
-    Ok(())
-}
-
-fn ik(a: &IkArgs, global: &Global) -> anyhow::Result<()> {
-    let p = numbers(&a.pose, "--pose", &[7])?;
-    let seed = match &a.seed_q {
-        Some(s) => {
-            let q = numbers(s, "--seed-q", &[7])?;
-            let mut out = [0.0; 7];
-            out.copy_from_slice(&q);
-            Some(out)
-        }
-        None => None,
-    };
-    let mut pose = [0.0; 7];
-    pose.copy_from_slice(&p);
-    let mut client = connect(global, Ports::COMMANDS)?;
-    let ans = client.ik(pose, seed).map_err(to_exit)?;
-    if global.json {
-        print_json(&serde_json::to_value(ans)?);
-    } else {
-        let q: Vec<String> = ans.q.iter().map(|v| format!("{v:.6}")).collect();
-        println!(
-            "q = {}  (residual {:.2e} m, {:.2e} rad, {} iterations{})",
-            q.join(","),
-            ans.residual_pos_m,
-            ans.residual_rot_rad,
-            ans.iterations,
-            if ans.converged { "" } else { ", NOT converged" }
-        );
-    }
-    if !ans.converged {
-        return Err(Exit::new(exit::REJECTED, "IK did not converge for that pose").into());
     }
     Ok(())
 }

@@ -3,6 +3,7 @@
 pub mod control;
 pub mod demo;
 pub mod fk;
+pub mod ik;
 pub mod learn;
 pub mod sim;
 pub mod synth;
