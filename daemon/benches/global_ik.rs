@@ -207,7 +207,7 @@ fn main() {
             serde_json::json!({
                 "poses": a.poses, "seed": a.seed, "tolerance": {"pos_m": TOL.pos_m, "rot_rad": TOL.rot_rad},
                 "global": ours.json(), "local_500": old.json(), "unreachable_reported": unreachable.json(),
-                "max_attempts_used": attempts_max, "config": gcfg,
+                "max_attempts_used": attempts_max, "config": gcfg, "seed_q": panda::HOME_Q,
             })
         );
     } else {

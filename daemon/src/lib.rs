@@ -20,7 +20,8 @@
 //!   ([`mimic_shm_schema::estop`]) every tick.
 //! - Shared: [`protocol`] is what the thread and the supervisor exchange; a [`plan`] is what the
 //!   thread executes, and only [`feasibility`] makes one executable; [`ik`] and [`limits`] serve
-//!   the loop and the dry run alike; [`pose`] is the 7-value pose layout; [`config`] the daemon's
+//!   the loop and the dry run alike; [`global_ik`] solves the poses nobody tracks yet (a start
+//!   the loop's IK misses from its seed, a move's goal, an IK query), off the real-time thread; [`pose`] is the 7-value pose layout; [`config`] the daemon's
 //!   configuration file.
 //!
 //! The robot is bound once per model: [`mimic_sim::panda::Arm`] (addresses and joint ranges),
