@@ -19,8 +19,10 @@
 //! - E-stops bypass the supervisor: the RT loop reads the e-stop line
 //!   ([`mimic_shm_schema::estop`]) every tick.
 //! - Shared: [`protocol`] is what the thread and the supervisor exchange; a [`plan`] is what the
-//!   thread executes, and only [`feasibility`] makes one executable; [`ik`], [`limits`] and [`motion`] (Ruckig) serve
-//!   the loop and the dry run alike; the 7-value pose layout is [`mimic_sim::pose`]; [`config`] the daemon's
+//!   thread executes, and only [`feasibility`] makes one executable; [`ik`], [`limits`] and
+//!   [`motion`] (Ruckig) serve the loop and the dry run alike; [`global_ik`] solves the poses
+//!   nobody tracks yet (a start the loop's IK misses from its seed, a move's goal, an IK query),
+//!   off the real-time thread; the 7-value pose layout is [`mimic_sim::pose`]; [`config`] the daemon's
 //!   configuration file.
 //!
 //! The robot is bound once per model: [`mimic_sim::panda::Arm`] (addresses and joint ranges),
@@ -29,6 +31,7 @@
 
 pub mod config;
 pub mod feasibility;
+pub mod global_ik;
 pub mod ik;
 pub mod limits;
 pub mod motion;
