@@ -225,40 +225,50 @@ fn an_estop_overtakes_slow_requests_and_a_full_planner_refuses() {
     let d = Daemon::spawn("realtime", "slow");
     let inst = d.instance.clone();
     let mut c = d.client();
-    let run_id = start_long_move(&mut c);
-
-    // Seven IK queries at once, each asking for as many iterations as it may (clamped to
-    // 10 000) towards a pose out of reach, so each one runs them all (twice: with and without
-    // the posture task): about 50 ms of work each on the development VM.
-    let go = Arc::new(Barrier::new(8));
-    let queries: Vec<_> = (0..7)
+    // Slow planner work: a run of ten minutes, whose dry run replays all 600 000 ticks with the
+    // loop's IK (seconds of work); IK queries sent after it wait behind it on the planner.
+    let (skill, _) = lasa_skill("Angle", "long", 0.08, 600.0);
+    c.push(&skill).expect("push");
+    let ask = |inst: &str, req: CommandRequest| -> (Instant, CommandResponse) {
+        let mut k = DaemonClient::connect(inst, Duration::from_secs(10)).unwrap();
+        k.request_timeout = Duration::from_secs(120);
+        let resp = k.command_raw(req).expect("an answer");
+        (Instant::now(), resp)
+    };
+    let run = {
+        let inst = inst.clone();
+        let req = RunRequest::new("long").to_wire(0).expect("run request");
+        std::thread::spawn(move || ask(&inst, req))
+    };
+    // The run request reaches the planner first (well under 200 ms), then six IK queries
+    // towards a pose out of reach: some queue behind the dry run, the rest find the queue full.
+    std::thread::sleep(Duration::from_millis(200));
+    let go = Arc::new(Barrier::new(7));
+    let queries: Vec<_> = (0..6)
         .map(|_| {
             let (go, inst) = (go.clone(), inst.clone());
-            std::thread::spawn(move || -> (Instant, CommandResponse) {
-                let mut k = DaemonClient::connect(&inst, Duration::from_secs(10)).unwrap();
-                k.request_timeout = Duration::from_secs(120);
+            std::thread::spawn(move || {
                 let mut r = CommandRequest::new(0, CommandKind::Ik);
                 r.ik.pose = [3.0, 0.0, 0.3, 0.0, 1.0, 0.0, 0.0];
                 r.ik.max_iters = u32::MAX;
                 go.wait();
-                let resp = k.command_raw(r).expect("an answer");
-                (Instant::now(), resp)
+                ask(&inst, r)
             })
         })
         .collect();
     go.wait();
-    // Once the queries have arrived (well under 5 ms), the daemon is in the middle of the
-    // first one and the others wait. A status request and an e-stop, from this process (no
-    // process start-up time blurs the order):
-    std::thread::sleep(Duration::from_millis(5));
+    std::thread::sleep(Duration::from_millis(20));
+    // A status request and an e-stop, from this process (no process start-up time blurs the
+    // order), while the planner is in the middle of the dry run.
     c.status().expect("status");
     let status_done = Instant::now();
-    c.estop().expect("e-stop");
+    let estop = c.estop().expect("e-stop");
     let estop_done = Instant::now();
+    let run = run.join().unwrap();
     let answers: Vec<(Instant, CommandResponse)> =
         queries.into_iter().map(|q| q.join().unwrap()).collect();
 
-    // Neither waited for the IK work: both were done before the first query was answered.
+    // Neither waited for the planner: both were done before its first answer (the run's).
     let worked: Vec<&(Instant, CommandResponse)> = answers
         .iter()
         .filter(|(_, r)| r.reject_code() != RejectCode::Busy)
@@ -266,12 +276,24 @@ fn an_estop_overtakes_slow_requests_and_a_full_planner_refuses() {
     let first_answer = worked
         .iter()
         .map(|(t, _)| *t)
+        .chain([run.0])
         .min()
-        .expect("answered queries");
-    assert!(status_done < first_answer, "status waited for an IK query");
+        .expect("answers");
+    assert!(status_done < first_answer, "status waited for the planner");
     assert!(
         estop_done < first_answer,
-        "the e-stop waited for an IK query"
+        "the e-stop waited for the planner"
+    );
+    assert!(!estop.stopped_motion, "{estop:?}");
+    // The e-stop came in while the run was being checked: it is not started.
+    assert_eq!(run.1.accepted, 0);
+    assert!(
+        run.1
+            .detail
+            .to_string_lossy()
+            .contains("arrived while the motion was being checked"),
+        "{}",
+        run.1.detail.to_string_lossy()
     );
     for (_, r) in &worked {
         assert_eq!(
@@ -280,7 +302,7 @@ fn an_estop_overtakes_slow_requests_and_a_full_planner_refuses() {
             "{}",
             r.detail.to_string_lossy()
         );
-        assert_eq!(r.ik.iterations, 10_000);
+        assert!(r.ik.iterations <= 10_000, "{}", r.ik.iterations);
     }
     // The planner takes a bounded number of jobs; the rest is refused at once, with the reason.
     let busy: Vec<String> = answers
@@ -288,12 +310,14 @@ fn an_estop_overtakes_slow_requests_and_a_full_planner_refuses() {
         .filter(|(_, r)| r.reject_code() == RejectCode::Busy)
         .map(|(_, r)| r.detail.to_string_lossy())
         .collect();
-    assert!(!busy.is_empty(), "seven slow queries at once: none refused");
+    assert!(
+        !busy.is_empty(),
+        "six queries behind a dry run: none refused"
+    );
     assert!(
         busy.iter().all(|b| b.contains("planner is busy")),
         "{busy:?}"
     );
-    assert_stopped(&mut c, run_id);
 }
 
 #[test]
