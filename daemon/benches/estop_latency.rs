@@ -22,6 +22,8 @@
 //! `MIMIC_BENCH_DAEMON_ARGS` (e.g. `--rt-priority 80 --cpu 1`), `MIMIC_BENCH_SAMPLES` sets the
 //! samples per condition (default 100).
 
+mod common;
+
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -232,22 +234,9 @@ fn main() {
     if let Some(i) = args.iter().position(|a| a == "--flood") {
         flood(&args[i + 1]);
     }
-    let exe = std::env::current_exe().unwrap();
-    let dir = exe.parent().and_then(|p| p.parent()).unwrap().to_path_buf();
-    let mimicd = dir.join("mimicd");
-    if !mimicd.exists() {
-        let st = Command::new(env!("CARGO"))
-            .args([
-                "build",
-                "--release",
-                "-p",
-                "mimic-daemon",
-                "--bin",
-                "mimicd",
-            ])
-            .status();
-        assert!(st.is_ok_and(|s| s.success()), "could not build mimicd");
-    }
+    // The flooding processes are this binary again.
+    let exe = std::env::current_exe().expect("benchmark executable path");
+    let mimicd = common::mimicd();
     let samples: usize = std::env::var("MIMIC_BENCH_SAMPLES")
         .ok()
         .and_then(|v| v.parse().ok())

@@ -8,6 +8,8 @@
 //! `MIMIC_BENCH_DAEMON_ARGS="--rt-priority 80 --cpu 1"` (RT thread SCHED_FIFO 80 on CPU 1,
 //! supervisor SCHED_FIFO 70 on another CPU); the flags used are printed with the results.
 
+mod common;
+
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -154,22 +156,7 @@ fn baseline_services(node: &Node<Ipc>, base: &str) -> (CommandsFactory, Telemetr
 
 fn main() {
     set_log_level_from_env_or(LogLevel::Error);
-    let exe = std::env::current_exe().unwrap();
-    let dir = exe.parent().and_then(|p| p.parent()).unwrap().to_path_buf();
-    let mimicd = dir.join("mimicd");
-    if !mimicd.exists() {
-        let st = Command::new(env!("CARGO"))
-            .args([
-                "build",
-                "--release",
-                "-p",
-                "mimic-daemon",
-                "--bin",
-                "mimicd",
-            ])
-            .status();
-        assert!(st.is_ok_and(|s| s.success()), "could not build mimicd");
-    }
+    let mimicd = common::mimicd();
     let instance = format!("bench-{}", std::process::id());
     let extra = std::env::var("MIMIC_BENCH_DAEMON_ARGS").unwrap_or_default();
     let child = Command::new(&mimicd)

@@ -19,6 +19,7 @@ use mimic_sim::panda::{self, Arm, JacobianScratch, Matrix6x7, Vector7};
 use mimic_sim::{Data, Model};
 use nalgebra::{UnitQuaternion, Vector3, Vector6};
 
+use crate::ik::pose_error;
 use crate::limits::JointLimits;
 
 /// 7×7 joint-space matrix (the Gauss–Newton Hessian).
@@ -310,9 +311,7 @@ impl GlobalIk {
         q: &Vector7,
     ) -> (Vector6<f64>, f64) {
         let (p, r) = self.arm.tcp_pose_at(m, d, q);
-        let ep = target_pos - p;
-        let er = (target_quat * r.inverse()).scaled_axis();
-        let e = Vector6::new(ep.x, ep.y, ep.z, er.x, er.y, er.z);
+        let e = pose_error(target_pos, target_quat, &p, &r);
         (e, e.norm_squared())
     }
 

@@ -264,9 +264,8 @@ impl Ik {
         let mut blocked = None;
         loop {
             let (p, r) = self.arm.tcp_pose_at(m, d, &q);
-            let ep = target_pos - p;
-            let er = (target_quat * r.inverse()).scaled_axis();
-            let (rp, rr) = (ep.norm(), er.norm());
+            let e = pose_error(target_pos, target_quat, &p, &r);
+            let (rp, rr) = (e.fixed_rows::<3>(0).norm(), e.fixed_rows::<3>(3).norm());
             let converged = rp <= tol.0 && rr <= tol.1;
             if converged || iters >= max_iters {
                 let at_limit = enforce_limits
@@ -308,7 +307,6 @@ impl Ik {
                     blocked: None,
                 };
             }
-            let e = Vector6::new(ep.x, ep.y, ep.z, er.x, er.y, er.z);
             // Active set for the position limits: a joint whose step would cross its bound is
             // moved onto the bound and removed from the task, and the step is recomputed with
             // the remaining joints (at most 7 passes; each one locks at least one joint).
@@ -433,6 +431,19 @@ fn better(a: IkOutput, b: IkOutput) -> IkOutput {
     } else {
         a
     }
+}
+
+/// The 6-D error that takes the actual pose (`p`, `r`) to the target: position difference, then
+/// the rotation vector of `target · r⁻¹` (world frame). The quantity every IK here drives to zero.
+pub fn pose_error(
+    target_pos: &Vector3<f64>,
+    target_quat: &UnitQuaternion<f64>,
+    p: &Vector3<f64>,
+    r: &UnitQuaternion<f64>,
+) -> Vector6<f64> {
+    let ep = target_pos - p;
+    let er = (target_quat * r.inverse()).scaled_axis();
+    Vector6::new(ep.x, ep.y, ep.z, er.x, er.y, er.z)
 }
 
 /// Position and orientation residuals between a target and an actual pose.
