@@ -11,6 +11,7 @@
 //!
 //! Run: `cargo bench -p mimic-daemon --bench global_ik [-- --poses N --seed S --write-poses F --json]`.
 
+use mimic_daemon::global_ik::SplitMix64;
 use std::io::Write;
 use std::time::Instant;
 
@@ -70,18 +71,6 @@ fn args() -> Args {
     a
 }
 
-/// SplitMix64 for the poses.
-struct Rng(u64);
-impl Rng {
-    fn unit(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
-
 struct Figures {
     solved: usize,
     total: usize,
@@ -127,7 +116,7 @@ fn main() {
     let margin = gcfg.limit_margin_rad;
     let home = Vector7::from(panda::HOME_Q);
 
-    let mut rng = Rng(a.seed);
+    let mut rng = SplitMix64(a.seed);
     let mut poses: Vec<(Vector7, Vector3<f64>, UnitQuaternion<f64>)> = Vec::new();
     for _ in 0..a.poses {
         let q = Vector7::from_fn(|i, _| {
@@ -188,7 +177,7 @@ fn main() {
         total: 0,
         ms: Vec::new(),
     };
-    let mut rng = Rng(a.seed ^ 0xdead_beef);
+    let mut rng = SplitMix64(a.seed ^ 0xdead_beef);
     for _ in 0..50 {
         let dir = Vector3::new(rng.unit() - 0.5, rng.unit() - 0.5, rng.unit() - 0.5).normalize();
         let p = Vector3::new(0.0, 0.0, 0.333) + dir * (1.2 + rng.unit());

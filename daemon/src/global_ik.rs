@@ -460,16 +460,23 @@ fn wrap_into(v: f64, lo: f64, hi: f64) -> f64 {
     }
 }
 
-/// SplitMix64: the restarts' deterministic pseudo-random sequence.
-struct SplitMix64(u64);
+/// SplitMix64: the restarts' deterministic pseudo-random sequence (also what the IK tests and
+/// benchmarks draw their configurations from), seeded by its state.
+#[derive(Clone, Debug)]
+pub struct SplitMix64(pub u64);
 
 impl SplitMix64 {
     /// The next number, uniform in [0, 1).
-    fn unit(&mut self) -> f64 {
+    pub fn unit(&mut self) -> f64 {
         self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
         let mut z = self.0;
         z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
         z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
         ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// The next number, uniform in [lo, hi).
+    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.unit()
     }
 }

@@ -298,14 +298,8 @@ fn a_start_the_local_solve_misses_from_home_is_found_and_the_same_wherever_the_a
     let home = Vector7::from(panda::HOME_Q);
     // Poses of configurations well inside the limits and over the table, that the loop's own
     // solve from home (what phase 0 was solved with alone) does not reach.
-    let mut state = 0x5eed_u64;
-    let mut unit = move || {
-        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut rng = mimic_daemon::global_ik::SplitMix64(0x5eed);
+    let mut unit = move || rng.unit();
     let mut found = 0;
     for _ in 0..2000 {
         let q = Vector7::from_fn(|i, _| {

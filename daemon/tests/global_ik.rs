@@ -2,6 +2,7 @@
 //! `home` within 1 mm / 0.01 rad inside the limits, answers that do not depend on anything but
 //! the request, unreachable poses reported with their residual.
 
+use mimic_daemon::global_ik::SplitMix64;
 use mimic_daemon::global_ik::{GlobalIk, GlobalIkConfig, Tolerance};
 use mimic_daemon::ik::{Ik, IkConfig};
 use mimic_daemon::limits::JointLimits;
@@ -13,21 +14,6 @@ const TOL: Tolerance = Tolerance {
     pos_m: 1e-3,
     rot_rad: 1e-2,
 };
-
-/// SplitMix64: a tiny seeded generator so the test needs no extra crates.
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.next()
-    }
-}
 
 fn setup() -> (Model, Data, Arm, GlobalIk) {
     let m = Model::from_xml(scene_path("panda").expect("scene")).expect("model");
@@ -47,7 +33,7 @@ fn random_poses(
     margin: f64,
 ) -> Vec<(Vector7, Vector3<f64>, UnitQuaternion<f64>)> {
     let limits = JointLimits::of(arm);
-    let mut rng = Rng(seed);
+    let mut rng = SplitMix64(seed);
     (0..n)
         .map(|_| {
             let q = Vector7::from_fn(|i, _| {

@@ -1,25 +1,11 @@
 //! IK on the project's Panda model (real MuJoCo): random reachable poses, limits, singularities.
 
+use mimic_daemon::global_ik::SplitMix64;
 use mimic_daemon::ik::{Ik, IkConfig, IkStatus};
 use mimic_daemon::limits::JointLimits;
 use mimic_sim::panda::{self, Arm, Vector7};
 use mimic_sim::{scene_path, Data, Model};
 use nalgebra::{UnitQuaternion, Vector3};
-
-/// SplitMix64: a tiny seeded generator so the test needs no extra crates.
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.next()
-    }
-}
 
 fn setup() -> (Model, Data, Ik) {
     let m = Model::from_xml(scene_path("panda").expect("scene")).expect("model");
@@ -34,7 +20,7 @@ fn random_reachable_poses_converge_to_micrometres() {
     let (m, mut d, mut ik) = setup();
     let limits = JointLimits::of(ik.arm());
     assert_eq!(limits, *ik.limits());
-    let mut rng = Rng(7);
+    let mut rng = SplitMix64(7);
     let mut worst = (0.0f64, 0.0f64);
     for trial in 0..100 {
         let q_true =

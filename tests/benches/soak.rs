@@ -16,12 +16,14 @@
 
 #[path = "../tests/daemon_common/mod.rs"]
 mod daemon_common;
+#[path = "../../daemon/benches/common/mod.rs"]
+mod bench_common;
 
 use std::collections::BTreeMap;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use daemon_common::{bin_dir, lasa_skill, unique_instance, Daemon};
+use daemon_common::{lasa_skill, unique_instance, Daemon};
 use mimic_client::ipc::{ClientError, DaemonClient, RunRequest};
 
 /// One request of the soak's cycle: a skill and, for a seeded sample, its seed.
@@ -75,24 +77,8 @@ fn rss_bytes(pid: i32) -> u64 {
         .map_or(0, |kb| kb * 1024)
 }
 
-fn ensure_release_daemon() {
-    if !bin_dir().join("mimicd").exists() {
-        let st = Command::new(env!("CARGO"))
-            .args([
-                "build",
-                "--release",
-                "-p",
-                "mimic-daemon",
-                "--bin",
-                "mimicd",
-            ])
-            .status();
-        assert!(st.is_ok_and(|s| s.success()), "could not build mimicd");
-    }
-}
-
 fn spawn_daemon(clock: &str) -> Daemon {
-    let mut cmd = Command::new(bin_dir().join("mimicd"));
+    let mut cmd = Command::new(bench_common::mimicd());
     let extra = std::env::var("MIMIC_BENCH_DAEMON_ARGS").unwrap_or_default();
     cmd.args(extra.split_whitespace());
     let instance = unique_instance(&format!("soak-{clock}"));
@@ -154,7 +140,6 @@ impl Drop for Stress {
 
 fn main() {
     // `cargo bench` passes `--bench`; nothing else is taken.
-    ensure_release_daemon();
     let seconds = env_u64("MIMIC_SOAK_SECONDS").unwrap_or(600);
     let cores = std::thread::available_parallelism().map_or(2, |n| n.get() as u64);
     let workers = env_u64("MIMIC_SOAK_STRESS").unwrap_or(cores);
