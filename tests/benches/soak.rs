@@ -14,10 +14,10 @@
 //! `MIMIC_SOAK_STRESS` the stress-ng CPU workers (default: one per core, 0 for none),
 //! `MIMIC_BENCH_DAEMON_ARGS` adds daemon flags (e.g. `--rt-priority 80 --cpu 1`).
 
-#[path = "../tests/daemon_common/mod.rs"]
-mod daemon_common;
 #[path = "../../daemon/benches/common/mod.rs"]
 mod bench_common;
+#[path = "../tests/daemon_common/mod.rs"]
+mod daemon_common;
 
 use std::collections::BTreeMap;
 use std::process::{Child, Command, Stdio};
