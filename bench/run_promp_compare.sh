@@ -32,9 +32,13 @@ while [ $# -gt 0 ]; do
         *) args+=("$1"); shift ;;
     esac
 done
-if ! "$PY" -c 'import movement_primitives, numpy, scipy' 2>/dev/null; then
-    echo "installing movement_primitives numpy scipy with pip" >&2
-    "$PY" -m pip install --quiet movement_primitives numpy scipy
+# The peer's versions, pinned (the ones the README's figures were measured with).
+MP_VERSION=0.9.1
+NUMPY_VERSION=2.4.6
+SCIPY_VERSION=1.17.1
+if ! "$PY" -c "import sys; from importlib.metadata import version as v; sys.exit((v('movement_primitives'), v('numpy'), v('scipy')) != ('$MP_VERSION', '$NUMPY_VERSION', '$SCIPY_VERSION'))" 2>/dev/null; then
+    echo "installing movement_primitives==$MP_VERSION numpy==$NUMPY_VERSION scipy==$SCIPY_VERSION with pip" >&2
+    "$PY" -m pip install --quiet "movement_primitives==$MP_VERSION" "numpy==$NUMPY_VERSION" "scipy==$SCIPY_VERSION"
 fi
 # Single-threaded BLAS by default, like the Rust side (override by exporting these).
 export OPENBLAS_NUM_THREADS=${OPENBLAS_NUM_THREADS:-1} OMP_NUM_THREADS=${OMP_NUM_THREADS:-1} MKL_NUM_THREADS=${MKL_NUM_THREADS:-1}
