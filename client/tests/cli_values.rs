@@ -118,3 +118,23 @@ fn negative_coordinates_reach_the_parser() {
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(err.contains("no mimicd serves instance"), "{err}");
 }
+
+#[test]
+fn watch_and_record_refuse_a_zero_negative_or_nan_length_before_connecting() {
+    for s in ["0", "-1", "NaN", "inf"] {
+        let out = mimic(&["watch", "--seconds", s]);
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(2), "--seconds {s}: {err}");
+        assert!(
+            err.contains("--seconds must be a positive number"),
+            "--seconds {s}: {err}"
+        );
+        let out = mimic(&["record", "-o", "never-written.csv", "--seconds", s]);
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(2), "--seconds {s}: {err}");
+        assert!(
+            err.contains("--seconds must be a positive number"),
+            "--seconds {s}: {err}"
+        );
+    }
+}

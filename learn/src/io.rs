@@ -681,7 +681,9 @@ pub fn read_pose_csv(path: &Path) -> Result<Vec<RawDemo>, LearnError> {
     Ok(demos)
 }
 
-/// The tool pointing straight down: a rotation of π about x (tool z = −world z).
+/// The tool pointing straight down: a rotation of π about x (tool z = −world z, fingers closing
+/// along world y), the arm's home orientation in both scenes. The one definition; the client and
+/// the tests convert it.
 pub const TOOL_DOWN: DQuat = DQuat::from_xyzw(1.0, 0.0, 0.0, 0.0);
 
 /// Reads a LASA handwriting CSV (`demo,t,x_mm,y_mm`): millimetres → metres, z = 0, tool down.

@@ -7,6 +7,10 @@ use std::path::{Path, PathBuf};
 use nalgebra::{DMatrix, DVector, UnitQuaternion};
 use serde::{Deserialize, Serialize};
 
+use mimic_shm_schema::{
+    is_motion_duration, is_name_char, MAX_DURATION_S, MAX_NAME_LEN, MIN_DURATION_S,
+};
+
 use crate::model::min_eigenvalue;
 use crate::{Basis, ProMp, SymmetricMatrix, MAX_BASIS, MAX_DIMS};
 
@@ -66,19 +70,16 @@ pub enum SkillError {
     },
 }
 
-/// The rule for skill names: 1..=63 bytes of `[A-Za-z0-9_.-]` (so a name fits the IPC schema and
+/// The rule for skill names: 1..=63 bytes of [`is_name_char`] (so a name fits the IPC schema and
 /// any file system). `Err` says what is wrong.
 pub fn check_name(name: &str) -> Result<(), String> {
-    if name.is_empty() || name.len() > 63 {
+    if name.is_empty() || name.len() > MAX_NAME_LEN {
         return Err(format!(
-            "{name:?}: length {} outside 1..=63 bytes",
+            "{name:?}: length {} outside 1..={MAX_NAME_LEN} bytes",
             name.len()
         ));
     }
-    if let Some(ch) = name
-        .chars()
-        .find(|c| !(c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.')))
-    {
+    if let Some(ch) = name.chars().find(|&c| !is_name_char(c)) {
         return Err(format!(
             "{name:?}: character {ch:?} not allowed; use letters, digits, '_', '-', '.'"
         ));
@@ -276,7 +277,8 @@ pub struct SkillFile {
     pub sigma_w: Vec<Vec<f64>>,
     /// Observation noise, `dims.len()` rows of `dims.len()`.
     pub sigma_y: Vec<Vec<f64>>,
-    /// Nominal execution duration in seconds (phase 0→1), > 0.
+    /// Nominal execution duration in seconds (phase 0→1), within the daemon's motion limits
+    /// ([`is_motion_duration`]).
     pub duration_s: f64,
     /// Reference orientation `R_ref` as a unit quaternion `[w, x, y, z]`.
     pub reference_orientation_wxyz: [f64; 4],
@@ -433,11 +435,11 @@ impl SkillFile {
         }
         check_matrix("sigma_w", &self.sigma_w, d)?;
         check_matrix("sigma_y", &self.sigma_y, dims)?;
-        if !(self.duration_s.is_finite() && self.duration_s > 0.0) {
+        if !is_motion_duration(self.duration_s) {
             return Err(invalid(
                 "duration_s",
                 format!(
-                    "{} is not a positive finite number of seconds",
+                    "{} s is outside the executable {MIN_DURATION_S}–{MAX_DURATION_S} s",
                     self.duration_s
                 ),
             ));

@@ -125,7 +125,13 @@ fn each_malformed_field_is_named() {
     expect_invalid(&s, "name", "not allowed");
     let mut s = good.clone();
     s.duration_s = 0.0;
-    expect_invalid(&s, "duration_s", "positive");
+    expect_invalid(&s, "duration_s", "outside the executable");
+    // The daemon's motion limits are the file's: 0.01 s or 2 h would be refused at push.
+    for bad in [0.01, 7200.0, f64::NAN] {
+        let mut s = good.clone();
+        s.duration_s = bad;
+        expect_invalid(&s, "duration_s", "0.05–3600 s");
+    }
     let mut s = good.clone();
     s.reference_orientation_wxyz = [1.0, 1.0, 0.0, 0.0];
     expect_invalid(&s, "reference_orientation_wxyz", "unit quaternion");

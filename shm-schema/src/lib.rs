@@ -117,13 +117,20 @@ pub fn daemon_node_name(instance: &str) -> String {
     format!("mimicd/{instance}")
 }
 
-/// Checks an instance name: 1–63 bytes of `[A-Za-z0-9_.-]` (it becomes part of file names).
+/// The characters of instance and skill names, `[A-Za-z0-9_.-]`: names become parts of file
+/// and service names.
+pub fn is_name_char(c: char) -> bool {
+    c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.')
+}
+
+/// The longest instance or skill name in bytes (it fits a [`text::Name`] with its NUL).
+pub const MAX_NAME_LEN: usize = NAME_CAP - 1;
+
+/// Checks an instance name: 1–63 bytes of [`is_name_char`] (it becomes part of file names).
 pub fn validate_instance(instance: &str) -> Result<(), SchemaError> {
     let ok = !instance.is_empty()
-        && instance.len() < NAME_CAP
-        && instance
-            .bytes()
-            .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-' || b == b'.');
+        && instance.len() <= MAX_NAME_LEN
+        && instance.chars().all(is_name_char);
     if ok {
         Ok(())
     } else {

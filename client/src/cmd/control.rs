@@ -148,7 +148,7 @@ pub struct GripperArgs {
 #[derive(Debug, clap::Args)]
 pub struct WatchArgs {
     /// Stop after this many seconds (default: until interrupted).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub seconds: Option<f64>,
 }
 
@@ -159,7 +159,7 @@ pub struct RecordArgs {
     #[arg(short, long)]
     pub output: std::path::PathBuf,
     /// Recording length in seconds of wall-clock time.
-    #[arg(long, default_value_t = 5.0)]
+    #[arg(long, default_value_t = 5.0, allow_negative_numbers = true)]
     pub seconds: f64,
 }
 
@@ -167,7 +167,7 @@ pub struct RecordArgs {
 #[derive(Debug, clap::Args)]
 pub struct JitterArgs {
     /// Length of the measurement window.
-    #[arg(long, default_value_t = 2.0)]
+    #[arg(long, default_value_t = 2.0, allow_negative_numbers = true)]
     pub seconds: f64,
 }
 
@@ -648,11 +648,16 @@ fn forget(a: &ForgetArgs, global: &Global) -> anyhow::Result<()> {
 }
 
 fn watch(a: &WatchArgs, global: &Global) -> anyhow::Result<()> {
+    if let Some(s) = a.seconds {
+        if !(s.is_finite() && s > 0.0) {
+            return Err(usage("--seconds must be a positive number"));
+        }
+    }
     let client = connect(global, Ports::TELEMETRY)?;
     let stream = client.subscribe_telemetry(256).map_err(to_exit)?;
     let end = a
         .seconds
-        .map(|s| Instant::now() + Duration::from_secs_f64(s.max(0.0)));
+        .map(|s| Instant::now() + Duration::from_secs_f64(s));
     let mut next = Instant::now();
     let mut latest = None;
     let mut last_data = Instant::now();

@@ -208,7 +208,7 @@ fn skill_name(args: &Args) -> anyhow::Result<String> {
                 s.to_string_lossy()
                     .chars()
                     .map(|c| {
-                        if c.is_ascii_alphanumeric() || "_.-".contains(c) {
+                        if mimic_shm_schema::is_name_char(c) {
                             c
                         } else {
                             '_'

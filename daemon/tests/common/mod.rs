@@ -54,9 +54,10 @@ pub fn lasa_xyz(shape: &str, demo: u32, size_m: f64, centre: (f64, f64), z: f64)
         .collect()
 }
 
-/// The TCP orientation of `home` (tool pointing straight down).
+/// The TCP orientation of `home` (tool pointing straight down, [`mimic_learn::io::TOOL_DOWN`]).
 pub fn tool_down() -> UnitQuaternion<f64> {
-    UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0)
+    let q = mimic_learn::io::TOOL_DOWN;
+    UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q.w, q.x, q.y, q.z))
 }
 
 /// A 3-D (position) plan fitted with 18 basis functions to a LASA demo, drawn 0.7 mm above

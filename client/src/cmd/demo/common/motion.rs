@@ -45,9 +45,10 @@ pub struct Executed {
 }
 
 /// The tool pointing straight down, fingers closing along the world y axis: the arm's home
-/// orientation in both scenes.
+/// orientation in both scenes ([`mimic_learn::io::TOOL_DOWN`] as a nalgebra quaternion).
 pub fn tool_down() -> UnitQuaternion<f64> {
-    UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(0.0, 1.0, 0.0, 0.0))
+    let q = mimic_learn::io::TOOL_DOWN;
+    UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q.w, q.x, q.y, q.z))
 }
 
 /// Start pose (wire layout, [`mimic_sim::pose`]) of a ProMP's mean at phase 0, shifted by `offset`.
