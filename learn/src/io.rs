@@ -1,5 +1,6 @@
-//! Readers: the recording folder format (see `learn/README.md`), the pose CSV and the LASA CSV.
-//! Every error names the file and the line or frame.
+//! Readers: the recording folder format (see `learn/README.md`), the pose CSV, TCP poses from
+//! an MCAP file (mimic's recordings, ROS 2 bags) and the LASA CSV. Every error names the file
+//! and the line, frame or topic.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -658,27 +659,98 @@ pub fn read_pose_csv(path: &Path) -> Result<Vec<RawDemo>, LearnError> {
             for (o, c) in v.iter_mut().zip(cols) {
                 *o = csv.num(path, *line, f, c)?;
             }
-            let q = DQuat::from_xyzw(v[5], v[6], v[7], v[4]);
-            let n = q.length();
-            if !(0.5..=1.5).contains(&n) {
-                return Err(LearnError::at_line(
-                    path,
-                    *line,
-                    format!("quaternion (qw,qx,qy,qz) has norm {n:.3}; expected a unit quaternion"),
-                ));
-            }
+            let rotation = unit_rotation(DQuat::from_xyzw(v[5], v[6], v[7], v[4]))
+                .map_err(|m| LearnError::at_line(path, *line, m))?;
             rows.push((
                 *line,
                 v[0],
                 Pose {
                     position: DVec3::new(v[1], v[2], v[3]),
-                    rotation: q / n,
+                    rotation,
                 },
             ));
         }
         demos.push(demo_from_rows(path, &key, rows)?);
     }
     Ok(demos)
+}
+
+/// The rotation of a stored quaternion: one that is a unit quaternion up to rounding (norm in
+/// 0.5–1.5), normalised; anything else is refused, as a sign of a wrong column order or unit.
+fn unit_rotation(q: DQuat) -> Result<DQuat, String> {
+    let n = q.length();
+    if !(0.5..=1.5).contains(&n) {
+        return Err(format!(
+            "quaternion (qw,qx,qy,qz) has norm {n:.3}; expected a unit quaternion"
+        ));
+    }
+    Ok(q / n)
+}
+
+/// Reads the TCP poses of one topic of an MCAP file as one demonstration (robot frame, metres):
+/// mimic's own `foxglove.PoseInFrame` channels (`mimic record -o run.mcap`; by default its
+/// actual TCP, `/tcp/actual`) or a ROS 2 bag's `geometry_msgs/msg/PoseStamped` topic (CDR).
+/// Without `topic` the file's only pose topic is read. Time stamps are the messages' own, in
+/// seconds from the first; they must increase.
+pub fn read_pose_mcap(path: &Path, topic: Option<&str>) -> Result<Vec<RawDemo>, LearnError> {
+    let bytes = std::fs::read(path).map_err(|error| LearnError::Io {
+        path: path.to_path_buf(),
+        error,
+    })?;
+    let read = mimic_mcap::poses::read_poses(&bytes, topic)
+        .map_err(|e| LearnError::in_file(path, e.to_string()))?;
+    let at = |index: usize, message: String| {
+        LearnError::in_file(
+            path,
+            format!("topic {:?}, message {index}: {message}", read.topic),
+        )
+    };
+    let t0 = read.poses[0].stamp_ns;
+    let (mut t, mut poses) = (Vec::new(), Vec::new());
+    for (k, p) in read.poses.iter().enumerate() {
+        if k > 0 && p.stamp_ns <= read.poses[k - 1].stamp_ns {
+            return Err(at(
+                k,
+                format!(
+                    "time stamp {} ns does not increase (previous message {} ns)",
+                    p.stamp_ns,
+                    read.poses[k - 1].stamp_ns
+                ),
+            ));
+        }
+        if p.position
+            .iter()
+            .chain(&p.orientation_xyzw)
+            .any(|v| !v.is_finite())
+        {
+            return Err(at(k, "the pose is not finite".into()));
+        }
+        let [x, y, z, w] = p.orientation_xyzw;
+        let rotation = unit_rotation(DQuat::from_xyzw(x, y, z, w)).map_err(|m| at(k, m))?;
+        t.push((p.stamp_ns - t0) as f64 / mimic_mcap::NANOS_PER_SECOND as f64);
+        poses.push(Some(Pose {
+            position: DVec3::from_array(p.position),
+            rotation,
+        }));
+    }
+    if poses.len() < 2 {
+        return Err(LearnError::in_file(
+            path,
+            format!(
+                "topic {:?}: only {} pose(s); a demonstration needs ≥ 2",
+                read.topic,
+                poses.len()
+            ),
+        ));
+    }
+    Ok(vec![RawDemo {
+        source: format!("{}#{}", path.display(), read.topic),
+        path: path.to_path_buf(),
+        t,
+        poses,
+        gaps: Vec::new(),
+        recording: false,
+    }])
 }
 
 /// The tool pointing straight down: a rotation of π about x (tool z = −world z).

@@ -54,6 +54,14 @@ pub enum Input {
     Poses(PathBuf),
     /// A LASA CSV (`demo,t,x_mm,y_mm`).
     Lasa(PathBuf),
+    /// TCP poses of one topic of an MCAP file (`None`: its only pose topic, or a mimic
+    /// recording's actual TCP), robot frame: one demonstration.
+    Mcap {
+        /// The file.
+        path: PathBuf,
+        /// The pose topic.
+        topic: Option<String>,
+    },
 }
 
 impl Input {
@@ -61,6 +69,7 @@ impl Input {
     pub fn path(&self) -> &std::path::Path {
         match self {
             Input::Recording(p) | Input::Poses(p) | Input::Lasa(p) => p,
+            Input::Mcap { path, .. } => path,
         }
     }
     fn is_recording(&self) -> bool {
@@ -308,6 +317,7 @@ pub fn read_input(input: &Input, opts: &PrepareOptions) -> Result<Vec<RawDemo>, 
         }
         Input::Poses(p) => io::read_pose_csv(p),
         Input::Lasa(p) => io::read_lasa_csv(p),
+        Input::Mcap { path, topic } => io::read_pose_mcap(path, topic.as_deref()),
     }
 }
 

@@ -90,7 +90,9 @@ impl Channel {
             Channel::JointStates | Channel::JointCommands => {
                 include_str!("../schemas/JointStates.json")
             }
-            Channel::TcpActual | Channel::TcpCommanded => include_str!("../schemas/PoseInFrame.json"),
+            Channel::TcpActual | Channel::TcpCommanded => {
+                include_str!("../schemas/PoseInFrame.json")
+            }
             Channel::Telemetry => include_str!("../schemas/Telemetry.json"),
             Channel::Target => include_str!("../schemas/SceneUpdate.json"),
             Channel::Events => include_str!("../schemas/Log.json"),
@@ -113,5 +115,54 @@ mod tests {
         }
         let topics: std::collections::HashSet<_> = Channel::ALL.iter().map(|c| c.topic()).collect();
         assert_eq!(topics.len(), Channel::ALL.len(), "topics are distinct");
+    }
+}
+
+#[cfg(test)]
+mod layout_tests {
+    use super::*;
+
+    /// Every topic the Foxglove layout in `docs/` shows is a channel of a recording, so the
+    /// layout cannot drift from the writer.
+    #[test]
+    fn the_foxglove_layout_shows_only_recorded_topics() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/foxglove_layout.json");
+        let text = std::fs::read_to_string(path).expect("docs/foxglove_layout.json");
+        let layout: serde_json::Value = serde_json::from_str(&text).expect("the layout is JSON");
+        let topics: Vec<&str> = Channel::ALL.iter().map(|c| c.topic()).collect();
+        let mut shown = Vec::new();
+        for (id, panel) in layout["configById"].as_object().expect("panels") {
+            if let Some(paths) = panel["paths"].as_array() {
+                for p in paths {
+                    let v = p["value"].as_str().expect("a message path");
+                    shown.push(v.split('.').next().unwrap_or(v).to_string());
+                }
+            }
+            if let Some(t) = panel["topics"].as_object() {
+                shown.extend(t.keys().cloned());
+            }
+            if let Some(t) = panel["topicToRender"].as_str() {
+                shown.push(t.to_string());
+            }
+            assert!(!id.is_empty());
+        }
+        for t in [
+            Channel::Target,
+            Channel::JointStates,
+            Channel::Events,
+            Channel::TcpActual,
+        ] {
+            assert!(
+                shown.iter().any(|s| s == t.topic()),
+                "the layout does not show {}",
+                t.topic()
+            );
+        }
+        for s in &shown {
+            assert!(
+                topics.contains(&s.as_str()),
+                "the layout shows {s}, which is not recorded"
+            );
+        }
     }
 }

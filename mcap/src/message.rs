@@ -391,12 +391,18 @@ mod tests {
     fn required(schema: &serde_json::Value) -> Vec<String> {
         schema["required"]
             .as_array()
-            .map(|a| a.iter().map(|v| v.as_str().unwrap_or("").to_string()).collect())
+            .map(|a| {
+                a.iter()
+                    .map(|v| v.as_str().unwrap_or("").to_string())
+                    .collect()
+            })
             .unwrap_or_default()
     }
 
     fn keys(v: &serde_json::Value) -> Vec<String> {
-        v.as_object().map(|o| o.keys().cloned().collect()).unwrap_or_default()
+        v.as_object()
+            .map(|o| o.keys().cloned().collect())
+            .unwrap_or_default()
     }
 
     #[test]
@@ -416,10 +422,13 @@ mod tests {
         }
         let entity_schema = &schema["properties"]["entities"]["items"];
         for r in required(entity_schema) {
-            assert!(keys(&msg["entities"][0]).contains(&r), "SceneEntity lacks {r}");
+            assert!(
+                keys(&msg["entities"][0]).contains(&r),
+                "SceneEntity lacks {r}"
+            );
         }
-        let log = serde_json::to_value(Log::new(t, LogLevel::Info, "mimicd", "hi".into()))
-            .expect("json");
+        let log =
+            serde_json::to_value(Log::new(t, LogLevel::Info, "mimicd", "hi".into())).expect("json");
         let log_schema: serde_json::Value =
             serde_json::from_str(Channel::Events.schema()).expect("schema");
         for r in required(&log_schema) {

@@ -85,9 +85,7 @@ fn is_pose_channel(schema: &str, encoding: &str) -> bool {
 /// topic is read; a mimic recording has two (actual and commanded TCP), and its actual TCP
 /// ([`Channel::TcpActual`]) is read.
 pub fn read_poses(bytes: &[u8], topic: Option<&str>) -> Result<TopicPoses, PoseReadError> {
-    let stream = || {
-        mcap::MessageStream::new(bytes).map_err(|e| PoseReadError::Mcap(e.to_string()))
-    };
+    let stream = || mcap::MessageStream::new(bytes).map_err(|e| PoseReadError::Mcap(e.to_string()));
     // First pass: the channels, and whether the whole file reads.
     let mut channels: BTreeMap<String, (String, String)> = BTreeMap::new();
     for m in stream()? {
@@ -199,7 +197,11 @@ pub fn read_poses(bytes: &[u8], topic: Option<&str>) -> Result<TopicPoses, PoseR
 }
 
 fn channel_key(m: &mcap::Message<'_>) -> ChannelKey {
-    let schema = m.channel.schema.as_ref().map_or(String::new(), |s| s.name.clone());
+    let schema = m
+        .channel
+        .schema
+        .as_ref()
+        .map_or(String::new(), |s| s.name.clone());
     (
         m.channel.topic.clone(),
         schema,

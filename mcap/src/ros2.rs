@@ -137,8 +137,12 @@ mod tests {
 
     #[test]
     fn short_and_unknown_encodings_are_refused_with_the_field() {
-        assert!(decode_pose_stamped(&[0, 1]).unwrap_err().contains("too short"));
-        assert!(decode_pose_stamped(&[0, 2, 0, 0]).unwrap_err().contains("encapsulation"));
+        assert!(decode_pose_stamped(&[0, 1])
+            .unwrap_err()
+            .contains("too short"));
+        assert!(decode_pose_stamped(&[0, 2, 0, 0])
+            .unwrap_err()
+            .contains("encapsulation"));
         let e = decode_pose_stamped(&[0, 1, 0, 0, 1, 0, 0, 0]).unwrap_err();
         assert!(e.contains("header.stamp.nanosec"), "{e}");
     }

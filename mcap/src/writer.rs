@@ -180,14 +180,21 @@ mod tests {
         let mut r = Recording::create(&path).expect("create");
         for k in 0..5u64 {
             let t = 1_000_000 * k;
-            let log = Log::new(Timestamp::from_nanos(t), LogLevel::Info, "test", format!("{k}"));
+            let log = Log::new(
+                Timestamp::from_nanos(t),
+                LogLevel::Info,
+                "test",
+                format!("{k}"),
+            );
             r.write(Channel::Events, t, &log).expect("write");
         }
         let counts = r.finish().expect("finish");
         assert_eq!(counts["/events"], 5);
         assert_eq!(counts["/tf"], 0);
         let bytes = std::fs::read(&path).expect("read");
-        let summary = mcap::Summary::read(&bytes).expect("summary").expect("present");
+        let summary = mcap::Summary::read(&bytes)
+            .expect("summary")
+            .expect("present");
         assert_eq!(summary.channels.len(), Channel::ALL.len());
         let mut times = Vec::new();
         for m in mcap::MessageStream::new(&bytes).expect("stream") {

@@ -49,8 +49,8 @@ disk is not touched: push it again to restore the skill."),
     Forget(ForgetArgs),
     /// Print a live line of telemetry at 10 Hz.
     Watch(WatchArgs),
-    /// Record telemetry (every tick) to a CSV file.
-    Record(RecordArgs),
+    /// Record telemetry (every tick) to a CSV file, or to MCAP for Foxglove (`-o run.mcap`).
+    Record(crate::cmd::record::RecordArgs),
     /// Solve inverse kinematics for a TCP pose on the daemon's model, or offline on the
     /// project's model when no daemon serves the instance (no motion).
     Ik(crate::cmd::ik::IkArgs),
@@ -152,17 +152,6 @@ pub struct WatchArgs {
     pub seconds: Option<f64>,
 }
 
-/// `mimic record`.
-#[derive(Debug, clap::Args)]
-pub struct RecordArgs {
-    /// Output CSV file.
-    #[arg(short, long)]
-    pub output: std::path::PathBuf,
-    /// Recording length in seconds of wall-clock time.
-    #[arg(long, default_value_t = 5.0)]
-    pub seconds: f64,
-}
-
 /// `mimic jitter`.
 #[derive(Debug, clap::Args)]
 pub struct JitterArgs {
@@ -171,7 +160,7 @@ pub struct JitterArgs {
     pub seconds: f64,
 }
 
-fn usage(msg: impl Into<String>) -> anyhow::Error {
+pub(crate) fn usage(msg: impl Into<String>) -> anyhow::Error {
     Exit::new(exit::UNAVAILABLE, msg).into()
 }
 
@@ -288,7 +277,7 @@ pub(crate) fn target(global: &Global) -> anyhow::Result<Target> {
 }
 
 /// Connects with only the `ports` the command uses (each takes one of the daemon's slots).
-fn connect(global: &Global, ports: Ports) -> anyhow::Result<DaemonClient> {
+pub(crate) fn connect(global: &Global, ports: Ports) -> anyhow::Result<DaemonClient> {
     DaemonClient::connect_to(&target(global)?, ports, CONNECT_TIMEOUT).map_err(to_exit)
 }
 
@@ -310,7 +299,7 @@ pub fn run(command: &Command, global: &Global) -> anyhow::Result<()> {
         Command::Skills => skills(global),
         Command::Forget(a) => forget(a, global),
         Command::Watch(a) => watch(a, global),
-        Command::Record(a) => record(a, global),
+        Command::Record(a) => crate::cmd::record::run(a, global),
         Command::Ik(a) => crate::cmd::ik::run(a, global),
         Command::Jitter(a) => jitter(a, global),
     }
@@ -695,105 +684,6 @@ fn watch(a: &WatchArgs, global: &Global) -> anyhow::Result<()> {
         }
         std::thread::sleep(Duration::from_millis(5));
     }
-}
-
-/// CSV header of `mimic record`.
-pub fn csv_header() -> String {
-    let mut cols = vec![
-        "tick".to_string(),
-        "sim_time".into(),
-        "run_id".into(),
-        "phase".into(),
-        "state".into(),
-    ];
-    for pre in ["q", "qd", "q_cmd"] {
-        cols.extend((1..=7).map(|i| format!("{pre}{i}")));
-    }
-    for pre in ["target", "actual"] {
-        cols.extend(
-            ["x", "y", "z", "qw", "qx", "qy", "qz"]
-                .iter()
-                .map(|c| format!("{pre}_{c}")),
-        );
-    }
-    cols.extend(
-        [
-            "ik_residual_pos_m",
-            "ik_residual_rot_rad",
-            "gripper_width_m",
-            "wakeup_lateness_ns",
-            "compute_ns",
-        ]
-        .map(String::from),
-    );
-    cols.join(",")
-}
-
-fn record(a: &RecordArgs, global: &Global) -> anyhow::Result<()> {
-    if !(a.seconds.is_finite() && a.seconds > 0.0) {
-        return Err(usage("--seconds must be a positive number"));
-    }
-    let client = connect(global, Ports::TELEMETRY)?;
-    let stream = client
-        .subscribe_telemetry(mimic_shm_schema::qos::TELEMETRY_BUFFER)
-        .map_err(to_exit)?;
-    let file = std::fs::File::create(&a.output)
-        .with_context(|| format!("creating {}", a.output.display()))?;
-    let mut w = std::io::BufWriter::new(file);
-    writeln!(w, "{}", csv_header())?;
-    let end = Instant::now() + Duration::from_secs_f64(a.seconds);
-    let (mut rows, mut gaps, mut last_tick) = (0u64, 0u64, None::<u64>);
-    while Instant::now() < end {
-        while let Some(s) = stream.try_recv().map_err(to_exit)? {
-            if let Some(t) = last_tick {
-                if s.tick != t + 1 {
-                    gaps += 1;
-                }
-            }
-            last_tick = Some(s.tick);
-            let mut line = format!(
-                "{},{},{},{},{}",
-                s.tick,
-                s.sim_time,
-                s.run_id,
-                s.phase,
-                ExecState::name_of(s.state)
-            );
-            for v in
-                s.q.iter()
-                    .chain(&s.qd)
-                    .chain(&s.q_cmd)
-                    .chain(&s.tcp_target)
-                    .chain(&s.tcp_actual)
-            {
-                line.push(',');
-                line.push_str(&v.to_string());
-            }
-            line.push_str(&format!(
-                ",{},{},{},{},{}",
-                s.ik_residual_pos_m,
-                s.ik_residual_rot_rad,
-                s.gripper_width_m,
-                s.wakeup_lateness_ns,
-                s.compute_ns
-            ));
-            writeln!(w, "{line}")?;
-            rows += 1;
-        }
-        std::thread::sleep(Duration::from_millis(1));
-    }
-    w.flush()?;
-    if global.json {
-        print_json(
-            &serde_json::json!({"file": a.output.display().to_string(), "rows": rows, "gaps": gaps}),
-        );
-    } else {
-        println!(
-            "wrote {rows} samples to {} ({gaps} gaps)",
-            a.output.display()
-        );
-    }
-    Ok(())
 }
 
 fn jitter(a: &JitterArgs, global: &Global) -> anyhow::Result<()> {

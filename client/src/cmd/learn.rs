@@ -24,6 +24,10 @@ pub enum Format {
     Lasa,
     /// Recording folders (keypoints.jsonl, depth/, camera.json, table.json): one demo each.
     Recording,
+    /// MCAP files (`mimic record -o run.mcap`, or a ROS 2 bag with a
+    /// geometry_msgs/msg/PoseStamped topic in CDR): the TCP poses of one topic (--topic), one
+    /// demo per file.
+    Mcap,
 }
 
 /// A clap parser for one of a library type's named values, so the command line offers exactly the
@@ -60,15 +64,21 @@ The recording format is described in learn/README.md.",
     after_help = "Examples:\n  mimic learn --format lasa data/lasa/Angle.csv --basis 18 -o angle.json\n  \
 mimic learn --format recording synth/digit_3/demo_* --basis 18 -o digit3.json\n  \
 mimic learn --format recording place/demo_* --mode place --basis 12 -o place.json\n  \
-mimic learn --format lasa Angle.csv -o angle.json --sweep 4:30 --plot fig5.png"
+mimic learn --format lasa Angle.csv -o angle.json --sweep 4:30 --plot fig5.png\n  \
+mimic learn --format mcap run.mcap -o drawn.json\n  \
+mimic learn --format mcap teleop_*.mcap --topic /arm/tcp_pose -o teleop.json"
 )]
 pub struct Args {
     /// Input format.
     #[arg(long, value_enum)]
     pub format: Format,
-    /// Input files (CSV) or recording folders.
+    /// Input files (CSV, MCAP) or recording folders.
     #[arg(required = true, value_name = "FILE_OR_DIR")]
     pub inputs: Vec<PathBuf>,
+    /// MCAP only: the pose topic (default: the file's only pose topic, or a mimic recording's
+    /// actual TCP, /tcp/actual).
+    #[arg(long, value_name = "TOPIC")]
+    pub topic: Option<String>,
     /// Basis functions per dimension, 1..=64 (paper: 18 for digits, 12 for placing).
     #[arg(long, default_value_t = FitOptions::default().n_basis, value_name = "N")]
     pub basis: usize,
@@ -314,8 +324,17 @@ pub fn run(args: &Args, global: &Global) -> anyhow::Result<()> {
             Format::Poses => Input::Poses(p.clone()),
             Format::Lasa => Input::Lasa(p.clone()),
             Format::Recording => Input::Recording(p.clone()),
+            Format::Mcap => Input::Mcap {
+                path: p.clone(),
+                topic: args.topic.clone(),
+            },
         })
         .collect();
+    if args.topic.is_some() && args.format != Format::Mcap {
+        return Err(usage(
+            "--topic selects a topic of an MCAP file: use it with --format mcap",
+        ));
+    }
     let fit = config.fit;
     let learned =
         pipeline::learn_skill(&name, &inputs, &config).context("learning the demonstrations")?;

@@ -20,7 +20,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use super::common::daemon_guard::{DaemonGuard, DaemonReport};
-use super::common::motion::Sample;
+use super::common::motion::{RecordRuns, RunRecorder, Sample};
 use super::common::paper_figures;
 use super::common::progress::Progress;
 use super::common::recordings;
@@ -58,6 +58,8 @@ pub struct Args {
     /// Keep the synthetic recordings (depth images: about 5 MB per demonstration) in OUT/recordings.
     #[arg(long)]
     pub keep_recordings: bool,
+    #[command(flatten)]
+    pub record: RecordRuns,
 }
 
 /// Where digit `d` is drawn: a 2×5 grid on the sheet (row 0 = digits 0–4 at the far half, read
@@ -89,6 +91,8 @@ pub struct DigitsReport {
     pub daemon: DaemonReport,
     /// Figure files written.
     pub figures: Vec<String>,
+    /// MCAP recordings of the runs (`--record`).
+    pub recordings: Vec<String>,
     /// Skill files written.
     pub skills: Vec<String>,
     /// The Figure 5 sweep.
@@ -229,6 +233,7 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
 
     let mut daemon = DaemonReport::default();
     let mut execution = None;
+    let mut recordings = Vec::new();
     let mut executed: Vec<Vec<Sample>> = vec![Vec::new(); skills.len()];
     if !a.no_run {
         progress.stage("connecting to mimicd");
@@ -236,10 +241,21 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
         progress.println(guard.announcement(&global.instance));
         let wall = Instant::now();
         let sim0 = guard.client.status().map(|s| s.sim_time);
-        let res = draw_all(&mut guard, &skills, &mut rows, &mut executed, &progress);
+        let res = (|| {
+            let mut recorder = a.record.recorder(&a.out, "digits")?;
+            draw_all(
+                &mut guard,
+                &skills,
+                &mut rows,
+                &mut executed,
+                &progress,
+                recorder.as_mut(),
+            )?;
+            Ok::<_, anyhow::Error>(RecordRuns::files(recorder.as_ref()))
+        })();
         let sim1 = guard.client.status().map(|s| s.sim_time);
         let used = guard.finish();
-        res?;
+        recordings = res?;
         daemon = used?;
         if let (Ok(a0), Ok(a1)) = (sim0, sim1) {
             // Simulated seconds per wall-clock second of the execution stage (1.0 = real time).
@@ -267,6 +283,7 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
         digits: rows,
         daemon,
         figures: figures.iter().map(|p| p.display().to_string()).collect(),
+        recordings,
         skills: skills
             .iter()
             .map(|s| s.path.display().to_string())
@@ -307,6 +324,7 @@ fn draw_all(
     rows: &mut [DrawRow],
     executed: &mut [Vec<Sample>],
     progress: &Progress,
+    mut recorder: Option<&mut RunRecorder>,
 ) -> anyhow::Result<()> {
     let client = &mut guard.client;
     let stream = client.subscribe_telemetry(mimic_shm_schema::qos::TELEMETRY_BUFFER)?;
@@ -314,7 +332,14 @@ fn draw_all(
     for (i, s) in skills.iter().enumerate() {
         progress.stage(format!("drawing {}", s.name()));
         let off = rows[i].offset_m;
-        executed[i] = sheet::draw_one(client, &stream, s, off, &mut rows[i])?;
+        executed[i] = sheet::draw_one(
+            client,
+            &stream,
+            s,
+            off,
+            &mut rows[i],
+            recorder.as_deref_mut(),
+        )?;
         progress.inc(1);
     }
     Ok(())
@@ -396,6 +421,7 @@ mod tests {
             sweep: "4:8".into(),
             no_run: true,
             keep_recordings: false,
+            record: RecordRuns::default(),
         };
         assert!(check_args(&base).is_ok());
         for bad in [

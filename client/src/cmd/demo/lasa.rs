@@ -9,6 +9,7 @@ use mimic_learn::pipeline::Input;
 use serde::Serialize;
 
 use super::common::daemon_guard::{DaemonGuard, DaemonReport};
+use super::common::motion::RecordRuns;
 use super::common::paper_figures;
 use super::common::progress::Progress;
 use super::common::report::{self, DrawRow, SweepPoint};
@@ -41,6 +42,8 @@ pub struct Args {
     /// Learn, evaluate and plot only; do not execute on mimicd.
     #[arg(long)]
     pub no_run: bool,
+    #[command(flatten)]
+    pub record: RecordRuns,
 }
 
 /// Everything `demo lasa` reports.
@@ -53,6 +56,8 @@ pub struct LasaReport {
     pub daemon: DaemonReport,
     /// Figure files.
     pub figures: Vec<String>,
+    /// MCAP recordings of the runs (`--record`).
+    pub recordings: Vec<String>,
     /// Skill file.
     pub skill: String,
     /// The Figure 5 sweep.
@@ -138,6 +143,7 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
 
     let mut row = DrawRow::new(&s, None, [0.0, 0.0, sheet::pen_down_offset(&s)]);
     let (mut daemon, mut executed) = (DaemonReport::default(), Vec::new());
+    let mut recordings = Vec::new();
     if !a.no_run {
         progress.stage("drawing on the sheet");
         let mut guard = DaemonGuard::acquire(&global.instance, "digits", &out)?;
@@ -148,10 +154,19 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
                 .subscribe_telemetry(mimic_shm_schema::qos::TELEMETRY_BUFFER)?;
             sheet::require_drawing_scene(&stream)?;
             let off = row.offset_m;
-            sheet::draw_one(&mut guard.client, &stream, &s, off, &mut row)
+            let mut recorder = a.record.recorder(&out, "digits")?;
+            let executed = sheet::draw_one(
+                &mut guard.client,
+                &stream,
+                &s,
+                off,
+                &mut row,
+                recorder.as_mut(),
+            )?;
+            Ok((executed, RecordRuns::files(recorder.as_ref())))
         })();
         let used = guard.finish();
-        executed = res?;
+        (executed, recordings) = res?;
         daemon = used?;
     }
     progress.inc(1);
@@ -168,6 +183,7 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
         shapes: rows,
         daemon,
         figures: figures.iter().map(|p| p.display().to_string()).collect(),
+        recordings,
         skill: s.path.display().to_string(),
         sweep,
         demos: s.learned.prepared.demos.len(),

@@ -16,7 +16,7 @@ use anyhow::Context;
 use mimic_learn::pipeline;
 use mimic_learn::workspace::{PlaceOptions, PlacementMode, Workspace};
 use mimic_promp::task_space::pose_from_task;
-use mimic_promp::Observation;
+use mimic_promp::{Observation, ProMp};
 use mimic_shm_schema::TelemetryMsg;
 use mimic_sim::scene::{CUBE_SIZE, TABLE_TOP_Z};
 use mimic_synth::SetKind;
@@ -24,7 +24,7 @@ use nalgebra::UnitQuaternion;
 use serde::Serialize;
 
 use super::common::daemon_guard::{DaemonGuard, DaemonReport};
-use super::common::motion::{self, tool_down, Sample};
+use super::common::motion::{self, tool_down, RecordRuns, RunRecorder, Sample};
 use super::common::progress::Progress;
 use super::common::recordings;
 use super::common::report;
@@ -33,6 +33,7 @@ use crate::exit::{Exit, FAILURE, REJECTED, UNAVAILABLE};
 use crate::ipc::{
     ClientError, DaemonClient, RunRequest, TelemetryStream, Via, DEFAULT_VIA_SIGMA_M,
 };
+use crate::recorder::Target;
 use crate::Global;
 
 /// Arguments of `mimic demo place`.
@@ -66,6 +67,8 @@ pub struct Args {
     /// Keep the synthetic recordings in OUT/recordings.
     #[arg(long)]
     pub keep_recordings: bool,
+    #[command(flatten)]
+    pub record: RecordRuns,
 }
 
 /// Success threshold on the cube's final x–y distance to its target (m).
@@ -264,6 +267,8 @@ pub struct PlaceReport {
     pub grasp: &'static str,
     /// Figure files.
     pub figures: Vec<String>,
+    /// MCAP recordings of the runs (`--record`).
+    pub recordings: Vec<String>,
     /// Skill file.
     pub skill: String,
     /// Reproduction error of the placing ProMP on its demonstrations (m).
@@ -434,6 +439,13 @@ pub fn place_request(
 /// The conditioned mean the daemon will execute for `req` (for Figure 6), positions in metres:
 /// shifted by the offset, conditioned on the via points and the goal together, as mimicd does.
 pub fn conditioned_mean(s: &LearnedSkill, req: &RunRequest) -> anyhow::Result<Vec<[f64; 3]>> {
+    let p = conditioned_promp(s, req)?;
+    Ok(skill::mean_positions(&p, 300, [0.0; 3]))
+}
+
+/// The skill's ProMP as the daemon executes `req`: shifted by its offset, conditioned on its via
+/// points and goal.
+pub fn conditioned_promp(s: &LearnedSkill, req: &RunRequest) -> anyhow::Result<ProMp> {
     let mut p = s.learned.promp.shifted(&req.offset.unwrap_or([0.0; 3]))?;
     let vias = req.via.iter().map(|v| (v.phase, v));
     let goal = req.goal.iter().map(|g| (1.0, g));
@@ -444,7 +456,7 @@ pub fn conditioned_mean(s: &LearnedSkill, req: &RunRequest) -> anyhow::Result<Ve
     if !obs.is_empty() {
         p = p.condition(&obs)?;
     }
-    Ok(skill::mean_positions(&p, 300, [0.0; 3]))
+    Ok(p)
 }
 
 /// How far the cube slid down between the fingers over a run: its height above the TCP at the
@@ -461,6 +473,7 @@ fn place_one(
     target: [f64; 2],
     speed: f64,
     row: &mut TargetRow,
+    record: Option<&mut RunRecorder>,
 ) -> anyhow::Result<Vec<Sample>> {
     let q = tool_down();
     let obj = stream.latest()?.object_pos;
@@ -475,7 +488,16 @@ fn place_one(
         );
     }
     let req = place_request(s, at, target, [0.0; 2], speed);
-    let ex = motion::run_skill(client, stream, &req)?;
+    let planned = match record.is_some() {
+        true => Some(conditioned_promp(s, &req)?),
+        false => None,
+    };
+    let drawn = planned.as_ref().map(|promp| Target {
+        name: &req.skill,
+        promp,
+        offset: [0.0; 3],
+    });
+    let ex = motion::run_skill(client, stream, &req, record.map(|r| (r, drawn)))?;
     row.tracking_rms_m = Some(ex.result.tracking_rms_m);
     row.tracking_max_m = Some(ex.result.tracking_max_m);
     row.duration_s = Some(ex.result.duration_s);
@@ -553,6 +575,7 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
     progress.stage("connecting to mimicd");
     let mut guard = DaemonGuard::acquire(&global.instance, "place", &a.out)?;
     progress.println(guard.announcement(&global.instance));
+    let mut recorder = a.record.recorder(&a.out, "place")?;
     let mut rows = Vec::new();
     let mut paths = Vec::new();
     let res = execute(
@@ -566,6 +589,7 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
         &progress,
         &mut rows,
         &mut paths,
+        recorder.as_mut(),
     );
     let used = guard.finish();
     let probe = res?;
@@ -589,6 +613,7 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
         daemon,
         grasp: "contact (friction between the finger pads and the cube; no weld)",
         figures,
+        recordings: RecordRuns::files(recorder.as_ref()),
         skill: s.path.display().to_string(),
         reproduction_error_m: s.learned.metrics.reproduction_error_m,
         demos: a.demos,
@@ -692,6 +717,7 @@ fn execute(
     progress: &Progress,
     rows: &mut Vec<TargetRow>,
     paths: &mut Vec<Vec<Sample>>,
+    mut recorder: Option<&mut RunRecorder>,
 ) -> anyhow::Result<Option<ShiftProbe>> {
     let Job {
         targets,
@@ -721,7 +747,7 @@ fn execute(
             Err(e) => Err(e).context("probing the shifted start"),
             Ok(ack) => {
                 // Feasible: let it run (without the cube) so the arm ends at rest.
-                motion::wait_collect(client, None, ack.run_id, motion::MOTION_TIMEOUT)?;
+                motion::wait_collect(client, None, ack.run_id, motion::MOTION_TIMEOUT, None)?;
                 Ok(Some(ShiftProbe {
                     shift: sh,
                     rejected: false,
@@ -754,7 +780,15 @@ fn execute(
             slip_m: None,
             error: None,
         };
-        match place_one(client, &stream, s, t, speed, &mut row) {
+        match place_one(
+            client,
+            &stream,
+            s,
+            t,
+            speed,
+            &mut row,
+            recorder.as_deref_mut(),
+        ) {
             Ok(samples) => paths.push(samples),
             Err(e) => {
                 row.error = Some(format!("{e:#}"));

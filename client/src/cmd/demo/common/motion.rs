@@ -1,17 +1,19 @@
 //! Executing on mimicd and capturing what happened: straight-line moves, gripper commands and
 //! skill runs with their executing-phase telemetry.
 
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use mimic_promp::task_space::pose_from_task;
 use mimic_promp::ProMp;
-use mimic_shm_schema::{ExecState, RejectCode};
+use mimic_shm_schema::{ExecState, RejectCode, TelemetryMsg};
 use nalgebra::UnitQuaternion;
 
 use crate::ipc::{
     daemon_alive, ClientError, DaemonClient, RunAck, RunRequest, RunResult, TelemetryStream,
 };
+use crate::recorder::{Target, TelemetryRecorder};
 
 /// How long any single motion may take in wall time before the demo gives up.
 pub const MOTION_TIMEOUT: Duration = Duration::from_secs(120);
@@ -64,9 +66,20 @@ pub fn pose_at(p: &ProMp, q_ref: &UnitQuaternion<f64>, offset: [f64; 3], z: f64)
     )
 }
 
-/// Drains the telemetry buffer into `out` (samples of `run_id` while executing).
-fn drain(stream: &TelemetryStream, run_id: u64, out: &mut Vec<Sample>) -> Result<(), ClientError> {
+/// Drains the telemetry buffer into `out` (samples of `run_id` while executing) and, when
+/// recording, every sample of `run_id` into `raw`.
+fn drain(
+    stream: &TelemetryStream,
+    run_id: u64,
+    out: &mut Vec<Sample>,
+    mut raw: Option<&mut Vec<TelemetryMsg>>,
+) -> Result<(), ClientError> {
     while let Some(t) = stream.try_recv()? {
+        if let Some(raw) = raw.as_deref_mut() {
+            if t.run_id == run_id {
+                raw.push(t);
+            }
+        }
         if t.run_id == run_id && t.state == ExecState::Executing.code() {
             out.push(Sample {
                 tick: t.tick,
@@ -87,13 +100,14 @@ pub fn wait_collect(
     stream: Option<&TelemetryStream>,
     run_id: u64,
     timeout: Duration,
+    mut raw: Option<&mut Vec<TelemetryMsg>>,
 ) -> Result<(RunResult, Vec<Sample>), ClientError> {
     let deadline = Instant::now() + timeout;
     let mut samples = Vec::new();
     let mut last_alive = Instant::now();
     loop {
         if let Some(s) = stream {
-            drain(s, run_id, &mut samples)?;
+            drain(s, run_id, &mut samples, raw.as_deref_mut())?;
         }
         match client.wait_finished(run_id, Duration::from_millis(2)) {
             Ok(r) => {
@@ -101,7 +115,7 @@ pub fn wait_collect(
                     // Samples of the last ticks may arrive just after the event.
                     let t_end = Instant::now() + Duration::from_millis(20);
                     while Instant::now() < t_end {
-                        drain(s, run_id, &mut samples)?;
+                        drain(s, run_id, &mut samples, raw.as_deref_mut())?;
                         std::thread::sleep(Duration::from_millis(1));
                     }
                 }
@@ -151,7 +165,7 @@ pub fn send_when_ready<T>(
 pub fn move_to(client: &mut DaemonClient, pose: &[f64]) -> anyhow::Result<RunResult> {
     let ack = send_when_ready(|| client.move_to(pose, 0.0))
         .with_context(|| format!("linear move to {pose:.3?}"))?;
-    let (r, _) = wait_collect(client, None, ack.run_id, MOTION_TIMEOUT)
+    let (r, _) = wait_collect(client, None, ack.run_id, MOTION_TIMEOUT, None)
         .with_context(|| format!("linear move to {pose:.3?}"))?;
     Ok(r)
 }
@@ -161,21 +175,35 @@ pub fn run_skill(
     client: &mut DaemonClient,
     stream: &TelemetryStream,
     req: &RunRequest,
+    record: Option<(&mut RunRecorder, Option<Target<'_>>)>,
 ) -> anyhow::Result<Executed> {
     let ack = send_when_ready(|| client.run(req))
         .with_context(|| format!("running skill {}", req.skill))?;
-    collect(client, stream, &ack, &req.skill)
+    collect(client, stream, &ack, &req.skill, record)
 }
 
 /// Waits for the accepted run `ack` of skill `skill` and collects its executing telemetry.
+/// With `record`, the run's telemetry (approach, execution, hold) is written to one MCAP file
+/// once it has finished, with the target drawn when one is given.
 pub fn collect(
     client: &mut DaemonClient,
     stream: &TelemetryStream,
     ack: &RunAck,
     skill: &str,
+    record: Option<(&mut RunRecorder, Option<Target<'_>>)>,
 ) -> anyhow::Result<Executed> {
-    let (result, samples) = wait_collect(client, Some(stream), ack.run_id, MOTION_TIMEOUT)
-        .with_context(|| format!("running skill {skill}"))?;
+    let mut raw = Vec::new();
+    let (result, samples) = wait_collect(
+        client,
+        Some(stream),
+        ack.run_id,
+        MOTION_TIMEOUT,
+        record.is_some().then_some(&mut raw),
+    )
+    .with_context(|| format!("running skill {skill}"))?;
+    if let Some((recorder, target)) = record {
+        recorder.write(&result, &raw, target.as_ref())?;
+    }
     let expected = result.ticks;
     let missed = expected.saturating_sub(samples.len() as u64);
     Ok(Executed {
@@ -183,6 +211,77 @@ pub fn collect(
         samples,
         missed,
     })
+}
+
+/// The `--record` flag of every demo.
+#[derive(Debug, Clone, Copy, Default, clap::Args)]
+pub struct RecordRuns {
+    /// Write one MCAP recording per skill run (Foxglove's schemas) into OUT/runs/.
+    #[arg(long)]
+    pub record: bool,
+}
+
+impl RecordRuns {
+    /// The recorder of a demo writing into `out`, on `scene`, when `--record` is given.
+    pub fn recorder(&self, out: &Path, scene: &str) -> anyhow::Result<Option<RunRecorder>> {
+        self.record
+            .then(|| RunRecorder::new(&out.join("runs"), scene))
+            .transpose()
+    }
+
+    /// The files a recorder wrote (none without one).
+    pub fn files(recorder: Option<&RunRecorder>) -> Vec<String> {
+        recorder.map_or_else(Vec::new, |r| {
+            r.files.iter().map(|p| p.display().to_string()).collect()
+        })
+    }
+}
+
+/// `mimic demo … --record`: one MCAP recording per skill run (`run_NNN_SKILL.mcap`) in a
+/// folder, written from the run's telemetry once the run has finished, so recording does not
+/// hold up the telemetry the demo reads.
+pub struct RunRecorder {
+    dir: PathBuf,
+    model: PathBuf,
+    /// The files written, in run order.
+    pub files: Vec<PathBuf>,
+}
+
+impl RunRecorder {
+    /// Recordings into `dir` (created), link frames from the forward kinematics of `scene`.
+    pub fn new(dir: &Path, scene: &str) -> anyhow::Result<RunRecorder> {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("creating the recordings folder {}", dir.display()))?;
+        Ok(RunRecorder {
+            dir: dir.to_path_buf(),
+            model: mimic_sim::scene_path(scene)?,
+            files: Vec::new(),
+        })
+    }
+
+    /// Writes one run: its samples, the target and the run's result as a log line at its last
+    /// sample.
+    pub fn write(
+        &mut self,
+        result: &RunResult,
+        samples: &[TelemetryMsg],
+        target: Option<&Target<'_>>,
+    ) -> anyhow::Result<PathBuf> {
+        let path = self
+            .dir
+            .join(format!("run_{:03}_{}.mcap", result.run_id, result.skill));
+        let mut rec = TelemetryRecorder::create(&path, &self.model)?;
+        if let Some(t) = target {
+            rec.set_target(t);
+        }
+        for s in samples {
+            rec.tick(s)?;
+        }
+        rec.log_result(result)?;
+        rec.finish()?;
+        self.files.push(path.clone());
+        Ok(path)
+    }
 }
 
 /// Sets the gripper opening to `width` (m) and waits until the fingers stop moving (at the

@@ -8,11 +8,12 @@ use mimic_shm_schema::RejectCode;
 use mimic_sim::scene::{PEN_CONTACT_TOL, SHEET_TOP_Z};
 use nalgebra::{UnitQuaternion, Vector3};
 
-use super::motion::{self, Sample};
+use super::motion::{self, RunRecorder, Sample};
 use super::report::DrawRow;
 use super::skill::{self, mean_positions, LearnedSkill};
 use crate::exit::{Exit, REJECTED, UNAVAILABLE};
 use crate::ipc::{ClientError, DaemonClient, RunAck, RunRequest, TelemetryStream};
+use crate::recorder::Target;
 
 /// Height the pen is lifted before and after a drawing (m).
 pub const LIFT_M: f64 = 0.05;
@@ -147,7 +148,8 @@ pub fn require_drawing_scene(stream: &TelemetryStream) -> anyhow::Result<()> {
 
 /// Lift → above the start → run → lift: draws skill `s` at `off` (the pen held as
 /// [`start_held`] finds) and fills `row` with what the run measured; returns the
-/// executing-phase samples. The moves between drawings change only the position: the run's
+/// executing-phase samples. With `record`, the run goes into an MCAP file with the skill's
+/// mean and band. The moves between drawings change only the position: the run's
 /// joint-space approach turns the wrist, so no straight-line move has to.
 pub fn draw_one(
     client: &mut DaemonClient,
@@ -155,6 +157,7 @@ pub fn draw_one(
     s: &LearnedSkill,
     off: [f64; 3],
     row: &mut DrawRow,
+    record: Option<&mut RunRecorder>,
 ) -> anyhow::Result<Vec<Sample>> {
     let q_ref = s.learned.skill.reference_orientation();
     let start = motion::start_pose(&s.learned.promp, &q_ref, off);
@@ -163,7 +166,18 @@ pub fn draw_one(
     motion::move_to(client, &[start[0], start[1], start[2] + LIFT_M])?;
     let (pen, ack) = start_held(client, s, off)?;
     row.pen_turn_rad = Some(pen.turn_rad);
-    let ex = motion::collect(client, stream, &ack, pen.name())?;
+    let target = Target {
+        name: pen.name(),
+        promp: &s.learned.promp,
+        offset: off,
+    };
+    let ex = motion::collect(
+        client,
+        stream,
+        &ack,
+        pen.name(),
+        record.map(|r| (r, Some(target))),
+    )?;
     row.set_executed(&ex);
     let drawn = drawn_path(&ex.samples, SHEET_TOP_Z, PEN_CONTACT_TOL);
     row.drawn_samples = drawn.len();
