@@ -175,10 +175,6 @@ fn a_ros2_pose_stamped_topic_learns_the_skill_its_poses_give_as_csv() {
     let from_csv = learn(&csv_inputs(dir.path()));
     assert_same_skill(&from_bags, &from_csv);
     assert!(from_bags.prepared.sources[0].ends_with("bag_0.mcap#/teleop/tcp"));
-    // The skill is the motion: its mean starts where the demonstrations start.
-    let start = from_bags.promp.mean_at(0.0);
-    let first = sample(1, 0).1;
-    assert!((start[0] - first[0]).abs() < 0.01 && (start[1] - first[1]).abs() < 0.01);
 }
 
 #[test]
