@@ -13,7 +13,9 @@ fn the_lasa_demo_records_its_run_to_mcap() {
     let out = dir.path().join("lasa");
     let instance = unique_instance("demo-record");
     let o = mimic(&instance)
-        .args(["--json", "demo", "lasa", "--shape", "Angle", "--record", "--out"])
+        .args([
+            "--json", "demo", "lasa", "--shape", "Angle", "--record", "--out",
+        ])
         .arg(&out)
         .output()
         .expect("running mimic demo lasa");
@@ -26,7 +28,9 @@ fn the_lasa_demo_records_its_run_to_mcap() {
     let row = &report["shapes"][0];
 
     let bytes = std::fs::read(&path).expect("the recording");
-    let summary = mcap::Summary::read(&bytes).expect("summary").expect("present");
+    let summary = mcap::Summary::read(&bytes)
+        .expect("summary")
+        .expect("present");
     assert_eq!(summary.channels.len(), Channel::ALL.len());
     let mut telemetry: Vec<(u64, Telemetry)> = Vec::new();
     let (mut counts, mut logs, mut scenes) = (
@@ -38,7 +42,10 @@ fn the_lasa_demo_records_its_run_to_mcap() {
         let m = m.expect("message");
         *counts.entry(m.channel.topic.clone()).or_default() += 1;
         match m.channel.topic.as_str() {
-            "/telemetry" => telemetry.push((m.log_time, serde_json::from_slice(&m.data).expect("Telemetry"))),
+            "/telemetry" => telemetry.push((
+                m.log_time,
+                serde_json::from_slice(&m.data).expect("Telemetry"),
+            )),
             "/events" => logs.push(serde_json::from_slice(&m.data).expect("Log")),
             "/promp" => scenes.push(serde_json::from_slice(&m.data).expect("SceneUpdate")),
             _ => {}
@@ -58,15 +65,28 @@ fn the_lasa_demo_records_its_run_to_mcap() {
         assert_eq!(*t, (m.tick + 1) * 1_000_000);
     }
     // The executing ticks are the run's duration at 1 ms per tick, as the report measured it.
-    let executing = telemetry.iter().filter(|(_, m)| m.state == "executing").count();
+    let executing = telemetry
+        .iter()
+        .filter(|(_, m)| m.state == "executing")
+        .count();
     let duration = row["duration_s"].as_f64().expect("duration");
-    assert_eq!(executing as f64, (duration * 1e3).round(), "executing ticks");
+    assert_eq!(
+        executing as f64,
+        (duration * 1e3).round(),
+        "executing ticks"
+    );
     assert!(n > executing, "the approach is recorded too");
     // The band of the skill that ran, and the run's result with the report's telemetry hash.
-    assert_eq!(scenes[0].entities[0].id, row["skill"].as_str().expect("skill"));
+    assert_eq!(
+        scenes[0].entities[0].id,
+        row["skill"].as_str().expect("skill")
+    );
     let hash = row["telemetry_hash"].as_str().expect("hash");
     assert!(
-        logs.iter().any(|l| l.message.starts_with(&format!("finished run {run_id} ")) && l.message.contains(hash)),
+        logs.iter().any(
+            |l| l.message.starts_with(&format!("finished run {run_id} "))
+                && l.message.contains(hash)
+        ),
         "{logs:?}"
     );
 }

@@ -267,4 +267,41 @@ fn a_run_recorded_to_mcap_reads_back_tick_for_tick_on_simulated_time() {
         "started logged at {} ns, the run's first tick at {first_of_run} ns",
         started.0
     );
+
+    // The recording becomes a skill again (`mimic learn --format mcap`; a ProMP needs two
+    // demonstrations, so the run is given twice), and a wrong topic is refused naming the file
+    // and the topic.
+    let learned = dir.path().join("relearned.json");
+    let o = mimic(&d.instance)
+        .args(["learn", "--format", "mcap"])
+        .arg(&out)
+        .arg(&out)
+        .arg("-o")
+        .arg(&learned)
+        .output()
+        .expect("mimic learn");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let relearned = mimic_promp::skill::SkillFile::load(&learned).expect("a skill file");
+    assert!(
+        relearned
+            .provenance
+            .inputs
+            .iter()
+            .any(|s| s.contains("run.mcap")),
+        "{:?}",
+        relearned.provenance.inputs
+    );
+    let o = mimic(&d.instance)
+        .args(["learn", "--format", "mcap", "--topic", "/nope"])
+        .arg(&out)
+        .arg("-o")
+        .arg(&learned)
+        .output()
+        .expect("mimic learn");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("run.mcap") && err.contains("\"/nope\"") && err.contains("/tcp/actual"),
+        "{err}"
+    );
 }
