@@ -217,7 +217,7 @@ impl TelemetryRecorder {
         self.rec.write(Channel::Telemetry, t_ns, &telemetry)?;
 
         if let Some(scene) = &mut self.target {
-            if (self.ticks - 1) % TARGET_REPEAT_TICKS == 0 {
+            if (self.ticks - 1).is_multiple_of(TARGET_REPEAT_TICKS) {
                 for e in &mut scene.entities {
                     e.timestamp = stamp;
                 }
