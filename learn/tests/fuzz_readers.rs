@@ -1,5 +1,6 @@
 //! Property tests of every reader a user's files reach: recording folders (keypoints.jsonl,
-//! camera.json, table.json, depth PNGs), pose CSVs and LASA CSVs. Whatever the bytes, a reader
+//! camera.json, table.json, depth PNGs), pose CSVs, LASA CSVs and MCAP files (a ROS 2 bag's
+//! PoseStamped topic in CDR). Whatever the bytes, a reader
 //! returns demonstrations or an error that names the file (or the recording), never a panic; and
 //! what it accepts goes through the rest of the pipeline without a panic either.
 //!
@@ -173,6 +174,63 @@ fn check_csv(input: Input, path: &Path) -> Result<(), TestCaseError> {
     Ok(())
 }
 
+/// A small ROS 2-style bag, uncompressed so that edits reach the records and the CDR payloads:
+/// 30 `geometry_msgs/msg/PoseStamped` messages on `/tcp` (classic little-endian CDR).
+fn bag_bytes() -> Vec<u8> {
+    let mut buf = std::io::Cursor::new(Vec::new());
+    {
+        let mut w = mcap::WriteOptions::new()
+            .compression(None)
+            .create(&mut buf)
+            .unwrap();
+        let s = w
+            .add_schema(
+                "geometry_msgs/msg/PoseStamped",
+                "ros2msg",
+                b"std_msgs/Header header\ngeometry_msgs/Pose pose\n",
+            )
+            .unwrap();
+        let c = w
+            .add_channel(s, "/tcp", "cdr", &Default::default())
+            .unwrap();
+        for i in 0..30u32 {
+            let s = f64::from(i) / 29.0;
+            let mut m = vec![0u8, 1, 0, 0];
+            m.extend_from_slice(&1i32.to_le_bytes());
+            m.extend_from_slice(&(i * 10_000_000).to_le_bytes());
+            m.extend_from_slice(&5u32.to_le_bytes());
+            m.extend_from_slice(b"base\0");
+            // Doubles align to 8 from the first byte after the 4-byte encapsulation header.
+            while (m.len() - 4) % 8 != 0 {
+                m.push(0);
+            }
+            for v in [0.5 + 0.05 * s, 0.02 * s, 0.01, 1.0, 0.0, 0.0, 0.0] {
+                m.extend_from_slice(&f64::to_le_bytes(v));
+            }
+            let h = mcap::records::MessageHeader {
+                channel_id: c,
+                sequence: i,
+                log_time: u64::from(i),
+                publish_time: 0,
+            };
+            w.write_to_known_channel(&h, &m).unwrap();
+        }
+        w.finish().unwrap();
+    }
+    buf.into_inner()
+}
+
+proptest! {
+    #[test]
+    fn mutated_mcap_files_never_panic(e in edits()) {
+        let work = tempfile::tempdir().unwrap();
+        let path = work.path().join("bag.mcap");
+        std::fs::write(&path, mutate(bag_bytes(), &e)).unwrap();
+        let input = Input::Mcap { path: path.clone(), topic: None };
+        check_csv(input, &path)?;
+    }
+}
+
 #[test]
 fn the_unmutated_inputs_are_read() {
     let input = Input::Recording(template().to_path_buf());
@@ -182,4 +240,16 @@ fn the_unmutated_inputs_are_read() {
             .len(),
         1
     );
+    let work = tempfile::tempdir().unwrap();
+    let bag = work.path().join("bag.mcap");
+    std::fs::write(&bag, bag_bytes()).unwrap();
+    let raw = pipeline::read_input(
+        &Input::Mcap {
+            path: bag,
+            topic: None,
+        },
+        &PrepareOptions::default(),
+    )
+    .unwrap();
+    assert_eq!(raw[0].poses.len(), 30);
 }
