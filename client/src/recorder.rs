@@ -70,7 +70,7 @@ fn frame_bodies(model: &Model) -> anyhow::Result<Vec<(&'static str, BodyId)>> {
 }
 
 /// A skill's target drawn into a recording: its ProMP and the name it runs under.
-pub struct Target<'a> {
+pub struct TargetPath<'a> {
     /// The skill's name (the scene entity's id).
     pub name: &'a str,
     /// Its ProMP (positions are its first three dimensions, in the robot frame).
@@ -122,7 +122,7 @@ impl TelemetryRecorder {
     }
 
     /// Draws `target`'s mean path and ±[`BAND_SIGMAS`]σ band from the next tick on.
-    pub fn set_target(&mut self, target: &Target<'_>) {
+    pub fn set_target(&mut self, target: &TargetPath<'_>) {
         self.target = Some(target_scene(target));
     }
 
@@ -311,7 +311,7 @@ impl TelemetryRecorder {
 /// The mean path (a line strip) and the ±[`BAND_SIGMAS`]σ band (an axis-aligned ellipsoid of
 /// diameters 2·BAND_SIGMAS·σ per axis at every sample, as the figures draw the band) of a
 /// target, in the world frame.
-pub fn target_scene(target: &Target<'_>) -> SceneUpdate {
+pub fn target_scene(target: &TargetPath<'_>) -> SceneUpdate {
     let phases: Vec<f64> = (0..TARGET_SAMPLES)
         .map(|i| i as f64 / (TARGET_SAMPLES - 1) as f64)
         .collect();

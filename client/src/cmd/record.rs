@@ -11,7 +11,7 @@ use mimic_shm_schema::ExecState;
 
 use crate::cmd::control::{connect, print_json, to_exit, usage};
 use crate::ipc::{Ports, TelemetryStream};
-use crate::recorder::{Target, TelemetryRecorder};
+use crate::recorder::{TargetPath, TelemetryRecorder};
 use crate::Global;
 
 /// `mimic record`.
@@ -110,7 +110,7 @@ fn record_mcap(a: &RecordArgs, global: &Global) -> anyhow::Result<()> {
         .map_err(to_exit)?;
     let mut rec = TelemetryRecorder::create(&a.output, &model)?;
     if let Some((name, promp)) = &skill {
-        rec.set_target(&Target {
+        rec.set_target(&TargetPath {
             name,
             promp,
             offset: [0.0; 3],

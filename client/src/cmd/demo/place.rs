@@ -33,7 +33,7 @@ use crate::exit::{Exit, FAILURE, REJECTED, UNAVAILABLE};
 use crate::ipc::{
     ClientError, DaemonClient, RunRequest, TelemetryStream, Via, DEFAULT_VIA_SIGMA_M,
 };
-use crate::recorder::Target;
+use crate::recorder::TargetPath;
 use crate::Global;
 
 /// Arguments of `mimic demo place`.
@@ -492,7 +492,7 @@ fn place_one(
         true => Some(conditioned_promp(s, &req)?),
         false => None,
     };
-    let drawn = planned.as_ref().map(|promp| Target {
+    let drawn = planned.as_ref().map(|promp| TargetPath {
         name: &req.skill,
         promp,
         offset: [0.0; 3],

@@ -13,7 +13,7 @@ use nalgebra::UnitQuaternion;
 use crate::ipc::{
     daemon_alive, ClientError, DaemonClient, RunAck, RunRequest, RunResult, TelemetryStream,
 };
-use crate::recorder::{Target, TelemetryRecorder};
+use crate::recorder::{TargetPath, TelemetryRecorder};
 
 /// How long any single motion may take in wall time before the demo gives up.
 pub const MOTION_TIMEOUT: Duration = Duration::from_secs(120);
@@ -175,7 +175,7 @@ pub fn run_skill(
     client: &mut DaemonClient,
     stream: &TelemetryStream,
     req: &RunRequest,
-    record: Option<(&mut RunRecorder, Option<Target<'_>>)>,
+    record: Option<(&mut RunRecorder, Option<TargetPath<'_>>)>,
 ) -> anyhow::Result<Executed> {
     let ack = send_when_ready(|| client.run(req))
         .with_context(|| format!("running skill {}", req.skill))?;
@@ -190,7 +190,7 @@ pub fn collect(
     stream: &TelemetryStream,
     ack: &RunAck,
     skill: &str,
-    record: Option<(&mut RunRecorder, Option<Target<'_>>)>,
+    record: Option<(&mut RunRecorder, Option<TargetPath<'_>>)>,
 ) -> anyhow::Result<Executed> {
     let mut raw = Vec::new();
     let (result, samples) = wait_collect(
@@ -265,7 +265,7 @@ impl RunRecorder {
         &mut self,
         result: &RunResult,
         samples: &[TelemetryMsg],
-        target: Option<&Target<'_>>,
+        target: Option<&TargetPath<'_>>,
     ) -> anyhow::Result<PathBuf> {
         let path = self
             .dir

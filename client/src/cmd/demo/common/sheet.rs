@@ -13,7 +13,7 @@ use super::report::DrawRow;
 use super::skill::{self, mean_positions, LearnedSkill};
 use crate::exit::{Exit, REJECTED, UNAVAILABLE};
 use crate::ipc::{ClientError, DaemonClient, RunAck, RunRequest, TelemetryStream};
-use crate::recorder::Target;
+use crate::recorder::TargetPath;
 
 /// Height the pen is lifted before and after a drawing (m).
 pub const LIFT_M: f64 = 0.05;
@@ -166,7 +166,7 @@ pub fn draw_one(
     motion::move_to(client, &[start[0], start[1], start[2] + LIFT_M])?;
     let (pen, ack) = start_held(client, s, off)?;
     row.pen_turn_rad = Some(pen.turn_rad);
-    let target = Target {
+    let target = TargetPath {
         name: pen.name(),
         promp: &s.learned.promp,
         offset: off,
