@@ -80,6 +80,14 @@ pub enum ClientError {
         /// The instance.
         instance: String,
     },
+    /// No bridge answers for the instance at a remote endpoint ([`crate::remote`]).
+    #[error("no mimic-bridge answers for instance {instance:?} at {endpoint}; start one on the robot's host with `mimic-bridge --instance {instance}`, and check the endpoint")]
+    NoBridge {
+        /// The endpoint (`tcp/HOST:PORT`).
+        endpoint: String,
+        /// The instance.
+        instance: String,
+    },
     /// A method needs a port this connection did not open ([`Ports`]).
     #[error("this connection has no {0} port; connect with it in Ports")]
     NotOpened(&'static str),
@@ -536,6 +544,21 @@ pub struct EStopReport {
     pub acknowledged_after_s: f64,
 }
 
+impl EStopReport {
+    /// The report of the loop's acknowledgement `ack`, `elapsed` after the request.
+    pub fn from_ack(ack: &mimic_shm_schema::estop::EStopAck, elapsed: Duration) -> EStopReport {
+        let before = ExecState::from_u32(ack.state_before);
+        EStopReport {
+            state_before: ExecState::name_of(ack.state_before),
+            stopped_motion: before.is_some_and(ExecState::is_busy),
+            state: ExecState::name_of(ack.state),
+            run_id: ack.run_id,
+            tick: ack.tick,
+            acknowledged_after_s: elapsed.as_secs_f64(),
+        }
+    }
+}
+
 /// How long an e-stop waits for the loop's acknowledgement (the loop acts within one 1 ms tick;
 /// this covers a loaded machine, and tells a stopped or stuck daemon from a slow one).
 pub const ESTOP_ACK_TIMEOUT: Duration = Duration::from_secs(1);
@@ -548,6 +571,16 @@ pub fn emergency_stop(
     target: &Target,
     connect_timeout: Duration,
 ) -> Result<EStopReport, ClientError> {
+    emergency_stop_ack(target, connect_timeout)
+        .map(|(ack, after)| EStopReport::from_ack(&ack, after))
+}
+
+/// [`emergency_stop`], returning the loop's acknowledgement as it is on the line and the time
+/// from the request to it (what a bridge forwards).
+pub fn emergency_stop_ack(
+    target: &Target,
+    connect_timeout: Duration,
+) -> Result<(mimic_shm_schema::estop::EStopAck, Duration), ClientError> {
     let deadline = Instant::now() + connect_timeout;
     let segment = loop {
         if !target.domain.check_access()? {
@@ -576,15 +609,7 @@ pub fn emergency_stop(
     let request = line.request();
     loop {
         if let Some(ack) = line.ack_of(request) {
-            let before = ExecState::from_u32(ack.state_before);
-            return Ok(EStopReport {
-                state_before: ExecState::name_of(ack.state_before),
-                stopped_motion: before.is_some_and(ExecState::is_busy),
-                state: ExecState::name_of(ack.state),
-                run_id: ack.run_id,
-                tick: ack.tick,
-                acknowledged_after_s: sent.elapsed().as_secs_f64(),
-            });
+            return Ok((ack, sent.elapsed()));
         }
         if sent.elapsed() >= ESTOP_ACK_TIMEOUT {
             return Err(if daemon_alive_at(target) {
@@ -664,10 +689,17 @@ impl Ports {
     }
 }
 
-/// A telemetry stream (one sample per daemon tick; samples beyond the buffer are lost).
+/// A telemetry stream (one sample per daemon tick, or per [`TelemetryStream::tick_step`] ticks
+/// through a bridge; samples beyond the buffer are lost).
 pub struct TelemetryStream {
-    sub: Subscriber<Ipc, TelemetryMsg, ()>,
+    source: TelemetrySource,
     instance: String,
+    tick_step: u64,
+}
+
+enum TelemetrySource {
+    Local(Subscriber<Ipc, TelemetryMsg, ()>),
+    Remote(crate::remote::RemoteTelemetry),
 }
 
 /// How long [`TelemetryStream::latest`] waits for a sample when none is buffered.
@@ -695,10 +727,18 @@ impl TelemetryStream {
 
     /// The next buffered sample, if any (never blocks).
     pub fn try_recv(&self) -> Result<Option<TelemetryMsg>, ClientError> {
-        match self.sub.receive().map_err(ipc("telemetry receive"))? {
-            Some(s) => Ok(Some(*s)),
-            None => Ok(None),
+        match &self.source {
+            TelemetrySource::Local(sub) => match sub.receive().map_err(ipc("telemetry receive"))? {
+                Some(s) => Ok(Some(*s)),
+                None => Ok(None),
+            },
+            TelemetrySource::Remote(r) => r.try_recv(),
         }
+    }
+
+    /// Ticks between consecutive samples: 1 locally, the bridge's downsampling remotely.
+    pub fn tick_step(&self) -> u64 {
+        self.tick_step
     }
 
     /// Waits up to `timeout` for the next sample.
@@ -728,7 +768,11 @@ pub struct DaemonClient {
     telemetry_svc: Option<
         iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, TelemetryMsg, ()>,
     >,
-    node: Node<Ipc>,
+    // None for a remote connection.
+    node: Option<Node<Ipc>>,
+    // Some for a connection through a bridge ([`DaemonClient::connect_remote`]): every request
+    // goes there instead of to the ports above (which stay closed).
+    remote: Option<crate::remote::RemoteLink>,
     seq: u64,
     /// Timeout of each request/response exchange.
     pub request_timeout: Duration,
@@ -1007,10 +1051,52 @@ impl DaemonClient {
             events,
             wake,
             telemetry_svc,
-            node,
+            node: Some(node),
+            remote: None,
             seq: 0,
             request_timeout: Duration::from_secs(10),
         })
+    }
+
+    /// Connects to `instance` through the `mimic-bridge` at `endpoint` (`tcp/HOST:PORT`),
+    /// waiting up to `timeout` for its answer. Every method works as on a local connection and
+    /// returns the same values (the messages travel in their shm-schema layout and are validated
+    /// on both sides); telemetry comes downsampled by the bridge
+    /// ([`TelemetryStream::tick_step`]), and only `ports.events` matters (the other services
+    /// are queried per request).
+    pub fn connect_remote(
+        endpoint: &str,
+        instance: &str,
+        ports: Ports,
+        timeout: Duration,
+    ) -> Result<DaemonClient, ClientError> {
+        let link = crate::remote::RemoteLink::connect(endpoint, instance, ports.events, timeout)?;
+        Ok(DaemonClient {
+            target: Target::new(instance),
+            skills: None,
+            commands: None,
+            events: None,
+            wake: None,
+            telemetry_svc: None,
+            node: None,
+            remote: Some(link),
+            seq: 0,
+            request_timeout: Duration::from_secs(10),
+        })
+    }
+
+    /// The bridge link of a remote connection.
+    pub fn remote(&self) -> Option<&crate::remote::RemoteLink> {
+        self.remote.as_ref()
+    }
+
+    /// Whether the daemon still serves: its node is alive locally; remotely, its bridge
+    /// answers for it.
+    pub fn alive(&self) -> bool {
+        match &self.remote {
+            Some(r) => r.alive(),
+            None => daemon_alive_at(&self.target),
+        }
     }
 
     /// The instance this client talks to.
@@ -1032,19 +1118,31 @@ impl DaemonClient {
     }
 
     fn timeout(&self, what: &'static str) -> ClientError {
-        if daemon_alive_at(&self.target) {
+        if self.alive() {
             ClientError::Timeout {
                 instance: self.target.instance.clone(),
                 what,
                 timeout: self.request_timeout,
             }
         } else {
-            self.target.no_daemon()
+            self.gone()
+        }
+    }
+
+    /// The error for a daemon (or, remotely, its bridge) that stopped answering.
+    fn gone(&self) -> ClientError {
+        match &self.remote {
+            Some(r) => ClientError::NoBridge {
+                endpoint: r.endpoint().to_string(),
+                instance: self.target.instance.clone(),
+            },
+            None => self.target.no_daemon(),
         }
     }
 
     /// Sends a skill message written in place by `fill` and returns the daemon's answer, accepted
-    /// or not (for tests that send deliberately broken messages).
+    /// or not (for the bridge, which forwards messages it validated, and for tests that send
+    /// deliberately broken messages).
     pub fn push_raw(
         &mut self,
         fill: impl FnOnce(&mut SkillMessage),
@@ -1070,6 +1168,16 @@ impl DaemonClient {
         fill: impl FnOnce(&mut SkillMessage) -> Result<(), ClientError>,
     ) -> Result<SkillAck, ClientError> {
         let seq = self.seq + 1;
+        if let Some(remote) = &self.remote {
+            let mut boxed = Box::<SkillMessage>::new_zeroed();
+            let msg = prepare(&mut boxed);
+            msg.header = mimic_shm_schema::Header::new(seq);
+            fill(msg)?;
+            self.seq = seq;
+            // SAFETY: zeroed, then initialised by `prepare` and `fill`.
+            let msg = unsafe { boxed.assume_init() };
+            return remote.push(&msg, self.request_timeout);
+        }
         let mut req = self
             .skills
             .as_ref()
@@ -1131,6 +1239,11 @@ impl DaemonClient {
 
     /// Sends a command and returns the response, accepted or not.
     pub fn command_raw(&mut self, mut req: CommandRequest) -> Result<CommandResponse, ClientError> {
+        if let Some(remote) = &self.remote {
+            self.seq += 1;
+            req.header.seq = self.seq;
+            return remote.command(&req, self.request_timeout);
+        }
         let commands = self
             .commands
             .as_ref()
@@ -1230,7 +1343,10 @@ impl DaemonClient {
 
     /// Emergency stop, on the e-stop line ([`emergency_stop`]): needs no port.
     pub fn estop(&mut self) -> Result<EStopReport, ClientError> {
-        emergency_stop(&self.target, Duration::ZERO)
+        match &self.remote {
+            Some(r) => r.estop(self.request_timeout),
+            None => emergency_stop(&self.target, Duration::ZERO),
+        }
     }
 
     /// Daemon status.
@@ -1293,6 +1409,13 @@ impl DaemonClient {
 
     /// Subscribes to telemetry (`buffer` samples, at most the service's limit).
     pub fn subscribe_telemetry(&self, buffer: usize) -> Result<TelemetryStream, ClientError> {
+        if let Some(remote) = &self.remote {
+            return Ok(TelemetryStream {
+                source: TelemetrySource::Remote(remote.subscribe_telemetry(buffer)?),
+                instance: self.target.instance.clone(),
+                tick_step: remote.info().telemetry_every.max(1),
+            });
+        }
         let svc = self
             .telemetry_svc
             .as_ref()
@@ -1313,13 +1436,17 @@ impl DaemonClient {
                 e => ipc("telemetry subscriber")(e),
             })?;
         Ok(TelemetryStream {
-            sub,
+            source: TelemetrySource::Local(sub),
             instance: self.target.instance.clone(),
+            tick_step: 1,
         })
     }
 
     /// The next event, if any (never blocks). Events are buffered from the moment of `connect`.
     pub fn try_event(&self) -> Result<Option<EventMsg>, ClientError> {
+        if let Some(remote) = &self.remote {
+            return remote.try_event();
+        }
         let events = self
             .events
             .as_ref()
@@ -1377,11 +1504,16 @@ impl DaemonClient {
             }
             if last_alive_check.elapsed() > Duration::from_millis(500) {
                 last_alive_check = Instant::now();
-                if !daemon_alive_at(&self.target) {
-                    return Err(self.target.no_daemon());
+                if !self.alive() {
+                    return Err(self.gone());
                 }
             }
-            let _ = self.node.wait(Duration::from_millis(1));
+            match &self.node {
+                Some(node) => {
+                    let _ = node.wait(Duration::from_millis(1));
+                }
+                None => std::thread::sleep(Duration::from_millis(1)),
+            }
         }
     }
 

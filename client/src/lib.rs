@@ -4,6 +4,7 @@ pub mod cmd;
 pub mod exit;
 pub mod figures;
 pub mod ipc;
+pub mod remote;
 
 /// Flags every subcommand accepts.
 #[derive(Debug, Clone, clap::Args)]
@@ -18,4 +19,14 @@ pub struct Global {
     /// member) instead of your own.
     #[arg(long, global = true, env = "MIMIC_GROUP", value_name = "GROUP")]
     pub group: Option<String>,
+    /// Talk to the daemon on another host through its `mimic-bridge`, over Zenoh:
+    /// `tcp/HOST:PORT` (the bridge, or a Zenoh router it is connected to; port 7447 by default).
+    /// push, run, status, watch, record, stop and estop work as locally, with the same output.
+    #[arg(
+        long,
+        global = true,
+        env = "MIMIC_REMOTE",
+        value_name = "tcp/HOST:PORT"
+    )]
+    pub remote: Option<String>,
 }

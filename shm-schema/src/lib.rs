@@ -23,6 +23,7 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 
+pub mod bytes;
 mod cholesky;
 mod command;
 pub mod domain;

@@ -271,6 +271,7 @@ pub fn parse_via(text: &str) -> anyhow::Result<Via> {
 pub fn to_exit(e: ClientError) -> anyhow::Error {
     let code = match &e {
         ClientError::NoDaemon { .. }
+        | ClientError::NoBridge { .. }
         | ClientError::PermissionDenied(_)
         | ClientError::Limit { .. }
         | ClientError::GroupTelemetry { .. } => exit::UNAVAILABLE,
@@ -287,9 +288,21 @@ pub(crate) fn target(global: &Global) -> anyhow::Result<Target> {
     Target::in_group(&global.instance, global.group.as_deref()).map_err(to_exit)
 }
 
-/// Connects with only the `ports` the command uses (each takes one of the daemon's slots).
-fn connect(global: &Global, ports: Ports) -> anyhow::Result<DaemonClient> {
-    DaemonClient::connect_to(&target(global)?, ports, CONNECT_TIMEOUT).map_err(to_exit)
+/// Connects with only the `ports` the command uses (each takes one of the daemon's slots), or,
+/// with `--remote`, through the bridge at that endpoint.
+pub(crate) fn connect(global: &Global, ports: Ports) -> anyhow::Result<DaemonClient> {
+    match &global.remote {
+        Some(endpoint) => {
+            if global.group.is_some() {
+                return Err(usage(
+                    "--group names a local domain; with --remote the bridge's host chooses it",
+                ));
+            }
+            DaemonClient::connect_remote(endpoint, &global.instance, ports, CONNECT_TIMEOUT)
+        }
+        None => DaemonClient::connect_to(&target(global)?, ports, CONNECT_TIMEOUT),
+    }
+    .map_err(to_exit)
 }
 
 /// Prints `v` as one line of JSON on stdout.
@@ -541,7 +554,10 @@ fn stop(global: &Global) -> anyhow::Result<()> {
 
 /// E-stop on the e-stop line: no service port, no wait for the supervisor.
 fn estop(global: &Global) -> anyhow::Result<()> {
-    let r = crate::ipc::emergency_stop(&target(global)?, CONNECT_TIMEOUT).map_err(to_exit)?;
+    let r = match &global.remote {
+        Some(_) => connect(global, Ports::NONE)?.estop().map_err(to_exit)?,
+        None => crate::ipc::emergency_stop(&target(global)?, CONNECT_TIMEOUT).map_err(to_exit)?,
+    };
     if global.json {
         let mut v = serde_json::to_value(r)?;
         v["accepted"] = true.into();
@@ -661,9 +677,7 @@ fn watch(a: &WatchArgs, global: &Global) -> anyhow::Result<()> {
             latest = Some(s);
             last_data = Instant::now();
         }
-        if last_data.elapsed() > Duration::from_secs(2)
-            && !crate::ipc::daemon_alive_at(client.target())
-        {
+        if last_data.elapsed() > Duration::from_secs(2) && !client.alive() {
             return Err(to_exit(ClientError::NoDaemon {
                 instance: global.instance.clone(),
             }));
@@ -746,7 +760,7 @@ fn record(a: &RecordArgs, global: &Global) -> anyhow::Result<()> {
     while Instant::now() < end {
         while let Some(s) = stream.try_recv().map_err(to_exit)? {
             if let Some(t) = last_tick {
-                if s.tick != t + 1 {
+                if s.tick != t + stream.tick_step() {
                     gaps += 1;
                 }
             }
