@@ -63,6 +63,11 @@ struct Args {
     /// forget, ...); without it the bridge is read-only (stop and e-stop always pass).
     #[arg(long)]
     allow_commands: bool,
+    /// Run only a Zenoh router on --listen, serving no daemon: the bridges of several robots
+    /// --connect to it, and clients reach each of them there (`mimic --remote` to the router,
+    /// `--instance` picks the robot).
+    #[arg(long, conflicts_with_all = ["connect", "allow_commands"])]
+    router_only: bool,
     /// Forward every Nth telemetry tick (10: 100 Hz of the 1 kHz loop; 1: every tick).
     #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
     telemetry_every: u64,
@@ -107,6 +112,9 @@ fn run(args: Args) -> anyhow::Result<()> {
         anyhow::bail!(
             "nothing to serve on: give --listen tcp/HOST:PORT or --connect tcp/ROUTER:PORT"
         );
+    }
+    if args.router_only {
+        return route(listen);
     }
     let requests = DaemonClient::connect_to(
         &target,
@@ -218,4 +226,24 @@ fn run(args: Args) -> anyhow::Result<()> {
 /// A Zenoh error as an `anyhow` one.
 fn zerr(e: zenoh::Error) -> anyhow::Error {
     anyhow::anyhow!("zenoh: {e}")
+}
+
+/// `--router-only`: a Zenoh router (scouting and gossip off) until SIGINT/SIGTERM.
+fn route(listen: Vec<String>) -> anyhow::Result<()> {
+    if listen.is_empty() {
+        anyhow::bail!("--router-only needs an endpoint to --listen on");
+    }
+    let _session = remote::open_session(&Role::Router {
+        listen: listen.clone(),
+    })
+    .context("opening the Zenoh router")?;
+    eprintln!(
+        "mimic-bridge: serving as a Zenoh router on {} (no daemon)",
+        listen.join(", ")
+    );
+    while !STOP.load(Ordering::Relaxed) {
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    eprintln!("mimic-bridge: stopped");
+    Ok(())
 }

@@ -59,6 +59,11 @@ pub enum Role {
         /// Endpoints to connect to, e.g. a router's `tcp/10.0.0.2:7447`.
         connect: Vec<String>,
     },
+    /// A Zenoh router that bridges and clients connect to (`mimic-bridge --router-only`).
+    Router {
+        /// Endpoints to listen on.
+        listen: Vec<String>,
+    },
     /// A client: connects to `connect` (a bridge or a router) and listens on nothing.
     Client {
         /// Endpoints to connect to.
@@ -71,6 +76,7 @@ pub fn session_config(role: &Role) -> Result<zenoh::Config, ClientError> {
     let mut config = zenoh::Config::default();
     let (mode, listen, connect) = match role {
         Role::Bridge { listen, connect } => ("peer", listen.as_slice(), connect.as_slice()),
+        Role::Router { listen } => ("router", listen.as_slice(), &[][..]),
         Role::Client { connect } => ("client", &[][..], connect.as_slice()),
     };
     for e in listen.iter().chain(connect) {

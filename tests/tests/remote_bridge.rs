@@ -1,5 +1,6 @@
 //! Robots on other hosts: a real `mimicd`, a real `mimic-bridge` listening on a free loopback
-//! port, and `mimic --remote` clients over Zenoh (TCP on 127.0.0.1 only; scouting is off).
+//! port (or connected to a Zenoh router, `mimic-bridge --router-only`), and `mimic --remote`
+//! clients over Zenoh (TCP on 127.0.0.1 only; scouting is off).
 //! A remote push, run, status, watch and record give what the same commands give locally; a
 //! bridge killed mid-run leaves the run to finish and the daemon serving; a read-only bridge
 //! refuses what would move the arm; e-stop passes through any bridge.
@@ -34,10 +35,43 @@ impl Bridge {
     /// flags and waits until it serves.
     fn spawn(instance: &str, extra: &[&str]) -> Bridge {
         let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-        let log = std::env::temp_dir().join(format!("mimic-bridge-{instance}.log"));
+        let mut args = vec!["--instance", instance, "--listen", &endpoint];
+        args.extend(extra);
+        Self::start(&args, instance, endpoint.clone())
+    }
+
+    /// A Zenoh router (`mimic-bridge --router-only`) on a free loopback port.
+    fn router() -> Bridge {
+        let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+        Self::start(
+            &["--router-only", "--listen", &endpoint],
+            "router",
+            endpoint.clone(),
+        )
+    }
+
+    /// A bridge that listens on nothing and connects to `router`; clients reach it there.
+    fn via(router: &Bridge, instance: &str, extra: &[&str]) -> Bridge {
+        let mut args = vec![
+            "--instance",
+            instance,
+            "--listen",
+            "none",
+            "--connect",
+            &router.endpoint,
+        ];
+        args.extend(extra);
+        Self::start(&args, instance, router.endpoint.clone())
+    }
+
+    fn start(args: &[&str], tag: &str, endpoint: String) -> Bridge {
+        let log = std::env::temp_dir().join(format!(
+            "mimic-bridge-{tag}-{}-{}.log",
+            std::process::id(),
+            free_port()
+        ));
         let child = Command::new(bin("mimic-bridge"))
-            .args(["--instance", instance, "--listen", &endpoint])
-            .args(extra)
+            .args(args)
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .stderr(std::fs::File::create(&log).expect("bridge log"))
@@ -306,11 +340,14 @@ fn lc_status(inst: &str) -> mimic_client::ipc::Status {
 }
 
 #[test]
-fn a_read_only_bridge_refuses_what_moves_the_arm_and_its_estop_stops_a_local_run() {
+fn a_read_only_bridge_behind_a_router_refuses_what_moves_the_arm_and_its_estop_stops_a_run() {
+    // Through a router, as robots on several hosts would be reached: the client names the
+    // router, the bridge connects to it.
     let d = Daemon::spawn("realtime", "zenoh-ro");
     let inst = d.instance.clone();
-    let b = Bridge::spawn(&inst, &[]);
-    let ep = b.endpoint.clone();
+    let router = Bridge::router();
+    let b = Bridge::via(&router, &inst, &[]);
+    let ep = router.endpoint.clone();
     let dir = tempfile::tempdir().unwrap();
     let long = skill_file(dir.path(), "long", 4.0);
 
