@@ -61,7 +61,8 @@ bench() {
     setup
     # Each benchmark prints its figures next to a baseline measured in the same run:
     # mj_step vs mujoco-testspeed, loop tick vs mujoco-testspeed, wake-up lateness vs cyclictest,
-    # IPC latency vs an in-process iceoryx2 echo, e-stop latency vs ping, ProMP vs the Python
+    # IPC latency vs an in-process iceoryx2 echo, remote (Zenoh) latency vs a Zenoh echo, e-stop
+    # latency vs ping, ProMP vs the Python
     # movement_primitives package, the global IK vs the Python mink package; the soak runs a realtime daemon 10 min under stress-ng against a
     # fast-clock reference (MIMIC_SOAK_SECONDS to change).
     cargo bench --workspace --locked

@@ -306,7 +306,7 @@ fn main() {
         zenoh_publication_latency(&echo, N),
     );
     row(
-        "mimic --remote telemetry, daemon stamp→reception (every tick)",
+        "mimic --remote telemetry, stamp→reception (every tick)",
         telemetry_latency(&remote, N),
     );
     row(

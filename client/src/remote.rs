@@ -283,10 +283,19 @@ impl RemoteLink {
             endpoint: endpoint.to_string(),
             instance: instance.to_string(),
         };
-        let session = open_session(&Role::Client {
-            connect: vec![endpoint.to_string()],
-        })
-        .map_err(|_| no_bridge())?;
+        let deadline = Instant::now() + timeout;
+        // A bridge that is starting does not listen yet: try again until the timeout.
+        let session = loop {
+            match open_session(&Role::Client {
+                connect: vec![endpoint.to_string()],
+            }) {
+                Ok(s) => break s,
+                Err(_) if Instant::now() < deadline => {
+                    std::thread::sleep(Duration::from_millis(20))
+                }
+                Err(_) => return Err(no_bridge()),
+            }
+        };
         // Subscribe before asking, so no event between the answer and the subscription is lost.
         let events = if events {
             Some(
@@ -299,7 +308,6 @@ impl RemoteLink {
         } else {
             None
         };
-        let deadline = Instant::now() + timeout;
         let info = loop {
             match query_info(&session, instance, timeout) {
                 Ok(info) => break info,
