@@ -43,7 +43,7 @@ pub struct RecordSummary {
     pub first_tick: Option<u64>,
     /// Last tick recorded.
     pub last_tick: Option<u64>,
-    /// Places where the tick did not follow the previous one by 1 (samples lost).
+    /// Places where the tick did not follow the previous one by the stream's step (samples lost).
     pub gaps: u64,
     /// Events recorded.
     pub events: u64,
@@ -94,6 +94,8 @@ pub struct TelemetryRecorder {
     ticks: u64,
     gaps: u64,
     events: u64,
+    /// Ticks between consecutive samples of the stream (1 locally; a bridge's downsampling).
+    tick_step: u64,
 }
 
 impl TelemetryRecorder {
@@ -118,6 +120,7 @@ impl TelemetryRecorder {
             ticks: 0,
             gaps: 0,
             events: 0,
+            tick_step: 1,
         })
     }
 
@@ -126,12 +129,18 @@ impl TelemetryRecorder {
         self.target = Some(target_scene(target));
     }
 
+    /// The stream delivers every `step`-th tick (`TelemetryStream::tick_step`), so only a
+    /// larger step counts as a gap.
+    pub fn set_tick_step(&mut self, step: u64) {
+        self.tick_step = step.max(1);
+    }
+
     /// Records one telemetry sample.
     pub fn tick(&mut self, s: &TelemetryMsg) -> anyhow::Result<()> {
         let t_ns = log_time_ns(s.sim_time);
         let stamp = Timestamp::from_nanos(t_ns);
         if let Some((tick, _)) = self.last {
-            if s.tick != tick + 1 {
+            if s.tick != tick + self.tick_step {
                 self.gaps += 1;
             }
         }

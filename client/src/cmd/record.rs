@@ -109,6 +109,7 @@ fn record_mcap(a: &RecordArgs, global: &Global) -> anyhow::Result<()> {
         .subscribe_telemetry(mimic_shm_schema::qos::TELEMETRY_BUFFER)
         .map_err(to_exit)?;
     let mut rec = TelemetryRecorder::create(&a.output, &model)?;
+    rec.set_tick_step(stream.tick_step());
     if let Some((name, promp)) = &skill {
         rec.set_target(&TargetPath {
             name,
@@ -164,7 +165,7 @@ fn record_csv(a: &RecordArgs, global: &Global) -> anyhow::Result<()> {
     while Instant::now() < end {
         while let Some(s) = stream.try_recv().map_err(to_exit)? {
             if let Some(t) = last_tick {
-                if s.tick != t + 1 {
+                if s.tick != t + stream.tick_step() {
                     gaps += 1;
                 }
             }
