@@ -19,14 +19,12 @@ pub struct PoseStamped {
     pub orientation_xyzw: [f64; 4],
 }
 
-/// A CDR stream with its byte order and alignment rule (the 4-byte encapsulation header
-/// excluded: alignment counts from the first byte after it).
+/// A classic CDR stream with its byte order (the 4-byte encapsulation header excluded:
+/// alignment counts from the first byte after it; every value aligns to its own size).
 struct Cdr<'a> {
     body: &'a [u8],
     at: usize,
     little: bool,
-    /// Largest alignment: 8 in classic CDR, 4 in XCDR2.
-    max_align: usize,
 }
 
 impl<'a> Cdr<'a> {
@@ -38,15 +36,14 @@ impl<'a> Cdr<'a> {
             ));
         }
         // Encapsulation kinds (DDS-XTypes 7.6.3.1.2): CDR_BE 0, CDR_LE 1, PL_CDR 2/3,
-        // CDR2_BE 6, CDR2_LE 7, D_CDR2 8/9, PL_CDR2 10/11.
-        let (little, max_align) = match (bytes[0], bytes[1]) {
-            (0, 0) => (false, 8),
-            (0, 1) => (true, 8),
-            (0, 6) => (false, 4),
-            (0, 7) => (true, 4),
+        // CDR2_BE 6, CDR2_LE 7, D_CDR2 8/9, PL_CDR2 10/11. ROS 2 (rosbag2) writes classic CDR;
+        // XCDR2 adds length headers for non-final types, which this reader does not decode.
+        let little = match (bytes[0], bytes[1]) {
+            (0, 0) => false,
+            (0, 1) => true,
             (a, b) => {
                 return Err(format!(
-                    "CDR encapsulation {a:#04x} {b:#04x} is not plain CDR or XCDR2"
+                    "CDR encapsulation {a:#04x} {b:#04x} is not classic CDR (0x00 0x00 or 0x00 0x01, as ROS 2 writes it)"
                 ))
             }
         };
@@ -54,13 +51,11 @@ impl<'a> Cdr<'a> {
             body: &bytes[4..],
             at: 0,
             little,
-            max_align,
         })
     }
 
     fn take<const N: usize>(&mut self, what: &str) -> Result<[u8; N], String> {
-        let align = N.min(self.max_align);
-        self.at = self.at.div_ceil(align) * align;
+        self.at = self.at.div_ceil(N) * N;
         let end = self.at + N;
         let slice = self.body.get(self.at..end).ok_or_else(|| {
             format!(
@@ -145,5 +140,25 @@ mod tests {
             .contains("encapsulation"));
         let e = decode_pose_stamped(&[0, 1, 0, 0, 1, 0, 0, 0]).unwrap_err();
         assert!(e.contains("header.stamp.nanosec"), "{e}");
+    }
+
+    /// Big-endian classic CDR, encoded by hand: every value in network order, doubles aligned
+    /// to 8 from the first byte after the encapsulation header.
+    #[test]
+    fn big_endian_cdr_decodes() {
+        let mut m = vec![0u8, 0, 0, 0];
+        m.extend_from_slice(&7i32.to_be_bytes());
+        m.extend_from_slice(&250u32.to_be_bytes());
+        m.extend_from_slice(&3u32.to_be_bytes());
+        m.extend_from_slice(b"ab\0");
+        m.push(0); // 15 bytes of body so far: pad to 16
+        for v in [0.5, -0.25, 0.125, 0.0, 0.0, 0.6, 0.8] {
+            m.extend_from_slice(&f64::to_be_bytes(v));
+        }
+        let p = decode_pose_stamped(&m).expect("decodes");
+        assert_eq!(p.stamp_ns, 7_000_000_250);
+        assert_eq!(p.frame_id, "ab");
+        assert_eq!(p.position, [0.5, -0.25, 0.125]);
+        assert_eq!(p.orientation_xyzw, [0.0, 0.0, 0.6, 0.8]);
     }
 }
