@@ -128,7 +128,7 @@ impl Data {
         unsafe { self.ptr.as_ref() }
     }
 
-    fn same_model(&self, m: &Model) -> Result<(), SimError> {
+    pub(crate) fn same_model(&self, m: &Model) -> Result<(), SimError> {
         if std::ptr::eq(self.model, m.raw()) {
             Ok(())
         } else {

@@ -41,6 +41,9 @@ mod error;
 mod model;
 pub mod panda;
 pub mod pose;
+/// Offscreen rendering (the `egl` feature, on by default).
+#[cfg(feature = "egl")]
+pub mod render;
 pub mod scene;
 
 use std::path::{Path, PathBuf};

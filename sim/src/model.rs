@@ -154,7 +154,7 @@ impl Model {
         &self.path
     }
 
-    fn m(&self) -> &ffi::mjModel {
+    pub(crate) fn m(&self) -> &ffi::mjModel {
         // SAFETY: the pointer is valid for the life of self and never mutated.
         unsafe { self.ptr.as_ref() }
     }
