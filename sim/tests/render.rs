@@ -62,8 +62,8 @@ impl Pinhole {
         let x = (col as f64 + 0.5 - 0.5 * f64::from(W)) / self.f;
         let y = (row as f64 + 0.5 - 0.5 * f64::from(H)) / self.f;
         let dir = [0, 1, 2].map(|k| self.fwd[k] + x * self.right[k] + y * self.down[k]);
-        let t = (plane_z - self.pos[2]) / dir[2];
-        t // dir has unit component along fwd, so t is the depth along the axis
+        // `dir` has a unit component along the axis, so the ray parameter is the depth.
+        (plane_z - self.pos[2]) / dir[2]
     }
 }
 
