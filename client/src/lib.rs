@@ -4,6 +4,7 @@ pub mod cmd;
 pub mod exit;
 pub mod figures;
 pub mod ipc;
+pub mod video;
 
 /// Flags every subcommand accepts.
 #[derive(Debug, Clone, clap::Args)]

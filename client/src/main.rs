@@ -40,6 +40,8 @@ enum Command {
     Synth(cmd::synth::Args),
     /// Run the paper's experiments end to end (digits, place, lasa).
     Demo(cmd::demo::Args),
+    /// Replay a recorded run in its MuJoCo scene to an MP4 video.
+    Render(cmd::render::RenderArgs),
     #[command(flatten)]
     Control(cmd::control::Command),
 }
@@ -53,6 +55,7 @@ fn main() {
         Command::Learn(a) => cmd::learn::run(a, &cli.global),
         Command::Synth(a) => cmd::synth::run(a, &cli.global),
         Command::Demo(a) => cmd::demo::run(a, &cli.global),
+        Command::Render(a) => cmd::render::run(a, &cli.global),
         Command::Control(c) => cmd::control::run(c, &cli.global),
     };
     if let Err(err) = result {

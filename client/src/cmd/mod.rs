@@ -5,5 +5,6 @@ pub mod demo;
 pub mod fk;
 pub mod ik;
 pub mod learn;
+pub mod render;
 pub mod sim;
 pub mod synth;

@@ -40,6 +40,14 @@ impl LooseObjects {
         })
     }
 
+    /// Moves the manipulated object to `p` in `qpos`, keeping its orientation: what a replay of
+    /// telemetry (which carries only this position) shows. Nothing when the scene has none.
+    pub fn place_tracked(&self, qpos: &mut [f64], p: [f64; 3]) {
+        if let Some(a) = self.tracked {
+            qpos[a..a + 3].copy_from_slice(&p);
+        }
+    }
+
     /// Puts every loose object back at its start pose in `qpos` (velocities are the caller's).
     pub fn reset(&self, qpos: &mut [f64]) {
         for (a, pose) in &self.start {

@@ -9,14 +9,15 @@ pub type Rgba = [f32; 4];
 /// One piece of decor, in world coordinates (m).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Decor<'a> {
-    /// A polyline drawn as a chain of capsules of radius `radius_m`. Points closer than the
-    /// radius to the last drawn point are merged into the next segment, so a path sampled at
-    /// 1 kHz costs a geom per few millimetres, not one per sample.
+    /// A polyline drawn as GL lines `width_px` pixels wide (a line costs a fraction of a
+    /// capsule in software GL). Points closer than [`MIN_SEGMENT_M`] to the last drawn point
+    /// are merged into the next segment, so a path sampled at 1 kHz costs a geom per few
+    /// millimetres, not one per sample.
     Path {
         /// The vertices, in order.
         points: &'a [[f64; 3]],
-        /// Capsule radius (m).
-        radius_m: f64,
+        /// Line width (pixels).
+        width_px: f64,
         /// Colour.
         rgba: Rgba,
     },
@@ -30,6 +31,9 @@ pub enum Decor<'a> {
         rgba: Rgba,
     },
 }
+
+/// Shortest segment of a drawn [`Decor::Path`] (m), except its last.
+pub const MIN_SEGMENT_M: f64 = 0.002;
 
 /// Appends `decor` to the scene's geoms, as many as fit; returns how many geoms did not fit.
 ///
@@ -51,7 +55,7 @@ pub(crate) unsafe fn append(scn: &mut ffi::mjvScene, decor: &[Decor<'_>]) -> usi
         match *d {
             Decor::Path {
                 points,
-                radius_m,
+                width_px,
                 rgba,
             } => {
                 let Some(first) = points.first() else {
@@ -63,7 +67,7 @@ pub(crate) unsafe fn append(scn: &mut ffi::mjvScene, decor: &[Decor<'_>]) -> usi
                         + (p[1] - from[1]).powi(2)
                         + (p[2] - from[2]).powi(2))
                     .sqrt();
-                    if dist < radius_m && i + 1 < points.len() {
+                    if dist < MIN_SEGMENT_M && i + 1 < points.len() {
                         continue;
                     }
                     let to = *p;
@@ -72,7 +76,7 @@ pub(crate) unsafe fn append(scn: &mut ffi::mjvScene, decor: &[Decor<'_>]) -> usi
                         unsafe {
                             ffi::mjv_initGeom(
                                 g,
-                                ffi::mjtGeom__mjGEOM_CAPSULE as i32,
+                                ffi::mjtGeom__mjGEOM_LINE as i32,
                                 std::ptr::null(),
                                 std::ptr::null(),
                                 std::ptr::null(),
@@ -80,8 +84,8 @@ pub(crate) unsafe fn append(scn: &mut ffi::mjvScene, decor: &[Decor<'_>]) -> usi
                             );
                             ffi::mjv_makeConnector(
                                 g,
-                                ffi::mjtGeom__mjGEOM_CAPSULE as i32,
-                                radius_m,
+                                ffi::mjtGeom__mjGEOM_LINE as i32,
+                                width_px,
                                 from[0],
                                 from[1],
                                 from[2],

@@ -24,7 +24,7 @@ mod decor;
 
 use std::ffi::CString;
 
-pub use decor::{Decor, Rgba};
+pub use decor::{Decor, Rgba, MIN_SEGMENT_M};
 
 use crate::{ffi, Data, Model, SimError};
 use context::GlContext;
@@ -86,15 +86,19 @@ pub struct RenderSettings {
     pub height: u32,
     /// What to spend per frame.
     pub quality: Quality,
+    /// Whether each frame's depth is read back too ([`Renderer::depth_m`]); a video needs only
+    /// the colour.
+    pub depth: bool,
 }
 
 impl Default for RenderSettings {
-    /// 1280×720, [`Quality::Fast`].
+    /// 1280×720, [`Quality::Fast`], with depth.
     fn default() -> Self {
         RenderSettings {
             width: 1280,
             height: 720,
             quality: Quality::Fast,
+            depth: true,
         }
     }
 }
@@ -129,14 +133,14 @@ pub struct CameraPose {
 }
 
 impl View {
-    /// The view the scenes are recorded from: the table in front of the robot from its front
-    /// left, slightly from above, the robot and the sheet filling the frame.
+    /// The view the scenes are recorded from: facing the robot across the table, from its
+    /// front left and above, the arm, the sheet and the cubes in the frame.
     pub fn scene_default() -> View {
         View {
-            lookat: [0.35, 0.0, 0.25],
-            distance: 1.7,
+            lookat: [0.4, 0.0, 0.22],
+            distance: 1.55,
             azimuth_deg: 150.0,
-            elevation_deg: -25.0,
+            elevation_deg: -30.0,
         }
     }
 
@@ -224,6 +228,7 @@ impl Renderer {
             width,
             height,
             quality,
+            depth,
         } = settings;
         if width == 0 || height == 0 || width > MAX_IMAGE_SIDE || height > MAX_IMAGE_SIDE {
             return Err(RenderError::Size {
@@ -305,9 +310,9 @@ impl Renderer {
             model_key: (m.path().to_path_buf(), m.nbody(), m.ngeom()),
             fovy_deg: f64::from(m.m().vis.global.fovy),
             raw_rgb: vec![0; 3 * pixels],
-            raw_depth: vec![0.0; pixels],
+            raw_depth: vec![0.0; if depth { pixels } else { 0 }],
             rgb: vec![0; 3 * pixels],
-            depth: vec![0.0; pixels],
+            depth: vec![0.0; if depth { pixels } else { 0 }],
             dropped_decor: 0,
             _gl: gl,
         };
@@ -413,12 +418,12 @@ impl Renderer {
                     &*self.con,
                 );
             }
-            ffi::mjr_readPixels(
-                self.raw_rgb.as_mut_ptr(),
-                self.raw_depth.as_mut_ptr(),
-                viewport,
-                &*self.con,
-            );
+            let depth = if self.raw_depth.is_empty() {
+                std::ptr::null_mut()
+            } else {
+                self.raw_depth.as_mut_ptr()
+            };
+            ffi::mjr_readPixels(self.raw_rgb.as_mut_ptr(), depth, viewport, &*self.con);
         }
         mujoco_error()?;
         self.flip_rows();
@@ -433,6 +438,9 @@ impl Renderer {
             let src = h - 1 - row;
             self.rgb[3 * w * row..3 * w * (row + 1)]
                 .copy_from_slice(&self.raw_rgb[3 * w * src..3 * w * (src + 1)]);
+        }
+        if self.depth.is_empty() {
+            return;
         }
         let cam = &self.scn.camera[0];
         let (near, far) = (f64::from(cam.frustum_near), f64::from(cam.frustum_far));
@@ -451,7 +459,7 @@ impl Renderer {
     }
 
     /// The last frame's depth (m, along the viewing axis), rows top to bottom; pixels showing
-    /// nothing read the far plane's distance.
+    /// nothing read the far plane's distance. Empty when the settings asked for no depth.
     pub fn depth_m(&self) -> &[f32] {
         &self.depth
     }

@@ -1,0 +1,194 @@
+//! MP4 encoding through Debian's `ffmpeg` (package `ffmpeg`), fed raw RGB frames on a pipe.
+
+use std::io::{Read, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStdin, Command, Stdio};
+
+/// What the encoder was given or met.
+#[derive(Debug, thiserror::Error)]
+pub enum EncodeError {
+    /// `ffmpeg` is not installed.
+    #[error("`ffmpeg` was not found on PATH: install Debian's ffmpeg package (`apt-get install ffmpeg`, or `./x setup`)")]
+    NoFfmpeg,
+    /// The frame size cannot be encoded.
+    #[error(
+        "video size {width}×{height}: H.264 in yuv420p needs even sides of at least 16 pixels"
+    )]
+    Size {
+        /// Width (pixels).
+        width: u32,
+        /// Height (pixels).
+        height: u32,
+    },
+    /// The frame rate is unusable.
+    #[error("frame rate {0}: must be 1 to 240 frames per second")]
+    Fps(u32),
+    /// A frame of the wrong size.
+    #[error("frame of {got} bytes, expected {expected} ({width}×{height} RGB)")]
+    Frame {
+        /// Bytes given.
+        got: usize,
+        /// Bytes expected.
+        expected: usize,
+        /// Width (pixels).
+        width: u32,
+        /// Height (pixels).
+        height: u32,
+    },
+    /// Starting or feeding ffmpeg failed.
+    #[error("ffmpeg writing {path}: {reason}")]
+    Ffmpeg {
+        /// The output file.
+        path: PathBuf,
+        /// What happened (ffmpeg's own message when it printed one).
+        reason: String,
+    },
+}
+
+/// Frames per second of `mimic render` and of the demos' videos.
+pub const DEFAULT_FPS: u32 = 30;
+
+/// An MP4 file being written by an `ffmpeg` child process (H.264, yuv420p).
+pub struct Mp4Writer {
+    child: Child,
+    stdin: Option<ChildStdin>,
+    stderr: Option<std::thread::JoinHandle<String>>,
+    path: PathBuf,
+    width: u32,
+    height: u32,
+    frames: u64,
+}
+
+/// Whether `ffmpeg` can be started.
+pub fn ffmpeg_available() -> bool {
+    Command::new("ffmpeg")
+        .arg("-version")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
+impl Mp4Writer {
+    /// Starts `ffmpeg` writing `path` (replaced if it exists) from `width`×`height` RGB frames
+    /// (rows top to bottom) at `fps`.
+    pub fn create(
+        path: &Path,
+        width: u32,
+        height: u32,
+        fps: u32,
+    ) -> Result<Mp4Writer, EncodeError> {
+        if width % 2 != 0 || height % 2 != 0 || width < 16 || height < 16 {
+            return Err(EncodeError::Size { width, height });
+        }
+        if !(1..=240).contains(&fps) {
+            return Err(EncodeError::Fps(fps));
+        }
+        if !ffmpeg_available() {
+            return Err(EncodeError::NoFfmpeg);
+        }
+        let fail = |reason: String| EncodeError::Ffmpeg {
+            path: path.to_path_buf(),
+            reason,
+        };
+        let mut child = Command::new("ffmpeg")
+            .args(["-hide_banner", "-loglevel", "error", "-nostdin", "-y"])
+            .args(["-f", "rawvideo", "-pixel_format", "rgb24"])
+            .args(["-video_size", &format!("{width}x{height}")])
+            .args(["-framerate", &fps.to_string(), "-i", "-"])
+            .args(["-c:v", "libx264", "-preset", "veryfast", "-crf", "23"])
+            .args(["-pix_fmt", "yuv420p", "-movflags", "+faststart"])
+            .arg(path)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .map_err(|e| fail(format!("starting ffmpeg: {e}")))?;
+        let stdin = child.stdin.take();
+        // Drained on its own thread so a chatty ffmpeg never blocks on a full pipe.
+        let stderr = child.stderr.take().map(|mut err| {
+            std::thread::spawn(move || {
+                let mut text = String::new();
+                let _ = err.read_to_string(&mut text);
+                text
+            })
+        });
+        Ok(Mp4Writer {
+            child,
+            stdin,
+            stderr,
+            path: path.to_path_buf(),
+            width,
+            height,
+            frames: 0,
+        })
+    }
+
+    /// Appends one frame: `width·height` RGB triples, rows top to bottom.
+    pub fn write(&mut self, rgb: &[u8]) -> Result<(), EncodeError> {
+        let expected = 3 * (self.width * self.height) as usize;
+        if rgb.len() != expected {
+            return Err(EncodeError::Frame {
+                got: rgb.len(),
+                expected,
+                width: self.width,
+                height: self.height,
+            });
+        }
+        let Some(stdin) = self.stdin.as_mut() else {
+            return Err(self.failure("the pipe is closed".into()));
+        };
+        if let Err(e) = stdin.write_all(rgb) {
+            // ffmpeg quit: its own message says why.
+            self.stdin = None;
+            let _ = self.child.wait();
+            let msg = self.stderr_text();
+            return Err(self.failure(if msg.is_empty() { e.to_string() } else { msg }));
+        }
+        self.frames += 1;
+        Ok(())
+    }
+
+    /// Frames written so far.
+    pub fn frames(&self) -> u64 {
+        self.frames
+    }
+
+    /// Closes the pipe and waits for ffmpeg to finish the file; returns the frames written.
+    pub fn finish(mut self) -> Result<u64, EncodeError> {
+        self.stdin = None;
+        let status = self
+            .child
+            .wait()
+            .map_err(|e| self.failure(format!("waiting for ffmpeg: {e}")))?;
+        let msg = self.stderr_text();
+        if !status.success() {
+            return Err(self.failure(format!("ffmpeg exited with {status}: {msg}")));
+        }
+        Ok(self.frames)
+    }
+
+    fn stderr_text(&mut self) -> String {
+        self.stderr
+            .take()
+            .and_then(|h| h.join().ok())
+            .unwrap_or_default()
+            .trim()
+            .to_string()
+    }
+
+    fn failure(&self, reason: String) -> EncodeError {
+        EncodeError::Ffmpeg {
+            path: self.path.clone(),
+            reason,
+        }
+    }
+}
+
+impl Drop for Mp4Writer {
+    fn drop(&mut self) {
+        // A writer dropped without `finish` (an error elsewhere) still reaps its child.
+        self.stdin = None;
+        let _ = self.child.wait();
+    }
+}
