@@ -4,7 +4,10 @@ set -euo pipefail
 cd "$(dirname "$(readlink -f "$0")")"
 
 # Debian 12 packages the build, the tests, the figures and the benchmarks (stress-ng: the soak) need.
-APT_PACKAGES=(libmujoco-dev libmujoco-samples libclang-dev rt-tests stress-ng fonts-dejavu-core pkg-config)
+# Rendering: Mesa's EGL and software GL (libegl-dev, libegl-mesa0, libgl1-mesa-dri), ffmpeg for
+# the MP4s, xvfb for the live view's test.
+APT_PACKAGES=(libmujoco-dev libmujoco-samples libclang-dev rt-tests stress-ng fonts-dejavu-core pkg-config
+    libegl-dev libegl-mesa0 libgl1-mesa-dri ffmpeg xvfb)
 
 log() { printf '\033[1m[x]\033[0m %s\n' "$*" >&2; }
 

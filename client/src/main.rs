@@ -42,6 +42,8 @@ enum Command {
     Demo(cmd::demo::Args),
     /// Replay a recorded run in its MuJoCo scene to an MP4 video.
     Render(cmd::render::RenderArgs),
+    /// Show a running daemon's scene live in a window, from its telemetry.
+    View(cmd::view::ViewArgs),
     #[command(flatten)]
     Control(cmd::control::Command),
 }
@@ -56,6 +58,7 @@ fn main() {
         Command::Synth(a) => cmd::synth::run(a, &cli.global),
         Command::Demo(a) => cmd::demo::run(a, &cli.global),
         Command::Render(a) => cmd::render::run(a, &cli.global),
+        Command::View(a) => cmd::view::run(a, &cli.global),
         Command::Control(c) => cmd::control::run(c, &cli.global),
     };
     if let Err(err) = result {

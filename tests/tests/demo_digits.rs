@@ -3,7 +3,7 @@
 
 mod demo_common;
 
-use demo_common::{assert_exit_says, assert_png, json, mimic, num, Daemon};
+use demo_common::{assert_exit_says, assert_png, json, mimic, num, probe_video, Daemon};
 use mimic_client::cmd::demo::common::report::{
     SHAPE_LENGTH_RATIO_OK, SHAPE_RMS_OK_M, TRACKING_OK_M, TRUTH_OK_M,
 };
@@ -13,6 +13,8 @@ fn demo_digits(daemon: &Daemon, out: &std::path::Path, args: &[&str]) -> std::pr
     let o = out.to_str().expect("utf-8 path");
     let mut all = vec!["--json", "--instance", &daemon.instance, "demo", "digits"];
     all.extend(args);
+    // A small video keeps the test fast; `demo_lasa_…` checks the default size.
+    all.extend(["--video-size", "320x180", "--video-fps", "10"]);
     all.extend(["--out", o]);
     mimic(&all)
 }
@@ -112,6 +114,19 @@ fn demo_digits_draws_every_digit_on_a_spawned_daemon() {
     assert!(num(&sweep[2], "fit_error_m") <= num(&sweep[0], "fit_error_m") + 1e-9);
     assert!(out.path().join("report.json").is_file());
     assert!(out.path().join("skills/digit_3.json").is_file());
+    // execution.mp4: every digit's execution back to back, one frame per 0.1 s of each.
+    let video = v["video"].as_str().expect("video path");
+    assert!(video.ends_with("execution.mp4"), "{v}");
+    let (w, h, frames) = probe_video(std::path::Path::new(video));
+    assert_eq!((w, h), (320, 180));
+    let expected: f64 = digits
+        .iter()
+        .map(|d| num(d, "duration_s") * 10.0 + 1.0)
+        .sum();
+    assert!(
+        (frames as f64 - expected).abs() <= digits.len() as f64 + 1.0,
+        "{frames} frames, expected about {expected:.0}"
+    );
     assert_exit_says(&res, &v, digits);
     assert_eq!(daemon.stop(), Some(0));
 }
@@ -213,6 +228,14 @@ fn demo_lasa_starts_a_private_daemon_and_stops_it() {
     assert_eq!(v["daemon"], "private", "{v}");
     assert_eq!(v["daemon_exit_code"], 0, "{v}");
     let s = &v["shapes"][0];
+    // The demo's own video, at the default size and rate: 30 frames per executed second.
+    let (w, h, frames) = probe_video(&out.path().join("execution.mp4"));
+    assert_eq!((w, h), (1280, 720));
+    let expected = num(s, "duration_s") * 30.0 + 1.0;
+    assert!(
+        (frames as f64 - expected).abs() <= 2.0,
+        "{frames} vs {expected}"
+    );
     assert_eq!(s["ok"], true, "{s}");
     assert!(num(s, "tracking_rms_m") <= 1e-3);
     assert!(

@@ -4,7 +4,7 @@
 
 mod demo_common;
 
-use demo_common::{assert_exit_says, assert_png, json, mimic, num, Daemon};
+use demo_common::{assert_exit_says, assert_png, json, mimic, num, probe_video, Daemon};
 use mimic_client::cmd::demo::place::{
     CUBE_REST_Z, MISSED_BELOW_M, PLACE_OK_M, REST_SPEED_M_S, REST_Z_TOL_M,
 };
@@ -14,7 +14,19 @@ fn demo_place_carries_the_cube_by_friction_and_it_rests_on_the_default_targets()
     let out = tempfile::tempdir().expect("temp dir");
     let o = out.path().to_str().expect("utf-8 path");
     let inst = demo_common::instance("place-none");
-    let res = mimic(&["--json", "--instance", &inst, "demo", "place", "--out", o]);
+    let res = mimic(&[
+        "--json",
+        "--instance",
+        &inst,
+        "demo",
+        "place",
+        "--out",
+        o,
+        "--video-size",
+        "320x180",
+        "--video-fps",
+        "10",
+    ]);
     let v = json(&res);
     assert_eq!(v["daemon"], "private");
     assert_eq!(v["daemon_exit_code"], 0);
@@ -57,6 +69,14 @@ fn demo_place_carries_the_cube_by_friction_and_it_rests_on_the_default_targets()
     assert!(placed >= 4, "{placed} of 5 placed and resting: {v}");
     assert_png(&out.path().join("fig6_targets.png"));
     assert_png(&out.path().join("executed_target_1.png"));
+    // execution.mp4: the five placements, one frame per 0.1 s of each.
+    let (w, h, frames) = probe_video(&out.path().join("execution.mp4"));
+    assert_eq!((w, h), (320, 180));
+    let expected: f64 = t.iter().map(|r| num(r, "duration_s") * 10.0 + 1.0).sum();
+    assert!(
+        (frames as f64 - expected).abs() <= 6.0,
+        "{frames} frames, expected about {expected:.0}"
+    );
 }
 
 #[test]

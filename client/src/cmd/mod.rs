@@ -8,3 +8,4 @@ pub mod learn;
 pub mod render;
 pub mod sim;
 pub mod synth;
+pub mod view;

@@ -94,6 +94,43 @@ pub struct VideoReport {
     pub dropped_decor: usize,
 }
 
+/// A scene to pose from telemetry: its model, a state, the arm and the loose objects.
+pub struct Stage {
+    /// The scene's model.
+    pub m: Model,
+    /// The state shown.
+    pub d: Data,
+    arm: panda::Arm,
+    objects: LooseObjects,
+}
+
+impl Stage {
+    /// Loads scene `scene_name` (`digits`, `place` or an MJCF path) at its `home` keyframe.
+    pub fn load(scene_name: &str) -> anyhow::Result<Stage> {
+        let path = scene_path(scene_name).with_context(|| format!("scene {scene_name:?}"))?;
+        let m = Model::from_xml(&path)?;
+        let mut d = Data::new(&m)?;
+        if m.key(panda::HOME_KEY).is_ok() {
+            d.reset_keyframe(&m, panda::HOME_KEY)?;
+        }
+        let arm = panda::Arm::new(&m)?;
+        let objects = LooseObjects::new(&m, &d);
+        Ok(Stage { m, d, arm, objects })
+    }
+
+    /// Puts the arm, the fingers and the tracked object where `s` says.
+    pub fn show(&mut self, s: &State) {
+        self.arm.set_q(&mut self.d, &panda::Vector7::from(s.q));
+        let qpos = self.d.qpos_mut();
+        for &a in &self.arm.finger_qpos_adr {
+            qpos[a] = 0.5 * s.gripper_width_m;
+        }
+        if let Some(p) = s.object {
+            self.objects.place_tracked(qpos, p);
+        }
+    }
+}
+
 /// Colours of the decor: the ProMP path, its band, the ink.
 const MEAN_RGBA: Rgba = [0.1, 0.35, 0.95, 1.0];
 const BAND_RGBA: Rgba = [0.55, 0.75, 1.0, 1.0];
@@ -185,16 +222,9 @@ pub fn render_video(
     mut progress: impl FnMut(u64, u64),
 ) -> anyhow::Result<VideoReport> {
     let started = Instant::now();
-    let path = scene_path(scene_name).with_context(|| format!("scene {scene_name:?}"))?;
-    let m = Model::from_xml(&path)?;
-    let mut d = Data::new(&m)?;
-    if m.key(panda::HOME_KEY).is_ok() {
-        d.reset_keyframe(&m, panda::HOME_KEY)?;
-    }
-    let arm = panda::Arm::new(&m)?;
-    let objects = LooseObjects::new(&m, &d);
+    let mut stage = Stage::load(scene_name)?;
     let mut renderer = Renderer::new(
-        &m,
+        &stage.m,
         RenderSettings {
             width: settings.width,
             height: settings.height,
@@ -219,6 +249,8 @@ pub fn render_video(
         .map(|(a, b)| frame_count(b - a, settings.fps))
         .sum();
     let mut dropped = 0;
+    // Ink stays on the sheet: earlier segments' strokes are drawn in every later frame.
+    let mut dried: Vec<Vec<[f64; 3]>> = Vec::new();
     let px = (f64::from(settings.height) / 720.0).max(1.0 / INK_WIDTH_PX);
     for (seg, &(t0, t1)) in segments.iter().zip(&spans) {
         if t1 < t0 {
@@ -240,16 +272,15 @@ pub fn render_video(
             let t = t0 + k as f64 / f64::from(settings.fps);
             // The last state at or before the frame's time.
             let i = seg.states.partition_point(|s| s.t <= t).saturating_sub(1);
-            let s = &seg.states[i];
-            arm.set_q(&mut d, &panda::Vector7::from(s.q));
-            let qpos = d.qpos_mut();
-            for &a in &arm.finger_qpos_adr {
-                qpos[a] = 0.5 * s.gripper_width_m;
+            stage.show(&seg.states[i]);
+            let mut decor: Vec<Decor<'_>> = Vec::with_capacity(3 + strokes.len() + dried.len());
+            for points in &dried {
+                decor.push(Decor::Path {
+                    points,
+                    width_px: INK_WIDTH_PX * px,
+                    rgba: INK_RGBA,
+                });
             }
-            if let Some(p) = s.object {
-                objects.place_tracked(qpos, p);
-            }
-            let mut decor: Vec<Decor<'_>> = Vec::with_capacity(3 + strokes.len());
             decor.push(Decor::Path {
                 points: &mean,
                 width_px: MEAN_WIDTH_PX * px,
@@ -273,11 +304,12 @@ pub fn render_video(
                 }
             }
             let caption = format!("{}  t = {:.2} s", seg.label, t - t0);
-            renderer.render(&m, &mut d, &decor, Some(caption.trim()))?;
+            renderer.render(&stage.m, &mut stage.d, &decor, Some(caption.trim()))?;
             dropped = dropped.max(renderer.dropped_decor());
             writer.write(renderer.rgb())?;
             progress(writer.frames(), total);
         }
+        dried.extend(strokes.into_iter().map(|(_, points)| points));
     }
     let frames = writer.finish()?;
     let wall_s = started.elapsed().as_secs_f64();

@@ -133,14 +133,14 @@ pub struct CameraPose {
 }
 
 impl View {
-    /// The view the scenes are recorded from: facing the robot across the table, from its
-    /// front left and above, the arm, the sheet and the cubes in the frame.
+    /// The view the scenes are recorded from: from the robot's right front and above, so the
+    /// hand does not hide the sheet; the arm, the sheet and the cubes in the frame.
     pub fn scene_default() -> View {
         View {
-            lookat: [0.4, 0.0, 0.22],
-            distance: 1.55,
-            azimuth_deg: 150.0,
-            elevation_deg: -30.0,
+            lookat: [0.35, 0.0, 0.3],
+            distance: 1.75,
+            azimuth_deg: 115.0,
+            elevation_deg: -35.0,
         }
     }
 

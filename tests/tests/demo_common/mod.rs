@@ -173,3 +173,31 @@ pub fn assert_exit_says(out: &Output, report: &serde_json::Value, rows: &[serde_
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+/// Width, height and decoded frame count of the video stream of `mp4`, by ffprobe.
+pub fn probe_video(mp4: &Path) -> (u64, u64, u64) {
+    let out = Command::new("ffprobe")
+        .args(["-v", "error", "-count_frames", "-select_streams", "v:0"])
+        .args(["-show_entries", "stream=width,height,nb_read_frames"])
+        .args(["-of", "json"])
+        .arg(mp4)
+        .output()
+        .expect("running ffprobe (Debian package ffmpeg)");
+    assert!(
+        out.status.success(),
+        "ffprobe {}: {}",
+        mp4.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("ffprobe JSON");
+    let s = &v["streams"][0];
+    let frames = s["nb_read_frames"]
+        .as_str()
+        .and_then(|f| f.parse().ok())
+        .expect("nb_read_frames");
+    (
+        s["width"].as_u64().expect("width"),
+        s["height"].as_u64().expect("height"),
+        frames,
+    )
+}

@@ -10,7 +10,8 @@
 //! - [`sheet`]: drawing a skill on the A4 sheet and measuring what was drawn;
 //! - [`report`]: per-skill rows, acceptance thresholds, the Figure 5 sweep, `report.json`;
 //! - [`paper_figures`]: the paper's figures assembled from an experiment's data;
-//! - [`progress`]: the stage progress bar.
+//! - [`progress`]: the stage progress bar;
+//! - [`video`]: `execution.mp4`, every run of the experiment rendered in its scene.
 //!
 //! The experiments themselves (`digits`, `place`, `lasa`) import from here and never from each
 //! other.
@@ -24,3 +25,4 @@ pub mod report;
 pub mod sheet;
 pub mod skill;
 pub mod truth;
+pub mod video;

@@ -28,6 +28,7 @@ use super::common::report::{self, DrawRow, SweepPoint};
 use super::common::sheet;
 use super::common::skill::{self, LearnedSkill};
 use super::common::truth;
+use super::common::video::{self, VideoArgs};
 use crate::exit::{Exit, FAILURE, UNAVAILABLE};
 use crate::Global;
 
@@ -58,6 +59,9 @@ pub struct Args {
     /// Keep the synthetic recordings (depth images: about 5 MB per demonstration) in OUT/recordings.
     #[arg(long)]
     pub keep_recordings: bool,
+    /// execution.mp4.
+    #[command(flatten)]
+    pub video: VideoArgs,
 }
 
 /// Where digit `d` is drawn: a 2×5 grid on the sheet (row 0 = digits 0–4 at the far half, read
@@ -89,6 +93,8 @@ pub struct DigitsReport {
     pub daemon: DaemonReport,
     /// Figure files written.
     pub figures: Vec<String>,
+    /// The video of every digit drawn (`execution.mp4`), unless `--no-video` or `--no-run`.
+    pub video: Option<String>,
     /// Skill files written.
     pub skills: Vec<String>,
     /// The Figure 5 sweep.
@@ -260,6 +266,17 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
     let figures = paper_figures::drawing_figures(&a.out, &skills, &rows, &executed, &sweep)?;
     progress.inc(1);
     mark("figures", &mut lap);
+    let runs: Vec<video::Run> = skills
+        .iter()
+        .zip(&executed)
+        .map(|(s, samples)| video::Run {
+            label: s.name().to_string(),
+            samples,
+            promp: Some(&s.learned.promp),
+        })
+        .collect();
+    let video = video::write(&a.out, "digits", &runs, &a.video, &progress)?;
+    mark("video", &mut lap);
     progress.finish();
 
     let ok = rows.iter().all(|r| r.ok);
@@ -267,6 +284,7 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
         digits: rows,
         daemon,
         figures: figures.iter().map(|p| p.display().to_string()).collect(),
+        video: video.map(|p| p.display().to_string()),
         skills: skills
             .iter()
             .map(|s| s.path.display().to_string())
@@ -345,6 +363,9 @@ fn print_human(rep: &DigitsReport, out: &Path) {
         );
     }
     println!("figures: {}", rep.figures.join(", "));
+    if let Some(v) = &rep.video {
+        println!("video: {v}");
+    }
     println!("report: {}", out.join("report.json").display());
     println!(
         "{}: {} of {} digits passed in {:.1} s",
@@ -396,6 +417,7 @@ mod tests {
             sweep: "4:8".into(),
             no_run: true,
             keep_recordings: false,
+            video: VideoArgs::default(),
         };
         assert!(check_args(&base).is_ok());
         for bad in [

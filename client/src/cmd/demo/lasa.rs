@@ -14,6 +14,7 @@ use super::common::progress::Progress;
 use super::common::report::{self, DrawRow, SweepPoint};
 use super::common::sheet;
 use super::common::skill;
+use super::common::video::{self, VideoArgs};
 use crate::exit::{Exit, FAILURE, UNAVAILABLE};
 use crate::Global;
 
@@ -41,6 +42,9 @@ pub struct Args {
     /// Learn, evaluate and plot only; do not execute on mimicd.
     #[arg(long)]
     pub no_run: bool,
+    /// execution.mp4.
+    #[command(flatten)]
+    pub video: VideoArgs,
 }
 
 /// Everything `demo lasa` reports.
@@ -53,6 +57,8 @@ pub struct LasaReport {
     pub daemon: DaemonReport,
     /// Figure files.
     pub figures: Vec<String>,
+    /// The video of the drawing (`execution.mp4`), unless `--no-video` or `--no-run`.
+    pub video: Option<String>,
     /// Skill file.
     pub skill: String,
     /// The Figure 5 sweep.
@@ -158,9 +164,20 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
     row.judge(!a.no_run);
     let rows = vec![row];
     progress.stage("figures");
-    let figures =
-        paper_figures::drawing_figures(&out, std::slice::from_ref(&s), &rows, &[executed], &sweep)?;
+    let figures = paper_figures::drawing_figures(
+        &out,
+        std::slice::from_ref(&s),
+        &rows,
+        std::slice::from_ref(&executed),
+        &sweep,
+    )?;
     progress.inc(1);
+    let run = video::Run {
+        label: s.name().to_string(),
+        samples: &executed,
+        promp: Some(&s.learned.promp),
+    };
+    let video = video::write(&out, "digits", &[run], &a.video, &progress)?;
     progress.finish();
 
     let ok = rows.iter().all(|r| r.ok);
@@ -168,6 +185,7 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
         shapes: rows,
         daemon,
         figures: figures.iter().map(|p| p.display().to_string()).collect(),
+        video: video.map(|p| p.display().to_string()),
         skill: s.path.display().to_string(),
         sweep,
         demos: s.learned.prepared.demos.len(),
@@ -188,6 +206,9 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
             println!("{}", rep.daemon.describe());
             print!("{}", report::draw_table(&rep.shapes));
             println!("figures: {}", rep.figures.join(", "));
+            if let Some(v) = &rep.video {
+                println!("video: {v}");
+            }
             println!("report: {}", out.join("report.json").display());
             println!(
                 "{} in {:.1} s",

@@ -29,6 +29,7 @@ use super::common::progress::Progress;
 use super::common::recordings;
 use super::common::report;
 use super::common::skill::{self, LearnedSkill};
+use super::common::video::{self, VideoArgs};
 use crate::exit::{Exit, FAILURE, REJECTED, UNAVAILABLE};
 use crate::ipc::{
     ClientError, DaemonClient, RunRequest, TelemetryStream, Via, DEFAULT_VIA_SIGMA_M,
@@ -66,6 +67,9 @@ pub struct Args {
     /// Keep the synthetic recordings in OUT/recordings.
     #[arg(long)]
     pub keep_recordings: bool,
+    /// execution.mp4.
+    #[command(flatten)]
+    pub video: VideoArgs,
 }
 
 /// Success threshold on the cube's final x–y distance to its target (m).
@@ -264,6 +268,8 @@ pub struct PlaceReport {
     pub grasp: &'static str,
     /// Figure files.
     pub figures: Vec<String>,
+    /// The video of every placement (`execution.mp4`), unless `--no-video`.
+    pub video: Option<String>,
     /// Skill file.
     pub skill: String,
     /// Reproduction error of the placing ProMP on its demonstrations (m).
@@ -575,6 +581,18 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
     progress.stage("figures");
     let figures = figure_6(&a.out, &s, &rows, &paths, a.speed)?;
     progress.inc(1);
+    // No band: each placement runs the ProMP conditioned on its target, whose spread is not
+    // the learned one drawn around it.
+    let runs: Vec<video::Run> = paths
+        .iter()
+        .enumerate()
+        .map(|(i, samples)| video::Run {
+            label: format!("place, target {i}"),
+            samples,
+            promp: None,
+        })
+        .collect();
+    let video = video::write(&a.out, "place", &runs, &a.video, &progress)?;
     progress.finish();
 
     // With --start-shift the run is a feasibility probe: either answer is a valid outcome
@@ -589,6 +607,7 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
         daemon,
         grasp: "contact (friction between the finger pads and the cube; no weld)",
         figures,
+        video: video.map(|p| p.display().to_string()),
         skill: s.path.display().to_string(),
         reproduction_error_m: s.learned.metrics.reproduction_error_m,
         demos: a.demos,
@@ -835,6 +854,9 @@ fn print_human(rep: &PlaceReport, out: &Path) {
         }
     }
     println!("figures: {}", rep.figures.join(", "));
+    if let Some(v) = &rep.video {
+        println!("video: {v}");
+    }
     println!("report: {}", out.join("report.json").display());
     let verdict = match (&rep.start_shift, rep.ok) {
         (Some(p), _) if p.rejected => "REFUSED before motion, as the paper reports for far shifts",
@@ -914,6 +936,7 @@ mod tests {
             start_shift: None,
             speed: 0.5,
             keep_recordings: false,
+            video: VideoArgs::default(),
         };
         let s = learn_place(&args, &out, &Progress::new(10, true)).unwrap();
         let at = grasp_point(mimic_sim::scene::CUBE_POSITIONS[0]);

@@ -21,6 +21,10 @@ pub const MOTION_TIMEOUT: Duration = Duration::from_secs(120);
 pub struct Sample {
     /// Daemon tick.
     pub tick: u64,
+    /// Simulated time (s).
+    pub sim_time: f64,
+    /// Joint positions q1..q7 (rad): what a video of the run shows.
+    pub q: [f64; 7],
     /// Phase in [0, 1].
     pub phase: f64,
     /// Actual TCP position (m).
@@ -70,6 +74,8 @@ fn drain(stream: &TelemetryStream, run_id: u64, out: &mut Vec<Sample>) -> Result
         if t.run_id == run_id && t.state == ExecState::Executing.code() {
             out.push(Sample {
                 tick: t.tick,
+                sim_time: t.sim_time,
+                q: t.q,
                 phase: t.phase,
                 tcp: [t.tcp_actual[0], t.tcp_actual[1], t.tcp_actual[2]],
                 target: [t.tcp_target[0], t.tcp_target[1], t.tcp_target[2]],

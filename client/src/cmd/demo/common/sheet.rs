@@ -281,6 +281,8 @@ mod tests {
     fn drawn_path_keeps_only_touching_samples() {
         let s = |z: f64| Sample {
             tick: 0,
+            sim_time: 0.0,
+            q: [0.0; 7],
             phase: 0.0,
             tcp: [0.5, 0.0, z],
             target: [0.5, 0.0, z],
