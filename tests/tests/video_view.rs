@@ -108,7 +108,7 @@ fn project(v: &View, p: [f64; 3]) -> (usize, usize) {
 fn the_view_window_shows_the_daemons_arm() {
     let daemon = Daemon::spawn("digits", "view");
     let x = Xvfb::start();
-    let mut view = Command::new(bin("mimic"))
+    let view = Command::new(bin("mimic"))
         .args(["--json", "--instance", &daemon.instance, "view"])
         .args(["--size", &format!("{W}x{H}"), "--seconds", "6"])
         .env("DISPLAY", &x.display)

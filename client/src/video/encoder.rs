@@ -78,7 +78,7 @@ impl Mp4Writer {
         height: u32,
         fps: u32,
     ) -> Result<Mp4Writer, EncodeError> {
-        if width % 2 != 0 || height % 2 != 0 || width < 16 || height < 16 {
+        if !width.is_multiple_of(2) || !height.is_multiple_of(2) || width < 16 || height < 16 {
             return Err(EncodeError::Size { width, height });
         }
         if !(1..=240).contains(&fps) {
