@@ -75,8 +75,17 @@ fn home_scene(name: &str) -> (Model, Data) {
     (m, d)
 }
 
+/// The tests' own camera (the table fills the lower image, the arm stands in its middle), so
+/// a change of the default view leaves them as they are.
+const TEST_VIEW: View = View {
+    lookat: [0.35, 0.0, 0.25],
+    distance: 1.7,
+    azimuth_deg: 150.0,
+    elevation_deg: -25.0,
+};
+
 fn renderer(m: &Model) -> Renderer {
-    Renderer::new(
+    let mut r = Renderer::new(
         m,
         RenderSettings {
             width: W,
@@ -84,7 +93,9 @@ fn renderer(m: &Model) -> Renderer {
             ..RenderSettings::default()
         },
     )
-    .unwrap()
+    .unwrap();
+    r.set_view(TEST_VIEW);
+    r
 }
 
 /// Half-diagonal of the `hand_body` box (half-sizes 0.03, 0.1, 0.026 m in panda_robot.xml).
