@@ -6,6 +6,7 @@ pub mod figures;
 pub mod ipc;
 pub mod recorder;
 pub mod remote;
+pub mod video;
 
 /// Flags every subcommand accepts.
 #[derive(Debug, Clone, clap::Args)]

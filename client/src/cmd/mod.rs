@@ -6,5 +6,7 @@ pub mod fk;
 pub mod ik;
 pub mod learn;
 pub mod record;
+pub mod render;
 pub mod sim;
 pub mod synth;
+pub mod view;

@@ -15,6 +15,7 @@ use super::common::progress::Progress;
 use super::common::report::{self, DrawRow, SweepPoint};
 use super::common::sheet;
 use super::common::skill;
+use super::common::video::{self, VideoArgs};
 use crate::exit::{Exit, FAILURE, UNAVAILABLE};
 use crate::Global;
 
@@ -44,6 +45,9 @@ pub struct Args {
     pub no_run: bool,
     #[command(flatten)]
     pub record: RecordRuns,
+    /// execution.mp4.
+    #[command(flatten)]
+    pub video: VideoArgs,
 }
 
 /// Everything `demo lasa` reports.
@@ -58,6 +62,8 @@ pub struct LasaReport {
     pub figures: Vec<String>,
     /// MCAP recordings of the runs (`--record`).
     pub recordings: Vec<String>,
+    /// The video of the drawing (`execution.mp4`), unless `--no-video` or `--no-run`.
+    pub video: Option<String>,
     /// Skill file.
     pub skill: String,
     /// The Figure 5 sweep.
@@ -173,9 +179,20 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
     row.judge(!a.no_run);
     let rows = vec![row];
     progress.stage("figures");
-    let figures =
-        paper_figures::drawing_figures(&out, std::slice::from_ref(&s), &rows, &[executed], &sweep)?;
+    let figures = paper_figures::drawing_figures(
+        &out,
+        std::slice::from_ref(&s),
+        &rows,
+        std::slice::from_ref(&executed),
+        &sweep,
+    )?;
     progress.inc(1);
+    let run = video::Run {
+        label: s.name().to_string(),
+        samples: &executed,
+        promp: Some(&s.learned.promp),
+    };
+    let video = video::write(&out, "digits", &[run], &a.video, &progress)?;
     progress.finish();
 
     let ok = rows.iter().all(|r| r.ok);
@@ -184,6 +201,7 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
         daemon,
         figures: figures.iter().map(|p| p.display().to_string()).collect(),
         recordings,
+        video: video.map(|p| p.display().to_string()),
         skill: s.path.display().to_string(),
         sweep,
         demos: s.learned.prepared.demos.len(),
@@ -204,6 +222,9 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
             println!("{}", rep.daemon.describe());
             print!("{}", report::draw_table(&rep.shapes));
             println!("figures: {}", rep.figures.join(", "));
+            if let Some(v) = &rep.video {
+                println!("video: {v}");
+            }
             println!("report: {}", out.join("report.json").display());
             println!(
                 "{} in {:.1} s",
