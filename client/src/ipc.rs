@@ -294,6 +294,60 @@ impl RunRequest {
     }
 }
 
+/// A change of the running skill (`mimic retarget`, `mimic speed`).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ChangeRequest {
+    /// The run to change; 0: the one running.
+    pub run_id: u64,
+    /// The run tick it applies at; `None`: the earliest the daemon's check can make.
+    pub at_tick: Option<u64>,
+    /// New via points (retarget).
+    pub via: Vec<Via>,
+    /// New goal (retarget).
+    pub goal: Option<Via>,
+    /// New phase rate (speed): a factor on the run's own.
+    pub speed: Option<f64>,
+}
+
+impl ChangeRequest {
+    /// Encodes into the wire request: a speed change when `speed` is set, else a retarget.
+    pub fn to_wire(&self, seq: u64) -> Result<CommandRequest, ClientError> {
+        let kind = if self.speed.is_some() {
+            CommandKind::Speed
+        } else {
+            CommandKind::Retarget
+        };
+        // The via points and the goal travel as a run's do.
+        let observations = RunRequest {
+            via: self.via.clone(),
+            goal: self.goal,
+            ..RunRequest::new("retarget")
+        }
+        .to_wire(seq)?;
+        let mut r = CommandRequest::new(seq, kind);
+        r.run.n_via = observations.run.n_via;
+        r.run.via = observations.run.via;
+        r.run.has_goal = observations.run.has_goal;
+        r.run.goal = observations.run.goal;
+        r.adapt.run_id = self.run_id;
+        r.adapt.at_tick = self.at_tick.unwrap_or(0);
+        r.adapt.speed = self.speed.unwrap_or(0.0);
+        r.validate()?;
+        Ok(r)
+    }
+}
+
+/// The daemon's acceptance of a change of the running skill.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ChangeAck {
+    /// The run changed.
+    pub run_id: u64,
+    /// The run tick the change applies at.
+    pub at_tick: u64,
+    /// The daemon's summary.
+    pub detail: String,
+}
+
 /// The daemon's answer to [`DaemonClient::forget`].
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Forgotten {
@@ -1192,6 +1246,16 @@ impl DaemonClient {
     pub fn run(&mut self, req: &RunRequest) -> Result<RunAck, ClientError> {
         let wire = req.to_wire(0)?;
         self.command(wire).map(|r| RunAck::from_response(&r))
+    }
+
+    /// Changes the running skill (after the daemon's check of the rest of the run).
+    pub fn change(&mut self, req: &ChangeRequest) -> Result<ChangeAck, ClientError> {
+        let wire = req.to_wire(0)?;
+        self.command(wire).map(|r| ChangeAck {
+            run_id: r.run_id,
+            at_tick: r.at_tick,
+            detail: r.detail.to_string_lossy(),
+        })
     }
 
     /// Starts a straight-line move to `pose` (x,y,z[,qw,qx,qy,qz]); `duration_s` 0 = automatic.

@@ -43,7 +43,7 @@ use crate::limits::{
     joint_name, step_derivatives, JointLimits, MotionLimitExceeded, MotionQuantity,
 };
 use crate::motion::{JointMotion, APPROACH_SCALE};
-use crate::plan::{self, LinearPlan, Plan, PlanError, TargetPose};
+use crate::plan::{self, LinearPlan, Plan, PlanError, Reference, TargetPose, Targets};
 
 /// Options of [`check`] and [`check_linear`].
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -394,6 +394,12 @@ impl CheckedPlan {
     }
 }
 
+impl Targets for CheckedPlan {
+    fn target_at(&mut self, z: f64) -> TargetPose {
+        self.plan.target_at(z)
+    }
+}
+
 /// What [`check`] gives a feasible plan.
 #[derive(Clone, Debug)]
 pub struct Feasible {
@@ -500,6 +506,291 @@ pub fn check_linear(
         .distance_outside([from.0.x, from.0.y, from.0.z]);
     run.inside_workspace(start_outside_m, |tau| (tau, plan.target_at(&from, tau)))?;
     run.follow(m, d, *q_from, |tau| (tau, plan.target_at(&from, tau)))
+}
+
+/// A change of a running ProMP run, before its check.
+#[derive(Clone, Debug)]
+pub enum Change {
+    /// Blend into this plan (the skill conditioned on a new goal or via points).
+    Retarget(Plan),
+    /// Ramp the phase rate to this factor of the run's own.
+    Speed(f64),
+}
+
+/// What a course applies at one of its run ticks.
+#[derive(Clone, Debug)]
+enum Step {
+    Plan(CheckedPlan),
+    Rate(f64),
+}
+
+/// The course of a running ProMP run as the supervisor keeps it: the plan it started with and
+/// every change sent to the loop since, at the run tick it applies at. The dry run of a new
+/// change replays it with the loop's own [`Reference`], so the check follows the motion the loop
+/// will command.
+#[derive(Clone, Debug)]
+pub struct Course {
+    original: CheckedPlan,
+    steps: Vec<(u64, Step)>,
+}
+
+/// Where a course is at a run tick, before a change there.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CourseState {
+    /// The phase of that tick.
+    pub phase: f64,
+    /// The task-space values (first `dims`) of the plan followed, at that phase.
+    pub values: [f64; mimic_shm_schema::MAX_DIMS],
+}
+
+/// Why a change cannot apply at the tick asked for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum CourseError {
+    /// The run has ended by then.
+    #[error("the run ends at tick {last_tick}, before tick {tick}")]
+    Ended {
+        /// The tick asked for.
+        tick: u64,
+        /// The run's last tick.
+        last_tick: u64,
+    },
+    /// An earlier change still blends or ramps at that tick.
+    #[error("an earlier change still acts until tick {busy_until}; ask for tick {} or later", busy_until + 1)]
+    Overlaps {
+        /// The last tick it acts on.
+        busy_until: u64,
+    },
+}
+
+/// A course being followed tick by tick (no kinematics): the reference and the steps still to
+/// apply.
+struct Replay {
+    reference: Reference<Box<CheckedPlan>>,
+    steps: Vec<(u64, Step)>,
+    next_step: usize,
+    blend_ticks: u64,
+    ramp_ticks: u64,
+}
+
+impl Replay {
+    /// Run tick `k + 1`, as the loop does it: the changes of that tick, then the reference;
+    /// `None` once the run's time is done.
+    fn tick(&mut self, k: u64) -> Option<(f64, TargetPose)> {
+        if k > 0 && self.reference.finished() {
+            return None;
+        }
+        let run_tick = k + 1;
+        while let Some((at, step)) = self.steps.get(self.next_step) {
+            if *at != run_tick {
+                break;
+            }
+            match step {
+                Step::Plan(p) => {
+                    self.reference
+                        .switch(Box::new(p.clone()), run_tick, self.blend_ticks);
+                }
+                Step::Rate(r) => self.reference.change_rate(*r, run_tick, self.ramp_ticks),
+            }
+            self.next_step += 1;
+        }
+        let out = self.reference.next(run_tick);
+        let _ = self.reference.take_blended_out(run_tick);
+        Some(out)
+    }
+}
+
+impl Course {
+    /// The course of a run that started with `original`.
+    pub fn new(original: CheckedPlan) -> Course {
+        Course {
+            original,
+            steps: Vec::new(),
+        }
+    }
+
+    /// The run's id.
+    pub fn run_id(&self) -> u64 {
+        self.original.run_id()
+    }
+
+    /// The plan the run started with.
+    pub fn original(&self) -> &CheckedPlan {
+        &self.original
+    }
+
+    /// Changes recorded so far: the revision the next one makes is this + 1.
+    pub fn revision(&self) -> u32 {
+        self.steps.len() as u32
+    }
+
+    /// Records a change sent to the loop.
+    pub fn record(&mut self, change: &CheckedChange) {
+        let step = match (&change.plan, change.rate) {
+            (Some(p), _) => Step::Plan((**p).clone()),
+            (None, Some(r)) => Step::Rate(r),
+            (None, None) => return,
+        };
+        self.steps.push((change.at_tick, step));
+    }
+
+    /// Forgets the changes from revision `revision` on (the loop refused that one).
+    pub fn truncate(&mut self, revision: u32) {
+        self.steps.truncate(revision.saturating_sub(1) as usize);
+    }
+
+    /// The run tick from which a new change may apply: after every earlier change has blended
+    /// or ramped in.
+    pub fn first_free_tick(&self, dt: f64) -> u64 {
+        let mut last = 0;
+        for (at, step) in &self.steps {
+            let len = match step {
+                Step::Plan(_) => plan::window_ticks(plan::BLEND_S, dt),
+                Step::Rate(_) => plan::window_ticks(plan::SPEED_RAMP_S, dt),
+            };
+            last = last.max(at + len - 1);
+        }
+        last + 1
+    }
+
+    fn replay(&self, dt: f64, extra: Option<(u64, Step)>) -> Replay {
+        let duration_s = self.original.plan().duration_s;
+        let mut steps = self.steps.clone();
+        steps.extend(extra);
+        Replay {
+            reference: Reference::new(Box::new(self.original.clone()), duration_s, dt),
+            steps,
+            next_step: 0,
+            blend_ticks: plan::window_ticks(plan::BLEND_S, dt),
+            ramp_ticks: plan::window_ticks(plan::SPEED_RAMP_S, dt),
+        }
+    }
+
+    /// Where the course is at run tick `tick` (≥ 1) ticking every `dt` s: the phase and the
+    /// values of the plan followed there; refused when the run ends before or an earlier change
+    /// still acts then.
+    pub fn state_at(&self, tick: u64, dt: f64) -> Result<CourseState, CourseError> {
+        let busy_until = self.first_free_tick(dt) - 1;
+        if tick <= busy_until {
+            return Err(CourseError::Overlaps { busy_until });
+        }
+        let mut replay = self.replay(dt, None);
+        let mut phase = 0.0;
+        for k in 0..tick {
+            match replay.tick(k) {
+                Some((z, _)) => phase = z,
+                None => {
+                    return Err(CourseError::Ended {
+                        tick,
+                        last_tick: k,
+                    })
+                }
+            }
+        }
+        let mut evaluator = replay.reference.plan().plan().evaluator;
+        let (y, _) = evaluator.update(phase);
+        Ok(CourseState {
+            phase,
+            values: y.into(),
+        })
+    }
+}
+
+/// A change of a running run that passed [`check_change`]: only it makes one, so the loop never
+/// switches to a motion nobody checked. Applies at its run tick or not at all.
+#[derive(Debug)]
+pub struct CheckedChange {
+    run_id: u64,
+    revision: u32,
+    at_tick: u64,
+    plan: Option<Box<CheckedPlan>>,
+    rate: Option<f64>,
+    digest: [u8; 32],
+}
+
+impl CheckedChange {
+    /// The run it changes.
+    pub fn run_id(&self) -> u64 {
+        self.run_id
+    }
+
+    /// The plan revision it makes (the course's revision + 1).
+    pub fn revision(&self) -> u32 {
+        self.revision
+    }
+
+    /// The run tick it applies at.
+    pub fn at_tick(&self) -> u64 {
+        self.at_tick
+    }
+
+    /// The new phase rate, for a speed change.
+    pub fn rate(&self) -> Option<f64> {
+        self.rate
+    }
+
+    /// The request it answers, as the run's hash records it.
+    pub fn digest(&self) -> &[u8; 32] {
+        &self.digest
+    }
+
+    /// Takes the plan to blend into, for a retarget (once).
+    pub fn take_plan(&mut self) -> Option<Box<CheckedPlan>> {
+        self.plan.take()
+    }
+}
+
+/// Checks `change` of the run following `course`, applied at run tick `at_tick`, over the whole
+/// run with the loop's IK (the course is replayed from the run's checked start, then the change
+/// and the rest): the same limits as [`check`]. `digest` names the request in the run's hash.
+#[allow(clippy::too_many_arguments)]
+pub fn check_change(
+    m: &Model,
+    d: &mut Data,
+    arm: &Arm,
+    course: &Course,
+    change: Change,
+    at_tick: u64,
+    digest: [u8; 32],
+    opts: &FeasibilityOptions,
+) -> Result<(CheckedChange, FeasibilityReport), Infeasible> {
+    let original = course.original();
+    let duration_s = original.plan().duration_s;
+    let (step, plan, rate) = match change {
+        Change::Retarget(plan) => {
+            if let Err(e) = plan.validate() {
+                return Err(Infeasible {
+                    phase: 0.0,
+                    duration_s,
+                    kind: InfeasibleKind::Invalid(e),
+                });
+            }
+            let checked = CheckedPlan {
+                plan,
+                q_start: original.q_start,
+                approach: original.approach,
+            };
+            (Step::Plan(checked.clone()), Some(Box::new(checked)), None)
+        }
+        Change::Speed(r) => (Step::Rate(r), None, Some(r)),
+    };
+    let dt = m.timestep();
+    let mut run = DryRun::new(m, arm, opts, duration_s);
+    let first = (0.0, original.clone().target_at(0.0));
+    let mut replay = course.replay(dt, Some((at_tick, step.clone())));
+    run.inside_workspace_ticks(0.0, first, |k| replay.tick(k))?;
+    let mut replay = course.replay(dt, Some((at_tick, step)));
+    let report = run.follow_ticks(m, d, original.q_start, |k| replay.tick(k))?;
+    Ok((
+        CheckedChange {
+            run_id: course.run_id(),
+            revision: course.revision() + 1,
+            at_tick,
+            plan,
+            rate,
+            digest,
+        },
+        report,
+    ))
 }
 
 /// The state of one dry run: the loop's IK and limits, and what the motion needed so far.
@@ -697,11 +988,27 @@ impl<'a> DryRun<'a> {
         mut target: impl FnMut(f64) -> (f64, TargetPose),
     ) -> Result<(), Infeasible> {
         let ticks = plan::tick_count(self.duration_s, self.dt);
+        let first = target(0.0);
+        self.inside_workspace_ticks(start_outside_m, first, |k| {
+            (k < ticks).then(|| target(plan::progress(k, ticks)))
+        })
+    }
+
+    /// [`DryRun::inside_workspace`] for phase 0's target `first` and then `next(k)` on tick `k`
+    /// (0-based) until it gives `None`.
+    fn inside_workspace_ticks(
+        &mut self,
+        start_outside_m: f64,
+        first: (f64, TargetPose),
+        mut next: impl FnMut(u64) -> Option<(f64, TargetPose)>,
+    ) -> Result<(), Infeasible> {
         let ws = self.opts.workspace;
         let mut worst: Option<(f64, [f64; 3], f64)> = None;
+        let max_ticks = self.max_ticks();
+        let mut point = Some(first);
+        let mut k = 0;
         // Phase 0 (where the approach ends), then every tick.
-        for tau in std::iter::once(0.0).chain((0..ticks).map(|k| plan::progress(k, ticks))) {
-            let (z, t) = target(tau);
+        while let Some((z, t)) = point {
             let p = [t.pos.x, t.pos.y, t.pos.z];
             self.report.lowest_tcp_z_m = self.report.lowest_tcp_z_m.min(p[2]);
             let out = ws.distance_outside(p);
@@ -710,6 +1017,8 @@ impl<'a> DryRun<'a> {
             {
                 worst = Some((z, p, out));
             }
+            point = if k < max_ticks { next(k) } else { None };
+            k += 1;
         }
         let Some((phase, p, _)) = worst else {
             return Ok(());
@@ -729,6 +1038,12 @@ impl<'a> DryRun<'a> {
                 below: o.below,
             },
         ))
+    }
+
+    /// The most ticks a dry run follows: a motion's longest duration at the slowest rate a change
+    /// may set keeps far below it; the bound only keeps a broken course from looping.
+    fn max_ticks(&self) -> u64 {
+        (4.0 * MAX_DURATION_S / self.dt) as u64
     }
 
     /// Why the IK misses the target `t` at `phase` from `q_from`: a joint limit in the way,
@@ -844,19 +1159,34 @@ impl<'a> DryRun<'a> {
     /// The executor's tracking, tick by tick from rest at `q_start`: `target(tau)` gives the
     /// phase and the target pose at time fraction `tau` (as the executor computes them).
     fn follow(
-        mut self,
+        self,
         m: &Model,
         d: &mut Data,
         q_start: Vector7,
         mut target: impl FnMut(f64) -> (f64, TargetPose),
     ) -> Result<FeasibilityReport, Infeasible> {
         let ticks = plan::tick_count(self.duration_s, self.dt);
-        self.report.ticks = ticks;
+        self.follow_ticks(m, d, q_start, |k| {
+            (k < ticks).then(|| target(plan::progress(k, ticks)))
+        })
+    }
+
+    /// [`DryRun::follow`] of `next(k)`, the phase and target of tick `k` (0-based), until it
+    /// gives `None`.
+    fn follow_ticks(
+        mut self,
+        m: &Model,
+        d: &mut Data,
+        q_start: Vector7,
+        mut next: impl FnMut(u64) -> Option<(f64, TargetPose)>,
+    ) -> Result<FeasibilityReport, Infeasible> {
         self.report.q_start = q_start.into();
         let (mut q, mut qd, mut qdd) = (q_start, Vector7::zeros(), Vector7::zeros());
         let mut phase = 0.0;
-        for tick in 0..ticks {
-            let (z, t) = target(plan::progress(tick, ticks));
+        let mut ticks = 0;
+        for tick in 0..self.max_ticks() {
+            let Some((z, t)) = next(tick) else { break };
+            ticks = tick + 1;
             phase = z;
             let sol = self.ik.update(m, d, &t.pos, &t.quat, &q);
             if sol.status == IkStatus::NonFinite
@@ -897,6 +1227,7 @@ impl<'a> DryRun<'a> {
         let jerk_rest = (qdd_rest - qdd) / self.dt;
         self.note_motion(phase, &Vector7::zeros(), &qdd_rest, &jerk_rest);
         self.report.q_end = q.into();
+        self.report.ticks = ticks;
         if let Some((z, exceeded, _)) = self.worst_too_fast {
             return Err(self.too_fast(z, exceeded));
         }

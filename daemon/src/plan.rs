@@ -10,6 +10,22 @@
 //! takes ([`tick_count`]), how its phase advances with them ([`progress`], [`promp_phase`]) and
 //! when it leaves the workspace ([`leaves_workspace`]): the loop follows these, and the
 //! feasibility dry run predicts the loop with them.
+//!
+//! A ProMP run's executing phase follows a [`Reference`]: its plan, the [`PhaseClock`] that
+//! advances its phase tick by tick, and, for a short while after a `retarget`, the plan it
+//! blends from. The loop and the dry run both step a `Reference`, so a change applied at a tick
+//! gives the motion the check predicted, bit for bit.
+//!
+//! # Changing a running skill
+//! A `retarget` switches to a new plan at a run tick with a minimum-jerk blend of the two
+//! references over [`BLEND_S`]: `r = r_old + w·(r_new − r_old)`, `w = s((k − k₀ + 1)/W)` with
+//! the min-jerk `s`, so `w`, `ẇ` and `ẅ` start at 0 and end with `w = 1`, `ẇ = ẅ = 0`: position,
+//! velocity and acceleration of the reference stay continuous at both ends, and the jerk is the
+//! two references' plus terms in `(r_new − r_old)` and its rates over the window, which the dry
+//! run checks against the jerk limit. (Ruckig from the current state was the other choice: it
+//! reaches a state, not a trajectory that keeps moving, so it would need a meeting point on the
+//! new plan and would leave the ProMP's path in between.) A `speed` change ramps the phase rate
+//! from its value to the new one along the same min-jerk profile over [`SPEED_RAMP_S`].
 
 use mimic_promp::timing::{min_jerk, ramped_phase};
 use mimic_promp::{task_space::pose_from_task, Evaluator};
@@ -54,6 +70,235 @@ pub fn progress(tick: u64, ticks: u64) -> f64 {
 /// The ProMP phase at time fraction `tau` of a run: [`PHASE_RAMP`] at both ends.
 pub fn promp_phase(tau: f64) -> f64 {
     ramped_phase(tau, PHASE_RAMP).0
+}
+
+/// How long a `retarget` blends the old reference into the new one, s.
+pub const BLEND_S: f64 = 0.1;
+
+/// How long a `speed` change ramps the phase rate from its value to the new one, s.
+pub const SPEED_RAMP_S: f64 = 0.5;
+
+/// Ticks of `dt` in a window of `seconds` (at least one).
+pub fn window_ticks(seconds: f64, dt: f64) -> u64 {
+    tick_count(seconds, dt)
+}
+
+/// The phase clock of a ProMP run's executing phase: the time fraction τ it has reached, advanced
+/// every tick by the phase rate (1: the run's own duration), and the ramp of the rate after a
+/// `speed` change. At rate 1 it gives `τ = k / ticks` on run tick k, the [`progress`] of every
+/// other motion, to the bit. Fixed size; no allocation.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PhaseClock {
+    ticks_total: u64,
+    /// Run ticks' worth of the run's own duration done so far.
+    elapsed: f64,
+    /// The rate before the ramp, the rate after it, the first run tick of the ramp and its ticks.
+    from_rate: f64,
+    to_rate: f64,
+    ramp_start: u64,
+    ramp_ticks: u64,
+}
+
+impl PhaseClock {
+    /// A clock for a run of `duration_s` at rate 1, ticking every `dt` s.
+    pub fn new(duration_s: f64, dt: f64) -> PhaseClock {
+        PhaseClock {
+            ticks_total: tick_count(duration_s, dt),
+            elapsed: 0.0,
+            from_rate: 1.0,
+            to_rate: 1.0,
+            ramp_start: u64::MAX,
+            ramp_ticks: 0,
+        }
+    }
+
+    /// The phase rate on run tick `run_tick` (1 on the first tick of the executing phase).
+    pub fn rate_at(&self, run_tick: u64) -> f64 {
+        if run_tick < self.ramp_start {
+            return self.from_rate;
+        }
+        let into = run_tick - self.ramp_start + 1;
+        if into >= self.ramp_ticks {
+            return self.to_rate;
+        }
+        let (s, _) = min_jerk(into as f64 / self.ramp_ticks as f64);
+        self.from_rate + (self.to_rate - self.from_rate) * s
+    }
+
+    /// The last run tick of the latest rate ramp (0 before any).
+    pub fn ramp_end(&self) -> u64 {
+        if self.ramp_ticks == 0 {
+            0
+        } else {
+            self.ramp_start + self.ramp_ticks - 1
+        }
+    }
+
+    /// Advances to run tick `run_tick` (one call per tick, in order): the time fraction τ ∈ (0, 1]
+    /// reached there.
+    pub fn advance(&mut self, run_tick: u64) -> f64 {
+        self.elapsed += self.rate_at(run_tick);
+        (self.elapsed / self.ticks_total as f64).min(1.0)
+    }
+
+    /// Whether the run's time is done (τ reached 1).
+    pub fn finished(&self) -> bool {
+        self.elapsed >= self.ticks_total as f64
+    }
+
+    /// From run tick `at_tick` on, ramps the rate from the one of the tick before to `rate` over
+    /// `ramp_ticks` ticks.
+    pub fn change_rate(&mut self, rate: f64, at_tick: u64, ramp_ticks: u64) {
+        self.from_rate = self.rate_at(at_tick.saturating_sub(1));
+        self.to_rate = rate;
+        self.ramp_start = at_tick;
+        self.ramp_ticks = ramp_ticks.max(1);
+    }
+}
+
+/// Where a [`Reference`] switched plans: the first run tick on the new plan and the ticks of
+/// the blend.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Switch {
+    /// First run tick whose reference blends in the new plan.
+    pub tick: u64,
+    /// Ticks of the blend ([`BLEND_S`]).
+    pub ticks: u64,
+}
+
+impl Switch {
+    /// The new plan's weight on run tick `run_tick` (≥ `tick`): min-jerk from 0 to 1.
+    pub fn weight(&self, run_tick: u64) -> f64 {
+        let into = run_tick.saturating_sub(self.tick) + 1;
+        min_jerk(into as f64 / self.ticks as f64).0
+    }
+
+    /// The last run tick of the blend.
+    pub fn end(&self) -> u64 {
+        self.tick + self.ticks - 1
+    }
+}
+
+/// The pose `w` of the way from `old` to `new`: positions interpolated, orientations slerped.
+pub fn blend(old: &TargetPose, new: &TargetPose, w: f64) -> TargetPose {
+    TargetPose {
+        pos: old.pos + (new.pos - old.pos) * w,
+        // Opposite orientations have no shortest arc: take the new one.
+        quat: old.quat.try_slerp(&new.quat, w, 1e-12).unwrap_or(new.quat),
+    }
+}
+
+/// What gives a ProMP run's target pose at a phase: a [`Plan`], or a plan its check made.
+pub trait Targets {
+    /// Target TCP pose at phase `z` ∈ [0, 1] (allocation-free; runs every tick).
+    fn target_at(&mut self, z: f64) -> TargetPose;
+}
+
+impl Targets for Plan {
+    fn target_at(&mut self, z: f64) -> TargetPose {
+        Plan::target_at(self, z)
+    }
+}
+
+impl<T: Targets + ?Sized> Targets for Box<T> {
+    fn target_at(&mut self, z: f64) -> TargetPose {
+        (**self).target_at(z)
+    }
+}
+
+/// What the executing phase of a ProMP run follows (see the module docs): a plan, the phase
+/// clock, and for [`BLEND_S`] after a switch the plan it blends from. `P` holds the plans (the
+/// loop's boxes; the dry run's copies). No allocation.
+#[derive(Debug)]
+pub struct Reference<P> {
+    plan: P,
+    blend: Option<(P, Switch)>,
+    clock: PhaseClock,
+    revision: u32,
+}
+
+impl<P: Targets> Reference<P> {
+    /// Follows `plan` over `duration_s` at rate 1, ticking every `dt` s.
+    pub fn new(plan: P, duration_s: f64, dt: f64) -> Reference<P> {
+        Reference {
+            plan,
+            blend: None,
+            clock: PhaseClock::new(duration_s, dt),
+            revision: 0,
+        }
+    }
+
+    /// Run tick `run_tick` (one call per tick, in order, from 1): the phase and the target.
+    pub fn next(&mut self, run_tick: u64) -> (f64, TargetPose) {
+        let z = promp_phase(self.clock.advance(run_tick));
+        let new = self.plan.target_at(z);
+        let target = match &mut self.blend {
+            Some((old, switch)) => blend(&old.target_at(z), &new, switch.weight(run_tick)),
+            None => new,
+        };
+        (z, target)
+    }
+
+    /// Whether the run's time is done.
+    pub fn finished(&self) -> bool {
+        self.clock.finished()
+    }
+
+    /// After run tick `run_tick`: the plan blended from, once the blend is over.
+    pub fn take_blended_out(&mut self, run_tick: u64) -> Option<P> {
+        match &self.blend {
+            Some((_, switch)) if run_tick >= switch.end() => self.blend.take().map(|(p, _)| p),
+            _ => None,
+        }
+    }
+
+    /// From run tick `at_tick` on, blends from the current plan into `plan` over `ticks`; gives
+    /// back a plan an unfinished earlier blend still held.
+    pub fn switch(&mut self, plan: P, at_tick: u64, ticks: u64) -> Option<P> {
+        let old = std::mem::replace(&mut self.plan, plan);
+        let earlier = self.blend.replace((
+            old,
+            Switch {
+                tick: at_tick,
+                ticks: ticks.max(1),
+            },
+        ));
+        self.revision += 1;
+        earlier.map(|(p, _)| p)
+    }
+
+    /// From run tick `at_tick` on, ramps the phase rate to `rate` over `ramp_ticks`.
+    pub fn change_rate(&mut self, rate: f64, at_tick: u64, ramp_ticks: u64) {
+        self.clock.change_rate(rate, at_tick, ramp_ticks);
+        self.revision += 1;
+    }
+
+    /// The plan followed (blended into, during a blend).
+    pub fn plan(&self) -> &P {
+        &self.plan
+    }
+
+    /// The phase clock.
+    pub fn clock(&self) -> &PhaseClock {
+        &self.clock
+    }
+
+    /// The last run tick at which a change still acts (the end of the latest blend or rate
+    /// ramp; 0 before any): a new change must come after it.
+    pub fn busy_until(&self) -> u64 {
+        let blend = self.blend.as_ref().map_or(0, |(_, s)| s.end());
+        blend.max(self.clock.ramp_end())
+    }
+
+    /// Changes applied so far.
+    pub fn revision(&self) -> u32 {
+        self.revision
+    }
+
+    /// Ends the reference: the plan and the one still blended from, if any.
+    pub fn into_plans(self) -> (P, Option<P>) {
+        (self.plan, self.blend.map(|(p, _)| p))
+    }
 }
 
 /// A ProMP motion: everything the loop needs, preallocated.
@@ -251,6 +496,30 @@ mod tests {
         assert_eq!(plan("Angle").skill_name(), "Angle");
         let long = "é".repeat(40); // 80 bytes; cut at a character boundary
         assert_eq!(plan(&long).skill_name().len(), 62);
+    }
+
+    #[test]
+    fn the_phase_clock_at_rate_one_is_the_progress_of_every_motion() {
+        let mut clock = PhaseClock::new(1.234, 1e-3);
+        let ticks = tick_count(1.234, 1e-3);
+        for k in 1..=ticks {
+            assert_eq!(clock.advance(k).to_bits(), progress(k - 1, ticks).to_bits());
+            assert_eq!(clock.finished(), k == ticks);
+        }
+    }
+
+    #[test]
+    fn a_rate_ramp_is_continuous_and_reaches_its_rate() {
+        let mut clock = PhaseClock::new(2.0, 1e-3);
+        clock.change_rate(2.0, 101, 500);
+        assert_eq!(clock.rate_at(100), 1.0);
+        assert!(clock.rate_at(101) > 1.0 && clock.rate_at(101) < 1.0 + 1e-6);
+        assert_eq!(clock.rate_at(600), 2.0);
+        assert_eq!(clock.ramp_end(), 600);
+        let steps: Vec<f64> = (100..=601)
+            .map(|k| clock.rate_at(k + 1) - clock.rate_at(k))
+            .collect();
+        assert!(steps.iter().all(|d| *d >= 0.0 && *d < 0.01), "{steps:?}");
     }
 
     #[test]

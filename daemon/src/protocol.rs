@@ -8,7 +8,7 @@
 use crossbeam::queue::ArrayQueue;
 use mimic_shm_schema::Name;
 
-use crate::feasibility::CheckedPlan;
+use crate::feasibility::{CheckedChange, CheckedPlan};
 use crate::limits::MotionLimitExceeded;
 use crate::plan::LinearPlan;
 
@@ -22,6 +22,9 @@ pub enum RtCommand {
     Run(Box<CheckedPlan>),
     /// Straight Cartesian line from the current commanded pose (accepted when idle or holding).
     Linear(Box<LinearPlan>),
+    /// Change the running ProMP run from a run tick on (a retarget or a speed change); applied
+    /// at that tick or refused.
+    Change(Box<CheckedChange>),
     /// Set the gripper opening, m (within `Arm::gripper_width_range`).
     Gripper {
         /// Opening between the fingers, m.
@@ -44,6 +47,9 @@ pub enum Retired {
     Plan(Box<CheckedPlan>),
     /// A finished, stopped or rejected linear move.
     Linear(Box<LinearPlan>),
+    /// An applied, refused or abandoned change of a run (a retarget's plan that was blended
+    /// out comes back as [`Retired::Plan`]).
+    Change(Box<CheckedChange>),
 }
 
 /// Why the loop stopped a motion on its own.
@@ -123,6 +129,23 @@ pub enum RejectReason {
     InvalidPlan,
     /// Gripper width outside the model's range (`Arm::gripper_width_range`).
     InvalidGripperWidth,
+    /// A change names a run that is not the one approaching or executing.
+    ChangeNotRunning,
+    /// A change does not follow the last one the loop accepted (its revision is not the next),
+    /// or too many wait.
+    ChangeOutOfOrder,
+    /// The run was past a change's tick when the change arrived (or an earlier one was refused).
+    ChangeLate,
+}
+
+impl RejectReason {
+    /// Whether it refuses a change of a run (the run goes on).
+    pub fn is_change(self) -> bool {
+        matches!(
+            self,
+            RejectReason::ChangeNotRunning | RejectReason::ChangeOutOfOrder | RejectReason::ChangeLate
+        )
+    }
 }
 
 /// Summary of a completed run (ProMP or linear).
@@ -217,6 +240,15 @@ pub enum RtEvent {
         run_id: u64,
         /// Why.
         reason: RejectReason,
+    },
+    /// A change of a run applied.
+    Changed {
+        /// Run id.
+        run_id: u64,
+        /// The plan revision it made.
+        revision: u32,
+        /// The run tick it applied at.
+        run_tick: u64,
     },
     /// A gripper command was accepted.
     GripperCommanded {

@@ -34,6 +34,11 @@ pub enum CommandKind {
     Ping = 11,
     /// Remove a stored skill (`forget_skill`), freeing its slot in the store.
     Forget = 12,
+    /// Change the goal or add via points of the running skill ([`AdaptParams`]; the via points
+    /// and the goal in `run`, as for [`CommandKind::Run`]).
+    Retarget = 13,
+    /// Change the phase rate of the running skill ([`AdaptParams::speed`]).
+    Speed = 14,
 }
 
 impl CommandKind {
@@ -53,6 +58,8 @@ impl CommandKind {
             10 => Window,
             11 => Ping,
             12 => Forget,
+            13 => Retarget,
+            14 => Speed,
             _ => return None,
         })
     }
@@ -162,6 +169,35 @@ pub struct RunParams {
     pub goal: ViaPointMsg,
 }
 
+/// The largest phase-rate factor a [`CommandKind::Speed`] may ask for.
+pub const MAX_SPEED_FACTOR: f64 = 10.0;
+
+impl RunParams {
+    /// Checks the via points and the goal: their count, phases in [0, 1], finite values,
+    /// σ > 0, dimension masks.
+    fn validate_observations(&self) -> Result<(), SchemaError> {
+        if self.n_via as usize > MAX_VIA_POINTS {
+            return Err(SchemaError::Capacity {
+                field: "run.n_via",
+                value: u64::from(self.n_via),
+                max: MAX_VIA_POINTS as u64,
+            });
+        }
+        if self.has_goal > 1 {
+            return Err(SchemaError::Inconsistent(
+                "run.has_goal must be 0 or 1".into(),
+            ));
+        }
+        for v in &self.via[..self.n_via as usize] {
+            v.validate("run.via")?;
+        }
+        if self.has_goal == 1 {
+            self.goal.validate("run.goal")?;
+        }
+        Ok(())
+    }
+}
+
 /// Bits of [`RunParams::flags`].
 pub mod run_flags {
     /// Simulator only: when the executing phase starts (where the arm is put into its canonical
@@ -186,6 +222,26 @@ pub struct MoveParams {
     pub reserved0: u32,
     /// Duration in seconds; 0 = chosen by the daemon from the distance.
     pub duration_s: f64,
+}
+
+/// Parameters of [`CommandKind::Retarget`] and [`CommandKind::Speed`]: a change of the running
+/// skill from one of its ticks on.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("mimic::AdaptParams")]
+pub struct AdaptParams {
+    /// The run to change (it must be the one executing; 0: whichever is).
+    pub run_id: u64,
+    /// Run tick (telemetry `run_tick`, 1 on the first tick of the executing phase) from which the
+    /// change applies; 0: the daemon chooses the earliest tick its check can make. A change
+    /// applies at its tick or not at all, so the same changes at the same ticks give the same
+    /// telemetry.
+    pub at_tick: u64,
+    /// [`CommandKind::Speed`]: the new phase rate, a factor on the run's own (> 0; 2 = twice as
+    /// fast).
+    pub speed: f64,
+    /// Reserved; zero.
+    pub reserved: u64,
 }
 
 /// Parameters of [`CommandKind::Ik`].
@@ -224,8 +280,10 @@ pub struct CommandRequest {
     pub ik: IkParams,
     /// Name of the skill to remove ([`CommandKind::Forget`]).
     pub forget_skill: Name,
+    /// Retarget and speed parameters.
+    pub adapt: AdaptParams,
     /// Reserved for later fields; zero.
-    pub reserved: [u8; 192],
+    pub reserved: [u8; 160],
 }
 
 fn check_quat(field: &'static str, q: &[f64]) -> Result<(), SchemaError> {
@@ -303,29 +361,36 @@ impl CommandRequest {
                         expected: "> 0 (or 0 for 1)",
                     });
                 }
-                if r.n_via as usize > MAX_VIA_POINTS {
-                    return Err(SchemaError::Capacity {
-                        field: "run.n_via",
-                        value: u64::from(r.n_via),
-                        max: MAX_VIA_POINTS as u64,
-                    });
-                }
                 if r.flags & !run_flags::ALL != 0 {
                     return Err(SchemaError::Inconsistent(format!(
                         "run.flags has undefined bits {:#x}",
                         r.flags & !run_flags::ALL
                     )));
                 }
-                if r.sample > 1 || r.has_goal > 1 {
+                if r.sample > 1 {
                     return Err(SchemaError::Inconsistent(
-                        "run.sample and run.has_goal must be 0 or 1".into(),
+                        "run.sample must be 0 or 1".into(),
                     ));
                 }
-                for v in &r.via[..r.n_via as usize] {
-                    v.validate("run.via")?;
+                r.validate_observations()?;
+            }
+            CommandKind::Retarget => {
+                self.run.validate_observations()?;
+                if self.run.n_via == 0 && self.run.has_goal == 0 {
+                    return Err(SchemaError::Inconsistent(
+                        "a retarget needs a goal or at least one via point".into(),
+                    ));
                 }
-                if r.has_goal == 1 {
-                    r.goal.validate("run.goal")?;
+            }
+            CommandKind::Speed => {
+                let s = self.adapt.speed;
+                check_finite("adapt.speed", &[s])?;
+                if !(s > 0.0 && s <= MAX_SPEED_FACTOR) {
+                    return Err(SchemaError::OutOfRange {
+                        field: "adapt.speed",
+                        value: s,
+                        expected: "a factor > 0 and at most 10 (2 = twice as fast)",
+                    });
                 }
             }
             CommandKind::Move => {
@@ -574,8 +639,10 @@ pub struct CommandResponse {
     pub ik: IkResultMsg,
     /// Stored skill names (filled for Status, Skills and Forget: the names left).
     pub skills: [Name; MAX_LISTED_SKILLS],
+    /// For an accepted retarget or speed change: the run tick it applies at.
+    pub at_tick: u64,
     /// Reserved; zero.
-    pub reserved: [u8; 128],
+    pub reserved: [u8; 120],
 }
 
 impl CommandResponse {

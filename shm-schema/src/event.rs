@@ -20,8 +20,9 @@ pub struct TelemetryMsg {
     pub phase: f64,
     /// Executor state, [`crate::ExecState::code`].
     pub state: u32,
-    /// Reserved; zero.
-    pub reserved0: u32,
+    /// Revision of the plan the executing run follows: 0 as started, one more for every
+    /// `retarget` or `speed` change applied.
+    pub plan_revision: u32,
     /// Joint angles (rad).
     pub q: [f64; N_JOINTS],
     /// Joint velocities (rad/s).
@@ -49,8 +50,11 @@ pub struct TelemetryMsg {
     pub object_pos: [f64; 3],
     /// CLOCK_MONOTONIC when the sample was sent (ns); for latency measurements on one host.
     pub stamp_ns: u64,
+    /// Ticks since the run's executing phase began (1 on its first tick; 0 outside executing):
+    /// the ticks `retarget --at-tick` and `speed --at-tick` name.
+    pub run_tick: u64,
     /// Reserved for more robots / fields; zero.
-    pub reserved: [u8; 32],
+    pub reserved: [u8; 24],
 }
 
 impl TelemetryMsg {
@@ -80,6 +84,9 @@ pub enum EventKind {
     SkillStored = 7,
     /// The daemon is shutting down.
     Shutdown = 8,
+    /// A `retarget` or `speed` change applied to the running skill; `tick` is the run tick it
+    /// applied at, `code` the plan revision it made.
+    Adapted = 9,
 }
 
 impl EventKind {
@@ -95,6 +102,7 @@ impl EventKind {
             6 => Stopped,
             7 => SkillStored,
             8 => Shutdown,
+            9 => Adapted,
             _ => return None,
         })
     }
@@ -111,6 +119,7 @@ impl EventKind {
             Stopped => "stopped",
             SkillStored => "skill_stored",
             Shutdown => "shutdown",
+            Adapted => "adapted",
         }
     }
 }

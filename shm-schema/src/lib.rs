@@ -42,8 +42,10 @@ pub use text::{Name, Text, TextError};
 /// the [`estop`] line, and the services live in a per-user (or per-group) [`domain`] sized by the
 /// daemon's [`qos::Limits`]. Version 4: the weights of a skill refer to basis centres from end to
 /// end, `i/(n−1)` (before: the interval midpoints `(i + ½)/n`). Version 5: a skill message
-/// carries its file's `format_version`, and `forget` removes a stored skill.
-pub const PROTOCOL_VERSION: u32 = 5;
+/// carries its file's `format_version`, and `forget` removes a stored skill. Version 6: `retarget`
+/// and `speed` change a running skill ([`AdaptParams`]), an `adapted` event reports the tick a
+/// change applied at, and telemetry carries the revision of the plan it follows.
+pub const PROTOCOL_VERSION: u32 = 6;
 /// Magic number at the start of every message header ("MIMC").
 pub const MAGIC: u32 = 0x4D49_4D43;
 /// Maximum number of task-space dimensions of a skill.

@@ -11,7 +11,9 @@ use mimic_shm_schema::{
 };
 
 use crate::exit::{self, Exit};
-use crate::ipc::{ClientError, DaemonClient, Ports, RunRequest, Target, Via, DEFAULT_VIA_SIGMA_M};
+use crate::ipc::{
+    ChangeRequest, ClientError, DaemonClient, Ports, RunRequest, Target, Via, DEFAULT_VIA_SIGMA_M,
+};
 use crate::Global;
 
 /// How long the CLI waits for a daemon to show up before saying there is none.
@@ -24,6 +26,30 @@ pub enum Command {
     Push(PushArgs),
     /// Execute a stored skill: condition it, check it, approach its start, follow it.
     Run(RunArgs),
+    /// Change the goal or add via points of the running skill while it moves.
+    #[command(long_about = "Change the goal or add via points of the running skill while it moves. \
+The daemon conditions the rest of the run on the new observations, starting from where the run's \
+reference is at the tick of the change (the ProMP posterior given what has happened), checks the \
+whole run with the change at the control rate (reach, joint limits, speed/acceleration/jerk, the \
+workspace box), and the control loop blends from the old reference into the new one over 100 ms \
+(minimum-jerk weight: position, velocity and acceleration stay continuous). Via points behind \
+the tick of the change are dropped (where the run is stands for them); a new goal replaces the \
+old. A change applies at its run tick (telemetry run_tick, 1 on the first executing tick) or not \
+at all: give --at-tick N to choose it (the same changes at the same ticks give the same \
+telemetry hash), or leave it to the daemon (the earliest its check can make). Refused (exit code \
+3, with the reason) when nothing runs, the change is infeasible, or its tick has passed; the \
+running motion then goes on untouched.",
+        after_help = "Examples:\n  mimic retarget 0 --goal 0.55,-0.1,0.05\n  mimic retarget 3 --via 0.7:0.5,0.1,0.1 --goal 0.6,0,0.05:0.0002 --at-tick 1500 --json")]
+    Retarget(RetargetArgs),
+    /// Change the phase rate of the running skill while it moves.
+    #[command(long_about = "Change the phase rate of the running skill while it moves: FACTOR times the \
+run's own rate (2 = twice as fast, 0.5 = half as fast; at most 10). The rate ramps from its value \
+to the new one over 0.5 s along a minimum-jerk profile, and the daemon checks the whole run with \
+the change at the control rate against the arm's speed, acceleration and jerk limits first. A \
+change applies at its run tick or not at all (--at-tick, as for retarget). Refused (exit code 3, \
+with the largest factor that would work when it is too fast) with the running motion untouched.",
+        after_help = "Examples:\n  mimic speed 0 1.5\n  mimic speed 3 0.5 --at-tick 800 --json")]
+    Speed(SpeedArgs),
     /// Move the TCP along a straight line to a pose.
     Move(MoveArgs),
     /// Open, close or set the gripper.
@@ -117,6 +143,35 @@ pub struct RunArgs {
     /// Give up waiting after this many seconds.
     #[arg(long, default_value_t = 120.0)]
     pub timeout: f64,
+}
+
+/// `mimic retarget`.
+#[derive(Debug, clap::Args)]
+pub struct RetargetArgs {
+    /// The run to change (its id, from `mimic run`); 0: the one running.
+    pub run: u64,
+    /// New goal position at phase 1: x,y,z[:sigma_m] (replaces the run's goal).
+    #[arg(long, value_name = "x,y,z[:SIGMA]", allow_hyphen_values = true)]
+    pub goal: Option<String>,
+    /// Via point PHASE:x,y,z[:sigma_m] ahead of the change (as for `mimic run`). Repeatable.
+    #[arg(long, value_name = "PHASE:x,y,z[:SIGMA]", allow_hyphen_values = true)]
+    pub via: Vec<String>,
+    /// Run tick the change applies at (default: the earliest the daemon's check can make).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    pub at_tick: Option<u64>,
+}
+
+/// `mimic speed`.
+#[derive(Debug, clap::Args)]
+pub struct SpeedArgs {
+    /// The run to change (its id, from `mimic run`); 0: the one running.
+    pub run: u64,
+    /// The new phase rate, a factor on the run's own (> 0; 2 = twice as fast).
+    #[arg(value_parser = speed_factor)]
+    pub factor: f64,
+    /// Run tick the change applies at (default: the earliest the daemon's check can make).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    pub at_tick: Option<u64>,
 }
 
 /// `mimic move`.
@@ -302,6 +357,8 @@ pub fn run(command: &Command, global: &Global) -> anyhow::Result<()> {
     match command {
         Command::Push(a) => push(a, global),
         Command::Run(a) => run_skill(a, global),
+        Command::Retarget(a) => retarget(a, global),
+        Command::Speed(a) => speed(a, global),
         Command::Move(a) => move_cmd(a, global),
         Command::Gripper(a) => gripper(a, global),
         Command::Stop => stop(global),
@@ -363,14 +420,7 @@ fn run_skill(a: &RunArgs, global: &Global) -> anyhow::Result<()> {
     for v in &a.via {
         req.via.push(parse_via(v)?);
     }
-    if let Some(g) = &a.goal {
-        let (xyz, sigma_m) = xyz_sigma(g, "--goal")?;
-        req.goal = Some(Via {
-            phase: 1.0,
-            xyz,
-            sigma_m,
-        });
-    }
+    req.goal = a.goal.as_deref().map(parse_goal).transpose()?;
     if let Some(o) = &a.offset {
         let v = numbers(o, "--offset", &[3])?;
         req.offset = Some([v[0], v[1], v[2]]);
@@ -421,6 +471,55 @@ fn run_skill(a: &RunArgs, global: &Global) -> anyhow::Result<()> {
             result.overruns,
             &result.telemetry_hash[..16.min(result.telemetry_hash.len())]
         );
+    }
+    Ok(())
+}
+
+/// Parses a `--goal x,y,z[:sigma]` (an observation at phase 1).
+pub fn parse_goal(text: &str) -> anyhow::Result<Via> {
+    let (xyz, sigma_m) = xyz_sigma(text, "--goal")?;
+    Ok(Via {
+        phase: 1.0,
+        xyz,
+        sigma_m,
+    })
+}
+
+fn retarget(a: &RetargetArgs, global: &Global) -> anyhow::Result<()> {
+    if a.goal.is_none() && a.via.is_empty() {
+        return Err(usage("retarget needs --goal or at least one --via"));
+    }
+    let mut req = ChangeRequest {
+        run_id: a.run,
+        at_tick: a.at_tick,
+        ..ChangeRequest::default()
+    };
+    for v in &a.via {
+        req.via.push(parse_via(v)?);
+    }
+    req.goal = a.goal.as_deref().map(parse_goal).transpose()?;
+    send_change(&req, global)
+}
+
+fn speed(a: &SpeedArgs, global: &Global) -> anyhow::Result<()> {
+    let req = ChangeRequest {
+        run_id: a.run,
+        at_tick: a.at_tick,
+        speed: Some(a.factor),
+        ..ChangeRequest::default()
+    };
+    send_change(&req, global)
+}
+
+fn send_change(req: &ChangeRequest, global: &Global) -> anyhow::Result<()> {
+    let mut client = connect(global, Ports::COMMANDS)?;
+    let ack = client.change(req).map_err(to_exit)?;
+    if global.json {
+        print_json(&serde_json::json!({
+            "accepted": true, "run_id": ack.run_id, "at_tick": ack.at_tick, "detail": ack.detail,
+        }));
+    } else {
+        println!("{}", ack.detail);
     }
     Ok(())
 }

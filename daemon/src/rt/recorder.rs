@@ -76,6 +76,13 @@ impl Recorder {
         hash_sample(&mut self.hasher, sample);
     }
 
+    /// Records a change of the run applied at run tick `run_tick`: the tick and the request's
+    /// `digest` go into the hash, so the same changes at the same ticks give the same hash.
+    pub fn note_change(&mut self, run_tick: u64, digest: &[u8; 32]) {
+        self.hasher.update(&run_tick.to_le_bytes());
+        self.hasher.update(digest);
+    }
+
     /// The result of the motion recorded so far, as run `run_id` ticking every `dt` s, with the
     /// loop's `overruns` count now and the final measured TCP pose.
     pub fn result(&self, run_id: u64, dt: f64, overruns: u64, final_tcp: [f64; 7]) -> RunResult {

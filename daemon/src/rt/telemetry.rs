@@ -20,6 +20,8 @@ pub struct TelemetrySample {
     pub phase: f64,
     /// What the executor did this tick.
     pub state: ExecState,
+    /// Changes (retargets, speed changes) applied to the executing run so far (0 otherwise).
+    pub plan_revision: u32,
     /// Measured joint positions after the step, rad.
     pub q: [f64; 7],
     /// Measured joint velocities after the step, rad/s.

@@ -12,7 +12,13 @@ impl Supervisor {
             let (run_id, ends_run) = match ev {
                 RtEvent::Started { run_id, .. } => (run_id, false),
                 RtEvent::Finished(r) => (r.run_id, true),
+                RtEvent::Rejected { run_id, reason } if reason.is_change() => {
+                    // A refused change leaves its run running.
+                    self.change_refused(run_id);
+                    (run_id, false)
+                }
                 RtEvent::Rejected { run_id, .. } => (run_id, true),
+                RtEvent::Changed { run_id, .. } => (run_id, false),
                 RtEvent::Faulted { run_id, .. } | RtEvent::Stopped { run_id, .. } => {
                     // A fault or a stop ends whatever motion was running.
                     self.active_run = None;
@@ -54,6 +60,11 @@ fn log_event(ev: &RtEvent) {
             tracing::warn!(run_id, "the real-time loop refused the command: {reason:?}")
         }
         RtEvent::GripperCommanded { width_m } => tracing::info!(width_m, "gripper commanded"),
+        RtEvent::Changed {
+            run_id,
+            revision,
+            run_tick,
+        } => tracing::info!(run_id, revision, run_tick, "change applied"),
         RtEvent::Overrun {
             tick,
             overruns,

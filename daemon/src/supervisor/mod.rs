@@ -22,6 +22,7 @@
 //! ids, the active motion, the skill of each run, the requests waiting for the planner) are kept
 //! in `motions`, the loop's events are passed on in `events`; this module serves.
 
+mod changes;
 pub mod condition;
 mod events;
 pub mod log;
@@ -124,6 +125,18 @@ pub struct Supervisor {
     active_run: Option<u64>,
     /// Scratch of the Σ_ω PSD check, sized for the largest skill once (no allocation per push).
     psd_scratch: Vec<f64>,
+    /// The run being planned: its id, skill and request (its course starts from them).
+    planning_run: Option<(u64, Arc<StoredSkill>, Box<mimic_shm_schema::RunParams>)>,
+    /// The running skill's course, for its changes.
+    course: Option<changes::ActiveCourse>,
+    /// The run whose change is being checked.
+    change_planning: Option<u64>,
+    /// Changes waiting for the planner, by ticket.
+    change_waits: HashMap<u64, changes::ChangeWait>,
+    /// The loop's tick rate and the planner's time for a change.
+    pace: changes::Pace,
+    /// The model's timestep, s.
+    planner_dt: f64,
 }
 
 impl Supervisor {
@@ -148,6 +161,8 @@ impl Supervisor {
             .map_err(|e| tracing::warn!("no telemetry subscription for status: {e:?}"))
             .ok();
         let window = Window::starting_at(rt.stats.snapshot());
+        let pace = changes::Pace::new(rt.stats.snapshot().ticks_executed);
+        let planner_dt = planner.dt();
         Ok(Supervisor {
             cfg,
             svc,
@@ -169,6 +184,12 @@ impl Supervisor {
             last_cleanup: Instant::now(),
             active_run: None,
             psd_scratch: vec![0.0; PACKED_COV_LEN],
+            planning_run: None,
+            course: None,
+            change_planning: None,
+            change_waits: HashMap::new(),
+            pace,
+            planner_dt,
         })
     }
 
@@ -241,6 +262,9 @@ impl Supervisor {
         self.forward_events();
         self.rt.reclaim();
         self.drain_telemetry();
+        if let Some(s) = &self.last_sample {
+            self.pace.note(s.tick);
+        }
         self.warnings.flush();
         if self.last_cleanup.elapsed() > CLEANUP_PERIOD {
             // Clients that died (kill -9) leave ports behind; free their slots.
@@ -426,6 +450,10 @@ impl Supervisor {
                         .publish_event(wire::rejected_event(0, msg.run.skill, r))
                 })?;
                 return Ok(Some((ticket, msg.run.skill, run_id)));
+            }
+            CommandKind::Retarget | CommandKind::Speed => {
+                let (ticket, run_id) = self.start_change(kind, msg)?;
+                return Ok(Some((ticket, Name::empty(), run_id)));
             }
             CommandKind::Move => {
                 let (ticket, run_id) = self.start_move(msg)?;

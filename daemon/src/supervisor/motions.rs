@@ -7,7 +7,9 @@ use mimic_shm_schema::{
     Text,
 };
 
+use crate::feasibility::Course;
 use crate::plan::LinearPlan;
+use crate::supervisor::changes::ActiveCourse;
 use crate::protocol::RtCommand;
 use crate::supervisor::log::untrusted;
 use crate::supervisor::planning::PlannedRun;
@@ -46,6 +48,7 @@ impl Supervisor {
             let result = match outcome {
                 Outcome::Run(planned) => self.finish_run(&w, planned, &mut resp),
                 Outcome::Move(planned) => self.finish_move(&w, planned, &mut resp),
+                Outcome::Change(planned) => self.finish_change(ticket, &w, planned, &mut resp),
                 Outcome::Ik(result, refusal) => {
                     resp.ik = result;
                     refusal.map_or(Ok(()), Err)
@@ -147,10 +150,11 @@ impl Supervisor {
         let run_id = self.next_run_id;
         let ticket = self.submit(Work::Run {
             run_id,
-            skill,
+            skill: skill.clone(),
             params: Box::new(msg.run),
             last: self.last_sample,
         })?;
+        self.planning_run = Some((run_id, skill, Box::new(msg.run)));
         self.reserve_motion();
         Ok((ticket, run_id))
     }
@@ -169,7 +173,17 @@ impl Supervisor {
             self.motion_planning = None;
             self.check_idle()?;
             let (duration_s, detail) = (run.duration_s, run.detail);
+            let course = Course::new((*run.plan).clone());
             self.dispatch(RtCommand::Run(run.plan), run_id, w.skill)?;
+            if let Some((id, skill, book)) = self.planning_run.take() {
+                if id == run_id {
+                    self.course = Some(ActiveCourse {
+                        course,
+                        skill,
+                        book,
+                    });
+                }
+            }
             Ok((duration_s, detail))
         });
         let (duration_s, detail) =
@@ -226,6 +240,9 @@ impl Supervisor {
     pub(super) fn end_run(&mut self, run_id: u64) {
         if self.active_run == Some(run_id) {
             self.active_run = None;
+        }
+        if self.course.as_ref().is_some_and(|a| a.course.run_id() == run_id) {
+            self.course = None;
         }
         self.run_skills.remove(&run_id);
     }

@@ -11,10 +11,13 @@ use mimic_shm_schema::{run_flags, IkParams, IkResultMsg, MoveParams, RejectCode,
 use mimic_sim::panda::{self, Arm, Vector7};
 use mimic_sim::{Data, Model};
 
-use crate::feasibility::{self, CheckedPlan, FeasibilityOptions, FeasibilityReport};
+use crate::feasibility::{
+    self, Change, CheckedChange, CheckedPlan, Course, FeasibilityOptions, FeasibilityReport,
+    InfeasibleKind,
+};
 use crate::global_ik::{GlobalIk, Tolerance};
 use crate::plan::{LinearPlan, Plan};
-use crate::supervisor::condition::Prepared;
+use crate::supervisor::condition::{self, Prepared};
 use crate::supervisor::refusal::Refusal;
 use crate::supervisor::store::StoredSkill;
 use mimic_sim::pose::from_pose7;
@@ -48,6 +51,54 @@ pub struct PlannedRun {
     pub duration_s: f64,
     /// What the client is told about it.
     pub detail: String,
+}
+
+/// What a change of a running skill asks for.
+#[derive(Clone, Copy, Debug)]
+pub enum ChangeRequest {
+    /// New via points and/or goal (`via`, `n_via`, `goal`, `has_goal` of these parameters).
+    Retarget(mimic_shm_schema::RunParams),
+    /// A new phase rate.
+    Speed(f64),
+}
+
+/// A change ready for the loop.
+#[derive(Debug)]
+pub struct PlannedChange {
+    /// The checked change.
+    pub change: Box<CheckedChange>,
+    /// The run's via points and goal from the change on (a retarget's; a speed change keeps
+    /// them).
+    pub book: Box<mimic_shm_schema::RunParams>,
+    /// The phase of the tick it applies at.
+    pub phase: f64,
+    /// What the client is told about it.
+    pub detail: String,
+}
+
+/// The request of a change as the run's hash records it: its kind, tick and parameters.
+pub fn change_digest(request: &ChangeRequest, at_tick: u64) -> [u8; 32] {
+    let mut h = blake3::Hasher::new();
+    h.update(&at_tick.to_le_bytes());
+    match request {
+        ChangeRequest::Speed(f) => {
+            h.update(b"speed");
+            h.update(&f.to_le_bytes());
+        }
+        ChangeRequest::Retarget(r) => {
+            h.update(b"retarget");
+            let goal = (r.has_goal == 1).then_some(&r.goal);
+            for v in r.via[..(r.n_via as usize).min(r.via.len())].iter().chain(goal) {
+                h.update(&v.phase.to_le_bytes());
+                for x in v.value {
+                    h.update(&x.to_le_bytes());
+                }
+                h.update(&v.sigma.to_le_bytes());
+                h.update(&v.mask.to_le_bytes());
+            }
+        }
+    }
+    *h.finalize().as_bytes()
 }
 
 /// The supervisor's model, arm binding and IK for planning and queries.
@@ -133,6 +184,110 @@ impl Planner {
             duration_s,
             detail,
         })
+    }
+
+    /// A change of the run following `course` at run tick `at_tick`: for a retarget, the skill
+    /// conditioned on where the run is then and on the via points and goal of `book` merged with
+    /// the request's ([`condition::merge_observations`]); checked over the whole run with the
+    /// change ([`feasibility::check_change`]).
+    pub fn plan_change(
+        &mut self,
+        course: &Course,
+        skill: &StoredSkill,
+        book: &mimic_shm_schema::RunParams,
+        request: &ChangeRequest,
+        at_tick: u64,
+    ) -> Result<PlannedChange, Refusal> {
+        let dt = self.m.timestep();
+        let state = course
+            .state_at(at_tick, dt)
+            .map_err(|e| Refusal::new(RejectCode::OutOfRange, e.to_string()))?;
+        let run_id = course.run_id();
+        let original = course.original().plan();
+        let (change, book, what) = match request {
+            ChangeRequest::Retarget(r) => {
+                let merged = condition::merge_observations(book, r, &state)?;
+                let weights = condition::prepare_remainder(skill, &merged, &state)?;
+                let mut evaluator = Evaluator::empty();
+                evaluator
+                    .configure(&skill.promp.basis, skill.promp.dims, &weights)
+                    .map_err(|e| {
+                        Refusal::new(
+                            RejectCode::Conditioning,
+                            format!("loading the weights failed: {e}"),
+                        )
+                    })?;
+                let plan = Plan::new(
+                    run_id,
+                    &skill.name,
+                    evaluator,
+                    original.duration_s,
+                    original.reference_orientation,
+                );
+                let what = if merged.has_goal == 1 {
+                    let g = merged.goal.value;
+                    format!(
+                        "retargeted to goal {:.4},{:.4},{:.4} with {} via point(s) ahead",
+                        g[0], g[1], g[2], merged.n_via
+                    )
+                } else {
+                    format!("retargeted with {} via point(s) ahead", merged.n_via)
+                };
+                (Change::Retarget(plan), merged, what)
+            }
+            ChangeRequest::Speed(f) => (
+                Change::Speed(*f),
+                *book,
+                format!("phase rate to {f:.3}× the run's own"),
+            ),
+        };
+        let digest = change_digest(request, at_tick);
+        let (change, report) = feasibility::check_change(
+            &self.m,
+            &mut self.d,
+            &self.arm,
+            course,
+            change,
+            at_tick,
+            digest,
+            &self.opts,
+        )
+        .map_err(|e| {
+            let mut refusal = Refusal::from(e);
+            if let InfeasibleKind::TooFast { min_duration_s, .. } = e.kind {
+                // The duration hint is for a new run; a change needs a gentler request.
+                let text = e.to_string();
+                let what = text.split(" — ").next().unwrap_or_default();
+                refusal.why = match request {
+                    ChangeRequest::Speed(f) => {
+                        let most = f * e.duration_s / min_duration_s.max(e.duration_s);
+                        format!(
+                            "speed {f:.3} from tick {at_tick}: {what} — ask for a factor of at most about {most:.2}"
+                        )
+                    }
+                    ChangeRequest::Retarget(_) => format!(
+                        "retarget from tick {at_tick}: {what} — choose a goal nearer the run's, or an earlier tick"
+                    ),
+                };
+            }
+            refusal
+        })?;
+        let detail = format!(
+            "run {run_id}: {what} from tick {at_tick} (phase {:.3}), {}",
+            state.phase,
+            peaks(&report)
+        );
+        Ok(PlannedChange {
+            change: Box::new(change),
+            book: Box::new(book),
+            phase: state.phase,
+            detail,
+        })
+    }
+
+    /// The model's timestep, s (one tick of the loop).
+    pub fn dt(&self) -> f64 {
+        self.m.timestep()
     }
 
     /// Move `run_id`: a straight line to `motion`'s goal, from the commanded pose of the last

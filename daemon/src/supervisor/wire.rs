@@ -20,7 +20,7 @@ pub fn telemetry_to_wire(s: &TelemetrySample, dropped: u64, out: &mut TelemetryM
     out.run_id = s.run_id;
     out.phase = s.phase;
     out.state = s.state.code();
-    out.reserved0 = 0;
+    out.plan_revision = s.plan_revision;
     out.q = s.q;
     out.qd = s.qd;
     out.q_cmd = s.q_cmd;
@@ -34,7 +34,8 @@ pub fn telemetry_to_wire(s: &TelemetrySample, dropped: u64, out: &mut TelemetryM
     out.dropped = dropped;
     out.object_pos = s.object_pos;
     out.stamp_ns = now_ns();
-    out.reserved = [0; 32];
+    out.run_tick = s.run_tick;
+    out.reserved = [0; 24];
 }
 
 /// A run's result as sent in its `Finished` event.
@@ -140,6 +141,17 @@ pub fn event_msg(ev: &RtEvent, skill: Name) -> Option<EventMsg> {
                 format!("the real-time loop refused the command: {reason:?}"),
             ),
         ),
+        RtEvent::Changed {
+            run_id,
+            revision,
+            run_tick,
+        } => {
+            let detail = format!("change {revision} applied at run tick {run_tick}");
+            let mut e = EventMsg::new(0, EventKind::Adapted, run_id, skill, &detail);
+            e.tick = run_tick;
+            e.code = revision;
+            e
+        }
         RtEvent::Executing { .. } | RtEvent::GripperCommanded { .. } | RtEvent::Overrun { .. } => {
             return None
         }

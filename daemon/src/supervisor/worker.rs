@@ -18,10 +18,10 @@ use std::thread::JoinHandle;
 use crossbeam::channel::{self, Receiver, Sender, TrySendError};
 use mimic_shm_schema::{IkParams, IkResultMsg, MoveParams, RunParams, TelemetryMsg};
 
-use crate::feasibility::FeasibilityOptions;
+use crate::feasibility::{Course, FeasibilityOptions};
 use crate::plan::LinearPlan;
 use crate::supervisor::condition;
-use crate::supervisor::planning::{self, PlannedRun, Planner};
+use crate::supervisor::planning::{self, ChangeRequest, PlannedChange, PlannedRun, Planner};
 use crate::supervisor::refusal::Refusal;
 use crate::supervisor::services::{Instance, WakeNotifier};
 use crate::supervisor::store::StoredSkill;
@@ -52,6 +52,19 @@ pub enum Work {
         /// The latest telemetry sample when the request arrived.
         last: Option<TelemetryMsg>,
     },
+    /// Plan a change of the run following `course` at run tick `at_tick`.
+    Change {
+        /// The run's course so far.
+        course: Box<Course>,
+        /// The run's skill.
+        skill: Arc<StoredSkill>,
+        /// The run's via points and goal so far (and its offset).
+        book: Box<RunParams>,
+        /// What is asked for.
+        request: Box<ChangeRequest>,
+        /// The run tick it is to apply at.
+        at_tick: u64,
+    },
     /// Answer an IK query, seeded by the request or by `last`.
     Ik {
         /// The request's parameters (validated).
@@ -77,6 +90,8 @@ pub enum Outcome {
     Run(Result<PlannedRun, Refusal>),
     /// A checked move, or why not.
     Move(Result<Box<LinearPlan>, Refusal>),
+    /// A checked change of a running skill, or why not.
+    Change(Result<PlannedChange, Refusal>),
     /// An IK answer, and why it is refused when it did not converge.
     Ik(IkResultMsg, Option<Refusal>),
 }
@@ -101,6 +116,8 @@ pub struct Worker {
     join: Option<JoinHandle<()>>,
     /// What the model's gripper can open to, m (known once the planner has loaded the model).
     gripper_range: (f64, f64),
+    /// The model's timestep, s.
+    dt: f64,
 }
 
 impl Worker {
@@ -115,7 +132,7 @@ impl Worker {
         let (jobs_tx, jobs_rx) = channel::bounded::<Job>(QUEUE_CAPACITY);
         // Never full: at most QUEUE_CAPACITY + 1 jobs are out at once.
         let (done_tx, done_rx) = channel::bounded::<Done>(QUEUE_CAPACITY + 2);
-        let (ready_tx, ready_rx) = channel::bounded::<anyhow::Result<(f64, f64)>>(1);
+        let (ready_tx, ready_rx) = channel::bounded::<anyhow::Result<((f64, f64), f64)>>(1);
         let scene = scene.to_path_buf();
         let join = std::thread::Builder::new()
             .name("mimicd-planner".into())
@@ -134,7 +151,7 @@ impl Worker {
                         return;
                     }
                 };
-                let _ = ready_tx.send(Ok(planner.gripper_width_range()));
+                let _ = ready_tx.send(Ok((planner.gripper_width_range(), planner.dt())));
                 for job in jobs_rx.iter() {
                     let outcome = work_out(&mut planner, job.work);
                     if done_tx
@@ -152,11 +169,12 @@ impl Worker {
                 }
             })?;
         match ready_rx.recv() {
-            Ok(Ok(gripper_range)) => Ok(Worker {
+            Ok(Ok((gripper_range, dt))) => Ok(Worker {
                 jobs: Some(jobs_tx),
                 done: done_rx,
                 join: Some(join),
                 gripper_range,
+                dt,
             }),
             Ok(Err(e)) => {
                 let _ = join.join();
@@ -172,6 +190,11 @@ impl Worker {
     /// Refuses a gripper width outside the model's range (at once: no planning needed).
     pub fn check_gripper(&self, width_m: f64) -> Result<(), Refusal> {
         planning::check_gripper(self.gripper_range, width_m)
+    }
+
+    /// The model's timestep (one tick of the loop), s.
+    pub fn dt(&self) -> f64 {
+        self.dt
     }
 
     /// Queues a job; refuses it at once when [`QUEUE_CAPACITY`] jobs are waiting.
@@ -227,6 +250,13 @@ fn work_out(planner: &mut Planner, work: Work) -> Outcome {
             params,
             last,
         } => Outcome::Move(planner.plan_move(run_id, &params, last.as_ref())),
+        Work::Change {
+            course,
+            skill,
+            book,
+            request,
+            at_tick,
+        } => Outcome::Change(planner.plan_change(&course, &skill, &book, &request, at_tick)),
         Work::Ik { params, last } => {
             let (result, refusal) = planner.solve_ik(&params, last.as_ref());
             Outcome::Ik(result, refusal)

@@ -189,6 +189,19 @@ pub const DRAW_Z: f64 = 0.0007;
 /// Learns a 3-D (x, y, z) skill from one LASA shape: every demonstration scaled so the shape
 /// spans `size_m`, centred on the sheet at (0.5, 0), at height [`DRAW_Z`]; 18 basis functions.
 pub fn lasa_skill(shape: &str, name: &str, size_m: f64, duration_s: f64) -> (SkillFile, ProMp) {
+    lasa_skill_spread(shape, name, size_m, duration_s, 0.0)
+}
+
+/// [`lasa_skill`] with demonstrations that end apart: demonstration i drifts, linearly in time
+/// from its start, to an end moved by up to `spread_m` in x and y and up to `spread_m` upwards
+/// (a fixed pattern), so the ProMP has room to move its goal.
+pub fn lasa_skill_spread(
+    shape: &str,
+    name: &str,
+    size_m: f64,
+    duration_s: f64,
+    spread_m: f64,
+) -> (SkillFile, ProMp) {
     let path = concat!(env!("MIMIC_DATA_DIR"), "/lasa/").to_string() + shape + ".csv";
     let raw = mimic_learn::io::read_lasa_csv(std::path::Path::new(&path))
         .unwrap_or_else(|e| panic!("reading {path}: {e}"));
@@ -210,12 +223,18 @@ pub fn lasa_skill(shape: &str, name: &str, size_m: f64, duration_s: f64) -> (Ski
     let (cx, cy) = ((xmin + xmax) / 2.0, (ymin + ymax) / 2.0);
     let demos: Vec<Demo> = raw
         .iter()
-        .map(|d| {
+        .enumerate()
+        .map(|(k, d)| {
             let pts = xy(d);
+            // A fixed pattern of ends in [-1, 1]² (and [0, 1] upwards).
+            let a = k as f64 * 2.399_963;
+            let end = [a.cos(), a.sin(), 0.5 + 0.5 * (1.7 * a).sin()];
+            let n = pts.len().max(2) - 1;
+            let drift = |i: usize, j: usize| spread_m * end[j] * i as f64 / n as f64;
             let y = DMatrix::from_fn(pts.len(), 3, |i, j| match j {
-                0 => 0.5 + s * (pts[i][0] - cx),
-                1 => s * (pts[i][1] - cy),
-                _ => DRAW_Z,
+                0 => 0.5 + s * (pts[i][0] - cx) + drift(i, 0),
+                1 => s * (pts[i][1] - cy) + drift(i, 1),
+                _ => DRAW_Z + drift(i, 2),
             });
             Demo::new(d.t.clone(), y).expect("LASA demo")
         })

@@ -5,7 +5,7 @@ use mimic_shm_schema::Name;
 
 use super::states::{Motion, Progress};
 use super::Executor;
-use crate::feasibility::CheckedPlan;
+use crate::feasibility::{CheckedChange, CheckedPlan};
 use crate::plan::LinearPlan;
 use crate::protocol::{
     FaultReason, Outbox, RejectReason, Retired, RtEvent, TickInfo, LINEAR_MOVE_NAME,
@@ -114,6 +114,28 @@ impl Executor {
             run_id: self.run_id,
             tick: info.tick,
         });
+    }
+
+    /// A change of the running skill: kept until its tick when it names the run approaching or
+    /// executing and follows the last change accepted; refused otherwise.
+    pub(super) fn accept_change(&mut self, change: Box<CheckedChange>, out: &mut Outbox<'_>) {
+        let revision_now = match &self.motion {
+            Motion::Executing { reference, .. } => reference.revision(),
+            _ => 0,
+        };
+        let refused = if !self.runs_skill() || change.run_id() != self.run_id {
+            Err((change, RejectReason::ChangeNotRunning))
+        } else {
+            let expected = revision_now + self.changes.len() as u32 + 1;
+            self.changes.accept(change, expected)
+        };
+        if let Err((change, reason)) = refused {
+            out.emit(RtEvent::Rejected {
+                run_id: change.run_id(),
+                reason,
+            });
+            out.retire(Retired::Change(change));
+        }
     }
 
     pub(super) fn command_gripper(&mut self, width_m: f64, out: &mut Outbox<'_>) {

@@ -48,9 +48,12 @@ use crate::rt::recorder::Recorder;
 use crate::rt::telemetry::TelemetrySample;
 use mimic_sim::pose::pose7;
 
+mod changes;
 mod commands;
 mod states;
 
+pub use changes::MAX_PENDING_CHANGES;
+use changes::{ChangeWindows, PendingChanges};
 use states::{Command, Motion, Pose, Tracked};
 
 /// Tuning of the executor (motions, settling, fault thresholds, control law).
@@ -134,6 +137,9 @@ pub struct Executor {
     /// Current or last run id.
     run_id: u64,
     recorder: Recorder,
+    /// Changes of the run waiting for their tick.
+    changes: PendingChanges,
+    windows: ChangeWindows,
 }
 
 impl std::fmt::Debug for Executor {
@@ -182,6 +188,11 @@ impl Executor {
             residual: (0.0, 0.0),
             run_id: 0,
             recorder: Recorder::default(),
+            changes: PendingChanges::default(),
+            windows: ChangeWindows {
+                blend_ticks: crate::plan::window_ticks(crate::plan::BLEND_S, dt),
+                ramp_ticks: crate::plan::window_ticks(crate::plan::SPEED_RAMP_S, dt),
+            },
         })
     }
 
@@ -216,6 +227,7 @@ impl Executor {
         sample.phase = 0.0;
         sample.sim_time = d.time();
         sample.state = self.state();
+        sample.plan_revision = 0;
         sample.run_id = self.run_id;
         sample.wakeup_lateness_ns = info.wakeup_lateness_ns;
         sample.compute_ns = info.compute_ns;
@@ -227,6 +239,7 @@ impl Executor {
         match cmd {
             RtCommand::Run(plan) => self.start_run(plan, info, out),
             RtCommand::Linear(plan) => self.start_linear(plan, info, out),
+            RtCommand::Change(change) => self.accept_change(change, out),
             RtCommand::Gripper { width_m } => self.command_gripper(width_m, out),
             RtCommand::Stop => self.stop(false, out),
             RtCommand::EStop => self.stop(true, out),
@@ -306,6 +319,10 @@ impl Executor {
             run_id: self.run_id,
             phase,
             state: tick_state,
+            plan_revision: match &self.motion {
+                Motion::Executing { reference, .. } => reference.revision(),
+                _ => 0,
+            },
             q: q.into(),
             qd: qd.into(),
             q_cmd: self.cmd.q.into(),
@@ -370,9 +387,22 @@ impl Executor {
         self.enter(Motion::Terminated, out);
     }
 
-    /// Switches to `next`; whatever the current motion followed is retired.
+    /// Switches to `next`; whatever the current motion followed is retired, and with the run
+    /// the changes still waiting for it.
     fn enter(&mut self, next: Motion, out: &mut Outbox<'_>) {
         std::mem::replace(&mut self.motion, next).retire(out);
+        if !self.runs_skill() {
+            self.changes
+                .refuse_all(crate::protocol::RejectReason::ChangeLate, false, out);
+        }
+    }
+
+    /// Whether a ProMP run is approaching, settling or executing (what changes apply to).
+    fn runs_skill(&self) -> bool {
+        matches!(
+            self.motion,
+            Motion::Approaching { .. } | Motion::Settling { .. } | Motion::Executing { .. }
+        )
     }
 
     /// Writes the commanded joint targets and gripper opening into the actuators.

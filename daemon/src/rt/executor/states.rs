@@ -11,7 +11,7 @@ use super::Executor;
 use crate::feasibility::CheckedPlan;
 use crate::ik::IkStatus;
 use crate::limits::step_derivatives;
-use crate::plan::{self, LinearPlan};
+use crate::plan::{self, LinearPlan, Reference};
 use crate::protocol::{FaultReason, Outbox, Retired, RtEvent, TickInfo};
 
 /// A TCP pose: position and orientation (world frame).
@@ -69,9 +69,9 @@ pub(super) enum Motion {
         /// Ticks spent settling.
         elapsed_ticks: u32,
     },
-    /// Following the ProMP.
+    /// Following the ProMP (and the changes applied to it since).
     Executing {
-        plan: Box<CheckedPlan>,
+        reference: Reference<Box<CheckedPlan>>,
         progress: Progress,
     },
     /// Following a straight line from `from`.
@@ -109,9 +109,16 @@ impl Motion {
     /// Ends this motion: the box it follows (if any) goes back to the supervisor.
     pub(super) fn retire(self, out: &mut Outbox<'_>) {
         match self {
-            Motion::Approaching { plan, .. }
-            | Motion::Settling { plan, .. }
-            | Motion::Executing { plan, .. } => out.retire(Retired::Plan(plan)),
+            Motion::Approaching { plan, .. } | Motion::Settling { plan, .. } => {
+                out.retire(Retired::Plan(plan))
+            }
+            Motion::Executing { reference, .. } => {
+                let (plan, blended_from) = reference.into_plans();
+                out.retire(Retired::Plan(plan));
+                if let Some(p) = blended_from {
+                    out.retire(Retired::Plan(p));
+                }
+            }
             Motion::Linear { plan, .. } => out.retire(Retired::Linear(plan)),
             _ => {}
         }
@@ -273,10 +280,14 @@ impl Executor {
             correction,
             info.overruns,
         );
-        let progress = Progress::new(plan.plan().duration_s, self.dt);
+        let duration_s = plan.plan().duration_s;
+        let progress = Progress::new(duration_s, self.dt);
         // The drawing starts where the check put it: inside the workspace.
         self.workspace_start = 0.0;
-        self.motion = Motion::Executing { plan, progress };
+        self.motion = Motion::Executing {
+            reference: Reference::new(plan, duration_s, self.dt),
+            progress,
+        };
         out.emit(RtEvent::Executing {
             run_id: self.run_id,
             start_correction_rad: correction,
@@ -337,9 +348,19 @@ impl Executor {
     /// step's velocity and acceleration), then the command.
     pub(super) fn track(&mut self, m: &Model, scratch: &mut Data, out: &mut Outbox<'_>) -> Tracked {
         let (target, mut progress, phase) = match &mut self.motion {
-            Motion::Executing { plan, progress } => {
-                let z = plan::promp_phase(progress.next_tau());
-                let t = plan.target_at(z);
+            Motion::Executing {
+                reference,
+                progress,
+            } => {
+                let run_tick = progress.tick + 1;
+                self.changes.apply_due(
+                    run_tick,
+                    reference,
+                    self.windows,
+                    &mut self.recorder,
+                    out,
+                );
+                let (z, t) = reference.next(run_tick);
                 ((t.pos, t.quat), *progress, z)
             }
             Motion::Linear {
@@ -392,15 +413,27 @@ impl Executor {
             return Tracked::No;
         }
         progress.tick += 1;
-        if let Motion::Executing { progress: p, .. } | Motion::Linear { progress: p, .. } =
-            &mut self.motion
-        {
-            *p = progress;
-        }
+        let finished = match &mut self.motion {
+            Motion::Executing {
+                reference,
+                progress: p,
+            } => {
+                *p = progress;
+                if let Some(blended_out) = reference.take_blended_out(progress.tick) {
+                    out.retire(Retired::Plan(blended_out));
+                }
+                reference.finished()
+            }
+            Motion::Linear { progress: p, .. } => {
+                *p = progress;
+                progress.tick >= progress.ticks_total
+            }
+            _ => true,
+        };
         Tracked::Yes {
             tick: progress.tick,
             phase,
-            finished: progress.tick >= progress.ticks_total,
+            finished,
         }
     }
 }
