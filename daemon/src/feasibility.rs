@@ -678,12 +678,7 @@ impl Course {
         for k in 0..tick {
             match replay.tick(k) {
                 Some((z, _)) => phase = z,
-                None => {
-                    return Err(CourseError::Ended {
-                        tick,
-                        last_tick: k,
-                    })
-                }
+                None => return Err(CourseError::Ended { tick, last_tick: k }),
             }
         }
         let mut evaluator = replay.reference.plan().plan().evaluator;

@@ -143,7 +143,9 @@ impl RejectReason {
     pub fn is_change(self) -> bool {
         matches!(
             self,
-            RejectReason::ChangeNotRunning | RejectReason::ChangeOutOfOrder | RejectReason::ChangeLate
+            RejectReason::ChangeNotRunning
+                | RejectReason::ChangeOutOfOrder
+                | RejectReason::ChangeLate
         )
     }
 }

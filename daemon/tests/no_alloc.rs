@@ -3,8 +3,10 @@
 //! A counting global allocator records every alloc/realloc/dealloc made on the RT thread
 //! (identified by its Linux thread id, published in `SharedStats`). The test then drives the
 //! loop through every state: approach, execute, finish, linear move, gripper, stop, e-stop,
-//! rejected commands, window resets, and a world at rest held still (the fast clock asleep, the
-//! realtime clock ticking without steps) and woken by a command.
+//! rejected commands, window resets, changes of a running skill (a retarget's switch and blend,
+//! a speed ramp, a late change and one for another run, both refused), and a world at rest held
+//! still (the fast clock asleep, the realtime clock ticking without steps) and woken by a
+//! command.
 
 mod common;
 
@@ -13,6 +15,7 @@ use std::sync::atomic::{AtomicI32, AtomicU64, Ordering};
 use std::time::Duration;
 
 use common::*;
+use mimic_daemon::feasibility::{check_change, Change, CheckedChange, Course};
 use mimic_daemon::plan::LinearPlan;
 use mimic_daemon::protocol::{RtCommand, RtEvent};
 use mimic_daemon::rt::Clock;
@@ -58,6 +61,23 @@ fn counts() -> (u64, u64) {
         RT_ALLOCS.load(Ordering::Relaxed),
         RT_FREES.load(Ordering::Relaxed),
     )
+}
+
+/// `change` of the run following `course` at `at_tick`, checked (off the RT thread).
+fn checked_change(course: &Course, change: Change, at_tick: u64) -> Box<CheckedChange> {
+    let (m, mut d, arm) = digits_model();
+    let (c, _) = check_change(
+        &m,
+        &mut d,
+        &arm,
+        course,
+        change,
+        at_tick,
+        [7; 32],
+        &digits_options(),
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    Box::new(c)
 }
 
 #[test]
@@ -129,6 +149,45 @@ fn rt_thread_does_not_allocate_after_start() {
         .ack_of(request)
         .expect("the loop acknowledged the e-stop");
     assert_eq!(ack.run_id, 4);
+    // A run (10 cm above the sheet) retargeted at tick 300 (switch and blend), then sped up at tick 600 (ramp), and a
+    // change that reaches the loop after its tick (refused when it is due).
+    let (p5, _) = checked(lasa_plan_at(5, "Angle", 0.08, SHEET, 0.1, 1.0));
+    let mut course = Course::new((*p5).clone());
+    let (target, _) = checked(lasa_plan_at(
+        5,
+        "Angle",
+        0.08,
+        (SHEET.0 + 0.002, SHEET.1),
+        0.1,
+        1.0,
+    ));
+    let retarget = checked_change(&course, Change::Retarget(target.plan().clone()), 300);
+    course.record(&retarget);
+    let faster = checked_change(&course, Change::Speed(1.3), 600);
+    course.record(&faster);
+    let late = checked_change(&course, Change::Speed(0.8), 2);
+    h.send(RtCommand::Run(p5.clone())).expect("queue");
+    h.send(RtCommand::Change(retarget)).expect("queue");
+    h.send(RtCommand::Change(faster)).expect("queue");
+    h.send(RtCommand::Change(late)).expect("queue");
+    let (mut changed, mut refused) = (0, 0);
+    wait_for(&h, Duration::from_secs(60), |e| {
+        changed += u32::from(matches!(e, RtEvent::Changed { .. }));
+        refused += u32::from(matches!(e, RtEvent::Rejected { .. }));
+        matches!(e, RtEvent::Finished(_))
+    });
+    assert_eq!(
+        (changed, refused),
+        (2, 1),
+        "two changes applied, the late one refused"
+    );
+    // A change for a run that is not running.
+    let stale = checked_change(&Course::new((*p5).clone()), Change::Speed(0.8), 100);
+    h.send(RtCommand::Change(stale)).expect("queue");
+    wait_for(&h, Duration::from_secs(60), |e| {
+        matches!(e, RtEvent::Rejected { .. })
+    });
+
     let ticks_before = h.stats.snapshot().ticks_executed;
     while h.stats.snapshot().ticks_executed < ticks_before + 2000 {
         std::thread::sleep(Duration::from_millis(1));

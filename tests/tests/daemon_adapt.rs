@@ -49,7 +49,9 @@ fn run_with(
         })
         .collect();
     let samples = collect_executing(&stream, ack.run_id, RUN_TIMEOUT);
-    let result = c.wait_finished(ack.run_id, RUN_TIMEOUT).expect("run finished");
+    let result = c
+        .wait_finished(ack.run_id, RUN_TIMEOUT)
+        .expect("run finished");
     (samples, result, answers)
 }
 
@@ -80,7 +82,11 @@ fn at(samples: &[TelemetryMsg], k: u64) -> &TelemetryMsg {
 /// Largest jump of the target position at run tick `k`: its distance from where the two ticks
 /// before it lead (a straight continuation), m.
 fn position_jump(samples: &[TelemetryMsg], k: u64) -> f64 {
-    let (a, b, c) = (pos(at(samples, k - 2)), pos(at(samples, k - 1)), pos(at(samples, k)));
+    let (a, b, c) = (
+        pos(at(samples, k - 2)),
+        pos(at(samples, k - 1)),
+        pos(at(samples, k)),
+    );
     dist(c, [2.0 * b[0] - a[0], 2.0 * b[1] - a[1], 2.0 * b[2] - a[2]])
 }
 
@@ -118,20 +124,32 @@ fn a_retarget_switches_continuously_at_its_tick_and_reaches_the_new_goal() {
         .find(|s| s.plan_revision == 1)
         .expect("the retarget was applied");
     assert_eq!(first_new.run_tick, SWITCH_TICK);
-    assert!(samples.iter().all(|s| s.plan_revision == u32::from(s.run_tick >= SWITCH_TICK)));
+    assert!(samples
+        .iter()
+        .all(|s| s.plan_revision == u32::from(s.run_tick >= SWITCH_TICK)));
     // Before the switch the run is the plain one, tick by tick.
     for k in [1, 700, SWITCH_TICK - 1] {
         assert_eq!(pos(at(&samples, k)), pos(at(&plain, k)), "tick {k}");
     }
-    assert_ne!(pos(at(&samples, SWITCH_TICK + 50)), pos(at(&plain, SWITCH_TICK + 50)));
+    assert_ne!(
+        pos(at(&samples, SWITCH_TICK + 50)),
+        pos(at(&plain, SWITCH_TICK + 50))
+    );
 
     // Continuity at the switch and through the blend: no jump of the target beyond 0.1 mm from
     // its straight continuation, no change of joint velocity beyond the acceleration limits.
     let jump = position_jump(&samples, SWITCH_TICK);
-    assert!(jump <= 1e-4, "position jump {:.4} mm at the switch", jump * 1e3);
+    assert!(
+        jump <= 1e-4,
+        "position jump {:.4} mm at the switch",
+        jump * 1e3
+    );
     for k in SWITCH_TICK..SWITCH_TICK + 150 {
         let r = velocity_jump_ratio(&samples, k);
-        assert!(r <= 1.0, "tick {k}: velocity jump {r:.2}× the acceleration limit's");
+        assert!(
+            r <= 1.0,
+            "tick {k}: velocity jump {r:.2}× the acceleration limit's"
+        );
     }
     // The plain run's own tick-to-tick change there, for scale.
     let plain_ratio = velocity_jump_ratio(&plain, SWITCH_TICK);
@@ -145,10 +163,18 @@ fn a_retarget_switches_continuously_at_its_tick_and_reaches_the_new_goal() {
     // The new goal is where the run ends (the goal's σ is 0.1 mm).
     let last = samples.last().expect("samples");
     let miss = dist(pos(last), new_goal);
-    assert!(miss <= 5e-4, "target ends {:.3} mm from the new goal", miss * 1e3);
+    assert!(
+        miss <= 5e-4,
+        "target ends {:.3} mm from the new goal",
+        miss * 1e3
+    );
     assert!(dist(pos(at(&plain, 3000)), new_goal) > 0.02);
     assert_eq!(result.ticks, 3000, "a retarget keeps the run's duration");
-    assert!(result.tracking_max_m <= 3e-3, "tracking max {} m", result.tracking_max_m);
+    assert!(
+        result.tracking_max_m <= 3e-3,
+        "tracking max {} m",
+        result.tracking_max_m
+    );
 }
 
 #[test]
@@ -174,7 +200,10 @@ fn the_same_changes_at_the_same_ticks_give_the_same_hash() {
         a.as_ref().expect("change accepted");
     }
     assert_eq!(s1.last().map(|s| s.plan_revision), Some(2));
-    assert_eq!(r1.telemetry_hash, r2.telemetry_hash, "same changes, same ticks");
+    assert_eq!(
+        r1.telemetry_hash, r2.telemetry_hash,
+        "same changes, same ticks"
+    );
     assert_ne!(r1.telemetry_hash, plain.telemetry_hash);
     // The same retarget one tick later is another run.
     let (_, r3, a3) = run_with(&mut c, &[retarget_at(1201, g), changes[1].clone()]);
@@ -203,13 +232,22 @@ fn an_infeasible_retarget_is_refused_and_leaves_the_run_untouched() {
         other => panic!("expected a refusal, got {other:?}"),
     }
     assert!(samples.iter().all(|s| s.plan_revision == 0));
-    assert_eq!(r.telemetry_hash, plain.telemetry_hash, "the refused retarget changed the run");
+    assert_eq!(
+        r.telemetry_hash, plain.telemetry_hash,
+        "the refused retarget changed the run"
+    );
 
     // Out of reach, through the CLI: exit code 3 and a sentence; the run again as without it.
     let stream = c.subscribe_telemetry(TELEMETRY_BUFFER).expect("telemetry");
     let ack = c.run(&RunRequest::new("angle")).expect("run accepted");
     let out = mimic(c.instance())
-        .args(["retarget", &ack.run_id.to_string(), "--goal", "1.5,0,0.3", "--at-tick"])
+        .args([
+            "retarget",
+            &ack.run_id.to_string(),
+            "--goal",
+            "1.5,0,0.3",
+            "--at-tick",
+        ])
         .arg(SWITCH_TICK.to_string())
         .output()
         .expect("mimic retarget");
@@ -253,7 +291,10 @@ fn a_speed_change_ramps_the_phase_rate_within_the_limits() {
     );
     for k in 1000..1600 {
         let ratio = velocity_jump_ratio(&samples, k);
-        assert!(ratio <= 1.0, "tick {k}: velocity jump {ratio:.2}× the limit's");
+        assert!(
+            ratio <= 1.0,
+            "tick {k}: velocity jump {ratio:.2}× the limit's"
+        );
     }
     // Far too fast: refused with the factor that would do.
     let (_, r2, answers) = run_with(

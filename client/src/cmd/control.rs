@@ -27,7 +27,8 @@ pub enum Command {
     /// Execute a stored skill: condition it, check it, approach its start, follow it.
     Run(RunArgs),
     /// Change the goal or add via points of the running skill while it moves.
-    #[command(long_about = "Change the goal or add via points of the running skill while it moves. \
+    #[command(
+        long_about = "Change the goal or add via points of the running skill while it moves. \
 The daemon conditions the rest of the run on the new observations, starting from where the run's \
 reference is at the tick of the change (the ProMP posterior given what has happened), checks the \
 whole run with the change at the control rate (reach, joint limits, speed/acceleration/jerk, the \
@@ -39,16 +40,19 @@ at all: give --at-tick N to choose it (the same changes at the same ticks give t
 telemetry hash), or leave it to the daemon (the earliest its check can make). Refused (exit code \
 3, with the reason) when nothing runs, the change is infeasible, or its tick has passed; the \
 running motion then goes on untouched.",
-        after_help = "Examples:\n  mimic retarget 0 --goal 0.55,-0.1,0.05\n  mimic retarget 3 --via 0.7:0.5,0.1,0.1 --goal 0.6,0,0.05:0.0002 --at-tick 1500 --json")]
+        after_help = "Examples:\n  mimic retarget 0 --goal 0.55,-0.1,0.05\n  mimic retarget 3 --via 0.7:0.5,0.1,0.1 --goal 0.6,0,0.05:0.0002 --at-tick 1500 --json"
+    )]
     Retarget(RetargetArgs),
     /// Change the phase rate of the running skill while it moves.
-    #[command(long_about = "Change the phase rate of the running skill while it moves: FACTOR times the \
+    #[command(
+        long_about = "Change the phase rate of the running skill while it moves: FACTOR times the \
 run's own rate (2 = twice as fast, 0.5 = half as fast; at most 10). The rate ramps from its value \
 to the new one over 0.5 s along a minimum-jerk profile, and the daemon checks the whole run with \
 the change at the control rate against the arm's speed, acceleration and jerk limits first. A \
 change applies at its run tick or not at all (--at-tick, as for retarget). Refused (exit code 3, \
 with the largest factor that would work when it is too fast) with the running motion untouched.",
-        after_help = "Examples:\n  mimic speed 0 1.5\n  mimic speed 3 0.5 --at-tick 800 --json")]
+        after_help = "Examples:\n  mimic speed 0 1.5\n  mimic speed 3 0.5 --at-tick 800 --json"
+    )]
     Speed(SpeedArgs),
     /// Move the TCP along a straight line to a pose.
     Move(MoveArgs),

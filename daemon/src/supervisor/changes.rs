@@ -133,7 +133,9 @@ impl Supervisor {
         if let Some(busy) = self.change_planning {
             return Err(Refusal::new(
                 RejectCode::Busy,
-                format!("a change of run {busy} is being checked; send the next when it is answered"),
+                format!(
+                    "a change of run {busy} is being checked; send the next when it is answered"
+                ),
             ));
         }
         let request = match kind {
@@ -182,7 +184,11 @@ impl Supervisor {
         }
         let planned = planned?;
         let at_tick = planned.change.at_tick();
-        let Some(active) = self.course.as_mut().filter(|a| a.course.run_id() == w.run_id) else {
+        let Some(active) = self
+            .course
+            .as_mut()
+            .filter(|a| a.course.run_id() == w.run_id)
+        else {
             return Err(Refusal::new(
                 RejectCode::Busy,
                 format!("run {} ended while the change was being checked", w.run_id),

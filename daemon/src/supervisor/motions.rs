@@ -9,8 +9,8 @@ use mimic_shm_schema::{
 
 use crate::feasibility::Course;
 use crate::plan::LinearPlan;
-use crate::supervisor::changes::ActiveCourse;
 use crate::protocol::RtCommand;
+use crate::supervisor::changes::ActiveCourse;
 use crate::supervisor::log::untrusted;
 use crate::supervisor::planning::PlannedRun;
 use crate::supervisor::refusal::Refusal;
@@ -241,7 +241,11 @@ impl Supervisor {
         if self.active_run == Some(run_id) {
             self.active_run = None;
         }
-        if self.course.as_ref().is_some_and(|a| a.course.run_id() == run_id) {
+        if self
+            .course
+            .as_ref()
+            .is_some_and(|a| a.course.run_id() == run_id)
+        {
             self.course = None;
         }
         self.run_skills.remove(&run_id);

@@ -88,7 +88,10 @@ pub fn change_digest(request: &ChangeRequest, at_tick: u64) -> [u8; 32] {
         ChangeRequest::Retarget(r) => {
             h.update(b"retarget");
             let goal = (r.has_goal == 1).then_some(&r.goal);
-            for v in r.via[..(r.n_via as usize).min(r.via.len())].iter().chain(goal) {
+            for v in r.via[..(r.n_via as usize).min(r.via.len())]
+                .iter()
+                .chain(goal)
+            {
                 h.update(&v.phase.to_le_bytes());
                 for x in v.value {
                     h.update(&x.to_le_bytes());

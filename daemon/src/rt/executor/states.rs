@@ -353,13 +353,8 @@ impl Executor {
                 progress,
             } => {
                 let run_tick = progress.tick + 1;
-                self.changes.apply_due(
-                    run_tick,
-                    reference,
-                    self.windows,
-                    &mut self.recorder,
-                    out,
-                );
+                self.changes
+                    .apply_due(run_tick, reference, self.windows, &mut self.recorder, out);
                 let (z, t) = reference.next(run_tick);
                 ((t.pos, t.quat), *progress, z)
             }
