@@ -512,7 +512,7 @@ pub fn check_linear(
 #[derive(Clone, Debug)]
 pub enum Change {
     /// Blend into this plan (the skill conditioned on a new goal or via points).
-    Retarget(Plan),
+    Retarget(Box<Plan>),
     /// Ramp the phase rate to this factor of the run's own.
     Speed(f64),
 }
@@ -520,7 +520,7 @@ pub enum Change {
 /// What a course applies at one of its run ticks.
 #[derive(Clone, Debug)]
 enum Step {
-    Plan(CheckedPlan),
+    Plan(Box<CheckedPlan>),
     Rate(f64),
 }
 
@@ -586,8 +586,7 @@ impl Replay {
             }
             match step {
                 Step::Plan(p) => {
-                    self.reference
-                        .switch(Box::new(p.clone()), run_tick, self.blend_ticks);
+                    self.reference.switch(p.clone(), run_tick, self.blend_ticks);
                 }
                 Step::Rate(r) => self.reference.change_rate(*r, run_tick, self.ramp_ticks),
             }
@@ -626,7 +625,7 @@ impl Course {
     /// Records a change sent to the loop.
     pub fn record(&mut self, change: &CheckedChange) {
         let step = match (&change.plan, change.rate) {
-            (Some(p), _) => Step::Plan((**p).clone()),
+            (Some(p), _) => Step::Plan(p.clone()),
             (None, Some(r)) => Step::Rate(r),
             (None, None) => return,
         };
@@ -759,12 +758,12 @@ pub fn check_change(
                     kind: InfeasibleKind::Invalid(e),
                 });
             }
-            let checked = CheckedPlan {
-                plan,
+            let checked = Box::new(CheckedPlan {
+                plan: *plan,
                 q_start: original.q_start,
                 approach: original.approach,
-            };
-            (Step::Plan(checked.clone()), Some(Box::new(checked)), None)
+            });
+            (Step::Plan(checked.clone()), Some(checked), None)
         }
         Change::Speed(r) => (Step::Rate(r), None, Some(r)),
     };

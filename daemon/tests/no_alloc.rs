@@ -161,7 +161,11 @@ fn rt_thread_does_not_allocate_after_start() {
         0.1,
         1.0,
     ));
-    let retarget = checked_change(&course, Change::Retarget(target.plan().clone()), 300);
+    let retarget = checked_change(
+        &course,
+        Change::Retarget(Box::new(target.plan().clone())),
+        300,
+    );
     course.record(&retarget);
     let faster = checked_change(&course, Change::Speed(1.3), 600);
     course.record(&faster);

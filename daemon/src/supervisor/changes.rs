@@ -140,7 +140,7 @@ impl Supervisor {
         }
         let request = match kind {
             CommandKind::Speed => ChangeRequest::Speed(msg.adapt.speed),
-            _ => ChangeRequest::Retarget(msg.run),
+            _ => ChangeRequest::Retarget(Box::new(msg.run)),
         };
         let dt = self.planner_dt;
         let explicit_tick = msg.adapt.at_tick != 0;

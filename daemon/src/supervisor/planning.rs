@@ -54,10 +54,10 @@ pub struct PlannedRun {
 }
 
 /// What a change of a running skill asks for.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug)]
 pub enum ChangeRequest {
     /// New via points and/or goal (`via`, `n_via`, `goal`, `has_goal` of these parameters).
-    Retarget(mimic_shm_schema::RunParams),
+    Retarget(Box<mimic_shm_schema::RunParams>),
     /// A new phase rate.
     Speed(f64),
 }
@@ -236,7 +236,7 @@ impl Planner {
                 } else {
                     format!("retargeted with {} via point(s) ahead", merged.n_via)
                 };
-                (Change::Retarget(plan), merged, what)
+                (Change::Retarget(Box::new(plan)), merged, what)
             }
             ChangeRequest::Speed(f) => (
                 Change::Speed(*f),
