@@ -31,7 +31,8 @@ use super::common::report;
 use super::common::skill::{self, LearnedSkill};
 use crate::exit::{Exit, FAILURE, REJECTED, UNAVAILABLE};
 use crate::ipc::{
-    ClientError, DaemonClient, RunRequest, TelemetryStream, Via, DEFAULT_VIA_SIGMA_M,
+    ChangeRequest, ClientError, DaemonClient, RunRequest, TelemetryStream, Via,
+    DEFAULT_VIA_SIGMA_M,
 };
 use crate::Global;
 
@@ -66,6 +67,29 @@ pub struct Args {
     /// Keep the synthetic recordings in OUT/recordings.
     #[arg(long)]
     pub keep_recordings: bool,
+    /// The target moves while the cube is carried: it starts 4 cm off in x and y, slides to its
+    /// place by phase 0.6, and the demo retargets the running skill (`mimic retarget`) to where
+    /// the target is at phases 0.15, 0.3, 0.45 and 0.6; the cube must land within 2 cm of
+    /// where the target is at the release.
+    #[arg(long)]
+    pub moving_target: bool,
+}
+
+/// Where a moving target starts, relative to where it stops (m).
+pub const MOVING_FROM_M: [f64; 2] = [-0.04, 0.04];
+/// The phase by which a moving target has reached its place.
+pub const MOVING_UNTIL_PHASE: f64 = 0.6;
+/// The phases at which the demo observes a moving target and retargets the run to it.
+pub const RETARGET_PHASES: [f64; 4] = [0.15, 0.3, 0.45, 0.6];
+
+/// Where a target that stops at `target` is at phase `z` of the carry: sliding linearly from
+/// `target + MOVING_FROM_M` until [`MOVING_UNTIL_PHASE`].
+pub fn moving_target_at(target: [f64; 2], z: f64) -> [f64; 2] {
+    let left = 1.0 - (z / MOVING_UNTIL_PHASE).clamp(0.0, 1.0);
+    [
+        target[0] + MOVING_FROM_M[0] * left,
+        target[1] + MOVING_FROM_M[1] * left,
+    ]
 }
 
 /// Success threshold on the cube's final x–y distance to its target (m).
@@ -190,6 +214,9 @@ pub struct TargetRow {
     /// How far the cube slid down between the fingers while carried (m): the change of its
     /// height above the TCP from the first to the last executing sample.
     pub slip_m: Option<f64>,
+    /// With a moving target: the retargets applied while carrying (the daemon's summaries).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub retargets: Vec<String>,
     /// Why it failed.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
@@ -454,12 +481,74 @@ fn slip(samples: &[Sample]) -> Option<f64> {
     Some(held(samples.first()?) - held(samples.last()?))
 }
 
+/// Carries the cube held at `at` toward a target that moves until it stops at `target`: the
+/// run starts toward where the target is at first and is retargeted to where it is at each of
+/// [`RETARGET_PHASES`], as the run reaches it.
+fn carry_to_moving_target(
+    client: &mut DaemonClient,
+    stream: &TelemetryStream,
+    s: &LearnedSkill,
+    at: [f64; 3],
+    target: [f64; 2],
+    speed: f64,
+    row: &mut TargetRow,
+) -> anyhow::Result<motion::Executed> {
+    let req = place_request(s, at, moving_target_at(target, 0.0), [0.0; 2], speed);
+    let goal_of = |xy: [f64; 2]| {
+        let g = req.goal.expect("a placing request has a goal");
+        Via {
+            xyz: [xy[0], xy[1], g.xyz[2]],
+            ..g
+        }
+    };
+    let ack = motion::send_when_ready(|| client.run(&req)).context("running the placing skill")?;
+    let mut next = 0;
+    let mut refused = None;
+    let (result, samples) = motion::wait_collect_with(
+        client,
+        Some(stream),
+        ack.run_id,
+        motion::MOTION_TIMEOUT,
+        |client, samples| {
+            let Some(now) = samples.last() else {
+                return Ok(());
+            };
+            if next == RETARGET_PHASES.len() || now.phase < RETARGET_PHASES[next] {
+                return Ok(());
+            }
+            next += 1;
+            let change = ChangeRequest {
+                run_id: ack.run_id,
+                goal: Some(goal_of(moving_target_at(target, now.phase))),
+                ..ChangeRequest::default()
+            };
+            match motion::send_when_ready(|| client.change(&change)) {
+                Ok(a) => row.retargets.push(a.detail),
+                Err(e @ ClientError::Rejected { .. }) => refused = Some(e.to_string()),
+                Err(e) => return Err(e),
+            }
+            Ok(())
+        },
+    )
+    .context("carrying the cube to the moving target")?;
+    if let Some(why) = refused {
+        anyhow::bail!("a retarget was refused: {why}");
+    }
+    let missed = result.ticks.saturating_sub(samples.len() as u64);
+    Ok(motion::Executed {
+        result,
+        samples,
+        missed,
+    })
+}
+
 fn place_one(
     client: &mut DaemonClient,
     stream: &TelemetryStream,
     s: &LearnedSkill,
     target: [f64; 2],
     speed: f64,
+    moving: bool,
     row: &mut TargetRow,
 ) -> anyhow::Result<Vec<Sample>> {
     let q = tool_down();
@@ -474,8 +563,12 @@ fn place_one(
             held * 1e3
         );
     }
-    let req = place_request(s, at, target, [0.0; 2], speed);
-    let ex = motion::run_skill(client, stream, &req)?;
+    let ex = if moving {
+        carry_to_moving_target(client, stream, s, at, target, speed, row)?
+    } else {
+        let req = place_request(s, at, target, [0.0; 2], speed);
+        motion::run_skill(client, stream, &req)?
+    };
     row.tracking_rms_m = Some(ex.result.tracking_rms_m);
     row.tracking_max_m = Some(ex.result.tracking_max_m);
     row.duration_s = Some(ex.result.duration_s);
@@ -551,7 +644,10 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
     let s = learn_place(a, &a.out, &progress)?;
 
     progress.stage("connecting to mimicd");
-    let mut guard = DaemonGuard::acquire(&global.instance, "place", &a.out)?;
+    // A moving target is followed while the arm moves: the retargets must keep up with the
+    // motion, which a free-running clock outpaces.
+    let clock = if a.moving_target { "realtime" } else { "fast" };
+    let mut guard = DaemonGuard::acquire_clocked(&global.instance, "place", &a.out, clock)?;
     progress.println(guard.announcement(&global.instance));
     let mut rows = Vec::new();
     let mut paths = Vec::new();
@@ -562,6 +658,7 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
             targets: &targets,
             shift,
             speed: a.speed,
+            moving: a.moving_target,
         },
         &progress,
         &mut rows,
@@ -682,6 +779,7 @@ struct Job<'a> {
     targets: &'a [[f64; 2]],
     shift: Option<[f64; 2]>,
     speed: f64,
+    moving: bool,
 }
 
 /// Pushes the skill; with a start shift, only probes feasibility; otherwise places on every target.
@@ -697,6 +795,7 @@ fn execute(
         targets,
         shift,
         speed,
+        moving,
     } = *job;
     let client = &mut guard.client;
     client
@@ -752,9 +851,10 @@ fn execute(
             grip_width_m: None,
             grip_min_m: None,
             slip_m: None,
+            retargets: Vec::new(),
             error: None,
         };
-        match place_one(client, &stream, s, t, speed, &mut row) {
+        match place_one(client, &stream, s, t, speed, moving, &mut row) {
             Ok(samples) => paths.push(samples),
             Err(e) => {
                 row.error = Some(format!("{e:#}"));

@@ -28,6 +28,9 @@ pub struct DaemonReport {
     pub instance: Option<String>,
     /// Exit code of the private daemon after SIGTERM.
     pub daemon_exit_code: Option<i32>,
+    /// The private daemon's clock (`fast` or `realtime`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub clock: Option<&'static str>,
 }
 
 impl DaemonReport {
@@ -36,7 +39,8 @@ impl DaemonReport {
         let instance = self.instance.as_deref().unwrap_or("?");
         match self.daemon {
             Some(DaemonKind::Private) => format!(
-                "daemon: private headless mimicd {instance:?} (fast clock), stopped with exit code {}",
+                "daemon: private headless mimicd {instance:?} ({} clock), stopped with exit code {}",
+                self.clock.unwrap_or("fast"),
                 self.daemon_exit_code
                     .map_or_else(|| "?".into(), |c| c.to_string())
             ),
@@ -57,6 +61,8 @@ pub struct DaemonGuard {
     pub instance: String,
     /// The daemon's log file (private daemons).
     pub log: Option<PathBuf>,
+    /// The private daemon's clock.
+    clock: &'static str,
     child: Option<Child>,
 }
 
@@ -81,6 +87,17 @@ impl DaemonGuard {
     /// Connects to the daemon serving `instance`; if there is none, starts a private
     /// `mimicd --clock fast --scene SCENE` under a unique instance name, logging to `log_dir`.
     pub fn acquire(instance: &str, scene: &str, log_dir: &Path) -> anyhow::Result<DaemonGuard> {
+        Self::acquire_clocked(instance, scene, log_dir, "fast")
+    }
+
+    /// [`acquire`](Self::acquire), starting a private daemon with `clock` (`fast` or
+    /// `realtime`: for experiments whose requests must keep up with the motion).
+    pub fn acquire_clocked(
+        instance: &str,
+        scene: &str,
+        log_dir: &Path,
+        clock: &'static str,
+    ) -> anyhow::Result<DaemonGuard> {
         if daemon_alive(instance) {
             let client =
                 DaemonClient::connect(instance, Duration::from_secs(2)).with_context(|| {
@@ -91,6 +108,7 @@ impl DaemonGuard {
                 kind: DaemonKind::Existing,
                 instance: instance.into(),
                 log: None,
+                clock,
                 child: None,
             });
         }
@@ -102,7 +120,7 @@ impl DaemonGuard {
         let log_file =
             std::fs::File::create(&log).with_context(|| format!("creating {}", log.display()))?;
         let child = Command::new(&exe)
-            .args(["--headless", "--clock", "fast", "--scene", scene, "--instance", &private])
+            .args(["--headless", "--clock", clock, "--scene", scene, "--instance", &private])
             .stdin(Stdio::null())
             .stdout(log_file.try_clone().context("duplicating the log file handle")?)
             .stderr(log_file)
@@ -142,6 +160,7 @@ impl DaemonGuard {
                         kind: DaemonKind::Private,
                         instance: private,
                         log: Some(log),
+                        clock,
                         child,
                     });
                 }
@@ -168,20 +187,21 @@ impl DaemonGuard {
                 format!("using the mimicd serving instance {:?}", self.instance)
             }
             DaemonKind::Private => format!(
-                "no mimicd served {requested:?}: started a private headless one ({:?}, fast clock)",
-                self.instance
+                "no mimicd served {requested:?}: started a private headless one ({:?}, {} clock)",
+                self.instance, self.clock
             ),
         }
     }
 
     /// [`shutdown`](Self::shutdown), and what the report says about the daemon.
     pub fn finish(self) -> anyhow::Result<DaemonReport> {
-        let (kind, instance) = (self.kind, self.instance.clone());
+        let (kind, instance, clock) = (self.kind, self.instance.clone(), self.clock);
         let daemon_exit_code = self.shutdown()?;
         Ok(DaemonReport {
             daemon: Some(kind),
             instance: Some(instance),
             daemon_exit_code,
+            clock: (kind == DaemonKind::Private).then_some(clock),
         })
     }
 

@@ -88,12 +88,25 @@ pub fn wait_collect(
     run_id: u64,
     timeout: Duration,
 ) -> Result<(RunResult, Vec<Sample>), ClientError> {
+    wait_collect_with(client, stream, run_id, timeout, |_, _| Ok(()))
+}
+
+/// [`wait_collect`], calling `during` with the samples so far after each drain (to change the
+/// run while it moves).
+pub fn wait_collect_with(
+    client: &mut DaemonClient,
+    stream: Option<&TelemetryStream>,
+    run_id: u64,
+    timeout: Duration,
+    mut during: impl FnMut(&mut DaemonClient, &[Sample]) -> Result<(), ClientError>,
+) -> Result<(RunResult, Vec<Sample>), ClientError> {
     let deadline = Instant::now() + timeout;
     let mut samples = Vec::new();
     let mut last_alive = Instant::now();
     loop {
         if let Some(s) = stream {
             drain(s, run_id, &mut samples)?;
+            during(client, &samples)?;
         }
         match client.wait_finished(run_id, Duration::from_millis(2)) {
             Ok(r) => {
