@@ -105,3 +105,51 @@ fn far_shifted_start_is_refused_before_motion() {
     drop(c);
     assert_eq!(daemon.stop(), Some(0));
 }
+
+#[test]
+fn demo_place_with_a_moving_target_lands_the_cube_where_the_target_stopped() {
+    use mimic_client::cmd::demo::place::{moving_target_at, RETARGET_PHASES};
+    let out = tempfile::tempdir().expect("temp dir");
+    let o = out.path().to_str().expect("utf-8 path");
+    let inst = demo_common::instance("place-moving");
+    let target = [0.5, -0.3];
+    let res = mimic(&[
+        "--json",
+        "--instance",
+        &inst,
+        "demo",
+        "place",
+        "--moving-target",
+        "--targets",
+        "0.5,-0.3",
+        "--out",
+        o,
+    ]);
+    let v = json(&res);
+    assert_eq!(v["clock"], "realtime");
+    let t = v["targets"].as_array().expect("targets");
+    assert_exit_says(&res, &v, t);
+    let r = &t[0];
+    // Retargeted while carrying, once per observation of the target.
+    let retargets = r["retargets"].as_array().expect("retargets");
+    assert_eq!(retargets.len(), RETARGET_PHASES.len(), "{r}");
+    // Where the run started to go is far from where the target stopped: without the retargets
+    // the cube would land more than 2 cm off.
+    let first = moving_target_at(target, 0.0);
+    let off = ((first[0] - target[0]).powi(2) + (first[1] - target[1]).powi(2)).sqrt();
+    assert!(off > PLACE_OK_M, "{off}");
+    // Where the cube rests, from the simulator's state, is within 2 cm of where the target is
+    // at the release (it stopped at phase 0.6), and it rests on the table.
+    let fin = &r["object_final"];
+    let err = ((fin[0].as_f64().unwrap() - target[0]).powi(2)
+        + (fin[1].as_f64().unwrap() - target[1]).powi(2))
+    .sqrt();
+    assert!(
+        err <= PLACE_OK_M,
+        "cube {:.1} mm from the target: {r}",
+        err * 1e3
+    );
+    assert!((num(r, "placement_error_m") - err).abs() < 1e-12, "{r}");
+    assert_eq!(r["rest"]["resting"], true, "{r}");
+    assert_eq!(r["ok"], true, "{r}");
+}

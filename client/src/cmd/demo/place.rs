@@ -31,8 +31,7 @@ use super::common::report;
 use super::common::skill::{self, LearnedSkill};
 use crate::exit::{Exit, FAILURE, REJECTED, UNAVAILABLE};
 use crate::ipc::{
-    ChangeRequest, ClientError, DaemonClient, RunRequest, TelemetryStream, Via,
-    DEFAULT_VIA_SIGMA_M,
+    ChangeRequest, ClientError, DaemonClient, RunRequest, TelemetryStream, Via, DEFAULT_VIA_SIGMA_M,
 };
 use crate::Global;
 
