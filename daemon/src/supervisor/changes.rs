@@ -50,7 +50,8 @@ pub(super) struct ActiveCourse {
     pub(super) book: Box<RunParams>,
 }
 
-/// The loop's tick rate, measured over [`RATE_PERIOD`]s, and the planner's last time for a change.
+/// The loop's tick rate, measured over [`RATE_PERIOD`]s, and an estimate of the planner's time
+/// for a change.
 #[derive(Debug)]
 pub(super) struct Pace {
     at: Instant,
@@ -80,7 +81,13 @@ impl Pace {
         }
     }
 
-    /// Ticks the loop runs while the planner checks a change (twice the last check's time).
+    /// Notes how long the planner took for a change: the estimate follows a longer check at
+    /// once and a shorter one slowly (checks vary with the load of the machine).
+    fn note_check(&mut self, took: Duration) {
+        self.check = took.max(self.check.mul_f64(0.8));
+    }
+
+    /// Ticks the loop runs while the planner checks a change (twice the check time estimate).
     fn lead_ticks(&self) -> u64 {
         (2.0 * self.check.as_secs_f64() * self.ticks_per_s).ceil() as u64 + DISPATCH_MARGIN_TICKS
     }
@@ -180,7 +187,7 @@ impl Supervisor {
         self.change_planning = None;
         let wait = self.change_waits.remove(&ticket);
         if let Some(wait) = &wait {
-            self.pace.check = wait.submitted.elapsed();
+            self.pace.note_check(wait.submitted.elapsed());
         }
         let planned = planned?;
         let at_tick = planned.change.at_tick();
