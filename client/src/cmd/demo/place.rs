@@ -1013,6 +1013,7 @@ mod tests {
             start_shift: None,
             speed: 0.5,
             keep_recordings: false,
+            moving_target: false,
         };
         let s = learn_place(&args, &out, &Progress::new(10, true)).unwrap();
         let at = grasp_point(mimic_sim::scene::CUBE_POSITIONS[0]);
