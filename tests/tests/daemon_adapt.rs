@@ -226,8 +226,15 @@ fn an_infeasible_retarget_is_refused_and_leaves_the_run_untouched() {
     match &answers[0] {
         Err(ClientError::Rejected { code, detail }) => {
             assert_eq!(*code, RejectCode::Infeasible, "{detail}");
-            assert!(detail.starts_with("phase "), "{detail}");
-            eprintln!("refused: {detail}");
+            // The first phase that fails, the limit, and what to ask for instead.
+            assert!(
+                detail.starts_with("retarget from tick 1500: phase 0."),
+                "{detail}"
+            );
+            assert!(
+                detail.contains("choose a goal nearer the run's"),
+                "{detail}"
+            );
         }
         other => panic!("expected a refusal, got {other:?}"),
     }
@@ -252,7 +259,6 @@ fn an_infeasible_retarget_is_refused_and_leaves_the_run_untouched() {
         .output()
         .expect("mimic retarget");
     let stderr = String::from_utf8_lossy(&out.stderr);
-    eprintln!("{stderr}");
     assert_eq!(out.status.code(), Some(3), "{stderr}");
     assert!(stderr.contains("rejected (infeasible)"), "{stderr}");
     let samples = collect_executing(&stream, ack.run_id, RUN_TIMEOUT);
