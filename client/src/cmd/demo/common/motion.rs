@@ -107,7 +107,20 @@ pub fn wait_collect(
     stream: Option<&TelemetryStream>,
     run_id: u64,
     timeout: Duration,
+    raw: Option<&mut Vec<TelemetryMsg>>,
+) -> Result<(RunResult, Vec<Sample>), ClientError> {
+    wait_collect_with(client, stream, run_id, timeout, raw, |_, _| Ok(()))
+}
+
+/// [`wait_collect`] (the raw messages into `raw` for a recording), calling `during` with the samples so far after each drain (to change the
+/// run while it moves).
+pub fn wait_collect_with(
+    client: &mut DaemonClient,
+    stream: Option<&TelemetryStream>,
+    run_id: u64,
+    timeout: Duration,
     mut raw: Option<&mut Vec<TelemetryMsg>>,
+    mut during: impl FnMut(&mut DaemonClient, &[Sample]) -> Result<(), ClientError>,
 ) -> Result<(RunResult, Vec<Sample>), ClientError> {
     let deadline = Instant::now() + timeout;
     let mut samples = Vec::new();
@@ -115,6 +128,7 @@ pub fn wait_collect(
     loop {
         if let Some(s) = stream {
             drain(s, run_id, &mut samples, raw.as_deref_mut())?;
+            during(client, &samples)?;
         }
         match client.wait_finished(run_id, Duration::from_millis(2)) {
             Ok(r) => {
