@@ -1,7 +1,8 @@
 //! Changing a running skill through a real mimicd: a retarget at a chosen run tick switches with
-//! continuous position and velocity and reaches the new goal; the same changes at the same ticks
-//! give the same telemetry hash; an infeasible retarget is refused (exit code 3, a sentence) and
-//! leaves the run exactly as without it; a speed change ramps the phase rate and shortens the run.
+//! continuous position and velocity and reaches the new goal, or passes a new via point; the
+//! same changes at the same ticks give the same telemetry hash; an infeasible retarget is refused
+//! (exit code 3, a sentence) and leaves the run exactly as without it; a speed change ramps the
+//! phase rate and shortens the run.
 
 mod daemon_common;
 
@@ -175,6 +176,51 @@ fn a_retarget_switches_continuously_at_its_tick_and_reaches_the_new_goal() {
         "tracking max {} m",
         result.tracking_max_m
     );
+}
+
+#[test]
+fn a_via_point_retarget_bends_the_rest_of_the_run_through_it() {
+    let d = Daemon::spawn("fast", "adapt_via");
+    let mut c = d.client();
+    let (skill, promp) = lasa_skill_spread("Angle", "angle", 0.08, 3.0, SPREAD_M);
+    c.push(&skill).expect("push");
+    const VIA_PHASE: f64 = 0.7;
+    let m = promp.mean_at(VIA_PHASE);
+    let via = [m[0] + 0.012, m[1] - 0.008, m[2]];
+    let change = ChangeRequest {
+        at_tick: Some(1000),
+        via: vec![Via {
+            phase: VIA_PHASE,
+            xyz: via,
+            sigma_m: 1e-4,
+        }],
+        ..ChangeRequest::default()
+    };
+    let (plain, _, _) = run_with(&mut c, &[]);
+    let (samples, result, answers) = run_with(&mut c, &[change]);
+    let ack = answers[0].as_ref().expect("via retarget accepted");
+    assert_eq!(ack.at_tick, 1000);
+    assert_eq!(result.ticks, 3000);
+    let jump = position_jump(&samples, 1000);
+    assert!(jump <= 1e-4, "position jump {:.4} mm", jump * 1e3);
+    // The target passes through the new via point where the run is at its phase, which the
+    // plain run misses by more than a centimetre.
+    let nearest = |s: &[TelemetryMsg]| {
+        *s.iter()
+            .min_by(|a, b| {
+                (a.phase - VIA_PHASE)
+                    .abs()
+                    .total_cmp(&(b.phase - VIA_PHASE).abs())
+            })
+            .expect("samples")
+    };
+    let through = dist(pos(&nearest(&samples)), via);
+    assert!(
+        through <= 1e-3,
+        "passes {:.3} mm from the via point",
+        through * 1e3
+    );
+    assert!(dist(pos(&nearest(&plain)), via) > 0.01);
 }
 
 #[test]

@@ -9,7 +9,7 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 
 use demo_common::{bin, json, mimic};
-use mimic_client::cmd::control::csv_header;
+use mimic_client::cmd::record::csv_header;
 use mimic_sim::{kinematics, panda, scene_path, Data, Model};
 
 const W: usize = 320;

@@ -1,4 +1,4 @@
-//! Reading back the CSV `mimic record` writes ([`crate::cmd::control::csv_header`]): columns
+//! Reading back the CSV `mimic record` writes ([`crate::cmd::record::csv_header`]): columns
 //! are found by name, so columns added later do not break old readers.
 
 use std::path::Path;
@@ -138,7 +138,7 @@ pub fn parse(text: &str) -> Result<Vec<State>, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cmd::control::csv_header;
+    use crate::cmd::record::csv_header;
 
     fn row(t: f64, state: &str) -> String {
         let n = csv_header().split(',').count();

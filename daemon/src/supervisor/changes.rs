@@ -11,7 +11,8 @@
 //! request and N; the loop switches at N and the run's hash records (N, the request). The same
 //! requests at the same ticks therefore give the same telemetry, with either clock. A change whose
 //! tick the run has passed when its check is done is refused ("late"), and one that reaches the
-//! loop too late is refused there (an event) and forgotten from the course.
+//! loop too late is refused there (an event) and forgotten from the course and the book of via
+//! points and goal.
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -48,6 +49,9 @@ pub(super) struct ActiveCourse {
     pub(super) skill: Arc<StoredSkill>,
     /// The run's via points, goal and offset as changed so far.
     pub(super) book: Box<RunParams>,
+    /// The book before each change of the course (index = revision − 1), so a change the loop
+    /// refuses takes its via points and goal back out of the book too.
+    pub(super) books_before: Vec<Box<RunParams>>,
 }
 
 /// The loop's tick rate, measured over [`RATE_PERIOD`]s, and an estimate of the planner's time
@@ -234,6 +238,9 @@ impl Supervisor {
             drop(cmd);
             return Err(Refusal::queue_full());
         }
+        if let Some(active) = self.course.as_mut() {
+            active.books_before.push(kept);
+        }
         tracing::info!(run_id = w.run_id, at_tick, "{}", planned.detail);
         self.svc.publish_event(EventMsg::new(
             0,
@@ -255,6 +262,10 @@ impl Supervisor {
             // The loop refuses a change with all after it: none of those sent is followed.
             let applied = self.last_sample.map_or(0, |s| s.plan_revision);
             active.course.truncate(applied + 1);
+            if let Some(book) = active.books_before.get(applied as usize) {
+                active.book = book.clone();
+                active.books_before.truncate(applied as usize);
+            }
         }
     }
 }

@@ -181,6 +181,7 @@ impl Supervisor {
                         course,
                         skill,
                         book,
+                        books_before: Vec::new(),
                     });
                 }
             }
