@@ -51,7 +51,7 @@ pub(super) struct ActiveCourse {
     pub(super) book: Box<RunParams>,
     /// The book before each change of the course (index = revision − 1), so a change the loop
     /// refuses takes its via points and goal back out of the book too.
-    pub(super) books_before: Vec<Box<RunParams>>,
+    pub(super) books_before: Vec<RunParams>,
 }
 
 /// The loop's tick rate, measured over [`RATE_PERIOD`]s, and an estimate of the planner's time
@@ -239,7 +239,7 @@ impl Supervisor {
             return Err(Refusal::queue_full());
         }
         if let Some(active) = self.course.as_mut() {
-            active.books_before.push(kept);
+            active.books_before.push(*kept);
         }
         tracing::info!(run_id = w.run_id, at_tick, "{}", planned.detail);
         self.svc.publish_event(EventMsg::new(
@@ -263,7 +263,7 @@ impl Supervisor {
             let applied = self.last_sample.map_or(0, |s| s.plan_revision);
             active.course.truncate(applied + 1);
             if let Some(book) = active.books_before.get(applied as usize) {
-                active.book = book.clone();
+                *active.book = *book;
                 active.books_before.truncate(applied as usize);
             }
         }

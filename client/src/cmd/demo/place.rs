@@ -501,17 +501,16 @@ fn slip(samples: &[Sample]) -> Option<f64> {
 /// Carries the cube held at `at` toward a target that moves until it stops at `target`: the
 /// run starts toward where the target is at first and is retargeted to where it is at each of
 /// [`RETARGET_PHASES`], as the run reaches it.
+/// Carries the cube with `req` (placing at where a moving target that stops at `target`
+/// starts) and retargets the run to it at [`RETARGET_PHASES`].
 fn carry_to_moving_target(
     client: &mut DaemonClient,
     stream: &TelemetryStream,
-    s: &LearnedSkill,
-    at: [f64; 3],
+    req: RunRequest,
     target: [f64; 2],
-    speed: f64,
     row: &mut TargetRow,
     record: Option<&mut RunRecorder>,
 ) -> anyhow::Result<motion::Executed> {
-    let req = place_request(s, at, moving_target_at(target, 0.0), [0.0; 2], speed);
     let mut raw = Vec::new();
     let goal_of = |xy: [f64; 2]| {
         let g = req.goal.expect("a placing request has a goal");
@@ -566,13 +565,19 @@ fn carry_to_moving_target(
     })
 }
 
+/// How the cube is carried: the speed factor, and whether the target moves meanwhile.
+#[derive(Clone, Copy, Debug)]
+struct Carry {
+    speed: f64,
+    moving: bool,
+}
+
 fn place_one(
     client: &mut DaemonClient,
     stream: &TelemetryStream,
     s: &LearnedSkill,
     target: [f64; 2],
-    speed: f64,
-    moving: bool,
+    carry: Carry,
     row: &mut TargetRow,
     record: Option<&mut RunRecorder>,
 ) -> anyhow::Result<Vec<Sample>> {
@@ -588,10 +593,11 @@ fn place_one(
             held * 1e3
         );
     }
-    let ex = if moving {
-        carry_to_moving_target(client, stream, s, at, target, speed, row, record)?
+    let ex = if carry.moving {
+        let req = place_request(s, at, moving_target_at(target, 0.0), [0.0; 2], carry.speed);
+        carry_to_moving_target(client, stream, req, target, row, record)?
     } else {
-        let req = place_request(s, at, target, [0.0; 2], speed);
+        let req = place_request(s, at, target, [0.0; 2], carry.speed);
         let planned = match record.is_some() {
             true => Some(conditioned_promp(s, &req)?),
             false => None,
@@ -910,8 +916,7 @@ fn execute(
             &stream,
             s,
             t,
-            speed,
-            moving,
+            Carry { speed, moving },
             &mut row,
             recorder.as_deref_mut(),
         ) {
