@@ -8,8 +8,9 @@ mod demo_common;
 use std::path::Path;
 use std::process::{Command, Stdio};
 
-use demo_common::{bin, json, mimic};
+use demo_common::{bin, free_camera_pixel, json, mimic};
 use mimic_client::cmd::record::csv_header;
+use mimic_sim::render::View;
 use mimic_sim::{kinematics, panda, scene_path, Data, Model};
 
 const W: usize = 320;
@@ -55,22 +56,13 @@ fn hand_pixel(q: &[f64]) -> (usize, usize) {
     arm.set_q(&mut d, &panda::Vector7::from_column_slice(q));
     kinematics(&m, &mut d);
     let p = d.geom_pos(m.geom("hand_body").unwrap());
-    let (az, el) = (VIEW[4].to_radians(), VIEW[5].to_radians());
-    let fwd = [el.cos() * az.cos(), el.cos() * az.sin(), el.sin()];
-    let up = [-el.sin() * az.cos(), -el.sin() * az.sin(), el.cos()];
-    let right = [
-        fwd[1] * up[2] - fwd[2] * up[1],
-        fwd[2] * up[0] - fwd[0] * up[2],
-        fwd[0] * up[1] - fwd[1] * up[0],
-    ];
-    let cam = [0, 1, 2].map(|k| VIEW[k] - VIEW[3] * fwd[k]);
-    let rel = [p.x - cam[0], p.y - cam[1], p.z - cam[2]];
-    let dot = |a: [f64; 3], b: [f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-    let f = 0.5 * H as f64 / (0.5 * FOVY_DEG.to_radians()).tan();
-    let z = dot(rel, fwd);
-    let u = f * dot(rel, right) / z + 0.5 * W as f64;
-    let v = -f * dot(rel, up) / z + 0.5 * H as f64;
-    (u as usize, v as usize)
+    let view = View {
+        lookat: [VIEW[0], VIEW[1], VIEW[2]],
+        distance: VIEW[3],
+        azimuth_deg: VIEW[4],
+        elevation_deg: VIEW[5],
+    };
+    free_camera_pixel(&view, FOVY_DEG, W, H, [p.x, p.y, p.z])
 }
 
 /// Frame `n` of `mp4`, decoded by ffmpeg to RGB.

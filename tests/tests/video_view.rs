@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use demo_common::{bin, Daemon};
+use demo_common::{bin, free_camera_pixel, Daemon};
 use mimic_sim::render::{RenderSettings, Renderer, View};
 use mimic_sim::{panda, scene_path, Data, Model};
 
@@ -84,26 +84,6 @@ fn screenshot(display: &str, png: &std::path::Path) -> Vec<u8> {
     out.stdout
 }
 
-/// Pixel (column, row) of a world point seen from `v` at W×H, vertical field of view 45°.
-fn project(v: &View, p: [f64; 3]) -> (usize, usize) {
-    let (az, el) = (v.azimuth_deg.to_radians(), v.elevation_deg.to_radians());
-    let fwd = [el.cos() * az.cos(), el.cos() * az.sin(), el.sin()];
-    let up = [-el.sin() * az.cos(), -el.sin() * az.sin(), el.cos()];
-    let right = [
-        fwd[1] * up[2] - fwd[2] * up[1],
-        fwd[2] * up[0] - fwd[0] * up[2],
-        fwd[0] * up[1] - fwd[1] * up[0],
-    ];
-    let rel = [0, 1, 2].map(|k| p[k] - (v.lookat[k] - v.distance * fwd[k]));
-    let dot = |a: [f64; 3], b: [f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-    let f = 0.5 * H as f64 / (22.5f64).to_radians().tan();
-    let z = dot(rel, fwd);
-    (
-        (f * dot(rel, right) / z + 0.5 * W as f64) as usize,
-        (-f * dot(rel, up) / z + 0.5 * H as f64) as usize,
-    )
-}
-
 #[test]
 fn the_view_window_shows_the_daemons_arm() {
     let daemon = Daemon::spawn("digits", "view");
@@ -140,7 +120,13 @@ fn the_view_window_shows_the_daemons_arm() {
     d.reset_keyframe(&m, panda::HOME_KEY).unwrap();
     mimic_sim::forward(&m, &mut d).unwrap();
     let elbow = d.body_pos(m.body("link4").unwrap());
-    let (c, r) = project(&View::scene_default(), [elbow.x, elbow.y, elbow.z]);
+    let (c, r) = free_camera_pixel(
+        &View::scene_default(),
+        45.0,
+        W,
+        H,
+        [elbow.x, elbow.y, elbow.z],
+    );
     let white = (r.saturating_sub(4)..r + 5)
         .flat_map(|rr| (c.saturating_sub(4)..c + 5).map(move |cc| 3 * (W * rr + cc)))
         .filter(|&i| shot[i..i + 3].iter().all(|&v| v > 170))
