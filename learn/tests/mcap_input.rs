@@ -279,26 +279,12 @@ fn bad_mcap_files_are_refused_naming_the_file_and_the_topic() {
 
     // No pose topic at all.
     let no_poses = dir.path().join("no_poses.mcap");
-    {
-        let mut w = mcap::Writer::new(std::io::BufWriter::new(
-            std::fs::File::create(&no_poses).unwrap(),
-        ))
-        .unwrap();
-        let s = w
-            .add_schema("rcl_interfaces/msg/Log", "ros2msg", b"uint8 level\n")
-            .unwrap();
-        let c = w
-            .add_channel(s, "/rosout", "cdr", &BTreeMap::new())
-            .unwrap();
-        let h = mcap::records::MessageHeader {
-            channel_id: c,
-            sequence: 0,
-            log_time: 1,
-            publish_time: 1,
-        };
-        w.write_to_known_channel(&h, &[0, 1, 0, 0, 20]).unwrap();
-        w.finish().unwrap();
-    }
+    write_topic(
+        &no_poses,
+        ("rcl_interfaces/msg/Log", b"uint8 level\n"),
+        "/rosout",
+        &[vec![0, 1, 0, 0, 20]],
+    );
     let e = error_of(&no_poses, None);
     assert!(
         e.contains("no_poses.mcap") && e.contains("no pose topic") && e.contains("/rosout"),
@@ -307,22 +293,7 @@ fn bad_mcap_files_are_refused_naming_the_file_and_the_topic() {
 
     // A pose topic with no message.
     let empty = dir.path().join("empty.mcap");
-    {
-        let mut w = mcap::Writer::new(std::io::BufWriter::new(
-            std::fs::File::create(&empty).unwrap(),
-        ))
-        .unwrap();
-        let s = w
-            .add_schema(
-                "geometry_msgs/msg/PoseStamped",
-                "ros2msg",
-                POSE_STAMPED_DEF.as_bytes(),
-            )
-            .unwrap();
-        w.add_channel(s, "/teleop/tcp", "cdr", &BTreeMap::new())
-            .unwrap();
-        w.finish().unwrap();
-    }
+    write_pose_messages(&empty, &[]);
     let e = error_of(&empty, Some("/teleop/tcp"));
     assert!(
         e.contains("empty.mcap") && e.contains("\"/teleop/tcp\" holds no message"),
@@ -361,18 +332,21 @@ fn bad_mcap_files_are_refused_naming_the_file_and_the_topic() {
 
 /// An MCAP file with `messages` on one PoseStamped topic, `/teleop/tcp`.
 fn write_pose_messages(path: &Path, messages: &[Vec<u8>]) {
+    write_topic(
+        path,
+        ("geometry_msgs/msg/PoseStamped", POSE_STAMPED_DEF.as_bytes()),
+        "/teleop/tcp",
+        messages,
+    );
+}
+
+/// An MCAP file with `messages` (CDR) on one `topic` of the ROS 2 message type `schema`
+/// (name, definition); message k is logged at k ns.
+fn write_topic(path: &Path, schema: (&str, &[u8]), topic: &str, messages: &[Vec<u8>]) {
     let file = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
     let mut w = mcap::Writer::new(file).unwrap();
-    let s = w
-        .add_schema(
-            "geometry_msgs/msg/PoseStamped",
-            "ros2msg",
-            POSE_STAMPED_DEF.as_bytes(),
-        )
-        .unwrap();
-    let c = w
-        .add_channel(s, "/teleop/tcp", "cdr", &BTreeMap::new())
-        .unwrap();
+    let s = w.add_schema(schema.0, "ros2msg", schema.1).unwrap();
+    let c = w.add_channel(s, topic, "cdr", &BTreeMap::new()).unwrap();
     for (k, data) in messages.iter().enumerate() {
         let h = mcap::records::MessageHeader {
             channel_id: c,
