@@ -72,17 +72,23 @@ pub struct RawDemo {
 // ---------------------------------------------------------------------------------------------
 // Recording folder
 
-/// One line of `keypoints.jsonl`. Unknown fields are ignored (room for future estimators).
-#[derive(Debug, Clone, Deserialize)]
-struct FrameLine {
-    t: f64,
-    hand: Option<Handedness>,
-    #[serde(default)]
-    landmarks: Option<Vec<[f64; 3]>>,
-    #[serde(default)]
-    image: Option<Vec<[f64; 2]>>,
-    #[serde(default)]
-    landmarks_camera: Option<Vec<[f64; 3]>>,
+/// One line of `keypoints.jsonl`, as read and as written (by `mimic track`). Unknown fields are
+/// ignored (room for future estimators); absent optional fields are not written.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FrameLine {
+    /// Time stamp (seconds).
+    pub t: f64,
+    /// The tracked hand; `None` writes `"hand": null` (a gap).
+    pub hand: Option<Handedness>,
+    /// 21 landmarks in the estimator's normalised hand frame (metres).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub landmarks: Option<Vec<[f64; 3]>>,
+    /// 21 landmark pixels in the depth image.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub image: Option<Vec<[f64; 2]>>,
+    /// 21 landmarks already in the camera frame (metres).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub landmarks_camera: Option<Vec<[f64; 3]>>,
 }
 
 /// One frame of a recording, validated.

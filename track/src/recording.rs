@@ -1,0 +1,274 @@
+//! A tracked frame folder written as a recording (`learn/README.md`): keypoints.jsonl with the
+//! world landmarks and their depth-image pixels, depth/NNNNNN.png, camera.json, table.json.
+//!
+//! Everything is written into `<out>.incomplete/` and renamed to `<out>` only when every frame
+//! is done, so a failed run never leaves something that looks like a complete recording.
+
+use std::path::{Path, PathBuf};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use mimic_learn::camera::DepthImage;
+use mimic_learn::io::{depth_path, read_table, CameraFile, FrameLine, TablePoint, TableSpec};
+
+use crate::image::RgbImage;
+use crate::input::FrameFolder;
+use crate::models::HandModels;
+use crate::tracker::{StageTimes, Tracker, TrackerConfig};
+use crate::TrackError;
+
+/// Where the table points come from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum TableSource {
+    /// Three colour-image pixels (o, c, p), registered into depth frame 0.
+    ColourPixels([[f64; 2]; 3]),
+    /// An existing `table.json` (copied after it is checked).
+    File(PathBuf),
+    /// No table: `mimic learn` then needs `--table`.
+    None,
+}
+
+/// What a run did.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Summary {
+    /// The recording folder.
+    pub output: PathBuf,
+    /// Frames read.
+    pub frames: usize,
+    /// Frames with a hand.
+    pub frames_with_hand: usize,
+    /// Frames per second over the whole run (decoding to writing).
+    pub frames_per_second: f64,
+    /// Milliseconds per frame of each stage.
+    pub ms_per_frame: StageMs,
+    /// Palm detector runs (first frame and re-detections).
+    pub palm_runs: usize,
+    /// Landmark model runs.
+    pub landmark_runs: usize,
+}
+
+/// Per-stage time per frame (ms). Decoding runs on its own thread, overlapping the rest.
+#[derive(Debug, Clone, Copy, serde::Serialize)]
+pub struct StageMs {
+    /// Decoding colour and depth images (its own thread).
+    pub decode: f64,
+    /// Palm detection, averaged over all frames.
+    pub palm: f64,
+    /// Landmark model, averaged over all frames.
+    pub landmark: f64,
+    /// Registration and writing.
+    pub register_write: f64,
+}
+
+fn io_err(path: &Path, e: std::io::Error) -> TrackError {
+    TrackError::File {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    }
+}
+
+/// The sibling folder a run writes into before it is complete.
+pub fn incomplete_dir(out: &Path) -> PathBuf {
+    let mut name = out
+        .file_name()
+        .map(|n| n.to_os_string())
+        .unwrap_or_else(|| "recording".into());
+    name.push(".incomplete");
+    out.with_file_name(name)
+}
+
+/// Tracks every frame of `folder` and writes the recording to `out` (which must not exist).
+/// `progress(done, total)` is called after each frame.
+pub fn write_recording(
+    folder: &FrameFolder,
+    models: &HandModels,
+    config: TrackerConfig,
+    table: &TableSource,
+    out: &Path,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<Summary, TrackError> {
+    if out.exists() {
+        return Err(TrackError::File {
+            path: out.to_path_buf(),
+            reason: "already exists; remove it or choose another -o".into(),
+        });
+    }
+    let table_spec = match table {
+        TableSource::File(path) => Some(read_table(path).map_err(|e| TrackError::File {
+            path: path.clone(),
+            reason: e.to_string(),
+        })?),
+        _ => None,
+    };
+    let work = incomplete_dir(out);
+    if work.exists() {
+        std::fs::remove_dir_all(&work).map_err(|e| io_err(&work, e))?;
+    }
+    let result = write_into(
+        folder, models, config, table, table_spec, &work, out, progress,
+    );
+    match result {
+        Ok(summary) => {
+            std::fs::rename(&work, out).map_err(|e| io_err(out, e))?;
+            Ok(summary)
+        }
+        Err(e) => {
+            let _ = std::fs::remove_dir_all(&work);
+            Err(e)
+        }
+    }
+}
+
+type Decoded = Result<(RgbImage, DepthImage), TrackError>;
+
+#[allow(clippy::too_many_arguments)]
+fn write_into(
+    folder: &FrameFolder,
+    models: &HandModels,
+    config: TrackerConfig,
+    table: &TableSource,
+    table_spec: Option<TableSpec>,
+    work: &Path,
+    out: &Path,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<Summary, TrackError> {
+    let start = Instant::now();
+    let depth_dir = work.join("depth");
+    std::fs::create_dir_all(&depth_dir).map_err(|e| io_err(&depth_dir, e))?;
+    let n = folder.len();
+    let rig = folder.rig;
+    let mut tracker = Tracker::new(config);
+    let mut lines = Vec::with_capacity(n);
+    let mut with_hand = 0;
+    let mut register_write = Duration::ZERO;
+    let mut table_pixels = None;
+    let decode_time = std::thread::scope(|scope| -> Result<Duration, TrackError> {
+        // Decoding overlaps tracking (which is sequential: each ROI comes from the last frame).
+        let (tx, rx) = mpsc::sync_channel::<Decoded>(4);
+        let decoder = scope.spawn(move || {
+            let mut spent = Duration::ZERO;
+            for i in 0..n {
+                let t0 = Instant::now();
+                let frame = folder.read(i);
+                spent += t0.elapsed();
+                let failed = frame.is_err();
+                if tx.send(frame).is_err() || failed {
+                    break;
+                }
+            }
+            spent
+        });
+        for i in 0..n {
+            let (colour, depth) = rx.recv().map_err(|_| TrackError::Frame {
+                path: folder.colour[i].clone(),
+                frame: i,
+                reason: "decoder stopped".into(),
+            })??;
+            let hand = tracker.update(models, &colour)?;
+            let t0 = Instant::now();
+            let target = depth_path(work, i);
+            std::fs::copy(&folder.depth[i], &target).map_err(|e| io_err(&target, e))?;
+            let needs_z =
+                hand.is_some() || (i == 0 && matches!(table, TableSource::ColourPixels(_)));
+            let z = if needs_z {
+                rig.depth_in_colour(&depth)
+            } else {
+                Vec::new()
+            };
+            if i == 0 {
+                if let TableSource::ColourPixels(px) = table {
+                    let colour_px = px.map(|p| [p[0] as f32, p[1] as f32]);
+                    table_pixels = Some(rig.colour_to_depth_pixels(&colour_px, &z));
+                }
+            }
+            let t = i as f64 / folder.fps;
+            let line = match hand {
+                Some(found) => {
+                    with_hand += 1;
+                    let image = rig.colour_to_depth_pixels(&found.pixels, &z);
+                    FrameLine {
+                        t,
+                        hand: Some(found.handedness()),
+                        landmarks: Some(found.world.iter().map(|p| p.map(|v| v as f64)).collect()),
+                        image: Some(image),
+                        landmarks_camera: None,
+                    }
+                }
+                None => FrameLine {
+                    t,
+                    hand: None,
+                    landmarks: None,
+                    image: None,
+                    landmarks_camera: None,
+                },
+            };
+            lines.push(serde_json::to_string(&line).map_err(|e| TrackError::File {
+                path: work.to_path_buf(),
+                reason: e.to_string(),
+            })?);
+            register_write += t0.elapsed();
+            progress(i + 1, n);
+        }
+        drop(rx);
+        Ok(decoder.join().unwrap_or_default())
+    })?;
+    if with_hand == 0 {
+        return Err(TrackError::File {
+            path: folder.dir.clone(),
+            reason: format!("no hand found in any of its {n} frames (nothing written)"),
+        });
+    }
+    let write = |name: &str, text: String| -> Result<(), TrackError> {
+        let path = work.join(name);
+        std::fs::write(&path, text).map_err(|e| io_err(&path, e))
+    };
+    write("keypoints.jsonl", lines.join("\n") + "\n")?;
+    let camera = CameraFile {
+        format_version: 1,
+        intrinsics: rig.depth,
+    };
+    write("camera.json", to_json(&camera))?;
+    let spec = match (table_pixels, table_spec) {
+        (Some(px), _) => Some(TableSpec {
+            format_version: 1,
+            o: TablePoint::Pixel { pixel: px[0] },
+            c: TablePoint::Pixel { pixel: px[1] },
+            p: TablePoint::Pixel { pixel: px[2] },
+            depth_frame: 0,
+        }),
+        (None, spec) => spec,
+    };
+    if let Some(spec) = spec {
+        write("table.json", to_json(&spec))?;
+    }
+    write(
+        "recording.json",
+        to_json(&serde_json::json!({
+            "source": folder.dir.display().to_string(),
+            "estimator": "MediaPipe Hands 0.10.14 (palm_detection_full, hand_landmark_full), mimic-track",
+            "fps": folder.fps,
+            "frames": n,
+            "frames_with_hand": with_hand,
+        })),
+    )?;
+    let times: StageTimes = tracker.times;
+    let per = |d: Duration| d.as_secs_f64() * 1e3 / n as f64;
+    Ok(Summary {
+        output: out.to_path_buf(),
+        frames: n,
+        frames_with_hand: with_hand,
+        frames_per_second: n as f64 / start.elapsed().as_secs_f64(),
+        ms_per_frame: StageMs {
+            decode: per(decode_time),
+            palm: per(times.palm),
+            landmark: per(times.landmark),
+            register_write: per(register_write),
+        },
+        palm_runs: times.palm_runs,
+        landmark_runs: times.landmark_runs,
+    })
+}
+
+fn to_json<T: serde::Serialize>(v: &T) -> String {
+    serde_json::to_string_pretty(v).unwrap_or_default() + "\n"
+}
