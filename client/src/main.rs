@@ -11,7 +11,7 @@ use mimic_client::{cmd, exit, Global};
     long_about = "mimic learns Probabilistic Movement Primitives (ProMPs) from demonstrations \
 (hand keypoint recordings, TCP pose CSVs, LASA handwriting) and drives mimicd, the 1 kHz \
 real-time control daemon that executes them on a simulated Franka Emika Panda.\n\n\
-Offline commands (fk, sim, learn, synth) need no daemon. Daemon commands (push, run, stop, \
+Offline commands (fk, sim, learn, synth, track) need no daemon. Daemon commands (push, run, stop, \
 status, ...) talk to a running `mimicd` over iceoryx2 shared memory; start one with `mimicd`.\n\n\
 Who may command a daemon: the user who started it and, with `mimicd --group G`, the members \
 of G (`mimic --group G ...`); everyone else is refused (permission denied). `mimic estop` \
@@ -38,6 +38,8 @@ enum Command {
     Learn(cmd::learn::Args),
     /// Generate synthetic hand recordings (digits, placing) with ground truth.
     Synth(cmd::synth::Args),
+    /// Track a hand through an RGB-D video (MediaPipe Hands) and write a recording.
+    Track(cmd::track::Args),
     /// Run the paper's experiments end to end (digits, place, lasa).
     Demo(cmd::demo::Args),
     /// Replay a recorded run in its MuJoCo scene to an MP4 video.
@@ -56,6 +58,7 @@ fn main() {
         Command::Sim(a) => cmd::sim::run(a, &cli.global),
         Command::Learn(a) => cmd::learn::run(a, &cli.global),
         Command::Synth(a) => cmd::synth::run(a, &cli.global),
+        Command::Track(a) => cmd::track::run(a, &cli.global),
         Command::Demo(a) => cmd::demo::run(a, &cli.global),
         Command::Render(a) => cmd::render::run(a, &cli.global),
         Command::View(a) => cmd::view::run(a, &cli.global),

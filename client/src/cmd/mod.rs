@@ -10,3 +10,4 @@ pub mod render;
 pub mod sim;
 pub mod synth;
 pub mod view;
+pub mod track;
