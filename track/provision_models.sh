@@ -7,11 +7,11 @@
 #      graph order (the converter's own numbering varies), and each file is checked (SHA-256).
 # Idempotent: files already present with the pinned hash are kept, nothing is fetched.
 # Nothing downloads at run time: `mimic track` only reads models/.
-# Respects PYTHON (default python3; the wheels are cp311: Python 3.11) and MIMIC_MODELS_DIR.
+# Respects PYTHON (default python3; the wheels are cp311: Python 3.11) and MIMIC_HAND_MODELS_DIR.
 set -euo pipefail
 cd "$(dirname "$(readlink -f "$0")")/.."
 PY=${PYTHON:-python3}
-DEST=${MIMIC_MODELS_DIR:-models}
+DEST=${MIMIC_HAND_MODELS_DIR:-models}
 
 MEDIAPIPE_VERSION=0.10.14
 MEDIAPIPE_WHEEL=mediapipe-0.10.14-cp311-cp311-manylinux_2_17_x86_64.manylinux2014_x86_64.whl

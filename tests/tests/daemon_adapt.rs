@@ -13,6 +13,9 @@ use mimic_client::ipc::{ChangeRequest, ClientError, DaemonClient, RunRequest, Vi
 use mimic_shm_schema::{qos::TELEMETRY_BUFFER, RejectCode, TelemetryMsg};
 
 const RUN_TIMEOUT: Duration = Duration::from_secs(60);
+/// The daemons run paced at 1 kHz: a change is checked by replaying the run, and a free-running
+/// loop on a loaded machine can pass the named tick before that check is done ("late").
+const CLOCK: &str = "realtime";
 /// The run tick the tests switch at (the run takes 3000 ticks).
 const SWITCH_TICK: u64 = 1500;
 /// How far apart the demonstrations of the test skill end, m (room for a new goal).
@@ -106,7 +109,7 @@ fn velocity_jump_ratio(samples: &[TelemetryMsg], k: u64) -> f64 {
 
 #[test]
 fn a_retarget_switches_continuously_at_its_tick_and_reaches_the_new_goal() {
-    let d = Daemon::spawn("fast", "adapt_switch");
+    let d = Daemon::spawn(CLOCK, "adapt_switch");
     let mut c = d.client();
     let (skill, promp) = lasa_skill_spread("Angle", "angle", 0.08, 3.0, SPREAD_M);
     c.push(&skill).expect("push");
@@ -180,7 +183,7 @@ fn a_retarget_switches_continuously_at_its_tick_and_reaches_the_new_goal() {
 
 #[test]
 fn a_via_point_retarget_bends_the_rest_of_the_run_through_it() {
-    let d = Daemon::spawn("fast", "adapt_via");
+    let d = Daemon::spawn(CLOCK, "adapt_via");
     let mut c = d.client();
     let (skill, promp) = lasa_skill_spread("Angle", "angle", 0.08, 3.0, SPREAD_M);
     c.push(&skill).expect("push");
@@ -225,7 +228,7 @@ fn a_via_point_retarget_bends_the_rest_of_the_run_through_it() {
 
 #[test]
 fn the_same_changes_at_the_same_ticks_give_the_same_hash() {
-    let d = Daemon::spawn("fast", "adapt_hash");
+    let d = Daemon::spawn(CLOCK, "adapt_hash");
     let mut c = d.client();
     let (skill, promp) = lasa_skill_spread("Angle", "angle", 0.08, 3.0, SPREAD_M);
     c.push(&skill).expect("push");
@@ -259,7 +262,7 @@ fn the_same_changes_at_the_same_ticks_give_the_same_hash() {
 
 #[test]
 fn an_infeasible_retarget_is_refused_and_leaves_the_run_untouched() {
-    let d = Daemon::spawn("fast", "adapt_refuse");
+    let d = Daemon::spawn(CLOCK, "adapt_refuse");
     let mut c = d.client();
     let (skill, promp) = lasa_skill_spread("Angle", "angle", 0.08, 3.0, SPREAD_M);
     c.push(&skill).expect("push");
@@ -323,7 +326,7 @@ fn an_infeasible_retarget_is_refused_and_leaves_the_run_untouched() {
 
 #[test]
 fn a_speed_change_ramps_the_phase_rate_within_the_limits() {
-    let d = Daemon::spawn("fast", "adapt_speed");
+    let d = Daemon::spawn(CLOCK, "adapt_speed");
     let mut c = d.client();
     let (skill, _) = lasa_skill_spread("Angle", "angle", 0.08, 3.0, SPREAD_M);
     c.push(&skill).expect("push");

@@ -15,7 +15,7 @@ pub const LANDMARK_MODEL: &str = "hand_landmark_full.onnx";
 
 /// The models folder of this checkout (git-ignored `models/`, filled by `./x models`).
 pub fn default_dir() -> PathBuf {
-    PathBuf::from(env!("MIMIC_MODELS_DIR"))
+    PathBuf::from(env!("MIMIC_HAND_MODELS_DIR"))
 }
 
 type Plan = Arc<TypedRunnableModel>;

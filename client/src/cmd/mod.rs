@@ -9,5 +9,5 @@ pub mod record;
 pub mod render;
 pub mod sim;
 pub mod synth;
-pub mod view;
 pub mod track;
+pub mod view;
