@@ -4,7 +4,8 @@
 //! palm detection on the letterboxed frame ([`palm`], anchors in [`anchors`]), a rotated region
 //! of interest ([`roi`]) warped to the landmark model's input ([`warp`]), the 21 landmarks
 //! ([`landmark`]), and frame-to-frame tracking from the previous landmarks ([`tracker`]).
-//! [`register`] maps colour pixels into the depth image; [`input`] reads an RGB-D frame folder;
+//! [`register`] maps colour pixels into the depth image; [`input`] reads RGB-D videos (frame
+//! folders, RealSense/ROS1 bags, MP4 + depth PNGs);
 //! [`models`] loads the ONNX models that `./x models` provisions.
 
 pub mod anchors;

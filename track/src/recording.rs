@@ -1,4 +1,4 @@
-//! A tracked frame folder written as a recording (`learn/README.md`): keypoints.jsonl with the
+//! A tracked RGB-D video ([`crate::input`]) written as a recording (`learn/README.md`): keypoints.jsonl with the
 //! world landmarks and their depth-image pixels, depth/NNNNNN.png, camera.json, table.json.
 //!
 //! Everything is written into `<out>.incomplete/` and renamed to `<out>` only when every frame
@@ -8,11 +8,9 @@ use std::path::{Path, PathBuf};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-use mimic_learn::camera::DepthImage;
 use mimic_learn::io::{depth_path, read_table, CameraFile, FrameLine, TablePoint, TableSpec};
 
-use crate::image::RgbImage;
-use crate::input::FrameFolder;
+use crate::input::{Frame, FrameSource};
 use crate::models::HandModels;
 use crate::tracker::{StageTimes, Tracker, TrackerConfig};
 use crate::TrackError;
@@ -45,6 +43,8 @@ pub struct Summary {
     pub palm_runs: usize,
     /// Landmark model runs.
     pub landmark_runs: usize,
+    /// What the input left out (frames without a partner), one line each.
+    pub dropped: Vec<String>,
 }
 
 /// Per-stage time per frame (ms). Decoding runs on its own thread, overlapping the rest.
@@ -77,10 +77,10 @@ pub fn incomplete_dir(out: &Path) -> PathBuf {
     out.with_file_name(name)
 }
 
-/// Tracks every frame of `folder` and writes the recording to `out` (which must not exist).
+/// Tracks every frame of `source` and writes the recording to `out` (which must not exist).
 /// `progress(done, total)` is called after each frame.
 pub fn write_recording(
-    folder: &FrameFolder,
+    source: &dyn FrameSource,
     models: &HandModels,
     config: TrackerConfig,
     table: &TableSource,
@@ -105,7 +105,7 @@ pub fn write_recording(
         std::fs::remove_dir_all(&work).map_err(|e| io_err(&work, e))?;
     }
     let result = write_into(
-        folder, models, config, table, table_spec, &work, out, progress,
+        source, models, config, table, table_spec, &work, out, progress,
     );
     match result {
         Ok(summary) => {
@@ -119,11 +119,11 @@ pub fn write_recording(
     }
 }
 
-type Decoded = Result<(RgbImage, DepthImage), TrackError>;
+type Decoded = Result<Frame, TrackError>;
 
 #[allow(clippy::too_many_arguments)]
 fn write_into(
-    folder: &FrameFolder,
+    source: &dyn FrameSource,
     models: &HandModels,
     config: TrackerConfig,
     table: &TableSource,
@@ -135,8 +135,8 @@ fn write_into(
     let start = Instant::now();
     let depth_dir = work.join("depth");
     std::fs::create_dir_all(&depth_dir).map_err(|e| io_err(&depth_dir, e))?;
-    let n = folder.len();
-    let rig = folder.rig;
+    let n = source.len();
+    let rig = source.rig();
     let mut tracker = Tracker::new(config);
     let mut lines = Vec::with_capacity(n);
     let mut with_hand = 0;
@@ -147,9 +147,10 @@ fn write_into(
         let (tx, rx) = mpsc::sync_channel::<Decoded>(4);
         let decoder = scope.spawn(move || {
             let mut spent = Duration::ZERO;
-            for i in 0..n {
+            let mut frames = source.frames();
+            loop {
                 let t0 = Instant::now();
-                let frame = folder.read(i);
+                let Some(frame) = frames.next() else { break };
                 spent += t0.elapsed();
                 let failed = frame.is_err();
                 if tx.send(frame).is_err() || failed {
@@ -159,15 +160,24 @@ fn write_into(
             spent
         });
         for i in 0..n {
-            let (colour, depth) = rx.recv().map_err(|_| TrackError::Frame {
-                path: folder.colour[i].clone(),
+            let Frame {
+                colour,
+                depth,
+                depth_png,
+                t,
+            } = rx.recv().map_err(|_| TrackError::Frame {
+                path: source.path().to_path_buf(),
                 frame: i,
-                reason: "decoder stopped".into(),
+                reason: format!("the input ended after {i} of {n} frames"),
             })??;
             let hand = tracker.update(models, &colour)?;
             let t0 = Instant::now();
             let target = depth_path(work, i);
-            std::fs::copy(&folder.depth[i], &target).map_err(|e| io_err(&target, e))?;
+            match &depth_png {
+                Some(png) => std::fs::copy(png, &target).map(|_| ()),
+                None => std::fs::write(&target, depth.encode_png()),
+            }
+            .map_err(|e| io_err(&target, e))?;
             let needs_z =
                 hand.is_some() || (i == 0 && matches!(table, TableSource::ColourPixels(_)));
             let z = if needs_z {
@@ -181,7 +191,6 @@ fn write_into(
                     table_pixels = Some(rig.colour_to_depth_pixels(&colour_px, &z));
                 }
             }
-            let t = i as f64 / folder.fps;
             let line = match hand {
                 Some(found) => {
                     with_hand += 1;
@@ -214,7 +223,7 @@ fn write_into(
     })?;
     if with_hand == 0 {
         return Err(TrackError::File {
-            path: folder.dir.clone(),
+            path: source.path().to_path_buf(),
             reason: format!("no hand found in any of its {n} frames (nothing written)"),
         });
     }
@@ -241,14 +250,16 @@ fn write_into(
     if let Some(spec) = spec {
         write("table.json", to_json(&spec))?;
     }
+    let dropped = source.dropped();
     write(
         "recording.json",
         to_json(&serde_json::json!({
-            "source": folder.dir.display().to_string(),
+            "source": source.path().display().to_string(),
             "estimator": "MediaPipe Hands 0.10.14 (palm_detection_full, hand_landmark_full), mimic-track",
-            "fps": folder.fps,
+            "fps": source.fps(),
             "frames": n,
             "frames_with_hand": with_hand,
+            "dropped": dropped,
         })),
     )?;
     let times: StageTimes = tracker.times;
@@ -266,6 +277,7 @@ fn write_into(
         },
         palm_runs: times.palm_runs,
         landmark_runs: times.landmark_runs,
+        dropped,
     })
 }
 
