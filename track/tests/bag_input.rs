@@ -483,9 +483,17 @@ fn a_realsense_bag_reads_as_the_frame_folder_of_the_same_frames_and_tracks_the_s
 fn frames_are_paired_by_time_and_unpaired_ones_are_reported_not_shifted() {
     let tmp = tempfile::tempdir().unwrap();
     let mut msgs = realsense_messages();
-    // Lose the depth frame of colour frame 2; add a depth frame a period before colour frame 0.
-    let lost = T0_NS + 2 * PERIOD_NS + 4_000_000;
-    msgs.retain(|m| !(m.topic == REALSENSE_DEPTH_TOPIC && m.ns == lost));
+    // The depth frame of colour frame 2 comes 20 ms after it (over half a period: nearest, but
+    // no partner), and a depth frame comes a period before colour frame 0.
+    let on_time = T0_NS + 2 * PERIOD_NS + 4_000_000;
+    for m in msgs
+        .iter_mut()
+        .filter(|m| m.topic == REALSENSE_DEPTH_TOPIC && m.ns == on_time)
+    {
+        let late = on_time + 16_000_000;
+        m.ns = late;
+        m.data = image(late, 320, 240, "16UC1", 640, &depth_pixels(depth_mm(2)));
+    }
     let early = T0_NS - PERIOD_NS + 4_000_000;
     msgs.insert(
         5,
@@ -501,13 +509,21 @@ fn frames_are_paired_by_time_and_unpaired_ones_are_reported_not_shifted() {
     let bag = open_bag(&path).unwrap();
     assert_eq!(bag.len(), 3);
     let dropped = bag.dropped();
-    assert_eq!(dropped.len(), 2, "{dropped:?}");
+    assert_eq!(dropped.len(), 3, "{dropped:?}");
     assert!(
-        dropped[0].starts_with("colour frame 2 on /device_0/sensor_1/Color_0/image/data"),
+        dropped[0]
+            .starts_with("colour frame 2 on /device_0/sensor_1/Color_0/image/data at 0.0667 s")
+            && dropped[0].ends_with("(nearest 20.0 ms away)"),
         "{dropped:?}"
     );
     assert!(
-        dropped[1].starts_with("depth frame 0 on /device_0/sensor_0/Depth_0/image/data"),
+        dropped[1]
+            .starts_with("depth frame 0 on /device_0/sensor_0/Depth_0/image/data at -0.0293 s"),
+        "{dropped:?}"
+    );
+    assert!(
+        dropped[2]
+            .starts_with("depth frame 3 on /device_0/sensor_0/Depth_0/image/data at 0.0867 s"),
         "{dropped:?}"
     );
     let frames: Vec<_> = bag.frames().map(|f| f.unwrap()).collect();
@@ -524,7 +540,7 @@ fn frames_are_paired_by_time_and_unpaired_ones_are_reported_not_shifted() {
     let meta: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("recording.json")).unwrap())
             .unwrap();
-    assert_eq!(meta["dropped"].as_array().unwrap().len(), 2);
+    assert_eq!(meta["dropped"].as_array().unwrap().len(), 3);
     let rec = read_recording(&out).unwrap();
     assert!((rec.frames[2].t - 0.1).abs() < 1e-6, "{}", rec.frames[2].t);
 }

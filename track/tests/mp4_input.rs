@@ -21,8 +21,17 @@ fn photo(i: usize) -> PathBuf {
     common::photo(if i < 4 { "handSrc.jpg" } else { "handDst.jpg" })
 }
 
-/// Writes the frame folder `dir/folder` and the MP4 take `dir/mp4` of the same frames.
+/// Lossless H.264 in RGB (libx264rgb, qp 0): decoding gives the pixels back.
+const LOSSLESS: &[&str] = &["-c:v", "libx264rgb", "-qp", "0", "-pix_fmt", "rgb24"];
+/// What cameras and phones write: lossy H.264 in 4:2:0 YUV.
+const YUV420: &[&str] = &["-c:v", "libx264", "-crf", "18", "-pix_fmt", "yuv420p"];
+
+/// Writes the frame folder `dir/folder` and the lossless MP4 take `dir/mp4` of the same frames.
 fn takes(dir: &Path, frames: usize) -> (PathBuf, PathBuf) {
+    takes_encoded(dir, frames, LOSSLESS)
+}
+
+fn takes_encoded(dir: &Path, frames: usize, codec: &[&str]) -> (PathBuf, PathBuf) {
     let folder = dir.join("folder");
     let photos: Vec<PathBuf> = (0..frames).map(photo).collect();
     common::frame_folder(&folder, &photos, 500, 0.02);
@@ -30,7 +39,6 @@ fn takes(dir: &Path, frames: usize) -> (PathBuf, PathBuf) {
     std::fs::create_dir_all(&mp4).unwrap();
     std::fs::copy(folder.join("rgbd.json"), mp4.join("rgbd.json")).unwrap();
     copy_dir(&folder.join("depth"), &mp4.join("depth"));
-    // Raw RGB frames → lossless H.264 in RGB (libx264rgb, qp 0): decoding gives the pixels back.
     let raw: Vec<u8> = photos
         .iter()
         .flat_map(|p| read_rgb(p).unwrap().data)
@@ -41,7 +49,7 @@ fn takes(dir: &Path, frames: usize) -> (PathBuf, PathBuf) {
         .args(["-v", "error", "-y", "-f", "rawvideo", "-pix_fmt", "rgb24"])
         .args(["-s", "640x480", "-r", "30", "-i"])
         .arg(&raw_path)
-        .args(["-c:v", "libx264rgb", "-qp", "0", "-pix_fmt", "rgb24"])
+        .args(codec)
         .arg(mp4.join("colour.mp4"))
         .status()
         .expect("ffmpeg (Debian's ffmpeg package) runs");
@@ -106,6 +114,58 @@ fn every_frame_of_an_mp4_decodes_and_tracks_as_the_frame_folder_does() {
     }
     println!("largest landmark difference MP4 vs folder: {worst:.3e} depth px");
     assert!(worst < 0.05, "landmarks differ by {worst} px");
+}
+
+#[test]
+fn a_lossy_yuv420_mp4_decodes_every_frame_and_tracks_close_to_the_folder() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (folder_dir, mp4_dir) = takes_encoded(tmp.path(), FRAMES, YUV420);
+    let mp4 = Mp4Take::open(&mp4_dir, &Ffmpeg::default()).unwrap();
+    let folder = FrameFolder::open(&folder_dir).unwrap();
+    let decoded: Vec<_> = mp4.frames().map(|f| f.unwrap()).collect();
+    assert_eq!(decoded.len(), FRAMES, "frames lost or added in decoding");
+    // Colour survives the YUV round trip (the right matrix and range): a few levels on average.
+    for (i, (m, f)) in decoded.iter().zip(folder.frames()).enumerate() {
+        let f = f.unwrap();
+        let mean = m
+            .colour
+            .data
+            .iter()
+            .zip(&f.colour.data)
+            .map(|(a, b)| (*a as f64 - *b as f64).abs())
+            .sum::<f64>()
+            / m.colour.data.len() as f64;
+        assert!(
+            mean < 4.0,
+            "frame {i}: mean colour difference {mean:.2} levels"
+        );
+    }
+    let (out_mp4, out_folder) = (tmp.path().join("rec_mp4"), tmp.path().join("rec_folder"));
+    track(&mp4, &out_mp4);
+    track(&folder, &out_folder);
+    let (a, b) = (
+        read_recording(&out_mp4).unwrap(),
+        read_recording(&out_folder).unwrap(),
+    );
+    let errors: Vec<f64> = a
+        .frames
+        .iter()
+        .zip(&b.frames)
+        .flat_map(|(fa, fb)| {
+            let (pa, pb) = (fa.image.unwrap(), fb.image.unwrap());
+            (0..pa.len()).map(move |k| (pa[k] - pb[k]).length())
+        })
+        .collect();
+    let mean = errors.iter().sum::<f64>() / errors.len() as f64;
+    let worst = errors.iter().copied().fold(0.0, f64::max);
+    println!(
+        "landmarks of the yuv420p MP4 vs the folder: mean {mean:.3}, largest {worst:.3} depth px"
+    );
+    // The depth image is half the colour resolution: 1 depth px is 2 colour px.
+    assert!(
+        mean < 1.0 && worst < 4.0,
+        "mean {mean} px, largest {worst} px"
+    );
 }
 
 #[test]

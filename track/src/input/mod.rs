@@ -13,6 +13,7 @@ pub mod bag;
 pub mod folder;
 pub mod mp4;
 pub mod rig_file;
+mod ros1_msg;
 
 use std::path::{Path, PathBuf};
 
