@@ -561,6 +561,21 @@ fn depth_units_and_topic_overrides_are_read() {
     msgs.retain(|m| m.topic != DEPTH_UNITS);
     write_bag(&path, &msgs, 5);
     assert_eq!(open_bag(&path).unwrap().rig().depth.depth_scale, 0.001);
+    // librealsense 2.x also appends the units to each depth image.
+    let mut appended = msgs.clone();
+    for m in appended
+        .iter_mut()
+        .filter(|m| m.topic == REALSENSE_DEPTH_TOPIC)
+    {
+        m.data.extend(0.000_1f32.to_le_bytes());
+    }
+    write_bag(&path, &appended, 5);
+    let bag = open_bag(&path).unwrap();
+    assert_eq!(bag.rig().depth.depth_scale, 0.000_1);
+    assert_eq!(
+        bag.frames().next().unwrap().unwrap().depth.data[0],
+        depth_mm(0)
+    );
     // A plain ROS1 layout: image topics named, camera_info and tf beside them.
     let rename = |t: &str| {
         t.replace(

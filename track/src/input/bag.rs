@@ -17,8 +17,9 @@
 //! stream)`; `p_stream = R · p_ref + t`, the rotation as a quaternion). The reference is the
 //! first stream of the group, the depth stream on D400 cameras, whose own `tf` is then the
 //! identity; a missing depth `tf` is read as that identity. colour→depth is
-//! `T_ref→depth · T_ref→colour⁻¹`. A missing `Depth Units` option means 0.001 m (the SDK's
-//! default, and REP 118's millimetres for 16UC1).
+//! `T_ref→depth · T_ref→colour⁻¹`. Without the `Depth Units` option the depth units are the
+//! `float32` that librealsense 2.x appends to each depth image it records, and without that
+//! 0.001 m (the SDK's default, and REP 118's millimetres for 16UC1).
 //!
 //! Other ROS1 bags with the same message types work with [`BagTopics`] naming the two image
 //! topics; their companions are then found the same way when the image topic ends in
@@ -259,6 +260,8 @@ struct Scan {
     colour_info: Option<Vec<u8>>,
     depth_info: Option<Vec<u8>>,
     depth_units: Option<f32>,
+    /// The depth units appended to the first depth image, if any.
+    image_depth_units: Option<f32>,
     colour_fps: Option<u32>,
     /// `(group, transform message)` of each stream's `tf/<group>`.
     colour_tf: Option<(String, Vec<u8>)>,
@@ -392,6 +395,9 @@ impl RosBagInput {
                             frame: list.len(),
                             reason: format!("topic {topic}: truncated sensor_msgs/Image"),
                         })?;
+                        if is_depth && list.is_empty() {
+                            scan.image_depth_units = img.depth_units;
+                        }
                         list.push(ImageRef {
                             chunk_pos: pos,
                             record,
@@ -432,7 +438,7 @@ impl RosBagInput {
             }
         }
 
-        let depth_scale = match scan.depth_units {
+        let depth_scale = match scan.depth_units.or(scan.image_depth_units) {
             None => DEFAULT_DEPTH_UNITS,
             // The f32's shortest decimal: the SDK's 0.001f32 is 0.001 m, not 0.0010000000475.
             Some(u) if u.is_finite() && u > 0.0 => u.to_string().parse().unwrap_or(u as f64),

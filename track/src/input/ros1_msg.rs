@@ -83,6 +83,8 @@ pub(super) struct ImageMsg<'a> {
     pub(super) big_endian: bool,
     pub(super) step: u32,
     pub(super) data: &'a [u8],
+    /// Metres per depth unit, which librealsense 2.x appends to depth images it records.
+    pub(super) depth_units: Option<f32>,
 }
 
 /// Reads a `sensor_msgs/Image` (its pixels stay borrowed).
@@ -96,6 +98,7 @@ pub(super) fn parse_image(msg: &[u8]) -> Result<ImageMsg<'_>, Truncated> {
         big_endian: r.u8()? != 0,
         step: r.u32()?,
         data: r.bytes()?,
+        depth_units: if r.left() == 4 { Some(r.f32()?) } else { None },
     })
 }
 
