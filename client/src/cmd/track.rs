@@ -4,7 +4,7 @@ use std::io::IsTerminal;
 use std::path::PathBuf;
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use mimic_track::input::FrameFolder;
+use mimic_track::input::{self, BagTopics};
 use mimic_track::models::{self, HandModels};
 use mimic_track::recording::{write_recording, TableSource};
 use mimic_track::tracker::{HandChoice, TrackerConfig};
@@ -30,19 +30,35 @@ pub enum Hand {
 21-point landmark model, run in Rust with tract) and write a recording that `mimic learn \
 --format recording` reads (learn/README.md): keypoints.jsonl (world landmarks in metres and \
 their pixels in the depth image), depth/NNNNNN.png, camera.json, table.json.\n\n\
-Input: a folder with colour/ (PNG or JPEG frames), depth/ (16-bit PNGs, paired by file-name \
-order) and rgbd.json (colour and depth intrinsics, depth_scale, the colour→depth extrinsic, fps; \
-see track/src/input.rs). The landmark pixels are registered from the colour into the depth \
+Input, chosen by what the path is:\n\
+  - an Intel RealSense .bag (ROS1 bag v2): intrinsics, depth units and the extrinsic are read \
+from it; colour and depth frames are paired by time stamp, and unpaired frames are left out and \
+listed (--colour-topic/--depth-topic for other ROS1 bags with sensor_msgs/Image topics);\n\
+  - a folder with colour.mp4 (decoded by Debian's ffmpeg), depth/ (16-bit PNGs) and rgbd.json;\n\
+  - a folder with colour/ (PNG or JPEG frames), depth/ (16-bit PNGs, paired by file-name order) \
+and rgbd.json (colour and depth intrinsics, depth_scale, the colour→depth extrinsic, fps; see \
+track/src/input/rig_file.rs).\n\
+The colour and depth frame counts must match. The landmark pixels are registered from the colour into the depth \
 image through both intrinsics and the extrinsic.\n\n\
 The models are provisioned once by `./x models` into models/; nothing downloads at run time. \
 Frames without the hand are written as gaps (\"hand\": null). The recording is written to \
 OUT.incomplete/ and renamed to OUT when every frame is done.",
     after_help = "Examples:\n  mimic track take_01 -o rec/demo_00 --table-pixels '320,460;320,240;520,300'\n  \
+mimic track take_03.bag -o rec/demo_02 --hand right --table-pixels '320,460;320,240;520,300'\n  \
 mimic track take_02 -o rec/demo_01 --hand right --table table.json"
 )]
 pub struct Args {
-    /// RGB-D frame folder (colour/, depth/, rgbd.json).
+    /// RGB-D video: a RealSense .bag, or a folder with colour.mp4 or colour/, and depth/ and
+    /// rgbd.json.
     pub input: PathBuf,
+    /// Colour sensor_msgs/Image topic of a .bag (default: RealSense's
+    /// /device_0/sensor_1/Color_0/image/data).
+    #[arg(long, value_name = "TOPIC")]
+    pub colour_topic: Option<String>,
+    /// Depth sensor_msgs/Image topic of a .bag (default: RealSense's
+    /// /device_0/sensor_0/Depth_0/image/data).
+    #[arg(long, value_name = "TOPIC")]
+    pub depth_topic: Option<String>,
     /// Recording folder to write (must not exist).
     #[arg(short, long, value_name = "DIR")]
     pub output: PathBuf,
@@ -94,7 +110,13 @@ pub fn run(args: &Args, global: &Global) -> anyhow::Result<()> {
         (None, Some(path)) => TableSource::File(path.clone()),
         (None, None) => TableSource::None,
     };
-    let folder = FrameFolder::open(&args.input)?;
+    let source = input::open(
+        &args.input,
+        &BagTopics {
+            colour: args.colour_topic.clone(),
+            depth: args.depth_topic.clone(),
+        },
+    )?;
     let models = HandModels::load(&args.models.clone().unwrap_or_else(models::default_dir))?;
     let config = TrackerConfig {
         hand: match args.hand {
@@ -105,7 +127,7 @@ pub fn run(args: &Args, global: &Global) -> anyhow::Result<()> {
         static_mode: args.static_mode,
         ..TrackerConfig::default()
     };
-    let bar = ProgressBar::new(folder.len() as u64);
+    let bar = ProgressBar::new(source.len() as u64);
     if global.json || !std::io::stderr().is_terminal() {
         bar.set_draw_target(ProgressDrawTarget::hidden());
     } else if let Ok(style) = ProgressStyle::with_template(
@@ -114,7 +136,7 @@ pub fn run(args: &Args, global: &Global) -> anyhow::Result<()> {
         bar.set_style(style.progress_chars("=> "));
     }
     let summary = write_recording(
-        &folder,
+        &*source,
         &models,
         config,
         &table,
@@ -122,6 +144,11 @@ pub fn run(args: &Args, global: &Global) -> anyhow::Result<()> {
         &mut |done, _| bar.set_position(done as u64),
     )?;
     bar.finish_and_clear();
+    if !global.json {
+        for line in &summary.dropped {
+            eprintln!("left out: {line}");
+        }
+    }
     if global.json {
         println!("{}", serde_json::to_string(&summary)?);
     } else {
