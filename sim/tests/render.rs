@@ -235,3 +235,85 @@ fn bad_sizes_are_refused_by_name() {
     .unwrap_err();
     assert!(e.to_string().contains("0×10"), "{e}");
 }
+
+/// A path's pixel is its colour where nothing is in front of it (green dominant).
+fn is_green(px: &[u8]) -> bool {
+    px[1] > 150 && px[0] < 90 && px[2] < 90
+}
+
+#[test]
+fn a_path_is_drawn_at_its_projection_and_hidden_behind_the_arm() {
+    let (m, mut d) = home_scene("digits");
+    let mut r = renderer(&m);
+    let cam = Pinhole::new(&r.view(), FOVY_DEG);
+    // The renderer's projection is the pinhole built here.
+    let camera = r.camera();
+    for p in [[0.5, 0.2, 0.0], [0.1, -0.3, 0.4], [0.7, 0.0, 0.02]] {
+        let [u, v, z] = camera.project(p).unwrap();
+        let (c, row, zp) = cam.project(p);
+        assert_eq!((u.floor() as usize, v.floor() as usize), (c, row), "{p:?}");
+        assert!((z - zp).abs() < 1e-9);
+    }
+
+    // Through the hand's centre, 0.3 m behind it as the camera sees it, and sideways along the
+    // image rows: hidden where the hand is in front, drawn beside it.
+    let hand = d.geom_pos(m.geom("hand_body").unwrap());
+    let hand = [hand.x, hand.y, hand.z];
+    let pose = r.view().pose();
+    let right = cross(pose.forward, pose.up);
+    let ray = [0, 1, 2].map(|k| hand[k] - pose.position[k]);
+    let ray_len = dot(ray, ray).sqrt();
+    let behind = [0, 1, 2].map(|k| hand[k] + 0.3 * ray[k] / ray_len);
+    let path: Vec<[f64; 3]> = (-20..=20)
+        .map(|i| {
+            let s = 0.4 * f64::from(i) / 20.0;
+            [0, 1, 2].map(|k| behind[k] + s * right[k])
+        })
+        .collect();
+    let decor = [Decor::Path {
+        points: &path,
+        width_px: 4.0,
+        rgba: [0.0, 1.0, 0.0, 1.0],
+    }];
+    r.render(&m, &mut d, &decor, None).unwrap();
+    let rgb = r.rgb().to_vec();
+    let depth = r.depth_m().to_vec();
+    let px = |(c, row): (usize, usize)| &rgb[3 * (W as usize * row + c)..][..3];
+
+    let (c, row, _) = cam.project(hand);
+    assert!(
+        !is_green(px((c, row))),
+        "the path shows through the hand at ({c},{row}): {:?}",
+        px((c, row))
+    );
+    // Beside the arm, where the depth buffer shows something behind the path, it is drawn.
+    let mut drawn = 0;
+    let mut open = 0;
+    for p in &path {
+        let (c, row, z) = cam.project(*p);
+        if c >= W as usize || row >= H as usize {
+            continue;
+        }
+        // Compare against the scene without the path: the depth of this frame is the scene's.
+        if f64::from(depth[W as usize * row + c]) > z + 0.05 {
+            open += 1;
+            drawn += usize::from(is_green(px((c, row))));
+        }
+    }
+    assert!(open >= 10, "only {open} unoccluded points");
+    assert_eq!(
+        drawn, open,
+        "{drawn} of {open} unoccluded path points drawn"
+    );
+
+    // Without the path no pixel on it is green.
+    r.render(&m, &mut d, &[], None).unwrap();
+    let rgb = r.rgb();
+    let green = path
+        .iter()
+        .map(|p| cam.project(*p))
+        .filter(|&(c, row, _)| c < W as usize && row < H as usize)
+        .filter(|&(c, row, _)| is_green(&rgb[3 * (W as usize * row + c)..][..3]))
+        .count();
+    assert_eq!(green, 0);
+}

@@ -3,6 +3,8 @@
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdin, Command, Stdio};
+use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
+use std::thread::JoinHandle;
 
 /// What the encoder was given or met.
 #[derive(Debug, thiserror::Error)]
@@ -48,10 +50,20 @@ pub enum EncodeError {
 /// Frames per second of `mimic render` and of the demos' videos.
 pub const DEFAULT_FPS: u32 = 30;
 
-/// An MP4 file being written by an `ffmpeg` child process (H.264, yuv420p).
+/// Frames queued for the pipe to ffmpeg: rendering goes on while ffmpeg reads the ones before
+/// (ffmpeg reads a frame only when it is done converting the last one).
+const QUEUED_FRAMES: usize = 2;
+
+/// An MP4 file being written by an `ffmpeg` child process (H.264, yuv420p). Frames go to the
+/// pipe from a thread of their own, so the caller renders the next frame meanwhile.
 pub struct Mp4Writer {
     child: Child,
-    stdin: Option<ChildStdin>,
+    /// Frames to the pipe thread; `None` once closed.
+    frames_out: Option<SyncSender<Vec<u8>>>,
+    /// Emptied frame buffers back from it, for reuse.
+    spare: Receiver<Vec<u8>>,
+    /// The pipe thread: the write error that stopped it, if any.
+    pipe: Option<JoinHandle<Result<(), std::io::Error>>>,
     stderr: Option<std::thread::JoinHandle<String>>,
     path: PathBuf,
     width: u32,
@@ -104,7 +116,12 @@ impl Mp4Writer {
             .stderr(Stdio::piped())
             .spawn()
             .map_err(|e| fail(format!("starting ffmpeg: {e}")))?;
-        let stdin = child.stdin.take();
+        let Some(stdin) = child.stdin.take() else {
+            return Err(fail("ffmpeg's standard input is not a pipe".into()));
+        };
+        let (frames_out, frames_in) = sync_channel::<Vec<u8>>(QUEUED_FRAMES);
+        let (spare_out, spare) = sync_channel::<Vec<u8>>(QUEUED_FRAMES + 2);
+        let pipe = std::thread::spawn(move || feed(stdin, &frames_in, &spare_out));
         // Drained on its own thread so a chatty ffmpeg never blocks on a full pipe.
         let stderr = child.stderr.take().map(|mut err| {
             std::thread::spawn(move || {
@@ -115,7 +132,9 @@ impl Mp4Writer {
         });
         Ok(Mp4Writer {
             child,
-            stdin,
+            frames_out: Some(frames_out),
+            spare,
+            pipe: Some(pipe),
             stderr,
             path: path.to_path_buf(),
             width,
@@ -135,18 +154,32 @@ impl Mp4Writer {
                 height: self.height,
             });
         }
-        let Some(stdin) = self.stdin.as_mut() else {
+        let Some(out) = self.frames_out.as_ref() else {
             return Err(self.failure("the pipe is closed".into()));
         };
-        if let Err(e) = stdin.write_all(rgb) {
-            // ffmpeg quit: its own message says why.
-            self.stdin = None;
+        let mut frame = self.spare.try_recv().unwrap_or_default();
+        frame.clear();
+        frame.extend_from_slice(rgb);
+        if out.send(frame).is_err() {
+            // The pipe thread stopped on a write error: ffmpeg quit, its own message says why.
+            let e = self.close_pipe();
             let _ = self.child.wait();
             let msg = self.stderr_text();
-            return Err(self.failure(if msg.is_empty() { e.to_string() } else { msg }));
+            return Err(self.failure(if msg.is_empty() { e } else { msg }));
         }
         self.frames += 1;
         Ok(())
+    }
+
+    /// Closes the pipe (after the queued frames) and waits for its thread; what stopped it
+    /// early, if anything.
+    fn close_pipe(&mut self) -> String {
+        self.frames_out = None;
+        match self.pipe.take().map(JoinHandle::join) {
+            Some(Ok(Err(e))) => e.to_string(),
+            Some(Err(_)) => "the pipe thread panicked".into(),
+            _ => String::new(),
+        }
     }
 
     /// Frames written so far.
@@ -156,7 +189,7 @@ impl Mp4Writer {
 
     /// Closes the pipe and waits for ffmpeg to finish the file; returns the frames written.
     pub fn finish(mut self) -> Result<u64, EncodeError> {
-        self.stdin = None;
+        let pipe_error = self.close_pipe();
         let status = self
             .child
             .wait()
@@ -164,6 +197,9 @@ impl Mp4Writer {
         let msg = self.stderr_text();
         if !status.success() {
             return Err(self.failure(format!("ffmpeg exited with {status}: {msg}")));
+        }
+        if !pipe_error.is_empty() {
+            return Err(self.failure(pipe_error));
         }
         Ok(self.frames)
     }
@@ -188,7 +224,22 @@ impl Mp4Writer {
 impl Drop for Mp4Writer {
     fn drop(&mut self) {
         // A writer dropped without `finish` (an error elsewhere) still reaps its child.
-        self.stdin = None;
+        self.close_pipe();
         let _ = self.child.wait();
     }
+}
+
+/// The pipe thread: writes each frame to ffmpeg and hands its buffer back; ends when the writer
+/// closes the channel (closing ffmpeg's input) or on the first write error.
+fn feed(
+    mut stdin: ChildStdin,
+    frames: &Receiver<Vec<u8>>,
+    spare: &SyncSender<Vec<u8>>,
+) -> Result<(), std::io::Error> {
+    for frame in frames {
+        stdin.write_all(&frame)?;
+        // A full return channel only means the writer has spares enough.
+        let _ = spare.try_send(frame);
+    }
+    Ok(())
 }

@@ -273,24 +273,13 @@ pub fn render_video(
             // The last state at or before the frame's time.
             let i = seg.states.partition_point(|s| s.t <= t).saturating_sub(1);
             stage.show(&seg.states[i]);
+            // Drawn in order, later over earlier: the ink, then the band, the mean path on top.
             let mut decor: Vec<Decor<'_>> = Vec::with_capacity(3 + strokes.len() + dried.len());
             for points in &dried {
                 decor.push(Decor::Path {
                     points,
                     width_px: INK_WIDTH_PX * px,
                     rgba: INK_RGBA,
-                });
-            }
-            decor.push(Decor::Path {
-                points: &mean,
-                width_px: MEAN_WIDTH_PX * px,
-                rgba: MEAN_RGBA,
-            });
-            for edge in &seg.band {
-                decor.push(Decor::Path {
-                    points: edge,
-                    width_px: BAND_WIDTH_PX * px,
-                    rgba: BAND_RGBA,
                 });
             }
             for (times, points) in &strokes {
@@ -303,6 +292,18 @@ pub fn render_video(
                     });
                 }
             }
+            for edge in &seg.band {
+                decor.push(Decor::Path {
+                    points: edge,
+                    width_px: BAND_WIDTH_PX * px,
+                    rgba: BAND_RGBA,
+                });
+            }
+            decor.push(Decor::Path {
+                points: &mean,
+                width_px: MEAN_WIDTH_PX * px,
+                rgba: MEAN_RGBA,
+            });
             let caption = format!("{}  t = {:.2} s", seg.label, t - t0);
             renderer.render(&stage.m, &mut stage.d, &decor, Some(caption.trim()))?;
             dropped = dropped.max(renderer.dropped_decor());

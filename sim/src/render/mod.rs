@@ -21,6 +21,7 @@
 
 mod context;
 mod decor;
+mod lines;
 
 use std::ffi::CString;
 
@@ -179,6 +180,65 @@ pub struct Intrinsics {
     pub cy: f64,
 }
 
+impl Intrinsics {
+    /// The intrinsics of a `width`×`height` image with vertical field of view `fovy_deg`:
+    /// square pixels, the principal point at the image's centre (MuJoCo's free camera).
+    pub fn new(fovy_deg: f64, width: u32, height: u32) -> Intrinsics {
+        let f = 0.5 * f64::from(height) / (0.5 * fovy_deg.to_radians()).tan();
+        Intrinsics {
+            fx: f,
+            fy: f,
+            cx: 0.5 * f64::from(width),
+            cy: 0.5 * f64::from(height),
+        }
+    }
+}
+
+/// A pinhole camera: where world points land in a rendered image. The one projection of the
+/// renderer's images: the decor paths are drawn through it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Camera {
+    /// Where it is and where it looks.
+    pub pose: CameraPose,
+    /// Its image's intrinsics.
+    pub intrinsics: Intrinsics,
+}
+
+impl Camera {
+    /// The camera of `view` for a `width`×`height` image with vertical field of view
+    /// `fovy_deg` (the model's `visual/global/fovy`).
+    pub fn new(view: &View, fovy_deg: f64, width: u32, height: u32) -> Camera {
+        Camera {
+            pose: view.pose(),
+            intrinsics: Intrinsics::new(fovy_deg, width, height),
+        }
+    }
+
+    /// World point `p` (m) in the image: (column, row) in pixels, continuous (pixel (i, j)
+    /// covers [i, i+1) × [j, j+1), rows top to bottom), and its depth along the viewing axis
+    /// (m). `None` for a point at or behind the camera's plane.
+    pub fn project(&self, p: [f64; 3]) -> Option<[f64; 3]> {
+        let CameraPose {
+            position,
+            forward,
+            up,
+        } = self.pose;
+        let right = [
+            forward[1] * up[2] - forward[2] * up[1],
+            forward[2] * up[0] - forward[0] * up[2],
+            forward[0] * up[1] - forward[1] * up[0],
+        ];
+        let rel = [p[0] - position[0], p[1] - position[1], p[2] - position[2]];
+        let dot = |a: [f64; 3]| a[0] * rel[0] + a[1] * rel[1] + a[2] * rel[2];
+        let z = dot(forward);
+        if z.is_nan() || z <= 0.0 {
+            return None;
+        }
+        let i = &self.intrinsics;
+        Some([i.fx * dot(right) / z + i.cx, -i.fy * dot(up) / z + i.cy, z])
+    }
+}
+
 /// Renders one model's scene offscreen. See the [module docs](self).
 pub struct Renderer {
     con: Box<ffi::mjrContext>,
@@ -195,6 +255,8 @@ pub struct Renderer {
     raw_depth: Vec<f32>,
     rgb: Vec<u8>,
     depth: Vec<f32>,
+    want_depth: bool,
+    lines: lines::LineCanvas,
     dropped_decor: usize,
     /// Declared last: dropped after `Drop::drop` freed MuJoCo's GL objects in it.
     _gl: GlContext,
@@ -310,9 +372,12 @@ impl Renderer {
             model_key: (m.path().to_path_buf(), m.nbody(), m.ngeom()),
             fovy_deg: f64::from(m.m().vis.global.fovy),
             raw_rgb: vec![0; 3 * pixels],
-            raw_depth: vec![0.0; if depth { pixels } else { 0 }],
+            // Read back for the decor paths' occlusion even when the caller wants no depth.
+            raw_depth: vec![0.0; pixels],
             rgb: vec![0; 3 * pixels],
             depth: vec![0.0; if depth { pixels } else { 0 }],
+            want_depth: depth,
+            lines: lines::LineCanvas::default(),
             dropped_decor: 0,
             _gl: gl,
         };
@@ -352,13 +417,12 @@ impl Renderer {
     /// The pinhole intrinsics of the images: the model's vertical field of view
     /// (`visual/global/fovy`) over the image height, square pixels, centred.
     pub fn intrinsics(&self) -> Intrinsics {
-        let f = 0.5 * f64::from(self.height) / (0.5 * self.fovy_deg.to_radians()).tan();
-        Intrinsics {
-            fx: f,
-            fy: f,
-            cx: 0.5 * f64::from(self.width),
-            cy: 0.5 * f64::from(self.height),
-        }
+        Intrinsics::new(self.fovy_deg, self.width, self.height)
+    }
+
+    /// The camera of the current view and image size.
+    pub fn camera(&self) -> Camera {
+        Camera::new(&self.view(), self.fovy_deg, self.width, self.height)
     }
 
     /// Renders the scene of `d` (its `qpos`: the derived poses and lights are brought up to
@@ -406,7 +470,8 @@ impl Renderer {
                 ffi::mjtCatBit__mjCAT_ALL as i32,
                 &mut *self.scn,
             );
-            self.dropped_decor = decor::append(&mut self.scn, decor);
+            // Paths are drawn on the read-back image (see `lines`); only spheres go to GL.
+            self.dropped_decor = decor::append_spheres(&mut self.scn, decor);
             ffi::mjr_render(viewport, &mut *self.scn, &*self.con);
             if let Some(t) = &text {
                 ffi::mjr_overlay(
@@ -418,15 +483,32 @@ impl Renderer {
                     &*self.con,
                 );
             }
-            let depth = if self.raw_depth.is_empty() {
-                std::ptr::null_mut()
-            } else {
+            let depth = if self.want_depth || lines::any_path(decor) {
                 self.raw_depth.as_mut_ptr()
+            } else {
+                std::ptr::null_mut()
             };
             ffi::mjr_readPixels(self.raw_rgb.as_mut_ptr(), depth, viewport, &*self.con);
         }
         mujoco_error()?;
         self.flip_rows();
+        if lines::any_path(decor) {
+            let camera = self.camera();
+            let cam = &self.scn.camera[0];
+            let depth = lines::WindowDepth {
+                raw: &self.raw_depth,
+                near_m: f64::from(cam.frustum_near),
+                far_m: f64::from(cam.frustum_far),
+            };
+            self.lines.draw(
+                &mut self.rgb,
+                self.width,
+                self.height,
+                &camera,
+                &depth,
+                decor,
+            );
+        }
         Ok(())
     }
 
@@ -439,7 +521,7 @@ impl Renderer {
             self.rgb[3 * w * row..3 * w * (row + 1)]
                 .copy_from_slice(&self.raw_rgb[3 * w * src..3 * w * (src + 1)]);
         }
-        if self.depth.is_empty() {
+        if !self.want_depth {
             return;
         }
         let cam = &self.scn.camera[0];
@@ -448,7 +530,7 @@ impl Renderer {
             let src = h - 1 - row;
             for col in 0..w {
                 let z = f64::from(self.raw_depth[w * src + col]);
-                self.depth[w * row + col] = (near / (1.0 - z * (1.0 - near / far))) as f32;
+                self.depth[w * row + col] = lines::depth_m(z, near, far) as f32;
             }
         }
     }

@@ -203,8 +203,9 @@ pub fn probe_video(mp4: &Path) -> (u64, u64, u64) {
 }
 
 /// Pixel (column, row) of world point `p` in a `w`×`h` image seen from MuJoCo's free camera `v`
-/// with vertical field of view `fovy_deg`: a pinhole model written here from MuJoCo's camera
-/// convention, so the video tests check the renderer against something that is not the renderer.
+/// with vertical field of view `fovy_deg`: the renderer's own projection
+/// ([`mimic_sim::render::Camera`], the one the decor paths are drawn through), which the video
+/// tests check against where GL draws the arm.
 pub fn free_camera_pixel(
     v: &mimic_sim::render::View,
     fovy_deg: f64,
@@ -212,20 +213,8 @@ pub fn free_camera_pixel(
     h: usize,
     p: [f64; 3],
 ) -> (usize, usize) {
-    let (az, el) = (v.azimuth_deg.to_radians(), v.elevation_deg.to_radians());
-    let fwd = [el.cos() * az.cos(), el.cos() * az.sin(), el.sin()];
-    let up = [-el.sin() * az.cos(), -el.sin() * az.sin(), el.cos()];
-    let right = [
-        fwd[1] * up[2] - fwd[2] * up[1],
-        fwd[2] * up[0] - fwd[0] * up[2],
-        fwd[0] * up[1] - fwd[1] * up[0],
-    ];
-    let rel = [0, 1, 2].map(|k| p[k] - (v.lookat[k] - v.distance * fwd[k]));
-    let dot = |a: [f64; 3], b: [f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-    let f = 0.5 * h as f64 / (0.5 * fovy_deg.to_radians()).tan();
-    let z = dot(rel, fwd);
-    (
-        (f * dot(rel, right) / z + 0.5 * w as f64) as usize,
-        (-f * dot(rel, up) / z + 0.5 * h as f64) as usize,
-    )
+    let [c, r, _] = mimic_sim::render::Camera::new(v, fovy_deg, w as u32, h as u32)
+        .project(p)
+        .expect("the point is in front of the camera");
+    (c as usize, r as usize)
 }
