@@ -40,7 +40,7 @@ enum Command {
     Synth(cmd::synth::Args),
     /// Run the paper's experiments end to end (digits, place, lasa).
     Demo(cmd::demo::Args),
-    /// Replay a recorded run in its MuJoCo scene to an MP4 video.
+    /// Replay a recorded run in its MuJoCo scene to an MP4 video, or render a skill's plan.
     Render(cmd::render::RenderArgs),
     /// Show a running daemon's scene live in a window, from its telemetry.
     View(cmd::view::ViewArgs),

@@ -430,9 +430,24 @@ pub fn check_from(
     m: &Model,
     d: &mut Data,
     arm: &Arm,
+    plan: Plan,
+    q_from: &Vector7,
+    opts: &FeasibilityOptions,
+) -> Result<Feasible, Infeasible> {
+    check_from_traced(m, d, arm, plan, q_from, opts, None)
+}
+
+/// [`check_from`], also recording into `trace` the joint command of every tick of the executing
+/// phase, in order (phase 0's configuration first is [`CheckedPlan::q_start`]): the motion the
+/// loop executes, for a replay of it without a daemon (`mimic render SKILL.json`).
+pub fn check_from_traced(
+    m: &Model,
+    d: &mut Data,
+    arm: &Arm,
     mut plan: Plan,
     q_from: &Vector7,
     opts: &FeasibilityOptions,
+    trace: Option<&mut Vec<[f64; 7]>>,
 ) -> Result<Feasible, Infeasible> {
     let duration_s = plan.duration_s;
     if let Err(e) = plan.validate() {
@@ -468,6 +483,7 @@ pub fn check_from(
         }
     };
     let approach = run.approach(m, d, arm, q_from, &q_start)?;
+    run.trace = trace;
     let report = run.follow(m, d, q_start, |tau| {
         let z = plan::promp_phase(tau);
         (z, plan.target_at(z))
@@ -798,6 +814,8 @@ struct DryRun<'a> {
     /// The tick furthest beyond a speed, acceleration or jerk limit (the one that needs the
     /// longest duration): (phase, what, that duration).
     worst_too_fast: Option<(f64, MotionLimitExceeded, f64)>,
+    /// Where [`DryRun::follow_ticks`] records each tick's joint command, when asked.
+    trace: Option<&'a mut Vec<[f64; 7]>>,
 }
 
 impl<'a> DryRun<'a> {
@@ -824,6 +842,7 @@ impl<'a> DryRun<'a> {
                 lowest_tcp_z_m: f64::INFINITY,
             },
             worst_too_fast: None,
+            trace: None,
         }
     }
 
@@ -1210,6 +1229,9 @@ impl<'a> DryRun<'a> {
             for j in 0..7 {
                 let dist = (sol.q[j] - self.limits.q_min[j]).min(self.limits.q_max[j] - sol.q[j]);
                 r.min_limit_distance_rad = r.min_limit_distance_rad.min(dist);
+            }
+            if let Some(trace) = self.trace.as_mut() {
+                trace.push(sol.q.into());
             }
             let (qd_next, qdd_next) = step_derivatives(&q, &qd, &sol.q, self.dt);
             let jerk = (qdd_next - qdd) / self.dt;

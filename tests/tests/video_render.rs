@@ -67,6 +67,11 @@ fn hand_pixel(q: &[f64]) -> (usize, usize) {
 
 /// Frame `n` of `mp4`, decoded by ffmpeg to RGB.
 fn frame(mp4: &Path, n: usize) -> Vec<u8> {
+    frame_sized(mp4, n, W, H)
+}
+
+/// Frame `n` of `mp4`, `w`×`h`, decoded by ffmpeg to RGB.
+fn frame_sized(mp4: &Path, n: usize, w: usize, h: usize) -> Vec<u8> {
     let out = Command::new("ffmpeg")
         .args(["-v", "error", "-i"])
         .arg(mp4)
@@ -80,7 +85,7 @@ fn frame(mp4: &Path, n: usize) -> Vec<u8> {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    assert_eq!(out.stdout.len(), 3 * W * H);
+    assert_eq!(out.stdout.len(), 3 * w * h);
     out.stdout
 }
 
@@ -190,4 +195,200 @@ fn bad_recordings_and_a_missing_ffmpeg_are_named() {
     assert_eq!(out.status.code(), Some(1));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("apt-get install ffmpeg"), "{err}");
+}
+
+/// --view of the plan test: close to the sheet, from the side, so the TCP's red site between
+/// the fingertips and the path are in sight.
+const PLAN_VIEW: [f64; 6] = [0.52, -0.02, 0.0, 0.3, 210.0, -30.0];
+
+/// Frame size of the plan test: the mean path is 1.5 px wide there (3 px at 720 rows).
+const PW: usize = 640;
+const PH: usize = 360;
+
+/// Whether some pixel within `reach` of (c, r) of a `PW`×`PH` image satisfies `pred`.
+fn near(rgb: &[u8], (c, r): (usize, usize), reach: usize, pred: impl Fn(&[u8]) -> bool) -> bool {
+    (r.saturating_sub(reach)..=(r + reach).min(PH - 1)).any(|rr| {
+        (c.saturating_sub(reach)..=(c + reach).min(PW - 1))
+            .any(|cc| pred(&rgb[3 * (PW * rr + cc)..][..3]))
+    })
+}
+
+#[test]
+fn a_skill_plan_becomes_a_video_of_its_duration_with_the_tcp_on_its_mean_path() {
+    let dir = tempfile::tempdir().unwrap();
+    let skill_path = dir.path().join("cshape.json");
+    let lasa = Path::new(env!("MIMIC_DATA_DIR")).join("lasa/CShape.csv");
+    let out = mimic(&[
+        "learn",
+        "--format",
+        "lasa",
+        lasa.to_str().unwrap(),
+        "-o",
+        skill_path.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&skill_path).unwrap();
+    let skill = mimic_promp::skill::SkillFile::from_json_str_named(&text, "cshape").unwrap();
+    let promp = skill.to_promp().unwrap();
+    let view = PLAN_VIEW.map(|v| v.to_string()).join(",");
+    let render = |mp4: &Path, extra: &[&str]| {
+        let mut args = vec![
+            "--json",
+            "render",
+            skill_path.to_str().unwrap(),
+            "-o",
+            mp4.to_str().unwrap(),
+            "--width",
+            "640",
+            "--height",
+            "360",
+            "--view",
+            &view,
+        ];
+        args.extend_from_slice(extra);
+        let out = mimic(&args);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        json(&out)
+    };
+
+    // One frame per 1/30 s of the skill's duration, both ends; at --speed 2, of half of it.
+    let mp4 = dir.path().join("plan.mp4");
+    let report = render(&mp4, &[]);
+    let frames = (skill.duration_s * 30.0).floor() as u64 + 1;
+    assert_eq!(report["frames"], frames, "{report}");
+    assert_eq!(ffprobe(&mp4)["nb_read_frames"], frames.to_string());
+    let fast = dir.path().join("fast.mp4");
+    let report = render(&fast, &["--speed", "2"]);
+    assert_eq!(
+        report["frames"],
+        (skill.duration_s / 2.0 * 30.0).floor() as u64 + 1,
+        "{report}"
+    );
+
+    // In the frames, the TCP's red site is where the skill's mean puts the target at the
+    // frame's phase (the loop's phase clock over the run's ticks), and the mean path drawn in
+    // blue passes through the targets still ahead.
+    let camera = View {
+        lookat: [PLAN_VIEW[0], PLAN_VIEW[1], PLAN_VIEW[2]],
+        distance: PLAN_VIEW[3],
+        azimuth_deg: PLAN_VIEW[4],
+        elevation_deg: PLAN_VIEW[5],
+    };
+    let pixel = |z: f64| {
+        let mean = promp.mean_at(z);
+        free_camera_pixel(&camera, FOVY_DEG, PW, PH, [mean[0], mean[1], mean[2]])
+    };
+    let dt = 1e-3;
+    let ticks = mimic_daemon::plan::tick_count(skill.duration_s, dt);
+    let phase_at = |t: f64| {
+        let tick = (t / dt + 1e-9).floor() as u64;
+        if tick == 0 {
+            0.0
+        } else {
+            mimic_daemon::plan::promp_phase(mimic_daemon::plan::progress(tick - 1, ticks))
+        }
+    };
+    let red = |px: &[u8]| px[0] > 150 && px[1] < 90 && px[2] < 90;
+    let blue = |px: &[u8]| px[2] > 150 && px[0] < 110 && px[2] > px[1] + 40;
+    let (mut sites, mut ahead, mut ahead_blue) = (0, 0, 0);
+    for n in (0..frames as usize).step_by(10) {
+        let rgb = frame_sized(&mp4, n, PW, PH);
+        let t = n as f64 / 30.0;
+        let z = phase_at(t);
+        // The fingers hide the site in some frames; where it shows, it is at the target.
+        let reds: Vec<(f64, f64)> = (0..PW * PH)
+            .filter(|&i| red(&rgb[3 * i..][..3]))
+            .map(|i| ((i % PW) as f64 + 0.5, (i / PW) as f64 + 0.5))
+            .collect();
+        if !reds.is_empty() {
+            sites += 1;
+            let n_red = reds.len() as f64;
+            let (cx, cy) = reds
+                .iter()
+                .fold((0.0, 0.0), |(x, y), p| (x + p.0 / n_red, y + p.1 / n_red));
+            let (ex, ey) = pixel(z);
+            let off = (cx - (ex as f64 + 0.5)).hypot(cy - (ey as f64 + 0.5));
+            assert!(
+                off < 3.0,
+                "frame {n} (phase {z:.3}): the TCP's site at ({cx:.1},{cy:.1}), its target at ({ex},{ey})"
+            );
+        }
+        for k in 1..=4 {
+            let z_ahead = (z + 0.1 * f64::from(k)).min(1.0);
+            if z_ahead - z > 0.05 {
+                ahead += 1;
+                ahead_blue += usize::from(near(&rgb, pixel(z_ahead), 2, blue));
+            }
+        }
+    }
+    let checked = frames.div_ceil(10) as usize;
+    assert!(
+        sites * 2 >= checked,
+        "the TCP's site shows in only {sites} of {checked} frames"
+    );
+    assert!(
+        ahead_blue * 10 >= ahead * 8,
+        "the mean path at the targets ahead in only {ahead_blue} of {ahead}"
+    );
+}
+
+#[test]
+fn a_plan_the_daemon_would_refuse_and_plan_options_on_a_recording_are_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let skill_path = dir.path().join("angle.json");
+    let lasa = Path::new(env!("MIMIC_DATA_DIR")).join("lasa/Angle.csv");
+    let out = mimic(
+        &["learn", "--format", "lasa", lasa.to_str().unwrap(), "-o"]
+            .into_iter()
+            .chain([skill_path.to_str().unwrap()])
+            .collect::<Vec<_>>(),
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let mp4 = dir.path().join("x.mp4");
+    // A goal 2 m away leaves the workspace: refused as the daemon refuses the run, no video.
+    let out = mimic(&[
+        "render",
+        skill_path.to_str().unwrap(),
+        "-o",
+        mp4.to_str().unwrap(),
+        "--goal",
+        "2.5,0,0.3",
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("angle.json") && err.contains("the daemon would refuse the run"),
+        "{err}"
+    );
+    assert!(!mp4.exists());
+
+    let csv = dir.path().join("run.csv");
+    write_recording(&csv);
+    let out = mimic(&[
+        "render",
+        csv.to_str().unwrap(),
+        "-o",
+        mp4.to_str().unwrap(),
+        "--speed",
+        "2",
+    ]);
+    assert_ne!(out.status.code(), Some(0));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--speed") && err.contains("skill file"),
+        "{err}"
+    );
+    assert!(!mp4.exists());
 }

@@ -142,6 +142,22 @@ impl Planner {
         run: &mimic_shm_schema::RunParams,
         last: Option<&TelemetryMsg>,
     ) -> Result<PlannedRun, Refusal> {
+        self.plan_run_traced(run_id, name, skill, prepared, run, last, None)
+    }
+
+    /// [`Planner::plan_run`], also recording the joint command of every tick of the executing
+    /// phase into `trace` ([`feasibility::check_from_traced`]).
+    #[allow(clippy::too_many_arguments)]
+    pub fn plan_run_traced(
+        &mut self,
+        run_id: u64,
+        name: &str,
+        skill: &StoredSkill,
+        prepared: &Prepared,
+        run: &mimic_shm_schema::RunParams,
+        last: Option<&TelemetryMsg>,
+        trace: Option<&mut Vec<[f64; 7]>>,
+    ) -> Result<PlannedRun, Refusal> {
         let mut evaluator = Evaluator::empty();
         evaluator
             .configure(
@@ -164,8 +180,15 @@ impl Planner {
         );
         plan.reset_objects = run.flags & run_flags::RESET_OBJECTS != 0;
         let q_from = held_q(last);
-        let feasible =
-            feasibility::check_from(&self.m, &mut self.d, &self.arm, plan, &q_from, &self.opts)?;
+        let feasible = feasibility::check_from_traced(
+            &self.m,
+            &mut self.d,
+            &self.arm,
+            plan,
+            &q_from,
+            &self.opts,
+            trace,
+        )?;
         let duration_s = feasible.plan.plan().duration_s;
         let mut what = if run.sample == 1 {
             format!("sample seed {}", run.seed)
