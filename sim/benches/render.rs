@@ -1,6 +1,7 @@
 //! `cargo bench -p mimic-sim --bench render`: milliseconds per offscreen frame of the digits
 //! scene (render and read back), per size and quality, with and without depth and decor, and
-//! the one-off cost of making the renderer. Software Mesa uses every core it is given, so on a
+//! the one-off cost of making the renderer. The decor is a 10 s replay's: ink, band and mean
+//! path, about 2000 segments. Software Mesa uses every core it is given, so on a
 //! loaded machine the figures vary with the load; the frame counts are small on purpose.
 //!
 //! Environment: `MIMIC_BENCH_FRAMES` (default 60).
@@ -21,18 +22,36 @@ fn main() {
     d.reset_keyframe(&m, panda::HOME_KEY).expect("home");
     forward(&m, &mut d).expect("forward");
     let arm = panda::Arm::new(&m).expect("arm");
-    // A 0.3 m circle on the sheet: about a digit's length of path.
-    let circle: Vec<[f64; 3]> = (0..=2000)
-        .map(|k| {
-            let a = k as f64 / 2000.0 * std::f64::consts::TAU;
-            [0.5 + 0.05 * a.cos(), 0.05 * a.sin(), 0.0002]
+    // What a 10 s replay of a drawing shows: the ink, the two edges of the ±2σ band and the
+    // mean path, each 10 001 points (1 kHz) along 1 m of curve on the sheet (about 500 drawn
+    // segments each, 2000 in all).
+    let curve = |offset: f64, lift: f64| -> Vec<[f64; 3]> {
+        (0..=10_000)
+            .map(|k| {
+                let a = k as f64 / 10_000.0 * 2.0 * std::f64::consts::TAU;
+                let r = 0.08 + offset;
+                [
+                    0.5 + r * a.cos(),
+                    r * a.sin() * (0.5 * a).cos(),
+                    0.0002 + lift,
+                ]
+            })
+            .collect()
+    };
+    let paths = [
+        (curve(0.0, 0.0), 4.0, [0.05, 0.05, 0.1, 1.0]),
+        (curve(0.006, 0.001), 2.0, [0.55, 0.75, 1.0, 1.0]),
+        (curve(-0.006, 0.001), 2.0, [0.55, 0.75, 1.0, 1.0]),
+        (curve(0.0, 0.001), 3.0, [0.1, 0.35, 0.95, 1.0]),
+    ];
+    let decor: Vec<Decor> = paths
+        .iter()
+        .map(|(points, width_px, rgba)| Decor::Path {
+            points,
+            width_px: *width_px,
+            rgba: *rgba,
         })
         .collect();
-    let decor = [Decor::Path {
-        points: &circle,
-        width_px: 3.0,
-        rgba: [0.1, 0.35, 0.95, 1.0],
-    }];
     println!("frames per case: {frames}");
     for (w, h) in [(640, 480), (1280, 720)] {
         for quality in [Quality::Fast, Quality::Shadows] {

@@ -90,7 +90,7 @@ pub struct VideoReport {
     pub wall_s: f64,
     /// Frames rendered and encoded per second of wall time.
     pub frames_per_s: f64,
-    /// Decor geoms that did not fit the scene (0 unless a path is extremely long).
+    /// Decor spheres that did not fit the scene (paths always fit: they are drawn on the image).
     pub dropped_decor: usize,
 }
 

@@ -1,6 +1,6 @@
 //! Offscreen rendering of a model's scene through MuJoCo's own renderer (`mjv_*` builds the
 //! scene, `mjr_*` draws it) in a headless OpenGL context: colour images and depth in metres,
-//! with decor (paths, spheres) added to the scene.
+//! with decor added: spheres as scene geoms, paths drawn on the read-back image.
 //!
 //! ```no_run
 //! use mimic_sim::render::{Renderer, RenderSettings};
@@ -71,7 +71,7 @@ pub enum RenderError {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Quality {
     /// No shadows, no multisampling, no reflections: the speed of video replays
-    /// (6.6 ms per 640×480 frame in software Mesa here).
+    /// (11 ms per 640×480 frame, 22 ms per 1280×720 in software Mesa here).
     #[default]
     Fast,
     /// Shadows (1024² map) and reflections, no multisampling (about 6× the cost of `Fast`).
@@ -272,7 +272,7 @@ impl std::fmt::Debug for Renderer {
     }
 }
 
-/// Geoms reserved in the scene for decor, beyond the model's own.
+/// Geoms reserved in the scene for decor spheres, beyond the model's own.
 pub const DECOR_CAPACITY: usize = 20_000;
 
 fn mujoco_error() -> Result<(), RenderError> {
@@ -551,7 +551,7 @@ impl Renderer {
         f64::from(self.scn.camera[0].frustum_far)
     }
 
-    /// How many decor geoms of the last frame did not fit the scene's [`DECOR_CAPACITY`].
+    /// How many decor spheres of the last frame did not fit the scene's [`DECOR_CAPACITY`].
     pub fn dropped_decor(&self) -> usize {
         self.dropped_decor
     }
