@@ -103,15 +103,25 @@ fn a_take_becomes_a_recording_with_a_json_summary() {
         assert_eq!(line["landmarks"].as_array().unwrap().len(), 21);
         // Registered into the depth image: the hand is in the 640×480 colour image, so on the
         // plane at 0.6 m its depth pixels lie in the colour image's footprint at half the focal
-        // length, shifted by the 2.5 cm baseline (300 px · 0.025 m / 0.6 m = 12.5 px).
-        for px in line["image"].as_array().unwrap() {
-            let (u, v) = (px[0].as_f64().unwrap(), px[1].as_f64().unwrap());
-            let shift = 300.0 * 0.025 / 0.6;
-            assert!(
-                (-0.5 - shift..319.5 - shift).contains(&u) && (-0.5..239.5).contains(&v),
-                "depth pixel {u},{v} outside the colour image's footprint"
-            );
-        }
+        // length, shifted by the 2.5 cm baseline (300 px · 0.025 m / 0.6 m = 12.5 px). Single
+        // landmarks may lie past the photo's edge (the model places the whole hand); their
+        // centre does not.
+        let pixels: Vec<[f64; 2]> = line["image"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| [p[0].as_f64().unwrap(), p[1].as_f64().unwrap()])
+            .collect();
+        assert_eq!(pixels.len(), 21);
+        let (u, v) = (
+            pixels.iter().map(|p| p[0]).sum::<f64>() / 21.0,
+            pixels.iter().map(|p| p[1]).sum::<f64>() / 21.0,
+        );
+        let shift = 300.0 * 0.025 / 0.6;
+        assert!(
+            (-0.5 - shift..319.5 - shift).contains(&u) && (-0.5..239.5).contains(&v),
+            "the hand's centre {u},{v} is outside the colour image's footprint"
+        );
     }
     assert!(rec.join("table.json").is_file());
     assert!(rec.join("camera.json").is_file());

@@ -10,8 +10,10 @@ use std::time::{Duration, Instant};
 
 use mimic_learn::io::{depth_path, read_table, CameraFile, FrameLine, TablePoint, TableSpec};
 
+use crate::image::RgbImage;
 use crate::input::{Frame, FrameSource};
 use crate::models::HandModels;
+use crate::register::Rig;
 use crate::tracker::{StageTimes, Tracker, TrackerConfig};
 use crate::TrackError;
 
@@ -47,16 +49,18 @@ pub struct Summary {
     pub dropped: Vec<String>,
 }
 
-/// Per-stage time per frame (ms). Decoding runs on its own thread, overlapping the rest.
+/// Per-stage time per frame (ms). Decoding and the depth work run on their own thread,
+/// overlapping tracking.
 #[derive(Debug, Clone, Copy, serde::Serialize)]
 pub struct StageMs {
-    /// Decoding colour and depth images (its own thread).
+    /// Decoding colour and depth images, writing the depth frame and seeing the depth from the
+    /// colour camera (its own thread).
     pub decode: f64,
     /// Palm detection, averaged over all frames.
     pub palm: f64,
     /// Landmark model, averaged over all frames.
     pub landmark: f64,
-    /// Registration and writing.
+    /// Registering the landmark pixels into the depth image and writing the keypoints.
     pub register_write: f64,
 }
 
@@ -119,7 +123,15 @@ pub fn write_recording(
     }
 }
 
-type Decoded = Result<Frame, TrackError>;
+/// A frame as the tracking thread receives it: decoded, its depth already in the recording,
+/// and its depth seen from the colour camera ([`crate::register::Rig::depth_in_colour`]).
+struct Prepared {
+    colour: RgbImage,
+    z_colour: Vec<f32>,
+    t: f64,
+}
+
+type Decoded = Result<Prepared, TrackError>;
 
 #[allow(clippy::too_many_arguments)]
 fn write_into(
@@ -143,27 +155,29 @@ fn write_into(
     let mut register_write = Duration::ZERO;
     let mut table_pixels = None;
     let decode_time = std::thread::scope(|scope| -> Result<Duration, TrackError> {
-        // Decoding overlaps tracking (which is sequential: each ROI comes from the last frame).
+        // Tracking is sequential (each ROI comes from the last frame's landmarks), so everything
+        // that does not need the landmarks runs beside it on its own thread: decoding, writing
+        // the depth frame into the recording, and seeing the depth from the colour camera.
         let (tx, rx) = mpsc::sync_channel::<Decoded>(4);
         let decoder = scope.spawn(move || {
             let mut spent = Duration::ZERO;
             let mut frames = source.frames();
-            loop {
+            for i in 0.. {
                 let t0 = Instant::now();
                 let Some(frame) = frames.next() else { break };
+                let prepared = frame.and_then(|frame| prepare(frame, &rig, work, i));
                 spent += t0.elapsed();
-                let failed = frame.is_err();
-                if tx.send(frame).is_err() || failed {
+                let failed = prepared.is_err();
+                if tx.send(prepared).is_err() || failed {
                     break;
                 }
             }
             spent
         });
         for i in 0..n {
-            let Frame {
+            let Prepared {
                 colour,
-                depth,
-                depth_png,
+                z_colour: z,
                 t,
             } = rx.recv().map_err(|_| TrackError::Frame {
                 path: source.path().to_path_buf(),
@@ -172,19 +186,6 @@ fn write_into(
             })??;
             let hand = tracker.update(models, &colour)?;
             let t0 = Instant::now();
-            let target = depth_path(work, i);
-            match &depth_png {
-                Some(png) => std::fs::copy(png, &target).map(|_| ()),
-                None => std::fs::write(&target, depth.encode_png()),
-            }
-            .map_err(|e| io_err(&target, e))?;
-            let needs_z =
-                hand.is_some() || (i == 0 && matches!(table, TableSource::ColourPixels(_)));
-            let z = if needs_z {
-                rig.depth_in_colour(&depth)
-            } else {
-                Vec::new()
-            };
             if i == 0 {
                 if let TableSource::ColourPixels(px) = table {
                     let colour_px = px.map(|p| [p[0] as f32, p[1] as f32]);
@@ -278,6 +279,22 @@ fn write_into(
         palm_runs: times.palm_runs,
         landmark_runs: times.landmark_runs,
         dropped,
+    })
+}
+
+/// The tracking-independent work on frame `i`: its depth PNG into the recording (copied when the
+/// input has one), and the depth seen from the colour camera.
+fn prepare(frame: Frame, rig: &Rig, work: &Path, i: usize) -> Result<Prepared, TrackError> {
+    let target = depth_path(work, i);
+    match &frame.depth_png {
+        Some(png) => std::fs::copy(png, &target).map(|_| ()),
+        None => std::fs::write(&target, frame.depth.encode_png()),
+    }
+    .map_err(|e| io_err(&target, e))?;
+    Ok(Prepared {
+        z_colour: rig.depth_in_colour(&frame.depth),
+        colour: frame.colour,
+        t: frame.t,
     })
 }
 
