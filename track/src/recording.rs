@@ -1,6 +1,12 @@
 //! A tracked frame folder written as a recording (`learn/README.md`): keypoints.jsonl with the
 //! world landmarks and their depth-image pixels, depth/NNNNNN.png, camera.json, table.json.
 //!
+//! Each frame's joints are fused with its depth image ([`crate::fusion`]) and One-Euro filtered
+//! ([`crate::filter`]); the result is written as `landmarks_camera`, which `mimic learn` takes
+//! as the joints in the camera frame. The estimator's own `landmarks` and `image` stay in the
+//! line; a frame the fusion cannot fit has only those, and `mimic learn` places it by its depth
+//! offset.
+//!
 //! Everything is written into `<out>.incomplete/` and renamed to `<out>` only when every frame
 //! is done, so a failed run never leaves something that looks like a complete recording.
 
@@ -8,9 +14,13 @@ use std::path::{Path, PathBuf};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
+use glam::{DVec2, DVec3};
 use mimic_learn::camera::DepthImage;
+use mimic_learn::hand::N_KEYPOINTS;
 use mimic_learn::io::{depth_path, read_table, CameraFile, FrameLine, TablePoint, TableSpec};
 
+use crate::filter::{KeypointFilter, OneEuroConfig};
+use crate::fusion::{fuse, FusionConfig};
 use crate::image::RgbImage;
 use crate::input::FrameFolder;
 use crate::models::HandModels;
@@ -28,6 +38,35 @@ pub enum TableSource {
     None,
 }
 
+/// How a frame folder becomes a recording.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct RecordingConfig {
+    /// Hand tracking.
+    pub tracker: TrackerConfig,
+    /// Depth fusion; `None` writes the estimator's landmarks only (placed by `mimic learn`'s
+    /// depth offset).
+    pub fusion: Option<FusionConfig>,
+    /// One-Euro filter over the fused joints; `None` leaves them unfiltered.
+    pub filter: Option<OneEuroConfig>,
+}
+
+impl RecordingConfig {
+    /// Fusion and filtering at their defaults.
+    pub fn fused(tracker: TrackerConfig) -> Self {
+        RecordingConfig {
+            tracker,
+            fusion: Some(FusionConfig::default()),
+            filter: Some(OneEuroConfig::default()),
+        }
+    }
+}
+
+impl From<TrackerConfig> for RecordingConfig {
+    fn from(tracker: TrackerConfig) -> Self {
+        RecordingConfig::fused(tracker)
+    }
+}
+
 /// What a run did.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct Summary {
@@ -37,6 +76,11 @@ pub struct Summary {
     pub frames: usize,
     /// Frames with a hand.
     pub frames_with_hand: usize,
+    /// Frames with a hand whose joints were fused with depth.
+    pub frames_fused: usize,
+    /// Median scale of the fitted hand relative to the estimator's average hand (0 without
+    /// fused frames).
+    pub hand_scale: f64,
     /// Frames per second over the whole run (decoding to writing).
     pub frames_per_second: f64,
     /// Milliseconds per frame of each stage.
@@ -82,11 +126,18 @@ pub fn incomplete_dir(out: &Path) -> PathBuf {
 pub fn write_recording(
     folder: &FrameFolder,
     models: &HandModels,
-    config: TrackerConfig,
+    config: impl Into<RecordingConfig>,
     table: &TableSource,
     out: &Path,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<Summary, TrackError> {
+    let config = config.into();
+    if let Some(filter) = &config.filter {
+        filter.validate().map_err(|reason| TrackError::File {
+            path: out.to_path_buf(),
+            reason: format!("One-Euro filter: {reason}"),
+        })?;
+    }
     if out.exists() {
         return Err(TrackError::File {
             path: out.to_path_buf(),
@@ -125,7 +176,7 @@ type Decoded = Result<(RgbImage, DepthImage), TrackError>;
 fn write_into(
     folder: &FrameFolder,
     models: &HandModels,
-    config: TrackerConfig,
+    config: RecordingConfig,
     table: &TableSource,
     table_spec: Option<TableSpec>,
     work: &Path,
@@ -137,7 +188,9 @@ fn write_into(
     std::fs::create_dir_all(&depth_dir).map_err(|e| io_err(&depth_dir, e))?;
     let n = folder.len();
     let rig = folder.rig;
-    let mut tracker = Tracker::new(config);
+    let mut tracker = Tracker::new(config.tracker);
+    let mut filter = config.filter.map(KeypointFilter::<N_KEYPOINTS>::new);
+    let mut scales = Vec::new();
     let mut lines = Vec::with_capacity(n);
     let mut with_hand = 0;
     let mut register_write = Duration::ZERO;
@@ -186,21 +239,49 @@ fn write_into(
                 Some(found) => {
                     with_hand += 1;
                     let image = rig.colour_to_depth_pixels(&found.pixels, &z);
+                    let world = found
+                        .world
+                        .map(|p| DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64));
+                    let fused = config.fusion.and_then(|fusion| {
+                        let mut pixels = [DVec2::NAN; N_KEYPOINTS];
+                        for (p, q) in pixels.iter_mut().zip(&image) {
+                            *p = DVec2::from_array(*q);
+                        }
+                        fuse(&world, &pixels, &depth, &rig.depth, &fusion)
+                    });
+                    if let Some(f) = &fused {
+                        scales.push(f.similarity.scale);
+                    }
+                    let camera = match (fused, filter.as_mut()) {
+                        (Some(f), Some(filter)) => Some(filter.update(t, &f.points)),
+                        (Some(f), None) => Some(f.points),
+                        (None, filter) => {
+                            if let Some(filter) = filter {
+                                filter.gap();
+                            }
+                            None
+                        }
+                    };
                     FrameLine {
                         t,
                         hand: Some(found.handedness()),
-                        landmarks: Some(found.world.iter().map(|p| p.map(|v| v as f64)).collect()),
+                        landmarks: Some(world.iter().map(|p| p.to_array()).collect()),
                         image: Some(image),
+                        landmarks_camera: camera.map(|c| c.iter().map(|p| p.to_array()).collect()),
+                    }
+                }
+                None => {
+                    if let Some(filter) = filter.as_mut() {
+                        filter.gap();
+                    }
+                    FrameLine {
+                        t,
+                        hand: None,
+                        landmarks: None,
+                        image: None,
                         landmarks_camera: None,
                     }
                 }
-                None => FrameLine {
-                    t,
-                    hand: None,
-                    landmarks: None,
-                    image: None,
-                    landmarks_camera: None,
-                },
             };
             lines.push(serde_json::to_string(&line).map_err(|e| TrackError::File {
                 path: work.to_path_buf(),
@@ -218,6 +299,9 @@ fn write_into(
             reason: format!("no hand found in any of its {n} frames (nothing written)"),
         });
     }
+    let frames_fused = scales.len();
+    scales.sort_by(f64::total_cmp);
+    let hand_scale = scales.get(frames_fused / 2).copied().unwrap_or(0.0);
     let write = |name: &str, text: String| -> Result<(), TrackError> {
         let path = work.join(name);
         std::fs::write(&path, text).map_err(|e| io_err(&path, e))
@@ -249,6 +333,12 @@ fn write_into(
             "fps": folder.fps,
             "frames": n,
             "frames_with_hand": with_hand,
+            "frames_fused": frames_fused,
+            "hand_scale": hand_scale,
+            "fusion": config.fusion.is_some(),
+            "one_euro": config.filter.map(|f| serde_json::json!({
+                "min_cutoff_hz": f.min_cutoff_hz, "beta": f.beta, "d_cutoff_hz": f.d_cutoff_hz,
+            })),
         })),
     )?;
     let times: StageTimes = tracker.times;
@@ -257,6 +347,8 @@ fn write_into(
         output: out.to_path_buf(),
         frames: n,
         frames_with_hand: with_hand,
+        frames_fused,
+        hand_scale,
         frames_per_second: n as f64 / start.elapsed().as_secs_f64(),
         ms_per_frame: StageMs {
             decode: per(decode_time),
