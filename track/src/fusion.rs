@@ -6,8 +6,10 @@
 //! skin-to-joint distance further along its viewing ray. The world-landmark hand is fitted to
 //! those points by a robust similarity ([`crate::similarity::robust_similarity`]): the scale
 //! corrects the average hand to this one, outliers (a fingertip window that reads the
-//! background, a joint occluded by another finger) drop out. Inliers keep their measured
-//! position; occluded and outlier keypoints come from the fitted hand.
+//! background, a joint occluded by another finger) drop out. Each keypoint is the blend of its
+//! measurement and the fitted hand by the measurement's robust weight: a joint on the fit keeps
+//! its measured position, occluded and outlier keypoints come from the fitted hand, and one near
+//! the outlier threshold moves smoothly between the two instead of jumping from frame to frame.
 
 use glam::{DVec2, DVec3};
 use mimic_learn::camera::{DepthImage, Intrinsics, DEFAULT_SURFACE_TO_JOINT_M};
@@ -33,9 +35,10 @@ impl Default for FusionConfig {
             window_radius: 1,
             surface_to_joint_m: DEFAULT_SURFACE_TO_JOINT_M,
             fit: RobustOptions {
-                // A joint within 1.5 cm of the fitted hand: the estimator's pose errors on real
-                // hands are around a centimetre; a background or occluder reading is far beyond.
-                inlier_m: 0.015,
+                // Tukey's cutoff at 4.7σ of the estimator's joint error (σ ≈ 8.5 mm): joints
+                // that disagree with the average-shaped hand by a centimetre or two still count
+                // (a real thumb is not the average thumb); a background reading does not.
+                inlier_m: 0.04,
                 // Adult hands span about 0.7–1.4× the estimator's average hand.
                 scale_range: (0.6, 1.6),
                 // Six joints fix a hand's scale and pose with some redundancy.
@@ -53,8 +56,8 @@ pub struct FusedHand {
     pub points: [DVec3; N_KEYPOINTS],
     /// The fitted world-landmark → camera similarity.
     pub similarity: Similarity,
-    /// Keypoints whose measured position was kept (the others come from the fit).
-    pub measured: [bool; N_KEYPOINTS],
+    /// Weight of each keypoint's measurement in its position (0: from the fit alone).
+    pub measured: [f64; N_KEYPOINTS],
 }
 
 /// Fuses one frame: `world` are the estimator's world landmarks, `pixels` their registered
@@ -82,12 +85,10 @@ pub fn fuse(
     }
     let fit = robust_similarity(&src, &dst, &config.fit)?;
     let mut points = world.map(|p| fit.similarity.apply(p));
-    let mut measured = [false; N_KEYPOINTS];
-    for ((&k, joint), inlier) in index.iter().zip(&dst).zip(&fit.inliers) {
-        if *inlier {
-            points[k] = *joint;
-            measured[k] = true;
-        }
+    let mut measured = [0.0; N_KEYPOINTS];
+    for ((&k, joint), &w) in index.iter().zip(&dst).zip(&fit.weights) {
+        points[k] = points[k].lerp(*joint, w);
+        measured[k] = w;
     }
     Some(FusedHand {
         points,
@@ -181,7 +182,8 @@ mod tests {
             // Millimetre depth quantisation bounds the error of measured and fitted joints.
             assert!(err < 1.5e-3, "keypoint {k}: {err} m");
             let from_fit = hidden.contains(&k) || background.contains(&k);
-            assert_eq!(fused.measured[k], !from_fit, "keypoint {k}");
+            assert_eq!(fused.measured[k] > 0.9, !from_fit, "keypoint {k}");
+            assert_eq!(fused.measured[k] == 0.0, from_fit, "keypoint {k}");
         }
         // The hidden and background keypoints are exactly the fitted hand's.
         for k in hidden.iter().chain(&background) {

@@ -29,21 +29,31 @@ const MIN_SPREAD_M2: f64 = 1e-12;
 /// The least-squares similarity mapping `src[i]` onto `dst[i]` (Umeyama 1991, eqs 40–42);
 /// `None` for fewer than three pairs or a degenerate (coincident or collinear) source.
 pub fn umeyama(src: &[DVec3], dst: &[DVec3]) -> Option<Similarity> {
+    weighted_umeyama(src, dst, &vec![1.0; src.len()])
+}
+
+/// [`umeyama`] with a non-negative weight per pair (the weighted means and covariance);
+/// `None` also when fewer than three pairs have weight.
+pub fn weighted_umeyama(src: &[DVec3], dst: &[DVec3], weights: &[f64]) -> Option<Similarity> {
     let n = src.len();
-    if n < 3 || dst.len() != n {
+    if n < 3 || dst.len() != n || weights.len() != n {
         return None;
     }
-    let inv = 1.0 / n as f64;
-    let mu_s = src.iter().copied().sum::<DVec3>() * inv;
-    let mu_d = dst.iter().copied().sum::<DVec3>() * inv;
+    if weights.iter().filter(|&&w| w > 0.0).count() < 3 {
+        return None;
+    }
+    let total: f64 = weights.iter().sum();
+    let inv = 1.0 / total;
+    let mean = |v: &[DVec3]| v.iter().zip(weights).map(|(p, w)| *p * *w).sum::<DVec3>() * inv;
+    let (mu_s, mu_d) = (mean(src), mean(dst));
     let mut sigma = Matrix3::<f64>::zeros();
     let mut spread = 0.0;
-    for (s, d) in src.iter().zip(dst) {
+    for ((s, d), w) in src.iter().zip(dst).zip(weights) {
         let (s, d) = (*s - mu_s, *d - mu_d);
-        spread += s.length_squared();
+        spread += w * s.length_squared();
         for r in 0..3 {
             for c in 0..3 {
-                sigma[(r, c)] += d[r] * s[c];
+                sigma[(r, c)] += w * d[r] * s[c];
             }
         }
     }
@@ -101,13 +111,34 @@ pub struct RobustOptions {
     pub refine_rounds: usize,
 }
 
-/// A robust fit: the similarity and which pairs it explains.
+/// A robust fit: the similarity and how much each pair counts in it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RobustFit {
-    /// The least-squares similarity over the inliers.
+    /// The weighted least-squares similarity.
     pub similarity: Similarity,
     /// `inliers[i]`: pair `i` lies within `inlier_m` of the fit.
     pub inliers: Vec<bool>,
+    /// Tukey biweight of each pair's residual (1 on the fit, falling smoothly to 0 at
+    /// `inlier_m`): a pair near the threshold counts a little rather than all or nothing, so
+    /// the fit does not jump when it crosses.
+    pub weights: Vec<f64>,
+}
+
+/// Tukey's biweight of residual `r` with cutoff `c`.
+fn tukey(r: f64, c: f64) -> f64 {
+    let u = r / c;
+    if u < 1.0 {
+        (1.0 - u * u).powi(2)
+    } else {
+        0.0
+    }
+}
+
+fn weights_of(sim: &Similarity, src: &[DVec3], dst: &[DVec3], c: f64) -> Vec<f64> {
+    src.iter()
+        .zip(dst)
+        .map(|(s, d)| tukey((sim.apply(*s) - *d).length(), c))
+        .collect()
 }
 
 /// Truncated squared residual (MSAC): inliers count by how well they fit, outliers a constant.
@@ -125,21 +156,11 @@ fn inliers_of(sim: &Similarity, src: &[DVec3], dst: &[DVec3], t: f64) -> Vec<boo
         .collect()
 }
 
-fn fit_subset(src: &[DVec3], dst: &[DVec3], keep: &[bool]) -> Option<Similarity> {
-    let (s, d): (Vec<DVec3>, Vec<DVec3>) = src
-        .iter()
-        .zip(dst)
-        .zip(keep)
-        .filter(|(_, &k)| k)
-        .map(|((s, d), _)| (*s, *d))
-        .unzip();
-    umeyama(&s, &d)
-}
-
 /// The similarity that maps most of `src` onto `dst` within `inlier_m`: every triple is a
 /// hypothesis (at most C(n, 3); 1330 for a hand's 21 points), scored by the truncated squared
-/// residual; the best is refitted on its inliers `refine_rounds` times. `None` when no
-/// hypothesis reaches `min_inliers`.
+/// residual; the best is refined by `refine_rounds` rounds of iteratively reweighted least
+/// squares with Tukey's biweight (cutoff `inlier_m`). `None` when the fit keeps fewer than
+/// `min_inliers` inliers.
 pub fn robust_similarity(src: &[DVec3], dst: &[DVec3], opts: &RobustOptions) -> Option<RobustFit> {
     let n = src.len();
     if n < 3 || dst.len() != n || n < opts.min_inliers {
@@ -166,25 +187,19 @@ pub fn robust_similarity(src: &[DVec3], dst: &[DVec3], opts: &RobustOptions) -> 
         }
     }
     let (_, mut sim) = best?;
-    let mut inliers = inliers_of(&sim, src, dst, opts.inlier_m);
+    let mut weights = weights_of(&sim, src, dst, opts.inlier_m);
     for _ in 0..opts.refine_rounds {
-        if inliers.iter().filter(|&&k| k).count() < opts.min_inliers.max(3) {
-            return None;
-        }
-        let Some(refit) = fit_subset(src, dst, &inliers) else {
+        let Some(refit) = weighted_umeyama(src, dst, &weights) else {
             break;
         };
-        let next = inliers_of(&refit, src, dst, opts.inlier_m);
-        let same = next == inliers;
         sim = refit;
-        inliers = next;
-        if same {
-            break;
-        }
+        weights = weights_of(&sim, src, dst, opts.inlier_m);
     }
+    let inliers = inliers_of(&sim, src, dst, opts.inlier_m);
     (inliers.iter().filter(|&&k| k).count() >= opts.min_inliers.max(3)).then_some(RobustFit {
         similarity: sim,
         inliers,
+        weights,
     })
 }
 
