@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use mimic_track::input::{self, BagTopics};
 use mimic_track::models::{self, HandModels};
-use mimic_track::recording::{write_recording, TableSource};
+use mimic_track::recording::{write_recording, RecordingConfig, TableSource};
 use mimic_track::tracker::{HandChoice, TrackerConfig};
 
 use crate::exit::{Exit, UNAVAILABLE};
@@ -41,6 +41,10 @@ track/src/input/rig_file.rs).\n\
 The colour and depth frame counts must match. The landmark pixels are registered from the colour into the depth \
 image through both intrinsics and the extrinsic.\n\n\
 The models are provisioned once by `./x models` into models/; nothing downloads at run time. \
+Depth fusion (on by default): each frame's world landmarks are fitted to the depth readings at \
+their pixels with a robust similarity transform (rotation, translation, scale), hidden or \
+outlying joints are taken from the fitted hand, and the joints are One-Euro filtered; they are \
+written as landmarks_camera, which `mimic learn` uses as they are (--no-fusion, --no-filter). \
 Frames without the hand are written as gaps (\"hand\": null). The recording is written to \
 OUT.incomplete/ and renamed to OUT when every frame is done.",
     after_help = "Examples:\n  mimic track take_01 -o rec/demo_00 --table-pixels '320,460;320,240;520,300'\n  \
@@ -77,6 +81,13 @@ pub struct Args {
     /// Detect the palm in every frame instead of tracking from the previous frame.
     #[arg(long)]
     pub static_mode: bool,
+    /// Write the estimator's landmarks only, without fitting them to the depth readings
+    /// (`mimic learn` then places the hand by its median depth offset).
+    #[arg(long)]
+    pub no_fusion: bool,
+    /// Leave the fused joints unfiltered (no One-Euro filter).
+    #[arg(long)]
+    pub no_filter: bool,
 }
 
 /// Parses `u,v;u,v;u,v`.
@@ -118,7 +129,7 @@ pub fn run(args: &Args, global: &Global) -> anyhow::Result<()> {
         },
     )?;
     let models = HandModels::load(&args.models.clone().unwrap_or_else(models::default_dir))?;
-    let config = TrackerConfig {
+    let tracker = TrackerConfig {
         hand: match args.hand {
             Hand::Right => HandChoice::Right,
             Hand::Left => HandChoice::Left,
@@ -126,6 +137,14 @@ pub fn run(args: &Args, global: &Global) -> anyhow::Result<()> {
         },
         static_mode: args.static_mode,
         ..TrackerConfig::default()
+    };
+    let defaults = RecordingConfig::fused(tracker);
+    let config = RecordingConfig {
+        tracker,
+        fusion: defaults.fusion.filter(|_| !args.no_fusion),
+        filter: defaults
+            .filter
+            .filter(|_| !args.no_filter && !args.no_fusion),
     };
     let bar = ProgressBar::new(source.len() as u64);
     if global.json || !std::io::stderr().is_terminal() {
