@@ -339,7 +339,8 @@ fn a_rendered_hand_drawing_an_s_is_tracked_and_learned_within_the_accuracy_goal(
             "estimator only",
             RecordingConfig {
                 tracker,
-                ..RecordingConfig::default()
+                fusion: None,
+                filter: None,
             },
         ),
         (
