@@ -3,12 +3,17 @@
 //! own thread, palm detection on the first frame and when the hand changes, landmarks on every
 //! frame, registration and writing.
 //!
+//! The baseline, measured in the same run: the landmark model alone, back to back on one thread
+//! (tracking is sequential, so one landmark inference per frame bounds the frame rate). The
+//! ratio says how close the whole pipeline comes to that bound.
+//!
 //! `cargo bench -p mimic-track --bench frames` (models from `./x models`).
 
 use std::path::PathBuf;
 
 use mimic_learn::camera::DepthImage;
 use mimic_track::input::FrameFolder;
+use mimic_track::landmark::LANDMARK_INPUT;
 use mimic_track::models::{default_dir, HandModels};
 use mimic_track::recording::{write_recording, TableSource};
 use mimic_track::tracker::TrackerConfig;
@@ -42,7 +47,14 @@ fn main() {
         }
     }
     let folder = FrameFolder::open(&input).unwrap_or_else(|e| panic!("{e}"));
+    let frames = 2 * FRAMES_PER_PHOTO;
+    let crop = vec![0.5f32; LANDMARK_INPUT * LANDMARK_INPUT * 3];
     for round in 0..2 {
+        let t0 = std::time::Instant::now();
+        for _ in 0..frames {
+            models.landmark.run(&crop).unwrap_or_else(|e| panic!("{e}"));
+        }
+        let landmark_only_ms = t0.elapsed().as_secs_f64() * 1e3 / frames as f64;
         let out = tmp.path().join(format!("rec_{round}"));
         let s = write_recording(
             &folder,
@@ -54,9 +66,15 @@ fn main() {
         )
         .unwrap_or_else(|e| panic!("{e}"));
         println!(
-            "track/frames round {round}: {} frames, {:.1} frames/s; ms per frame: decode {:.2} (own thread), palm {:.2} ({} runs), landmarks {:.2} ({} runs), register+write {:.2}",
+            "track/frames round {round}: {} frames, {:.1} frames/s; ms per frame: decode+depth {:.2} (own thread), palm {:.2} ({} runs), landmarks {:.2} ({} runs), register+fuse+write {:.2}",
             s.frames, s.frames_per_second, s.ms_per_frame.decode, s.ms_per_frame.palm, s.palm_runs,
             s.ms_per_frame.landmark, s.landmark_runs, s.ms_per_frame.register_write
+        );
+        let pipeline_ms = 1e3 / s.frames_per_second;
+        println!(
+            "track/frames round {round}: baseline landmark model alone {landmark_only_ms:.2} ms/frame ({:.1} frames/s); pipeline/baseline frame time {:.2}",
+            1e3 / landmark_only_ms,
+            pipeline_ms / landmark_only_ms
         );
     }
 }
