@@ -40,6 +40,27 @@ fn assert_drew(d: &serde_json::Value) {
     assert!(num(d, "pen_turn_rad").abs() <= std::f64::consts::PI, "{d}");
 }
 
+/// After 3, the wrist as the drawing left it cannot carry the lifted pen straight to the start
+/// of 5 (joint 5 meets its limit on the way); the demo turns the wrist back to tool-down and
+/// goes on, instead of ending with the refusal.
+#[test]
+fn digits_whose_transit_needs_the_wrist_turned_back_are_all_drawn() {
+    let daemon = Daemon::spawn("digits", "digits_transit");
+    let out = tempfile::tempdir().expect("temp dir");
+    let res = demo_digits(
+        &daemon,
+        out.path(),
+        // The default 10 demonstrations: with 4 the learned 3 ends elsewhere and the move passes.
+        &["--digits", "2,3,5", "--sweep", "6:6", "--no-video"],
+    );
+    let v = json(&res);
+    let digits = v["digits"].as_array().expect("digits array");
+    assert_eq!(digits.len(), 3, "{v}");
+    for d in digits {
+        assert_drew(d);
+    }
+}
+
 #[test]
 fn demo_digits_draws_every_digit_on_a_spawned_daemon() {
     let daemon = Daemon::spawn("digits", "digits");

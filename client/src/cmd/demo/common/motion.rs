@@ -182,9 +182,19 @@ pub fn send_when_ready<T>(
     }
 }
 
-/// A straight-line move to `pose` (x, y, z[, qw, qx, qy, qz]), waited for.
+/// A straight-line move to `pose` (x, y, z[, qw, qx, qy, qz]) in the daemon's default time,
+/// waited for.
 pub fn move_to(client: &mut DaemonClient, pose: &[f64]) -> anyhow::Result<RunResult> {
-    let ack = send_when_ready(|| client.move_to(pose, 0.0))
+    move_to_in(client, pose, 0.0)
+}
+
+/// [`move_to`] taking `duration_s` seconds (0: the daemon's default).
+pub fn move_to_in(
+    client: &mut DaemonClient,
+    pose: &[f64],
+    duration_s: f64,
+) -> anyhow::Result<RunResult> {
+    let ack = send_when_ready(|| client.move_to(pose, duration_s))
         .with_context(|| format!("linear move to {pose:.3?}"))?;
     let (r, _) = wait_collect(client, None, ack.run_id, MOTION_TIMEOUT, None)
         .with_context(|| format!("linear move to {pose:.3?}"))?;

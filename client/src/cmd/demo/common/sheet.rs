@@ -162,8 +162,9 @@ pub fn draw_one(
     let q_ref = s.learned.skill.reference_orientation();
     let start = motion::start_pose(&s.learned.promp, &q_ref, off);
     let here = stream.latest()?.tcp_actual;
-    motion::move_to(client, &[here[0], here[1], here[2].max(start[2] + LIFT_M)])?;
-    motion::move_to(client, &[start[0], start[1], start[2] + LIFT_M])?;
+    let lifted = [here[0], here[1], here[2].max(start[2] + LIFT_M)];
+    motion::move_to(client, &lifted)?;
+    transit(client, lifted, [start[0], start[1], start[2] + LIFT_M])?;
     let (pen, ack) = start_held(client, s, off)?;
     row.pen_turn_rad = Some(pen.turn_rad);
     let target = TargetPath {
@@ -189,6 +190,47 @@ pub fn draw_one(
     let end = ex.result.final_tcp;
     motion::move_to(client, &[end[0], end[1], end[2] + LIFT_M])?;
     Ok(ex.samples)
+}
+
+/// Time for turning the wrist back to tool-down in place: up to half a turn of a wrist joint
+/// within the speed limit the daemon applies (2.35 rad/s) on a minimum-jerk profile, which peaks
+/// at 1.875× its mean speed (2.5 s), with a margin.
+const WRIST_TURN_S: f64 = 3.0;
+
+/// The straight move from `lifted` to `above_start`, the pen lifted. It keeps the wrist as the
+/// last drawing left it; when that wrist cannot make the move (a joint limit on the way, which
+/// some orders of digits meet), the wrist first turns back to the tool-down home orientation
+/// where it is, and the move is made from there.
+fn transit(
+    client: &mut DaemonClient,
+    lifted: [f64; 3],
+    above_start: [f64; 3],
+) -> anyhow::Result<()> {
+    let Err(e) = motion::move_to(client, &above_start) else {
+        return Ok(());
+    };
+    let infeasible = e.chain().any(|c| {
+        matches!(
+            c.downcast_ref::<ClientError>(),
+            Some(ClientError::Rejected {
+                code: RejectCode::Infeasible,
+                ..
+            })
+        )
+    });
+    if !infeasible {
+        return Err(e);
+    }
+    let down = motion::tool_down();
+    motion::move_to_in(
+        client,
+        &mimic_sim::pose::pose7_at(lifted, &down),
+        WRIST_TURN_S,
+    )
+    .with_context(|| format!("after {e:#}: turning the wrist back to tool-down"))?;
+    motion::move_to(client, &mimic_sim::pose::pose7_at(above_start, &down))
+        .with_context(|| format!("after {e:#}: the move with the wrist tool-down"))?;
+    Ok(())
 }
 
 /// The drawn path: actual TCP positions (x, y) while the tip is within `tol` of the surface `z0`.
