@@ -12,6 +12,8 @@
 //! World = table = robot frame: z = 0 is the table top, the robot base (and the demonstrator) at
 //! the origin, facing +x. The writer's right is −y.
 
+pub mod rendered_hand;
+
 use std::f64::consts::PI;
 use std::path::{Path, PathBuf};
 
