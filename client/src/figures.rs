@@ -4,7 +4,8 @@
 //! - [`demos_and_mean_panels`]: demonstrations, ProMP mean and ±2σ band per digit (Figure 4);
 //! - [`pose_axes_plot`]: a 3-D mean pose trajectory with the tool axes along it (Figure 7);
 //! - [`paths_overlay`]: an executed TCP path over the ProMP mean;
-//! - [`targets_plot`]: conditioned means to several targets over the table (Figure 6).
+//! - [`targets_plot`]: conditioned means to several targets over the table (Figure 6);
+//! - [`landmarks_over_frames`]: tracked hand landmarks drawn over colour frames.
 //!
 //! Text uses DejaVu Sans, loaded at run time from `fonts-dejavu-core`
 //! (`/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf`, or the file named by `MIMIC_FONT`).
@@ -871,6 +872,115 @@ pub fn targets_plot(
         }};
     }
     render(path, (1000, 900), |r| body!(r), |r| body!(r))
+}
+
+/// Colour of a landmark dot in [`landmarks_over_frames`]: pure green, which neither skin nor the
+/// grey scenes show, so a reader of the figure can find the dots by colour.
+pub const LANDMARK_RGB: [u8; 3] = [0, 255, 0];
+/// Colour of the bones between landmarks.
+const BONE_RGB: RGBColor = RGBColor(255, 220, 0);
+/// Radius of a landmark dot (px).
+pub const LANDMARK_RADIUS_PX: i32 = 3;
+
+/// One tile of [`landmarks_over_frames`]: a colour frame and the landmarks tracked on it.
+pub struct LandmarkFrame {
+    /// Caption (drawn in the tile's top-left corner).
+    pub title: String,
+    /// Frame width (px).
+    pub width: u32,
+    /// Frame height (px).
+    pub height: u32,
+    /// Row-major RGB8 pixels, `width * height * 3` bytes.
+    pub rgb: Vec<u8>,
+    /// Landmark pixels `[u, v]` in the frame (MediaPipe's 21-joint layout: the wrist, then four
+    /// joints per finger from the thumb to the little finger), or none when no hand was found.
+    pub landmarks: Option<Vec<[f64; 2]>>,
+}
+
+/// Where [`landmarks_over_frames`] put tile `index` of frames `width` wide: its top-left corner
+/// in the figure (tiles side by side at their native size, so a frame pixel (u, v) is figure
+/// pixel (x + u, y + v)).
+pub fn landmark_tile_origin(index: usize, width: u32) -> [u32; 2] {
+    [index as u32 * width, 0]
+}
+
+/// Tracked landmarks (green dots, yellow bones) over colour frames, the frames side by side at
+/// their native size (PNG). Every frame must have the size of the first.
+pub fn landmarks_over_frames(path: &Path, frames: &[LandmarkFrame]) -> Result<(), FigureError> {
+    const FIG: &str = "landmarks_over_frames";
+    let first = frames.first().ok_or(FigureError::Data {
+        figure: FIG,
+        reason: "no frames".into(),
+    })?;
+    let (w, h) = (first.width, first.height);
+    for (i, f) in frames.iter().enumerate() {
+        if (f.width, f.height) != (w, h) || f.rgb.len() != (w * h * 3) as usize {
+            return Err(FigureError::Data {
+                figure: FIG,
+                reason: format!(
+                    "frame {i}: {}×{} with {} bytes, expected {w}×{h} RGB like frame 0",
+                    f.width,
+                    f.height,
+                    f.rgb.len()
+                ),
+            });
+        }
+        if let Some(l) = &f.landmarks {
+            check_finite(FIG, "landmarks", l.iter().flatten().copied())?;
+        }
+    }
+    if !path
+        .extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("png"))
+    {
+        return Err(FigureError::Format {
+            path: path.to_path_buf(),
+        });
+    }
+    ensure_font()?;
+    let fail = |reason: String| FigureError::Draw {
+        path: path.to_path_buf(),
+        reason,
+    };
+    let size = (w * frames.len() as u32, h);
+    let root = BitMapBackend::new(path, size).into_drawing_area();
+    let draw = || -> DrawResult<()> {
+        root.fill(&WHITE).map_err(e2s)?;
+        let green = RGBColor(LANDMARK_RGB[0], LANDMARK_RGB[1], LANDMARK_RGB[2]);
+        for (i, f) in frames.iter().enumerate() {
+            let [x0, y0] = landmark_tile_origin(i, w).map(|v| v as i32);
+            for (k, px) in f.rgb.chunks_exact(3).enumerate() {
+                let (u, v) = ((k as u32 % w) as i32, (k as u32 / w) as i32);
+                root.draw_pixel((x0 + u, y0 + v), &RGBColor(px[0], px[1], px[2]))
+                    .map_err(e2s)?;
+            }
+            if let Some(l) = &f.landmarks {
+                let at = |p: &[f64; 2]| (x0 + p[0].round() as i32, y0 + p[1].round() as i32);
+                for finger in 0..5 {
+                    let chain: Vec<(i32, i32)> = std::iter::once(0)
+                        .chain((1..=4).map(|j| 4 * finger + j))
+                        .filter_map(|j| l.get(j).map(at))
+                        .collect();
+                    root.draw(&PathElement::new(chain, BONE_RGB.stroke_width(2)))
+                        .map_err(e2s)?;
+                }
+                for p in l {
+                    root.draw(&Circle::new(at(p), LANDMARK_RADIUS_PX, green.filled()))
+                        .map_err(e2s)?;
+                }
+            }
+            root.draw(&Text::new(
+                f.title.clone(),
+                (x0 + 8, y0 + 8),
+                (FAMILY, 18).into_font().color(&WHITE),
+            ))
+            .map_err(e2s)?;
+        }
+        Ok(())
+    };
+    draw().map_err(fail)?;
+    root.present().map_err(|e| fail(e2s(e)))
 }
 
 #[cfg(test)]

@@ -15,6 +15,8 @@ use mimic_learn::io::{TablePoint, TableSpec};
 use mimic_learn::pipeline::{clean, read_input, Input, PrepareOptions};
 use mimic_sim::render::{Quality, RenderSettings, Renderer, View};
 use mimic_sim::{Data, Model};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 /// Skin colour of the hand (RGBA).
@@ -178,6 +180,19 @@ impl ClipSpec {
         x * x * (3.0 - 2.0 * x)
     }
 
+    /// Demonstration `index` of a set drawn from `seed`: the default S with its size varied by
+    /// up to ±10 %, shifted by up to 8 mm and drawn in 80–100 frames (the same seed and index,
+    /// the same clip).
+    pub fn varied(seed: u64, index: usize) -> ClipSpec {
+        let mut rng =
+            ChaCha8Rng::seed_from_u64(seed ^ (index as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+        ClipSpec {
+            frames: rng.gen_range(80..=100),
+            scale: rng.gen_range(0.9..=1.1),
+            offset_m: [rng.gen_range(-0.008..=0.008), rng.gen_range(-0.008..=0.008)],
+        }
+    }
+
     fn validate(&self) -> Result<(), ClipError> {
         if self.frames < 2 * HOLD_FRAMES + 2 {
             return Err(ClipError::Spec(format!(
@@ -302,6 +317,40 @@ pub struct Accuracy {
     pub orientation_deg: f64,
     /// Frames compared.
     pub frames: usize,
+}
+
+/// The tracking goal on a rendered clip: the TCP path's centroid within this distance (mm).
+pub const CENTROID_GOAL_MM: f64 = 20.0;
+/// The tracking goal: the path's shape within this RMS (mm).
+pub const SHAPE_RMS_GOAL_MM: f64 = 4.0;
+/// The tracking goal: the path's length within 10 % of the true one (jitter lengthens a path).
+pub const PATH_RATIO_GOAL: std::ops::RangeInclusive<f64> = 0.9..=1.1;
+
+impl Accuracy {
+    /// How the path misses the tracking goal ([`CENTROID_GOAL_MM`], [`SHAPE_RMS_GOAL_MM`],
+    /// [`PATH_RATIO_GOAL`]), one line each; empty when it meets it.
+    pub fn goal_misses(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        if !(self.centroid_mm <= CENTROID_GOAL_MM) {
+            out.push(format!(
+                "centroid {:.1} mm > {CENTROID_GOAL_MM} mm",
+                self.centroid_mm
+            ));
+        }
+        if !(self.shape_rms_mm <= SHAPE_RMS_GOAL_MM) {
+            out.push(format!(
+                "shape RMS {:.2} mm > {SHAPE_RMS_GOAL_MM} mm",
+                self.shape_rms_mm
+            ));
+        }
+        if !PATH_RATIO_GOAL.contains(&self.path_ratio) {
+            out.push(format!(
+                "path ratio {:.3} outside {:?}",
+                self.path_ratio, PATH_RATIO_GOAL
+            ));
+        }
+        out
+    }
 }
 
 /// What a clip shows: the true TCP pose of every frame, in the world frame.

@@ -5,6 +5,8 @@
 //! - `mimic demo place`: placing demonstrations → a start-subtracted ProMP → grasp a cube, carry
 //!   it along the ProMP conditioned on new targets, release (Figure 6).
 //! - `mimic demo lasa`: a LASA handwriting shape (real human demonstrations) drawn on the sheet.
+//! - `mimic demo video`: rendered RGB-D clips of a hand → `mimic track` → one skill → drawn on
+//!   the sheet, the tracking checked against the hand's own joints.
 //!
 //! Each experiment is one module and holds only its own experiment; what they share (learning,
 //! ground truth, the daemon, motions, drawing on the sheet, reports, figures) is in [`common`].
@@ -15,6 +17,7 @@ pub mod common;
 pub mod digits;
 pub mod lasa;
 pub mod place;
+pub mod video;
 
 use crate::Global;
 
@@ -41,6 +44,8 @@ pub enum Which {
     Place(place::Args),
     /// Learn a LASA handwriting shape and draw it on the sheet.
     Lasa(lasa::Args),
+    /// Track rendered RGB-D clips of a hand drawing an S, learn it and draw it on the sheet.
+    Video(video::Args),
 }
 
 /// Runs `mimic demo`.
@@ -49,5 +54,6 @@ pub fn run(args: &Args, global: &Global) -> anyhow::Result<()> {
         Which::Digits(a) => digits::run(a, global),
         Which::Place(a) => place::run(a, global),
         Which::Lasa(a) => lasa::run(a, global),
+        Which::Video(a) => video::run(a, global),
     }
 }

@@ -13,7 +13,7 @@
 //! - [`progress`]: the stage progress bar;
 //! - [`video`]: `execution.mp4`, every run of the experiment rendered in its scene.
 //!
-//! The experiments themselves (`digits`, `place`, `lasa`) import from here and never from each
+//! The experiments themselves (`digits`, `place`, `lasa`, `video`) import from here and never from each
 //! other.
 
 pub mod daemon_guard;
