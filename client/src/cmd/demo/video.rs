@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Context;
-use mimic_learn::io::read_recording;
+use mimic_learn::io::FrameLine;
 use mimic_promp::ProMp;
 use mimic_synth::rendered_hand::{self, Accuracy, ClipSpec};
 use mimic_track::image::read_rgb;
@@ -194,22 +194,37 @@ fn render_and_track(
     ))
 }
 
+/// The landmark pixels the tracker wrote for each frame of recording `rec` (its
+/// `keypoints.jsonl`; none where it found no hand).
+fn tracked_pixels(rec: &Path) -> anyhow::Result<Vec<Option<Vec<[f64; 2]>>>> {
+    let path = rec.join("keypoints.jsonl");
+    let text =
+        std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    text.lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, l)| {
+            let line: FrameLine = serde_json::from_str(l)
+                .with_context(|| format!("{}:{}", path.display(), i + 1))?;
+            Ok(line.hand.and(line.image))
+        })
+        .collect()
+}
+
 /// The landmarks figure of clip `clip` (frame folder) and its recording `rec`: a few frames
-/// spread over the motion, with the landmarks the tracker wrote. The recording's landmark pixels
-/// are in the depth image, which the rendered rig shares with the colour camera (same
-/// intrinsics, identity extrinsics), so they are the colour pixels too.
+/// spread over the motion, with the landmark pixels the tracker found. Those are pixels of the
+/// depth image, which the rendered rig shares with the colour camera (same intrinsics, identity
+/// extrinsics), so they are the colour pixels too.
 fn landmarks_figure(out: &Path, clip: &Path, rec: &Path) -> anyhow::Result<LandmarksFigure> {
-    let recording = read_recording(rec)?;
-    let n = recording.frames.len();
+    let pixels = tracked_pixels(rec)?;
+    let n = pixels.len();
     let mut tiles = Vec::new();
     let mut frames = Vec::new();
     for k in 1..=FIGURE_FRAMES {
         let i = k * (n - 1) / (FIGURE_FRAMES + 1);
         let colour = clip.join(format!("colour/{i:06}.png"));
         let img = read_rgb(&colour).map_err(|e| anyhow::anyhow!("{}: {e}", colour.display()))?;
-        let landmarks: Option<Vec<[f64; 2]>> = recording.frames[i]
-            .image
-            .map(|px| px.iter().map(|p| [p.x, p.y]).collect());
+        let landmarks = pixels[i].clone();
         let origin = fig::landmark_tile_origin(frames.len(), img.width as u32);
         if let Some(l) = &landmarks {
             tiles.push(LandmarkTile {
