@@ -204,8 +204,8 @@ fn tracked_pixels(rec: &Path) -> anyhow::Result<Vec<Option<Vec<[f64; 2]>>>> {
         .enumerate()
         .filter(|(_, l)| !l.trim().is_empty())
         .map(|(i, l)| {
-            let line: FrameLine = serde_json::from_str(l)
-                .with_context(|| format!("{}:{}", path.display(), i + 1))?;
+            let line: FrameLine =
+                serde_json::from_str(l).with_context(|| format!("{}:{}", path.display(), i + 1))?;
             Ok(line.hand.and(line.image))
         })
         .collect()
