@@ -331,13 +331,13 @@ impl Accuracy {
     /// [`PATH_RATIO_GOAL`]), one line each; empty when it meets it.
     pub fn goal_misses(&self) -> Vec<String> {
         let mut out = Vec::new();
-        if !(self.centroid_mm <= CENTROID_GOAL_MM) {
+        if self.centroid_mm.is_nan() || self.centroid_mm > CENTROID_GOAL_MM {
             out.push(format!(
                 "centroid {:.1} mm > {CENTROID_GOAL_MM} mm",
                 self.centroid_mm
             ));
         }
-        if !(self.shape_rms_mm <= SHAPE_RMS_GOAL_MM) {
+        if self.shape_rms_mm.is_nan() || self.shape_rms_mm > SHAPE_RMS_GOAL_MM {
             out.push(format!(
                 "shape RMS {:.2} mm > {SHAPE_RMS_GOAL_MM} mm",
                 self.shape_rms_mm

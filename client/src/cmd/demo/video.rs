@@ -287,7 +287,7 @@ fn positions_only(mut s: LearnedSkill) -> anyhow::Result<LearnedSkill> {
     let p = &s.learned.promp;
     let k = POSITION_DIMS * p.basis.n;
     let promp = ProMp::new(
-        p.basis.clone(),
+        p.basis,
         POSITION_DIMS,
         p.mu_w.rows(0, k).into_owned(),
         p.sigma_w.to_dense().view((0, 0), (k, k)).into_owned(),
