@@ -1097,6 +1097,42 @@ mod tests {
     }
 
     #[test]
+    fn landmarks_are_drawn_at_their_pixels_in_each_tile() {
+        let (w, h) = (120, 100);
+        let frame = |l: Option<Vec<[f64; 2]>>| LandmarkFrame {
+            title: "f".into(),
+            width: w,
+            height: h,
+            rgb: vec![90; (w * h * 3) as usize],
+            landmarks: l,
+        };
+        let marks: Vec<[f64; 2]> = (0..21).map(|i| [30.0 + 3.0 * i as f64, 60.0]).collect();
+        let p = tmp("landmarks.png");
+        landmarks_over_frames(&p, &[frame(None), frame(Some(marks.clone()))]).unwrap();
+        let dec = png::Decoder::new(std::fs::File::open(&p).unwrap());
+        let mut r = dec.read_info().unwrap();
+        let mut buf = vec![0; r.output_buffer_size()];
+        let info = r.next_frame(&mut buf).unwrap();
+        assert_eq!((info.width, info.height), (2 * w, h));
+        let px = |x: u32, y: u32| {
+            let k = 3 * (y * info.width + x) as usize;
+            [buf[k], buf[k + 1], buf[k + 2]]
+        };
+        let [x0, _] = landmark_tile_origin(1, w);
+        for m in &marks {
+            assert_eq!(px(x0 + m[0] as u32, m[1] as u32), LANDMARK_RGB);
+            // The first tile has no hand: its frame is untouched there.
+            assert_eq!(px(m[0] as u32, m[1] as u32), [90; 3]);
+        }
+        let short = LandmarkFrame {
+            rgb: vec![0; 3],
+            ..frame(None)
+        };
+        assert!(landmarks_over_frames(&p, &[frame(None), short]).is_err());
+        cleanup(&[&p]);
+    }
+
+    #[test]
     fn overlay_and_targets_write_png() {
         let mean: Vec<[f64; 3]> = (0..200)
             .map(|i| [0.4 + i as f64 * 1e-4, 0.01 * (i as f64 * 0.05).sin(), 0.05])

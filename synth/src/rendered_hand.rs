@@ -505,3 +505,63 @@ pub fn write_clip(dir: &Path, spec: &ClipSpec) -> Result<ClipTruth, ClipError> {
         table,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn varied_clips_are_reproducible_distinct_and_within_their_ranges() {
+        let a: Vec<ClipSpec> = (0..5).map(|i| ClipSpec::varied(7, i)).collect();
+        let b: Vec<ClipSpec> = (0..5).map(|i| ClipSpec::varied(7, i)).collect();
+        assert_eq!(a, b);
+        assert_ne!(a[0], a[1]);
+        assert_ne!(ClipSpec::varied(7, 0), ClipSpec::varied(8, 0));
+        for s in &a {
+            assert!((80..=100).contains(&s.frames), "{s:?}");
+            assert!((0.9..=1.1).contains(&s.scale), "{s:?}");
+            assert!(s.offset_m.iter().all(|v| v.abs() <= 0.008), "{s:?}");
+            assert!(s.validate().is_ok());
+        }
+    }
+
+    #[test]
+    fn the_s_holds_still_at_both_ends_and_spans_its_size() {
+        let s = ClipSpec::default();
+        assert_eq!(s.phase(0), 0.0);
+        assert_eq!(s.phase(HOLD_FRAMES), 0.0);
+        assert_eq!(s.phase(s.frames - 1 - HOLD_FRAMES), 1.0);
+        assert_eq!(s.phase(s.frames - 1), 1.0);
+        let (top, bottom) = (s.s_path(0.0), s.s_path(1.0));
+        assert!(((top.z - bottom.z) - 0.07).abs() < 1e-12);
+    }
+
+    #[test]
+    fn bad_specs_are_refused_naming_the_field() {
+        let bad = |spec: ClipSpec, field: &str| {
+            let e = spec.validate().unwrap_err().to_string();
+            assert!(e.contains(field), "{e}");
+        };
+        bad(
+            ClipSpec {
+                frames: 5,
+                ..ClipSpec::default()
+            },
+            "frames",
+        );
+        bad(
+            ClipSpec {
+                scale: 0.0,
+                ..ClipSpec::default()
+            },
+            "scale",
+        );
+        bad(
+            ClipSpec {
+                offset_m: [f64::NAN, 0.0],
+                ..ClipSpec::default()
+            },
+            "offset_m",
+        );
+    }
+}
