@@ -8,7 +8,7 @@ use anyhow::Context;
 use mimic_learn::pipeline::Input;
 use serde::Serialize;
 
-use super::common::daemon_guard::{DaemonGuard, DaemonReport};
+use super::common::daemon_guard::DaemonReport;
 use super::common::motion::RecordRuns;
 use super::common::paper_figures;
 use super::common::progress::Progress;
@@ -152,28 +152,8 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
     let mut recordings = Vec::new();
     if !a.no_run {
         progress.stage("drawing on the sheet");
-        let mut guard = DaemonGuard::acquire(&global.instance, "digits", &out)?;
-        progress.println(guard.announcement(&global.instance));
-        let res = (|| -> anyhow::Result<_> {
-            let stream = guard
-                .client
-                .subscribe_telemetry(mimic_shm_schema::qos::TELEMETRY_BUFFER)?;
-            sheet::require_drawing_scene(&stream)?;
-            let off = row.offset_m;
-            let mut recorder = a.record.recorder(&out, "digits")?;
-            let executed = sheet::draw_one(
-                &mut guard.client,
-                &stream,
-                &s,
-                off,
-                &mut row,
-                recorder.as_mut(),
-            )?;
-            Ok((executed, RecordRuns::files(recorder.as_ref())))
-        })();
-        let used = guard.finish();
-        (executed, recordings) = res?;
-        daemon = used?;
+        (executed, recordings, daemon) =
+            sheet::draw_alone(&global.instance, &out, &a.record, &s, &mut row, &progress)?;
     }
     progress.inc(1);
     row.judge(!a.no_run);

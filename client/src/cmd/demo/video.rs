@@ -23,7 +23,7 @@ use mimic_track::recording::{write_recording, RecordingConfig, TableSource};
 use mimic_track::tracker::TrackerConfig;
 use serde::Serialize;
 
-use super::common::daemon_guard::{DaemonGuard, DaemonReport};
+use super::common::daemon_guard::DaemonReport;
 use super::common::motion::{self, RecordRuns, Sample};
 use super::common::paper_figures;
 use super::common::progress::Progress;
@@ -337,28 +337,8 @@ pub fn run(a: &Args, global: &Global) -> anyhow::Result<()> {
     let mut recordings = Vec::new();
     if !a.no_run {
         progress.stage("drawing on the sheet");
-        let mut guard = DaemonGuard::acquire(&global.instance, "digits", &a.out)?;
-        progress.println(guard.announcement(&global.instance));
-        let res = (|| -> anyhow::Result<_> {
-            let stream = guard
-                .client
-                .subscribe_telemetry(mimic_shm_schema::qos::TELEMETRY_BUFFER)?;
-            sheet::require_drawing_scene(&stream)?;
-            let off = row.offset_m;
-            let mut recorder = a.record.recorder(&a.out, "digits")?;
-            let executed = sheet::draw_one(
-                &mut guard.client,
-                &stream,
-                &s,
-                off,
-                &mut row,
-                recorder.as_mut(),
-            )?;
-            Ok((executed, RecordRuns::files(recorder.as_ref())))
-        })();
-        let used = guard.finish();
-        (executed, recordings) = res?;
-        daemon = used?;
+        (executed, recordings, daemon) =
+            sheet::draw_alone(&global.instance, &a.out, &a.record, &s, &mut row, &progress)?;
     }
     progress.inc(1);
     row.judge(!a.no_run);

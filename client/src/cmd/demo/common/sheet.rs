@@ -1,6 +1,8 @@
 //! Drawing a learned skill on the A4 sheet of the drawing scene and measuring what was drawn:
 //! the drawn path is the actual TCP path while the pen tip touches the sheet.
 
+use std::path::Path;
+
 use anyhow::Context;
 use mimic_promp::skill::SkillFile;
 use mimic_promp::ProMp;
@@ -8,7 +10,9 @@ use mimic_shm_schema::RejectCode;
 use mimic_sim::scene::{PEN_CONTACT_TOL, SHEET_TOP_Z};
 use nalgebra::{UnitQuaternion, Vector3};
 
-use super::motion::{self, RunRecorder, Sample};
+use super::daemon_guard::{DaemonGuard, DaemonReport};
+use super::motion::{self, RecordRuns, RunRecorder, Sample};
+use super::progress::Progress;
 use super::report::DrawRow;
 use super::skill::{self, mean_positions, LearnedSkill};
 use crate::exit::{Exit, REJECTED, UNAVAILABLE};
@@ -190,6 +194,34 @@ pub fn draw_one(
     let end = ex.result.final_tcp;
     motion::move_to(client, &[end[0], end[1], end[2] + LIFT_M])?;
     Ok(ex.samples)
+}
+
+/// Draws the one skill of a single-skill demo (lasa, video) at `row`'s offset on the daemon
+/// serving `instance`, or on a private one started for it (its log in `out`): the executing
+/// samples, the MCAP files written (with `record`), and what the daemon was.
+pub fn draw_alone(
+    instance: &str,
+    out: &Path,
+    record: &RecordRuns,
+    s: &LearnedSkill,
+    row: &mut DrawRow,
+    progress: &Progress,
+) -> anyhow::Result<(Vec<Sample>, Vec<String>, DaemonReport)> {
+    let mut guard = DaemonGuard::acquire(instance, "digits", out)?;
+    progress.println(guard.announcement(instance));
+    let res = (|| -> anyhow::Result<_> {
+        let stream = guard
+            .client
+            .subscribe_telemetry(mimic_shm_schema::qos::TELEMETRY_BUFFER)?;
+        require_drawing_scene(&stream)?;
+        let off = row.offset_m;
+        let mut recorder = record.recorder(out, "digits")?;
+        let executed = draw_one(&mut guard.client, &stream, s, off, row, recorder.as_mut())?;
+        Ok((executed, RecordRuns::files(recorder.as_ref())))
+    })();
+    let used = guard.finish();
+    let (executed, recordings) = res?;
+    Ok((executed, recordings, used?))
 }
 
 /// Time for turning the wrist back to tool-down in place: up to half a turn of a wrist joint
