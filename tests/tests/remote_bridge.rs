@@ -306,10 +306,18 @@ fn remote_push_run_status_watch_record_match_local_and_a_killed_bridge_leaves_th
         .wait_finished(run_id, Duration::from_secs(30))
         .expect("the remotely started run finishes after the bridge died");
     assert_eq!(finished.ticks, 3000, "the whole run, not a part of it");
-    let status = lc_status(&inst);
+    // The daemon's state snapshot can lag the finished event by a few ticks.
+    let settled = Instant::now() + Duration::from_secs(2);
+    let status = loop {
+        let status = lc_status(&inst);
+        if matches!(status.state, "holding" | "idle") || Instant::now() >= settled {
+            break status;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    };
     assert!(
         matches!(status.state, "holding" | "idle"),
-        "state {}",
+        "state {} 2 s after the run finished",
         status.state
     );
     assert_eq!(status.pid, d.pid() as u32);
