@@ -12,8 +12,6 @@ use mimic_learn::io::read_recording;
 use mimic_track::image::read_rgb;
 use mimic_track::input::bag::{REALSENSE_COLOUR_TOPIC, REALSENSE_DEPTH_TOPIC};
 use mimic_track::input::{BagTopics, FrameFolder, FrameSource, RosBagInput};
-use mimic_track::recording::{write_recording, TableSource};
-use mimic_track::tracker::TrackerConfig;
 
 const COLOUR_INFO: &str = "/device_0/sensor_1/Color_0/info/camera_info";
 const DEPTH_INFO: &str = "/device_0/sensor_0/Depth_0/info/camera_info";
@@ -404,18 +402,6 @@ fn open_bag(path: &Path) -> Result<RosBagInput, mimic_track::TrackError> {
     RosBagInput::open(path, &BagTopics::default())
 }
 
-fn track(source: &dyn FrameSource, out: &Path) -> mimic_track::recording::Summary {
-    write_recording(
-        source,
-        common::models(),
-        TrackerConfig::default(),
-        &TableSource::None,
-        out,
-        &mut |_, _| {},
-    )
-    .unwrap_or_else(|e| panic!("{e}"))
-}
-
 #[test]
 fn a_realsense_bag_reads_as_the_frame_folder_of_the_same_frames_and_tracks_the_same() {
     let tmp = tempfile::tempdir().unwrap();
@@ -450,8 +436,8 @@ fn a_realsense_bag_reads_as_the_frame_folder_of_the_same_frames_and_tracks_the_s
     assert_eq!(bag.frames().count(), 4);
 
     let (out_bag, out_folder) = (tmp.path().join("rec_bag"), tmp.path().join("rec_folder"));
-    let s = track(&bag, &out_bag);
-    track(&folder, &out_folder);
+    let s = common::track(&bag, &out_bag);
+    common::track(&folder, &out_folder);
     assert_eq!((s.frames, s.frames_with_hand), (4, 4));
     let (rb, rf) = (
         read_recording(&out_bag).unwrap(),
@@ -535,7 +521,7 @@ fn frames_are_paired_by_time_and_unpaired_ones_are_reported_not_shifted() {
     assert_eq!(depths, [depth_mm(0), depth_mm(1), depth_mm(3)]);
     // The report reaches the recording.
     let out = tmp.path().join("rec");
-    let s = track(&bag, &out);
+    let s = common::track(&bag, &out);
     assert_eq!(s.dropped, dropped);
     let meta: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("recording.json")).unwrap())

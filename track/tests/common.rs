@@ -6,7 +6,11 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use mimic_learn::camera::DepthImage;
+use mimic_track::input::FrameSource;
 use mimic_track::models::{default_dir, HandModels};
+use mimic_track::recording::{write_recording, Summary, TableSource};
+use mimic_track::tracker::TrackerConfig;
+use mimic_track::TrackError;
 
 /// The models, loaded once per test binary. `./x test` provisions them first (`./x models`).
 pub fn models() -> &'static HandModels {
@@ -44,4 +48,25 @@ pub fn frame_folder(dir: &Path, colour: &[PathBuf], depth_mm: u16, baseline: f64
         std::fs::copy(c, dir.join(format!("colour/{i:06}.{ext}"))).unwrap();
         std::fs::write(dir.join(format!("depth/{i:06}.png")), depth.encode_png()).unwrap();
     }
+}
+
+/// Tracks `source` with the default tracker (fused, filtered) into the recording `out`.
+pub fn track_with(
+    source: &dyn FrameSource,
+    table: &TableSource,
+    out: &Path,
+) -> Result<Summary, TrackError> {
+    write_recording(
+        source,
+        models(),
+        TrackerConfig::default(),
+        table,
+        out,
+        &mut |_, _| {},
+    )
+}
+
+/// [`track_with`] without table points, for a source that must track.
+pub fn track(source: &dyn FrameSource, out: &Path) -> Summary {
+    track_with(source, &TableSource::None, out).unwrap_or_else(|e| panic!("{e}"))
 }

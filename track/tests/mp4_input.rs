@@ -10,8 +10,6 @@ use std::process::Command;
 use mimic_learn::io::read_recording;
 use mimic_track::image::read_rgb;
 use mimic_track::input::{self, BagTopics, Ffmpeg, FrameFolder, FrameSource, Mp4Take};
-use mimic_track::recording::{write_recording, TableSource};
-use mimic_track::tracker::TrackerConfig;
 
 const FRAMES: usize = 10;
 
@@ -65,18 +63,6 @@ fn copy_dir(from: &Path, to: &Path) {
     }
 }
 
-fn track(source: &dyn FrameSource, out: &Path) -> mimic_track::recording::Summary {
-    write_recording(
-        source,
-        common::models(),
-        TrackerConfig::default(),
-        &TableSource::None,
-        out,
-        &mut |_, _| {},
-    )
-    .unwrap_or_else(|e| panic!("{e}"))
-}
-
 #[test]
 fn every_frame_of_an_mp4_decodes_and_tracks_as_the_frame_folder_does() {
     let tmp = tempfile::tempdir().unwrap();
@@ -98,8 +84,8 @@ fn every_frame_of_an_mp4_decodes_and_tracks_as_the_frame_folder_does() {
     assert_eq!(opened.path(), mp4_dir.as_path());
 
     let (out_mp4, out_folder) = (tmp.path().join("rec_mp4"), tmp.path().join("rec_folder"));
-    let s = track(&mp4, &out_mp4);
-    track(&folder, &out_folder);
+    let s = common::track(&mp4, &out_mp4);
+    common::track(&folder, &out_folder);
     assert_eq!((s.frames, s.frames_with_hand), (FRAMES, FRAMES));
     let (a, b) = (
         read_recording(&out_mp4).unwrap(),
@@ -141,8 +127,8 @@ fn a_lossy_yuv420_mp4_decodes_every_frame_and_tracks_close_to_the_folder() {
         );
     }
     let (out_mp4, out_folder) = (tmp.path().join("rec_mp4"), tmp.path().join("rec_folder"));
-    track(&mp4, &out_mp4);
-    track(&folder, &out_folder);
+    common::track(&mp4, &out_mp4);
+    common::track(&folder, &out_folder);
     let (a, b) = (
         read_recording(&out_mp4).unwrap(),
         read_recording(&out_folder).unwrap(),

@@ -9,7 +9,7 @@ use mimic_learn::camera::DepthOptions;
 use mimic_learn::io::read_recording;
 use mimic_track::input::FrameFolder;
 use mimic_track::models::{HandModels, LANDMARK_MODEL, PALM_MODEL};
-use mimic_track::recording::{incomplete_dir, write_recording, TableSource};
+use mimic_track::recording::{incomplete_dir, TableSource};
 use mimic_track::tracker::TrackerConfig;
 use mimic_track::TrackError;
 
@@ -22,15 +22,7 @@ fn run(
     out: &Path,
     table: &TableSource,
 ) -> Result<mimic_track::recording::Summary, TrackError> {
-    let folder = FrameFolder::open(input)?;
-    write_recording(
-        &folder,
-        common::models(),
-        TrackerConfig::default(),
-        table,
-        out,
-        &mut |_, _| {},
-    )
+    common::track_with(&FrameFolder::open(input)?, table, out)
 }
 
 fn assert_nothing_written(out: &Path) {
